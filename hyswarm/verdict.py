@@ -1,0 +1,112 @@
+"""Checks, verdicts and proof obligations: the shared result vocabulary.
+
+A *check* is one verified property with a status ``pass | fail | inconclusive``,
+a numeric margin (positive = holds with room, ``None`` when there is no
+meaningful number) and a one-line detail.  A *verdict* combines checks:
+``fail`` if any check fails, ``inconclusive`` if any is inconclusive and none
+fail, ``pass`` otherwise.  Exit codes follow DESIGN.md: pass 0, fail 1,
+inconclusive 3 (bad input, 2, is raised as :class:`~hyswarm.errors.ConfigError`).
+
+A *proof obligation* (``hyswarm prove``) has status
+``proved | refuted | conditional | unknown``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+Status = Literal["pass", "fail", "inconclusive"]
+ObligationStatus = Literal["proved", "refuted", "conditional", "unknown"]
+
+STATUSES: tuple[str, ...] = ("pass", "fail", "inconclusive")
+OBLIGATION_STATUSES: tuple[str, ...] = ("proved", "refuted", "conditional", "unknown")
+EXIT_CODES: dict[str, int] = {"pass": 0, "fail": 1, "inconclusive": 3}
+EXIT_BAD_INPUT = 2
+
+
+@dataclass(frozen=True)
+class Check:
+    """One verified property.
+
+    ``data`` carries machine-readable extras (counterexamples, per-mode figures);
+    it must be JSON-serialisable (numpy arrays are converted on output).
+    """
+
+    id: str
+    title: str
+    status: Status
+    margin: float | None
+    detail: str
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ValueError(f"Check.status: expected one of {STATUSES}, got {self.status!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        if not d["data"]:
+            d.pop("data")
+        return d
+
+
+def combine(statuses: Iterable[str]) -> Status:
+    """Verdict of a set of statuses: fail > inconclusive > pass (an empty set is inconclusive)."""
+    s = list(statuses)
+    if not s:
+        return "inconclusive"
+    if "fail" in s:
+        return "fail"
+    if "inconclusive" in s:
+        return "inconclusive"
+    return "pass"
+
+
+@dataclass(frozen=True)
+class Result:
+    """A verdict with every check behind it, as written by ``--json``."""
+
+    checks: tuple[Check, ...]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def verdict(self) -> Status:
+        return combine(c.status for c in self.checks)
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES[self.verdict]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "verdict": self.verdict,
+            "checks": [c.to_dict() for c in self.checks],
+            **({"meta": self.meta} if self.meta else {}),
+        }
+
+
+@dataclass(frozen=True)
+class Obligation:
+    """One audited claim of the paper (``hyswarm prove``)."""
+
+    id: str
+    claim: str
+    source: str
+    status: ObligationStatus
+    condition: str | None
+    detail: str
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.status not in OBLIGATION_STATUSES:
+            raise ValueError(
+                f"Obligation.status: expected one of {OBLIGATION_STATUSES}, got {self.status!r}"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        if not d["data"]:
+            d.pop("data")
+        return d
