@@ -143,7 +143,7 @@ def realisability_margin(f: ArrayLike) -> Array:
     A target ``f*`` is realisable by some swarm (of at least 2 agents) iff this
     is ``>= 0``; its magnitude is the margin reported by the checks.
     """
-    return np.linalg.eigvalsh(covariance(f))[..., 0]
+    return np.asarray(np.linalg.eigvalsh(covariance(f))[..., 0], dtype=float)
 
 
 def shape_from_moments(f: ArrayLike) -> tuple[Array, Array, Array, Array]:

@@ -1,0 +1,7 @@
+"""``python -m hyswarm`` is the ``hyswarm`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,135 @@
+"""The ``hyswarm`` command line.
+
+Every subcommand follows the exit-code convention of DESIGN.md:
+``0`` pass/success, ``1`` verification failed, ``2`` bad input (one line on
+stderr naming the field, no traceback, nothing half-written), ``3``
+inconclusive.  Each subcommand is implemented by a ``cli_main(args) -> int``
+function in the module that owns the concept; this file only parses arguments
+and turns errors into exit codes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from . import __version__
+from .errors import ConfigError, HyswarmError
+from .verdict import EXIT_BAD_INPUT
+
+# subcommand -> (module, function)
+_COMMANDS: dict[str, tuple[str, str]] = {
+    "validate": ("hyswarm.validate", "cli_main"),
+    "check": ("hyswarm.certificates", "cli_main"),
+    "prove": ("hyswarm.symbolic", "cli_main"),
+    "simulate": ("hyswarm.simulate", "cli_main"),
+    "report": ("hyswarm.report", "cli_main"),
+    "campaign": ("hyswarm.campaign", "cli_main"),
+    "replay": ("hyswarm.campaign", "replay_main"),
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports usage errors as exit status 2 with one line (its default is 2 too)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="hyswarm",
+        description="Verify decentralized swarm controllers before they fly.",
+        epilog="exit status: 0 pass, 1 fail, 2 bad input, 3 inconclusive",
+    )
+    p.add_argument("--version", action="version", version=f"hyswarm {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    v = sub.add_parser("validate", help="deployment gate: every check on one gain set and scenario")
+    v.add_argument("config", help="scenario TOML file")
+    v.add_argument("--json", metavar="PATH", help="write the verdict and checks as JSON")
+    v.add_argument("--report", metavar="PATH.html", help="write a self-contained HTML report")
+    v.add_argument(
+        "--markdown", metavar="PATH.md", help="write a Markdown report (images beside it)"
+    )
+    v.add_argument("--quick", action="store_true", help="shorter simulation and perturbation batch")
+
+    c = sub.add_parser("check", help="config well-formedness plus the LMI/SDP certificates")
+    c.add_argument("config", help="scenario TOML file")
+    c.add_argument("--json", metavar="PATH", help="write the verdict and checks as JSON")
+
+    pr = sub.add_parser("prove", help="symbolic audit of the paper's claims")
+    pr.add_argument("--json", metavar="PATH", help="write the obligations as JSON")
+    pr.add_argument(
+        "--only", metavar="ID", action="append", help="run only this obligation (repeatable)"
+    )
+    pr.add_argument("--latex", metavar="DIR", help="write the LaTeX of the key expressions here")
+
+    s = sub.add_parser("simulate", help="hybrid simulation with located mode switches")
+    s.add_argument("config", help="scenario TOML file")
+    s.add_argument("--out", metavar="TRACE", help="save the full trace (.npz)")
+    s.add_argument("--json", metavar="SUMMARY", help="write the summary as JSON")
+    s.add_argument("--t-end", type=float, default=None, help="override sim.t_end")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    r = sub.add_parser("report", help="HTML/Markdown stability report from a result or trace")
+    r.add_argument("result", help="a validation result (.json) or a saved trace (.npz)")
+    r.add_argument("--html", metavar="PATH", help="HTML output (default: RESULT with .html)")
+    r.add_argument("--markdown", metavar="PATH", help="Markdown output")
+
+    ca = sub.add_parser("campaign", help="property-based / Monte-Carlo trials on Dask")
+    ca.add_argument("config", help="scenario TOML file with a [campaign] section")
+    ca.add_argument("--trials", type=int, required=True, help="number of trials")
+    g = ca.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, default=None, help="local Dask workers")
+    g.add_argument("--scheduler", metavar="ADDRESS", default=None, help="existing Dask scheduler")
+    ca.add_argument("--db", metavar="PATH", default="campaign.sqlite", help="SQLite results")
+    ca.add_argument("--seed", type=int, default=0, help="campaign seed")
+    ca.add_argument("--resume", action="store_true", help="continue an interrupted campaign")
+    ca.add_argument("--falsify", action="store_true", help="also run the falsification search")
+    ca.add_argument("--json", metavar="PATH", help="write the campaign verdict as JSON")
+    ca.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    rp = sub.add_parser("replay", help="reproduce a stored campaign trial")
+    rp.add_argument("db", help="campaign SQLite file")
+    rp.add_argument("trial_id", type=int, help="trial id")
+    rp.add_argument("--report", metavar="PATH.html", help="write the trial's report")
+    rp.add_argument("--json", metavar="PATH", help="write the replayed trial's checks as JSON")
+    return p
+
+
+def _fail(message: str) -> int:
+    print(f"hyswarm: error: {message}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    if getattr(args, "trials", 1) is not None and getattr(args, "trials", 1) < 1:
+        return _fail(f"--trials: expected a positive integer, got {args.trials}")
+    module, func = _COMMANDS[args.command]
+    try:
+        handler = getattr(importlib.import_module(module), func)
+    except (ImportError, AttributeError) as exc:  # pragma: no cover - a packaging defect
+        print(f"hyswarm: internal error: {args.command} is unavailable ({exc})", file=sys.stderr)
+        return 70
+    try:
+        return int(handler(args))
+    except ConfigError as exc:
+        return _fail(str(exc))
+    except KeyboardInterrupt:
+        print("hyswarm: interrupted", file=sys.stderr)
+        return 130
+    except HyswarmError as exc:
+        print(f"hyswarm: {exc}", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

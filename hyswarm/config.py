@@ -1,0 +1,748 @@
+"""Scenario configuration: TOML -> validated, frozen dataclasses.
+
+The schema is the one in DESIGN.md.  Everything is validated here, once; inner
+code trusts a :class:`Config`.  A bad value raises
+:class:`~hyswarm.errors.ConfigError` whose message names the dotted field path,
+the offending value and what was expected.
+
+A well-formed configuration that is *unsafe* (a disconnected graph, gains under
+which Ψ grows) is not rejected here: that is a verification verdict.
+
+Arrays stored in the dataclasses are read-only.  Use :func:`config_from_dict`
+to build a configuration programmatically (campaigns do), with ``Config.raw``
+as a starting point.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import moments
+from .errors import ConfigError
+
+__all__ = [
+    "ESTIMATORS",
+    "TOPOLOGIES",
+    "Avoidance",
+    "Config",
+    "Estimator",
+    "Gains",
+    "Network",
+    "Obstacle",
+    "Reference",
+    "Sim",
+    "Swarm",
+    "Waypoint",
+    "config_from_dict",
+    "load_config",
+]
+
+TOPOLOGIES = ("complete", "path", "cycle", "star", "radius", "explicit")
+ESTIMATORS = ("pi", "dynamic", "ramp")
+REALISABILITY_TOL = 1e-9
+"""A waypoint given as raw moments is realisable if its covariance's smallest eigenvalue is >= -tol."""
+
+Array = NDArray[np.float64]
+
+
+def _ro(a: Any, dtype: Any = float) -> NDArray[Any]:
+    arr = np.array(a, dtype=dtype, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+# ----------------------------------------------------------------------------- dataclasses
+
+
+@dataclass(frozen=True)
+class Swarm:
+    n: int
+    p0: Array
+    v0: Array
+    initial_kind: str
+    seed: int | None
+    min_separation: float
+
+
+@dataclass(frozen=True)
+class Network:
+    topology: str
+    radius: float | None
+    edges: NDArray[np.int64] | None
+    """Edges ``(m, 2)`` with ``i < j`` for named and explicit topologies; ``None`` for ``radius``."""
+
+
+@dataclass(frozen=True)
+class Estimator:
+    kind: str
+    gamma: float
+    alpha: float
+    w0: Array
+
+
+@dataclass(frozen=True)
+class Gains:
+    B: Array
+    """Per-agent damping ``(n, 2, 2)``; not necessarily symmetric, ``B + B^T`` positive definite."""
+    Delta: Array
+    """Per-agent ``(n, 5, 5)`` symmetric positive semidefinite."""
+    Gamma: Array
+    """``(5, 5)`` symmetric positive definite."""
+    nu: float
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    kind: str
+    center: Array | None = None
+    radius: float | None = None
+    vertices: Array | None = None
+    """Counter-clockwise vertices ``(k, 2)`` of a convex polygon."""
+
+    def contains(self, p: Any) -> NDArray[np.bool_]:
+        """Whether points ``(..., 2)`` lie in the closed obstacle."""
+        p = np.asarray(p, dtype=float)
+        if self.kind == "circle":
+            assert self.center is not None and self.radius is not None
+            return np.linalg.norm(p - self.center, axis=-1) <= self.radius
+        assert self.vertices is not None
+        v = self.vertices
+        e = np.roll(v, -1, axis=0) - v
+        rel = p[..., None, :] - v
+        cross = e[:, 0] * rel[..., 1] - e[:, 1] * rel[..., 0]
+        return np.all(cross >= 0.0, axis=-1)
+
+
+@dataclass(frozen=True)
+class Avoidance:
+    r_s: float
+    alpha_s: float
+    """Half-angle of the detection shell, radians."""
+    k_gyro: float
+    k_brake: float
+    agents_as_obstacles: bool
+    safety_radius: float
+    obstacles: tuple[Obstacle, ...]
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    t: float
+    mu: Array
+    a1: float
+    a2: float
+    theta: float
+    f: Array
+
+
+@dataclass(frozen=True)
+class Reference:
+    waypoints: tuple[Waypoint, ...]
+    _t: Array = field(repr=False)
+    _shape: Array = field(repr=False)
+    """``(k, 5)`` rows ``[mu_x, mu_y, a1, a2, theta]``."""
+
+    def shape_at(self, t: Any) -> Array:
+        """Shape variables ``[mu_x, mu_y, a1, a2, theta]`` at times ``t`` (linear, held outside)."""
+        t = np.asarray(t, dtype=float)
+        cols = [np.interp(t, self._t, self._shape[:, k]) for k in range(5)]
+        return np.stack(cols, axis=-1)
+
+    def f_star(self, t: Any) -> Array:
+        """Reference moments ``f*(t)``, shape ``t.shape + (5,)``, from (9)."""
+        s = self.shape_at(t)
+        return moments.moments_from_shape(s[..., 0:2], s[..., 4], s[..., 2], s[..., 3])
+
+    def constant_intervals(self, t_end: float = math.inf) -> list[tuple[float, float]]:
+        """Maximal intervals of ``[0, t_end]`` on which ``f*`` is constant."""
+        tk = list(self._t)
+        same = [
+            bool(np.array_equal(self._shape[i], self._shape[i + 1])) for i in range(len(tk) - 1)
+        ]
+        out: list[tuple[float, float]] = []
+        start: float | None = 0.0  # held before the first waypoint
+        for i in range(len(tk) - 1):
+            if same[i]:
+                if start is None:
+                    start = tk[i]
+            else:
+                if start is not None:
+                    out.append((start, tk[i]))
+                start = None
+        if start is None:
+            start = tk[-1]
+        out.append((start, t_end))
+        return [(a, min(b, t_end)) for a, b in out if min(b, t_end) > a]
+
+
+@dataclass(frozen=True)
+class Sim:
+    t_end: float
+    max_step: float
+    event_tol: float
+    chatter_window: float
+    chatter_count: int
+
+
+@dataclass(frozen=True)
+class Config:
+    name: str
+    source: str | None
+    swarm: Swarm
+    network: Network
+    estimator: Estimator
+    gains: Gains
+    avoidance: Avoidance | None
+    reference: Reference
+    sim: Sim
+    campaign: Mapping[str, Any] | None
+    """The ``[campaign]`` section as given; validated by :mod:`hyswarm.campaign`."""
+    raw: Mapping[str, Any] = field(repr=False)
+    """The parsed TOML document (a deep copy), for building variants with :func:`config_from_dict`."""
+
+    @property
+    def n(self) -> int:
+        return self.swarm.n
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+class _Section:
+    """A TOML table with its dotted path; tracks which keys were read to reject unknown ones."""
+
+    def __init__(self, data: Any, path: str) -> None:
+        if not isinstance(data, Mapping):
+            raise ConfigError(path, f"expected a table, got {type(data).__name__} {data!r}")
+        self.data = data
+        self.path = path
+
+    def sub(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def get(self, key: str, default: Any = ..., *, required: bool = False) -> Any:
+        if key in self.data:
+            return self.data[key]
+        if required or default is ...:
+            raise ConfigError(self.sub(key), "missing required key")
+        return default
+
+    def reject_unknown(self, allowed: tuple[str, ...]) -> None:
+        for key in self.data:
+            if key not in allowed:
+                raise ConfigError(
+                    self.sub(str(key)), f"unknown key; expected one of {', '.join(allowed)}"
+                )
+
+
+def _number(value: Any, path: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(path, f"expected a number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ConfigError(path, f"expected a finite number, got {value!r}")
+    return x
+
+
+def _positive(value: Any, path: str, *, strict: bool = True) -> float:
+    x = _number(value, path)
+    if (strict and x <= 0) or (not strict and x < 0):
+        raise ConfigError(
+            path, f"expected a {'positive' if strict else 'non-negative'} number, got {value!r}"
+        )
+    return x
+
+
+def _integer(value: Any, path: str, *, minimum: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(path, f"expected an integer, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise ConfigError(path, f"expected an integer >= {minimum}, got {value}")
+    return int(value)
+
+
+def _array(value: Any, path: str) -> Array:
+    """A rectangular, finite float array from nested lists."""
+    if isinstance(value, bool | str) or value is None:
+        raise ConfigError(path, f"expected a number or an array of numbers, got {value!r}")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (ValueError, TypeError):
+        raise ConfigError(path, f"expected a rectangular array of numbers, got {value!r}") from None
+    if arr.dtype == object:
+        raise ConfigError(path, f"expected a rectangular array of numbers, got {value!r}")
+    _reject_bool_leaves(value, path)
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(path, f"expected finite numbers, got {value!r}")
+    return arr
+
+
+def _reject_bool_leaves(value: Any, path: str) -> None:
+    if isinstance(value, bool):
+        raise ConfigError(path, f"expected numbers, got boolean {value!r}")
+    if isinstance(value, list):
+        for v in value:
+            _reject_bool_leaves(v, path)
+
+
+def _shaped(value: Any, path: str, shape: tuple[int, ...], what: str) -> Array:
+    arr = _array(value, path)
+    if arr.shape != shape:
+        raise ConfigError(path, f"expected {what} of shape {shape}, got shape {arr.shape}")
+    return arr
+
+
+def _symmetric(m: Array, path: str, what: str) -> None:
+    if not np.allclose(m, np.swapaxes(m, -1, -2), rtol=1e-12, atol=1e-12):
+        raise ConfigError(
+            path, f"expected a symmetric {what}, got a non-symmetric matrix {m.tolist()}"
+        )
+
+
+def _min_eig(m: Array) -> float:
+    return float(np.min(np.linalg.eigvalsh(m)))
+
+
+# ----------------------------------------------------------------------------- sections
+
+
+def _obstacles(value: Any, path: str) -> tuple[Obstacle, ...]:
+    if not isinstance(value, list):
+        raise ConfigError(path, f"expected a list of obstacle tables, got {value!r}")
+    out = []
+    for k, item in enumerate(value):
+        sec = _Section(item, f"{path}[{k}]")
+        kind = sec.get("kind", required=True)
+        if kind == "circle":
+            sec.reject_unknown(("kind", "center", "radius"))
+            c = _shaped(sec.get("center", required=True), sec.sub("center"), (2,), "a point")
+            r = _positive(sec.get("radius", required=True), sec.sub("radius"))
+            out.append(Obstacle("circle", center=_ro(c), radius=r))
+        elif kind == "polygon":
+            sec.reject_unknown(("kind", "vertices"))
+            vp = sec.sub("vertices")
+            v = _array(sec.get("vertices", required=True), vp)
+            if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3:
+                raise ConfigError(
+                    vp, f"expected at least 3 vertices [[x, y], ...], got shape {v.shape}"
+                )
+            e = np.roll(v, -1, axis=0) - v
+            cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
+            if np.all(cross < 0):
+                v = v[::-1]
+            elif not np.all(cross > 0):
+                raise ConfigError(
+                    vp,
+                    "expected a strictly convex polygon (vertices in order, no repeats or collinear triples)",
+                )
+            out.append(Obstacle("polygon", vertices=_ro(v)))
+        else:
+            raise ConfigError(sec.sub("kind"), f"expected 'circle' or 'polygon', got {kind!r}")
+    return tuple(out)
+
+
+def _avoidance(data: Any) -> Avoidance:
+    sec = _Section(data, "avoidance")
+    sec.reject_unknown(
+        (
+            "r_s",
+            "alpha_s_deg",
+            "k_gyro",
+            "k_brake",
+            "agents_as_obstacles",
+            "safety_radius",
+            "obstacles",
+        )
+    )
+    r_s = _positive(sec.get("r_s", required=True), "avoidance.r_s")
+    deg = _positive(sec.get("alpha_s_deg", required=True), "avoidance.alpha_s_deg")
+    if deg > 180:
+        raise ConfigError(
+            "avoidance.alpha_s_deg", f"expected a half-angle in (0, 180] degrees, got {deg!r}"
+        )
+    k_gyro = _positive(sec.get("k_gyro", 1.0), "avoidance.k_gyro", strict=False)
+    k_brake = _positive(sec.get("k_brake", 1.0), "avoidance.k_brake")
+    aao = sec.get("agents_as_obstacles", True)
+    if not isinstance(aao, bool):
+        raise ConfigError("avoidance.agents_as_obstacles", f"expected true or false, got {aao!r}")
+    safety = _positive(sec.get("safety_radius", 0.0), "avoidance.safety_radius", strict=False)
+    obstacles = _obstacles(sec.get("obstacles", []), "avoidance.obstacles")
+    return Avoidance(r_s, math.radians(deg), k_gyro, k_brake, aao, safety, obstacles)
+
+
+def _place_random(
+    n: int, box: Array, seed: int, min_sep: float, obstacles: tuple[Obstacle, ...]
+) -> Array:
+    """Uniform positions in ``box`` with pairwise distance >= ``min_sep`` and outside obstacles."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    lo, hi = box
+    p = rng.uniform(lo, hi, size=(n, 2))
+    for _ in range(200):
+        bad = np.zeros(n, dtype=bool)
+        for ob in obstacles:
+            bad |= ob.contains(p)
+        if min_sep > 0:
+            pairs = cKDTree(p).query_pairs(min_sep, output_type="ndarray")
+            if len(pairs):
+                bad[pairs[:, 1]] = True
+        if not bad.any():
+            return p
+        p[bad] = rng.uniform(lo, hi, size=(int(bad.sum()), 2))
+    raise ConfigError(
+        "swarm.initial.min_separation",
+        f"could not place {n} agents at least {min_sep} apart (and outside obstacles) in the box "
+        f"[{lo}, {hi}]^2; enlarge the box or reduce min_separation",
+    )
+
+
+def _swarm(data: Any, avoidance: Avoidance | None) -> Swarm:
+    sec = _Section(data, "swarm")
+    sec.reject_unknown(("n", "initial"))
+    n = _integer(sec.get("n", required=True), "swarm.n", minimum=2)
+    ini = _Section(sec.get("initial", {"kind": "random"}), "swarm.initial")
+    kind = ini.get("kind", "random")
+    obstacles = avoidance.obstacles if avoidance else ()
+    seed: int | None = None
+    if kind == "random":
+        ini.reject_unknown(("kind", "box", "seed", "min_separation"))
+        box = _shaped(ini.get("box", [-5.0, 5.0]), "swarm.initial.box", (2,), "a [low, high] pair")
+        if not box[0] < box[1]:
+            raise ConfigError("swarm.initial.box", f"expected low < high, got {box.tolist()}")
+        seed = _integer(ini.get("seed", 0), "swarm.initial.seed", minimum=0)
+        min_sep = _positive(
+            ini.get("min_separation", 0.0), "swarm.initial.min_separation", strict=False
+        )
+        p0 = _place_random(n, box, seed, min_sep, obstacles)
+        v0 = np.zeros((n, 2))
+    elif kind == "explicit":
+        ini.reject_unknown(("kind", "positions", "velocities", "min_separation"))
+        p0 = _shaped(
+            ini.get("positions", required=True), "swarm.initial.positions", (n, 2), "n positions"
+        )
+        v0 = (
+            _shaped(ini.get("velocities"), "swarm.initial.velocities", (n, 2), "n velocities")
+            if ini.has("velocities")
+            else np.zeros((n, 2))
+        )
+        min_sep = _positive(
+            ini.get("min_separation", 0.0), "swarm.initial.min_separation", strict=False
+        )
+    else:
+        raise ConfigError("swarm.initial.kind", f"expected 'random' or 'explicit', got {kind!r}")
+    # overlapping agents and agents inside obstacles are bad input
+    from scipy.spatial import cKDTree
+
+    sep = max(min_sep, avoidance.safety_radius if avoidance else 0.0)
+    tree = cKDTree(p0)
+    d, j = tree.query(p0, k=2)
+    i = int(np.argmin(d[:, 1]))
+    if d[i, 1] <= 0.0 or (sep > 0 and d[i, 1] < sep):
+        raise ConfigError(
+            "swarm.initial.positions",
+            f"agents {min(i, int(j[i, 1]))} and {max(i, int(j[i, 1]))} start {d[i, 1]:.6g} apart; "
+            f"expected distinct positions at least {sep:g} apart",
+        )
+    for k, ob in enumerate(obstacles):
+        inside = np.flatnonzero(ob.contains(p0))
+        if inside.size:
+            a = int(inside[0])
+            raise ConfigError(
+                "swarm.initial.positions",
+                f"agent {a} at {p0[a].tolist()} starts inside avoidance.obstacles[{k}] ({ob.kind})",
+            )
+    return Swarm(n, _ro(p0), _ro(v0), kind, seed, min_sep)
+
+
+def _network(data: Any, n: int) -> Network:
+    from . import graphs
+
+    sec = _Section(data, "network")
+    sec.reject_unknown(("topology", "radius", "edges"))
+    topo = sec.get("topology", required=True)
+    if topo not in TOPOLOGIES:
+        raise ConfigError(
+            "network.topology", f"expected one of {', '.join(TOPOLOGIES)}, got {topo!r}"
+        )
+    radius = None
+    edges = None
+    if topo == "radius":
+        radius = _positive(sec.get("radius", required=True), "network.radius")
+    elif sec.has("radius"):
+        raise ConfigError(
+            "network.radius", f"only used with topology = 'radius', got topology {topo!r}"
+        )
+    if topo == "explicit":
+        raw = sec.get("edges", required=True)
+        if not isinstance(raw, list) or not raw:
+            raise ConfigError(
+                "network.edges", f"expected a non-empty list of [i, j] pairs, got {raw!r}"
+            )
+        seen: set[tuple[int, int]] = set()
+        rows = []
+        for k, e in enumerate(raw):
+            path = f"network.edges[{k}]"
+            if not isinstance(e, list) or len(e) != 2:
+                raise ConfigError(path, f"expected a pair [i, j], got {e!r}")
+            i, j = (_integer(v, path, minimum=0) for v in e)
+            if i >= n or j >= n:
+                raise ConfigError(path, f"agent index out of range 0..{n - 1}, got {e!r}")
+            if i == j:
+                raise ConfigError(path, f"self-loop [{i}, {j}] is not allowed")
+            key = (min(i, j), max(i, j))
+            if key in seen:
+                raise ConfigError(path, f"duplicate edge {e!r}")
+            seen.add(key)
+            rows.append(key)
+        edges = np.array(rows, dtype=np.int64)
+    elif sec.has("edges"):
+        raise ConfigError(
+            "network.edges", f"only used with topology = 'explicit', got topology {topo!r}"
+        )
+    elif topo != "radius":
+        edges = np.asarray(graphs.topology_edges(topo, n), dtype=np.int64)
+    return Network(topo, radius, None if edges is None else _ro(edges, np.int64))
+
+
+def _estimator(data: Any, n: int) -> Estimator:
+    sec = _Section(data, "estimator")
+    sec.reject_unknown(("kind", "gamma", "alpha", "w0"))
+    kind = sec.get("kind", "pi")
+    if kind not in ESTIMATORS:
+        raise ConfigError(
+            "estimator.kind", f"expected one of {', '.join(ESTIMATORS)}, got {kind!r}"
+        )
+    gamma = _positive(sec.get("gamma", 0.0), "estimator.gamma", strict=False)
+    alpha = _positive(sec.get("alpha", 1.0), "estimator.alpha")
+    if sec.has("gamma") and kind != "pi" and gamma != 0.0:
+        raise ConfigError(
+            "estimator.gamma",
+            f"the forgetting factor only applies to kind = 'pi', got kind {kind!r}",
+        )
+    w0 = np.zeros((n, 5))
+    if sec.has("w0"):
+        w0 = _shaped(sec.get("w0"), "estimator.w0", (n, 5), "one 5-vector per agent")
+    return Estimator(kind, gamma, alpha, _ro(w0))
+
+
+def _gains(data: Any, n: int) -> Gains:
+    sec = _Section(data, "gains")
+    sec.reject_unknown(("B", "Delta", "Gamma", "nu"))
+    # B: scalar, 2x2, n scalars, or n 2x2 matrices
+    b = _array(sec.get("B", required=True), "gains.B")
+    if b.shape == ():
+        B = np.broadcast_to(b * np.eye(2), (n, 2, 2))
+    elif b.shape == (2, 2):
+        B = np.broadcast_to(b, (n, 2, 2))
+    elif b.shape == (n,):
+        B = b[:, None, None] * np.eye(2)
+    elif b.shape == (n, 2, 2):
+        B = b
+    else:
+        raise ConfigError(
+            "gains.B",
+            f"expected a scalar, a 2x2 matrix, {n} scalars or {n} 2x2 matrices, got shape {b.shape}",
+        )
+    sym = B + np.swapaxes(B, -1, -2)
+    eig = np.linalg.eigvalsh(sym).min(axis=-1)
+    if np.any(eig <= 0):
+        a = int(np.argmin(eig))
+        raise ConfigError(
+            "gains.B",
+            f"expected B_i + B_i^T positive definite, got eigenvalue {eig[a]:.6g} for agent {a}",
+        )
+    # Delta: scalar, 5 diagonal entries, 5x5, or n 5x5
+    d = _array(sec.get("Delta", 0.0), "gains.Delta")
+    if d.shape == ():
+        D = np.broadcast_to(d * np.eye(5), (n, 5, 5))
+    elif d.shape == (5,):
+        D = np.broadcast_to(np.diag(d), (n, 5, 5))
+    elif d.shape == (5, 5):
+        D = np.broadcast_to(d, (n, 5, 5))
+    elif d.shape == (n, 5, 5):
+        D = d
+    else:
+        raise ConfigError(
+            "gains.Delta",
+            f"expected a scalar, 5 diagonal entries, a 5x5 matrix or {n} 5x5 matrices, got shape {d.shape}",
+        )
+    _symmetric(D, "gains.Delta", "positive-semidefinite 5x5 matrix")
+    dmin = float(np.linalg.eigvalsh(D).min())
+    if dmin < -1e-12:
+        raise ConfigError(
+            "gains.Delta",
+            f"expected a symmetric positive-semidefinite 5x5 matrix, got eigenvalue {dmin:.6g}",
+        )
+    g = _array(sec.get("Gamma", required=True), "gains.Gamma")
+    if g.shape == ():
+        G = g * np.eye(5)
+    elif g.shape == (5,):
+        G = np.diag(g)
+    elif g.shape == (5, 5):
+        G = g
+    else:
+        raise ConfigError(
+            "gains.Gamma",
+            f"expected a scalar, 5 diagonal entries or a 5x5 matrix, got shape {g.shape}",
+        )
+    _symmetric(G, "gains.Gamma", "positive-definite 5x5 matrix")
+    gmin = _min_eig(G)
+    if gmin <= 0:
+        raise ConfigError(
+            "gains.Gamma",
+            f"expected a symmetric positive-definite 5x5 matrix, got eigenvalue {gmin:.6g}",
+        )
+    nu = _positive(sec.get("nu", 1.0), "gains.nu")
+    return Gains(_ro(B), _ro(D), _ro(G), nu)
+
+
+def _reference(data: Any) -> Reference:
+    sec = _Section(data, "reference")
+    sec.reject_unknown(("waypoints",))
+    wps = sec.get("waypoints", required=True)
+    if not isinstance(wps, list) or not wps:
+        raise ConfigError(
+            "reference.waypoints", f"expected a non-empty list of waypoint tables, got {wps!r}"
+        )
+    out: list[Waypoint] = []
+    last_t = -math.inf
+    for k, item in enumerate(wps):
+        w = _Section(item, f"reference.waypoints[{k}]")
+        t = _positive(w.get("t", required=True), w.sub("t"), strict=False)
+        if t <= last_t:
+            raise ConfigError(
+                w.sub("t"), f"waypoint times must increase strictly, got {t!r} after {last_t!r}"
+            )
+        last_t = t
+        if w.has("f"):
+            w.reject_unknown(("t", "f"))
+            f = _shaped(w.get("f"), w.sub("f"), (5,), "a moment vector [mu_x, mu_y, M2x, Mxy, M2y]")
+            margin = float(moments.realisability_margin(f))
+            if margin < -REALISABILITY_TOL:
+                raise ConfigError(
+                    w.sub("f"),
+                    f"unrealisable target {f.tolist()}: the covariance it implies has eigenvalue "
+                    f"{margin:.6g} < 0 (need M2x >= mu_x^2, M2y >= mu_y^2 and "
+                    f"(Mxy - mu_x mu_y)^2 <= (M2x - mu_x^2)(M2y - mu_y^2))",
+                )
+            mu_f, th_f, a1_f, a2_f = moments.shape_from_moments(f)
+            out.append(
+                Waypoint(
+                    t, _ro(mu_f), max(float(a1_f), 0.0), max(float(a2_f), 0.0), float(th_f), _ro(f)
+                )
+            )
+        else:
+            w.reject_unknown(("t", "mu", "a1", "a2", "theta"))
+            mu = _shaped(w.get("mu", required=True), w.sub("mu"), (2,), "a point")
+            a1 = _positive(w.get("a1", required=True), w.sub("a1"), strict=False)
+            a2 = _positive(w.get("a2", required=True), w.sub("a2"), strict=False)
+            th = _number(w.get("theta", 0.0), w.sub("theta"))
+            f = moments.moments_from_shape(mu, th, a1, a2)
+            out.append(Waypoint(t, _ro(mu), a1, a2, th, _ro(f)))
+    t_arr = np.array([w.t for w in out])
+    shape = np.array([[w.mu[0], w.mu[1], w.a1, w.a2, w.theta] for w in out])
+    return Reference(tuple(out), _ro(t_arr), _ro(shape))
+
+
+def _sim(data: Any) -> Sim:
+    sec = _Section(data, "sim")
+    sec.reject_unknown(("t_end", "max_step", "event_tol", "chatter_window", "chatter_count"))
+    t_end = _positive(sec.get("t_end", required=True), "sim.t_end")
+    max_step = _positive(sec.get("max_step", 0.01), "sim.max_step")
+    if max_step > t_end:
+        raise ConfigError("sim.max_step", f"expected max_step <= t_end = {t_end}, got {max_step}")
+    event_tol = _positive(sec.get("event_tol", 1e-9), "sim.event_tol")
+    if event_tol >= max_step:
+        raise ConfigError(
+            "sim.event_tol", f"expected event_tol < max_step = {max_step}, got {event_tol}"
+        )
+    window = _positive(sec.get("chatter_window", 0.1), "sim.chatter_window")
+    count = _integer(sec.get("chatter_count", 10), "sim.chatter_count", minimum=2)
+    return Sim(t_end, max_step, event_tol, window, count)
+
+
+_TOP = (
+    "name",
+    "description",
+    "swarm",
+    "network",
+    "estimator",
+    "gains",
+    "avoidance",
+    "reference",
+    "sim",
+    "campaign",
+)
+
+
+def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> Config:
+    """Validate a parsed TOML document (a mapping) into a :class:`Config`."""
+    top = _Section(data, "")
+    top.reject_unknown(_TOP)
+    name = top.get("name", Path(source).stem if source else "scenario")
+    if not isinstance(name, str):
+        raise ConfigError("name", f"expected a string, got {name!r}")
+    desc = top.get("description", "")
+    if not isinstance(desc, str):
+        raise ConfigError("description", f"expected a string, got {desc!r}")
+    avoidance = _avoidance(top.get("avoidance")) if top.has("avoidance") else None
+    swarm = _swarm(top.get("swarm", required=True), avoidance)
+    network = _network(top.get("network", required=True), swarm.n)
+    estimator = _estimator(top.get("estimator", {}), swarm.n)
+    gains = _gains(top.get("gains", required=True), swarm.n)
+    reference = _reference(top.get("reference", required=True))
+    sim = _sim(top.get("sim", required=True))
+    campaign = top.get("campaign", None)
+    if campaign is not None and not isinstance(campaign, Mapping):
+        raise ConfigError("campaign", f"expected a table, got {campaign!r}")
+    return Config(
+        name=name,
+        source=source,
+        swarm=swarm,
+        network=network,
+        estimator=estimator,
+        gains=gains,
+        avoidance=avoidance,
+        reference=reference,
+        sim=sim,
+        campaign=campaign,
+        raw=copy.deepcopy(dict(data)),
+    )
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate a TOML scenario file.
+
+    Raises
+    ------
+    ConfigError
+        For a missing or unreadable file, malformed TOML, or any invalid value;
+        the message names the field path and the value.
+    """
+    p = Path(path)
+    try:
+        text = p.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError("config", f"file not found: {str(p)!r}") from None
+    except OSError as exc:
+        raise ConfigError("config", f"cannot read {str(p)!r}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError("config", f"{str(p)!r} is not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("config", f"malformed TOML in {str(p)!r}: {exc}") from None
+    return config_from_dict(data, source=str(p))

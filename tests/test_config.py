@@ -1,0 +1,261 @@
+"""Configuration parsing and validation (hyswarm.config).
+
+The bad-input table asserts, for each malformed file, a ConfigError whose
+message starts with the offending field's dotted path; ``tests/test_cli.py``
+runs the same table through the command line and asserts exit status 2.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hyswarm
+from hyswarm.config import config_from_dict
+from hyswarm.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = """
+name = "t"
+[swarm]
+n = 4
+initial = { kind = "explicit", positions = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]] }
+[network]
+topology = "path"
+[estimator]
+kind = "pi"
+gamma = 0.0
+[gains]
+B = 2.0
+Delta = 0.0
+Gamma = [1.0, 1.0, 1.0, 1.0, 1.0]
+nu = 1.0
+[reference]
+waypoints = [{ t = 0.0, mu = [0.0, 0.0], a1 = 1.0, a2 = 1.0, theta = 0.0 }]
+[sim]
+t_end = 1.0
+max_step = 0.01
+"""
+
+
+def edit(section: str, old: str, new: str) -> str:
+    assert old in BASE, old
+    return BASE.replace(old, new, 1)
+
+
+AVOID = '\n[avoidance]\nr_s = 2.0\nalpha_s_deg = 60.0\nobstacles = [{ kind = "circle", center = [5.0, 5.0], radius = 1.0 }]\n'
+
+# (id, TOML text, expected field path)
+BAD = [
+    ("malformed-toml", "[swarm\nn = 3", "config"),
+    ("missing-swarm", BASE.replace("[swarm]\nn = 4\n", "[swarmx]\nn = 4\n"), "swarmx"),
+    ("missing-gains", BASE.replace("[gains]", "[gainz]"), "gainz"),
+    ("missing-reference", BASE.split("[reference]")[0] + "[sim]\nt_end = 1.0\n", "reference"),
+    ("n-not-int", edit("swarm", "n = 4", "n = 4.5"), "swarm.n"),
+    ("n-too-small", edit("swarm", "n = 4", "n = 1"), "swarm.n"),
+    (
+        "positions-wrong-shape",
+        edit("swarm", "[1.0, 1.0]] }", "[1.0, 1.0, 2.0]] }"),
+        "swarm.initial.positions",
+    ),
+    ("positions-wrong-count", edit("swarm", "n = 4", "n = 5"), "swarm.initial.positions"),
+    ("positions-nan", edit("swarm", "[[0.0, 0.0]", "[[nan, 0.0]"), "swarm.initial.positions"),
+    ("positions-inf", edit("swarm", "[[0.0, 0.0]", "[[inf, 0.0]"), "swarm.initial.positions"),
+    ("agents-overlap", edit("swarm", "[1.0, 0.0]", "[0.0, 0.0]"), "swarm.initial.positions"),
+    (
+        "agent-inside-obstacle",
+        BASE.replace("[1.0, 1.0]] }", "[5.2, 5.1]] }") + AVOID,
+        "swarm.initial.positions",
+    ),
+    (
+        "unknown-initial-kind",
+        edit("swarm", 'kind = "explicit"', 'kind = "grid"'),
+        "swarm.initial.kind",
+    ),
+    (
+        "unknown-topology",
+        edit("network", 'topology = "path"', 'topology = "ring"'),
+        "network.topology",
+    ),
+    (
+        "radius-missing",
+        edit("network", 'topology = "path"', 'topology = "radius"'),
+        "network.radius",
+    ),
+    (
+        "negative-radius",
+        edit("network", 'topology = "path"', 'topology = "radius"\nradius = -1.0'),
+        "network.radius",
+    ),
+    (
+        "edge-out-of-range",
+        edit("network", 'topology = "path"', 'topology = "explicit"\nedges = [[0, 1], [1, 4]]'),
+        "network.edges[1]",
+    ),
+    (
+        "edge-duplicate",
+        edit("network", 'topology = "path"', 'topology = "explicit"\nedges = [[0, 1], [1, 0]]'),
+        "network.edges[1]",
+    ),
+    (
+        "edge-self-loop",
+        edit("network", 'topology = "path"', 'topology = "explicit"\nedges = [[2, 2]]'),
+        "network.edges[0]",
+    ),
+    (
+        "unknown-key",
+        edit("network", 'topology = "path"', 'topology = "path"\nweight = 2'),
+        "network.weight",
+    ),
+    ("unknown-estimator", edit("estimator", 'kind = "pi"', 'kind = "kalman"'), "estimator.kind"),
+    ("negative-gamma", edit("estimator", "gamma = 0.0", "gamma = -0.5"), "estimator.gamma"),
+    ("zero-alpha", edit("estimator", "gamma = 0.0", "alpha = 0.0"), "estimator.alpha"),
+    ("B-indefinite", edit("gains", "B = 2.0", "B = [[1.0, 0.0], [0.0, -1.0]]"), "gains.B"),
+    ("B-wrong-shape", edit("gains", "B = 2.0", "B = [1.0, 2.0, 3.0]"), "gains.B"),
+    (
+        "Gamma-nonsymmetric",
+        edit(
+            "gains",
+            "Gamma = [1.0, 1.0, 1.0, 1.0, 1.0]",
+            "Gamma = [[1,0.5,0,0,0],[0,1,0,0,0],[0,0,1,0,0],[0,0,0,1,0],[0,0,0,0,1]]",
+        ),
+        "gains.Gamma",
+    ),
+    (
+        "Gamma-indefinite",
+        edit("gains", "Gamma = [1.0, 1.0, 1.0, 1.0, 1.0]", "Gamma = [1.0, 1.0, -0.3, 1.0, 1.0]"),
+        "gains.Gamma",
+    ),
+    (
+        "Gamma-nan",
+        edit("gains", "Gamma = [1.0, 1.0, 1.0, 1.0, 1.0]", "Gamma = [1.0, nan, 1.0, 1.0, 1.0]"),
+        "gains.Gamma",
+    ),
+    ("Delta-negative", edit("gains", "Delta = 0.0", "Delta = -1.0"), "gains.Delta"),
+    ("nu-zero", edit("gains", "nu = 1.0", "nu = 0.0"), "gains.nu"),
+    ("gain-is-string", edit("gains", "B = 2.0", 'B = "two"'), "gains.B"),
+    (
+        "unrealisable-waypoint",
+        edit(
+            "reference",
+            "{ t = 0.0, mu = [0.0, 0.0], a1 = 1.0, a2 = 1.0, theta = 0.0 }",
+            "{ t = 0.0, f = [0.0, 0.0, 1.0, 2.0, 1.0] }",
+        ),
+        "reference.waypoints[0].f",
+    ),
+    ("negative-a1", edit("reference", "a1 = 1.0", "a1 = -1.0"), "reference.waypoints[0].a1"),
+    (
+        "non-increasing-times",
+        edit(
+            "reference",
+            "waypoints = [{ t = 0.0, mu = [0.0, 0.0], a1 = 1.0, a2 = 1.0, theta = 0.0 }]",
+            "waypoints = [{ t = 1.0, mu = [0.0, 0.0], a1 = 1.0, a2 = 1.0 }, { t = 1.0, mu = [1.0, 0.0], a1 = 1.0, a2 = 1.0 }]",
+        ),
+        "reference.waypoints[1].t",
+    ),
+    (
+        "empty-waypoints",
+        edit(
+            "reference",
+            "waypoints = [{ t = 0.0, mu = [0.0, 0.0], a1 = 1.0, a2 = 1.0, theta = 0.0 }]",
+            "waypoints = []",
+        ),
+        "reference.waypoints",
+    ),
+    ("t-end-negative", edit("sim", "t_end = 1.0", "t_end = -1.0"), "sim.t_end"),
+    ("max-step-too-big", edit("sim", "max_step = 0.01", "max_step = 5.0"), "sim.max_step"),
+    (
+        "shell-angle-too-big",
+        BASE.replace("[1.0, 1.0]] }", "[1.0, 1.0]] }") + AVOID.replace("60.0", "270.0"),
+        "avoidance.alpha_s_deg",
+    ),
+    (
+        "polygon-nonconvex",
+        BASE
+        + AVOID.replace(
+            '{ kind = "circle", center = [5.0, 5.0], radius = 1.0 }',
+            '{ kind = "polygon", vertices = [[5,5],[7,5],[6,5.5],[7,7],[5,7]] }',
+        ),
+        "avoidance.obstacles[0].vertices",
+    ),
+    ("unknown-top-level", BASE + "\n[extras]\nx = 1\n", "extras"),
+]
+
+
+@pytest.mark.parametrize(("text", "field"), [pytest.param(t, f, id=i) for i, t, f in BAD])
+def test_bad_config_names_the_field(tmp_path: Path, text: str, field: str) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        hyswarm.load_config(path)
+    assert info.value.field == field
+    assert str(info.value).startswith(field + ":")
+
+
+def test_config_error_is_a_value_error() -> None:
+    with pytest.raises(ValueError):
+        hyswarm.load_config("/nonexistent/file.toml")
+
+
+def test_base_config_parses_and_arrays_are_read_only() -> None:
+    cfg = config_from_dict(tomllib.loads(BASE))
+    assert cfg.n == 4
+    assert cfg.gains.B.shape == (4, 2, 2) and cfg.gains.Delta.shape == (4, 5, 5)
+    np.testing.assert_array_equal(cfg.network.edges, [[0, 1], [1, 2], [2, 3]])
+    with pytest.raises(ValueError):
+        cfg.swarm.p0[0, 0] = 3.0
+    assert cfg.avoidance is None
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "sims").glob("*.toml")), ids=lambda p: p.name)
+def test_shipped_scenarios_load(path: Path) -> None:
+    cfg = hyswarm.load_config(path)
+    assert cfg.swarm.p0.shape == (cfg.n, 2)
+
+
+def test_random_placement_respects_separation_and_obstacles() -> None:
+    cfg = hyswarm.load_config(ROOT / "sims" / "paper_fig4_7.toml")
+    p = cfg.swarm.p0
+    d = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.eye(cfg.n) * 1e9
+    assert d.min() >= cfg.swarm.min_separation
+    assert cfg.avoidance is not None
+    for ob in cfg.avoidance.obstacles:
+        assert not ob.contains(p).any()
+    again = hyswarm.load_config(ROOT / "sims" / "paper_fig4_7.toml")
+    np.testing.assert_array_equal(p, again.swarm.p0)  # seeded
+
+
+def test_gain_forms_broadcast() -> None:
+    doc = tomllib.loads(BASE)
+    doc["gains"]["B"] = [[2.0, 1.0], [-1.0, 2.0]]  # non-symmetric, B + B^T = 4 I
+    doc["gains"]["Delta"] = [0.1, 0.2, 0.3, 0.4, 0.5]
+    cfg = config_from_dict(doc)
+    np.testing.assert_array_equal(cfg.gains.B[3], [[2.0, 1.0], [-1.0, 2.0]])
+    np.testing.assert_array_equal(np.diag(cfg.gains.Delta[0]), [0.1, 0.2, 0.3, 0.4, 0.5])
+    doc["gains"]["B"] = [1.0, 2.0, 3.0, 4.0]
+    np.testing.assert_array_equal(config_from_dict(doc).gains.B[:, 0, 0], [1, 2, 3, 4])
+
+
+def test_reference_interpolates_shape_and_holds() -> None:
+    cfg = hyswarm.load_config(ROOT / "sims" / "paper_fig4_7.toml")
+    ref = cfg.reference
+    np.testing.assert_allclose(ref.f_star(0.0), [0, 0, 3, 0, 3])
+    # half-way along the ramp the centre is half-way, the shape unchanged: M2x = mu_x^2 + a
+    mid = ref.f_star(12.0)
+    np.testing.assert_allclose(mid, [8.5, 8.5, 8.5**2 + 3, 8.5**2, 8.5**2 + 3])
+    np.testing.assert_allclose(ref.f_star(100.0), ref.f_star(21.0))
+    assert ref.f_star(np.linspace(0, 30, 7)).shape == (7, 5)
+    iv = ref.constant_intervals(30.0)
+    assert iv == [(0.0, 3.0), (21.0, 30.0)]
+    assert all(math.isfinite(a) for a, _ in iv)
+
+
+def test_moment_waypoint_is_converted_to_shape() -> None:
+    doc = tomllib.loads(BASE)
+    doc["reference"]["waypoints"] = [{"t": 0.0, "f": [1.0, 2.0, 5.0, 2.5, 8.0]}]
+    cfg = config_from_dict(doc)
+    np.testing.assert_allclose(cfg.reference.f_star(0.0), [1.0, 2.0, 5.0, 2.5, 8.0], atol=1e-12)
