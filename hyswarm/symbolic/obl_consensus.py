@@ -1,0 +1,521 @@
+"""Section 4 and (17) obligations: transfer functions, stability and steady errors of the estimators.
+
+Per Laplacian mode k (eigenvalue lambda_k, projector P_k), every estimator is a scalar system;
+sympy decides the per-mode claims and numpy re-checks them on concrete graphs.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+
+from ._spec import Outcome, Spec, latex, num
+
+SECTION = "section4"
+
+
+@functools.cache
+def _syms() -> dict[str, Any]:
+    import sympy as sp
+
+    return {
+        "s": sp.Symbol("s"),
+        "lam": sp.Symbol("lambda", positive=True),
+        "alpha": sp.Symbol("alpha", positive=True),
+        "gamma": sp.Symbol("gamma", positive=True),
+        "c": sp.Symbol("c", positive=True),
+    }
+
+
+def _path_laplacian(n: int) -> np.ndarray:
+    A = np.zeros((n, n))
+    i = np.arange(n - 1)
+    A[i, i + 1] = A[i + 1, i] = 1.0
+    return np.diag(A.sum(axis=1)) - A
+
+
+def _random_laplacian(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    W = np.triu(rng.uniform(0.2, 2.0, size=(n, n)), 1)
+    W = W + W.T
+    return np.diag(W.sum(axis=1)) - W
+
+
+def _rk4(f: Any, y0: np.ndarray, t_end: float, dt: float) -> np.ndarray:
+    """Classical RK4 (fixed step): accurate to ~dt^4 on these smooth linear systems."""
+    y, t = np.array(y0, dtype=float), 0.0
+    for _ in range(round(t_end / dt)):
+        k1 = f(t, y)
+        k2 = f(t + dt / 2, y + dt / 2 * k1)
+        k3 = f(t + dt / 2, y + dt / 2 * k2)
+        k4 = f(t + dt, y + dt * k3)
+        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        t += dt
+    return y
+
+
+def _eq13_tf() -> Outcome:
+    import sympy as sp
+
+    S = _syms()
+    s, lam = S["s"], S["lam"]
+    X, Z, x0, z0 = sp.symbols("X Z x_0 z_0")
+    # Laplace transform of one mode of (13): s X - x0 = -lambda X + s Z - z0
+    sol = sp.solve(sp.Eq(s * X - x0, -lam * X + s * Z - z0), X)[0]
+    free = sp.simplify(sol - s / (s + lam) * Z)
+    H = sp.simplify(sol.subs(x0, z0) / Z)
+    ok = sp.simplify(H - s / (s + lam)) == 0
+    L = _random_laplacian(5, 13)
+    lam_k, V = np.linalg.eigh(L)
+    sv = 0.7 + 0.3j
+    Hm = sv * np.linalg.inv(sv * np.eye(5) + L)
+    Hs = sum(sv / (sv + lk) * np.outer(V[:, k], V[:, k]) for k, lk in enumerate(lam_k))
+    err = float(np.abs(Hm - Hs).max())
+    ok = ok and err < 1e-12
+    return Outcome(
+        "proved" if ok else "unknown",
+        None,
+        "Per mode, (13) transforms to sX - x0 = -lambda X + sZ - z0, so X = s/(s+lambda) Z + "
+        f"(x0 - z0)/(s+lambda): H_xz = s(sI+L)^-1 for x(0) = z(0) (free response {free}). "
+        f"Spectral form checked on a random weighted 5-node graph at s = 0.7+0.3i: {err:.1e}.",
+        {"free_response": str(free), "recheck_max_abs_error": err, "latex": {"H_xz": latex(H)}},
+    )
+
+
+def _final_values(H: Any, m_max: int) -> list[Any]:
+    import sympy as sp
+
+    S = _syms()
+    s, c = S["s"], S["c"]
+    return [sp.simplify(sp.limit(s * H * c / s**m, s, 0)) for m in range(1, m_max + 1)]
+
+
+def _eq13_steady() -> Outcome:
+    import sympy as sp
+
+    from .models import mode_transfer_function
+
+    S = _syms()
+    H = mode_transfer_function("dynamic").subs(sp.Symbol("lambda", positive=True), S["lam"])
+    fv = _final_values(H, 2)
+    ok = fv[0] == 0 and sp.simplify(fv[1] - S["c"] / S["lam"]) == 0
+    # numeric: path graph n=5, z_i = c_i t (ramp), x(0) = z(0) = 0; error -> pinv(L) c
+    n = 5
+    L = _path_laplacian(n)
+    cvec = np.array([1.0, -0.5, 0.25, 2.0, 0.0])
+    xT = _rk4(lambda t, x: -L @ x + cvec, np.zeros(n), 60.0, 0.01)
+    e_num = xT - cvec.mean() * 60.0
+    e_pred = np.linalg.pinv(L) @ cvec
+    err = float(np.abs(e_num - e_pred).max())
+    # mean offset when sum x(0) != sum z(0)
+    x0 = np.array([1.0, 0, 0, 0, 0])
+    xT0 = _rk4(lambda t, x: -L @ x, x0, 20.0, 0.01)
+    offset = float(xT0.mean())
+    ok = ok and err < 1e-6 and abs(offset - 0.2) < 1e-12
+    return Outcome(
+        "conditional" if ok else "unknown",
+        "sum_i x_i(0) = sum_i z_i(0), and Z(s) has at most one pole at s = 0, the others in Re s < 0",
+        "Final value theorem per mode k > 1 on s/(s+lambda_k) Z: a step (1 pole) gives "
+        f"{fv[0]}, a ramp c/s^2 gives {fv[1]} (not 0). The mean mode (lambda_1 = 0) keeps "
+        "(1/n)sum(x(0) - z(0)) forever. Re-check (RK4): path graph n=5, ramps z_i = c_i t, "
+        f"error -> pinv(L) c within {err:.1e}; x(0) = e_1, z = 0: mean error stays {offset:.3f} = 1/5.",
+        {
+            "final_values": {"step": str(fv[0]), "ramp": str(fv[1])},
+            "ramp_error": "e_inf = L^+ c (per mode c_k / lambda_k)",
+            "counterexample": {
+                "ramp_slopes": cvec.tolist(),
+                "error": e_num.tolist(),
+                "mean_offset": offset,
+            },
+            "latex": {"H_mode": latex(H), "ramp_final_value": latex(fv[1])},
+        },
+    )
+
+
+def _ramp_mode() -> tuple[Any, Any]:
+    import sympy as sp
+
+    from .models import mode_transfer_function
+
+    S = _syms()
+    s, lam, alpha = S["s"], S["lam"], S["alpha"]
+    H = mode_transfer_function("ramp")
+    printed = s**2 / ((1 + lam) * s**2 + 2 * alpha * lam * s + alpha**2 * lam)
+    return sp.simplify(H), printed
+
+
+def _hez_spectral() -> Outcome:
+    import sympy as sp
+
+    S = _syms()
+    H, printed = _ramp_mode()
+    res = sp.simplify(H - printed)
+    at0 = sp.simplify(H.subs(S["lam"], 0))
+    ok = res == 0 and at0 == 1
+    n, alpha, sv = 6, 0.8, 0.4 + 1.1j
+    L = _random_laplacian(n, 14)
+    G = sv**2 / (sv + alpha) ** 2
+    Hxz = G * np.linalg.inv(G * np.eye(n) + L)
+    Hez = Hxz - np.ones((n, n)) / n
+    lam_k, V = np.linalg.eigh(L)
+    spec = sum(
+        sv**2
+        / ((1 + lk) * sv**2 + 2 * alpha * lk * sv + alpha**2 * lk)
+        * np.outer(V[:, k], V[:, k])
+        for k, lk in enumerate(lam_k)
+        if k > 0
+    )
+    err = float(np.abs(Hez - spec).max())
+    ok = ok and err < 1e-12
+    return Outcome(
+        "proved" if ok else "unknown",
+        None,
+        "Per mode G/(G + lambda) with G = s^2/(s+alpha)^2 simplifies to s^2/((1+lambda)s^2 + "
+        f"2 alpha lambda s + alpha^2 lambda) (residual {res}); the mode lambda_1 = 0 gives {at0}, "
+        "which the subtracted (1/n)11^T = P_1 cancels. Random weighted 6-node graph, alpha = 0.8, "
+        f"s = 0.4+1.1i: matrix H_xz - 11^T/n equals the spectral sum to {err:.1e}.",
+        {"recheck_max_abs_error": err, "latex": {"H_ez_mode": latex(printed)}},
+    )
+
+
+def _eq14_derivation() -> Outcome:
+    import sympy as sp
+
+    S = _syms()
+    s, alpha = S["s"], S["alpha"]
+    t = sp.Symbol("t")
+    a01, a02, a12 = sp.symbols("a_01 a_02 a_12", nonnegative=True)
+    A = sp.Matrix([[0, a01, a02], [a01, 0, a12], [a02, a12, 0]])
+    L = sp.diag(*[sum(A.row(i)) for i in range(3)]) - A
+    G = s**2 / (s + alpha) ** 2
+    # s-domain: (G I + L) X = G Z  <=>  (s^2 I + (s+alpha)^2 L) X = s^2 Z
+    lhs = sp.simplify(
+        (s + alpha) ** 2 * (G * sp.eye(3) + L) - (s**2 * sp.eye(3) + (s + alpha) ** 2 * L)
+    )
+    ok = lhs == sp.zeros(3, 3)
+    x = [sp.Function(f"x{i}")(t) for i in range(3)]
+    z = [sp.Function(f"z{i}")(t) for i in range(3)]
+    X, Zv = sp.Matrix(x), sp.Matrix(z)
+    d1, d2 = X.diff(t), X.diff(t, 2)
+    network = d2 + L * (d2 + 2 * alpha * d1 + alpha**2 * X) - Zv.diff(t, 2)
+    for i in range(3):
+        nb = [(j, A[i, j]) for j in range(3) if j != i]
+        deg = sum(w for _, w in nb)
+        per_agent = (
+            (1 + deg) * d2[i]
+            - sum(w * d2[j] for j, w in nb)
+            - 2 * alpha * sum(w * (d1[j] - d1[i]) for j, w in nb)
+            - alpha**2 * sum(w * (X[j] - X[i]) for j, w in nb)
+            - Zv.diff(t, 2)[i]
+        )
+        ok = ok and sp.expand(per_agent - network[i]) == 0
+    # mean mode: 1^T (I+L) xdd = 1^T zdd  => (x - z) mean is affine in t
+    mean_res = sp.expand(sum(network) - sum(d2) + sum(Zv.diff(t, 2)))
+    ok = ok and mean_res == 0
+    return Outcome(
+        "proved" if ok else "unknown",
+        None,
+        "Multiplying (G I + L)X = G Z by (s+alpha)^2 gives (s^2 I + (s+alpha)^2 L)X = s^2 Z, i.e. "
+        "(I+L) xdd = -2 alpha L xd - alpha^2 L x + zdd; row i is (14) with |N_i| = deg(i) (sympy, "
+        "generic weighted 3-node graph; for weighted graphs |N_i| is the weighted degree). (14) is "
+        "implicit in xdd (neighbours' xdd), and the transfer function assumes zero initial "
+        "conditions: summing the rows, sum(xdd) = sum(zdd), so the mean error is affine in t.",
+        {"latex": {"network_form": r"(I+L)\ddot x = -2\alpha L\dot x - \alpha^2 L x + \ddot z"}},
+    )
+
+
+def _eq14_input() -> Outcome:
+    import sympy as sp
+
+    from .models import phi_sym
+
+    t = sp.Symbol("t")
+    px, py = sp.Function("p_x")(t), sp.Function("p_y")(t)
+    zdd = phi_sym(sp.Matrix([px, py])).diff(t, 2)
+    extra = sp.simplify(
+        zdd - phi_sym(sp.Matrix([px, py])).jacobian([px, py]) * sp.Matrix([px, py]).diff(t, 2)
+    )
+    # numeric: p(t) = p0 + v t (zero acceleration), second difference of phi
+    p0, v, h = np.array([1.0, 2.0]), np.array([1.0, 1.0]), 1e-3
+
+    def ph(p: np.ndarray) -> np.ndarray:
+        return np.array([p[0], p[1], p[0] ** 2, p[0] * p[1], p[1] ** 2])
+
+    zdd_num = (ph(p0 + v * h) - 2 * ph(p0) + ph(p0 - v * h)) / h**2
+    ok = extra[2] != 0 and np.abs(zdd_num - [0, 0, 2, 2, 2]).max() < 1e-6
+    return Outcome(
+        "refuted" if ok else "unknown",
+        None,
+        "The input of (14) is zdd_i = d^2 phi(p_i)/dt^2 = Dphi(p_i) pdd_i + "
+        f"{list(extra)}: only its first two components are the vehicle's acceleration. "
+        "Counterexample: p = (1, 2), v = (1, 1), zero acceleration: zdd = "
+        f"{np.round(zdd_num, 6).tolist()} (second difference) != 0.",
+        {
+            "hessian_terms": [str(e) for e in extra],
+            "counterexample": {
+                "p": p0.tolist(),
+                "v": v.tolist(),
+                "a": [0.0, 0.0],
+                "zdd": zdd_num.tolist(),
+            },
+            "latex": {"zdd": latex(zdd)},
+        },
+    )
+
+
+def _eq14_hurwitz() -> Outcome:
+    import sympy as sp
+
+    S = _syms()
+    s, lam, alpha = S["s"], S["lam"], S["alpha"]
+    den = sp.Poly((1 + lam) * s**2 + 2 * alpha * lam * s + alpha**2 * lam, s)
+    coeffs = den.all_coeffs()
+    # Routh array of a quadratic: first column a2, a1, a0
+    routh = [coeffs[0], coeffs[1], sp.simplify((coeffs[1] * coeffs[2] - coeffs[0] * 0) / coeffs[1])]
+    ok = all(
+        bool(sp.ask(sp.Q.positive(c), sp.Q.positive(lam) & sp.Q.positive(alpha))) for c in routh
+    )
+    grid = [(lk, al) for lk in np.geomspace(1e-3, 1e3, 13) for al in np.geomspace(1e-3, 1e3, 13)]
+    worst = max(float(np.roots([1 + lk, 2 * al * lk, al * al * lk]).real.max()) for lk, al in grid)
+    ok = ok and worst < 0
+    return Outcome(
+        "proved" if ok else "unknown",
+        None,
+        f"Denominator coefficients {[str(c) for c in coeffs]} are positive for lambda > 0, alpha > 0, "
+        "so the Routh first column has no sign change: every mode of H_ez is stable. Numeric: "
+        f"largest real part of the poles over lambda, alpha in [1e-3, 1e3]^2 is {worst:.3e} < 0.",
+        {
+            "routh_first_column": [str(c) for c in routh],
+            "max_real_pole": worst,
+            "latex": {"denominator": latex(den.as_expr())},
+        },
+    )
+
+
+def _eq14_steady() -> Outcome:
+    import sympy as sp
+
+    S = _syms()
+    _, H = _ramp_mode()
+    fv = _final_values(H, 3)
+    pred3 = S["c"] / (S["alpha"] ** 2 * S["lam"])
+    ok = fv[0] == 0 and fv[1] == 0 and sp.simplify(fv[2] - pred3) == 0
+    lam, alpha = 1.5, 0.7
+    # one mode, input z = t^2/2 (three poles): (1+lam) edd + 2 alpha lam ed + alpha^2 lam e = zdd = 1
+
+    def mode(t: float, y: np.ndarray) -> np.ndarray:
+        return np.array([y[1], (1.0 - 2 * alpha * lam * y[1] - alpha**2 * lam * y[0]) / (1 + lam)])
+
+    e3 = float(_rk4(mode, np.zeros(2), 80.0, 0.01)[0])
+    # mean mode with sum xd(0) != sum zd(0): error grows linearly
+    n = 3
+    L = _path_laplacian(n)
+    Minv = np.linalg.inv(np.eye(n) + L)
+
+    def net(t: float, y: np.ndarray) -> np.ndarray:
+        x, xd = y[:n], y[n:]
+        return np.concatenate([xd, Minv @ (-2 * alpha * L @ xd - alpha**2 * L @ x)])
+
+    yT = _rk4(net, np.concatenate([np.zeros(n), [0.3, 0.0, 0.0]]), 10.0, 0.01)
+    drift = float(yT[:n].mean())
+    ok = ok and abs(e3 - 1 / (alpha**2 * lam)) < 1e-6 and abs(drift - 1.0) < 1e-9
+    return Outcome(
+        "conditional" if ok else "unknown",
+        "Z(s) has at most two poles at s = 0 (others in Re s < 0), and sum_i x_i(0) = sum_i z_i(0), "
+        "sum_i xd_i(0) = sum_i zd_i(0)",
+        "Final value theorem on each mode k > 1: c/s -> "
+        f"{fv[0]}, c/s^2 -> {fv[1]}, c/s^3 -> {fv[2]} (not 0 for three poles). The mean mode of "
+        "(I+L)xdd = ... gives sum(xdd - zdd) = 0, so a mismatch in the initial mean rate makes "
+        f"the error grow linearly. Re-check (RK4): z = t^2/2 on a mode with lambda = 1.5, alpha = 0.7 "
+        f"leaves e = {e3:.6f} (1/(alpha^2 lambda) = {1 / (alpha**2 * lam):.6f}); path n=3 with "
+        f"sum xd(0) - sum zd(0) = 0.3: mean error {drift:.6f} at t = 10 (= 0.1 t).",
+        {
+            "final_values": [str(v) for v in fv],
+            "counterexample": {
+                "three_poles": {"lambda": lam, "alpha": alpha, "e_inf": e3},
+                "mean_rate_mismatch": {"n": n, "xd0": [0.3, 0, 0], "mean_error_t10": drift},
+            },
+            "latex": {"three_pole_error": latex(fv[2])},
+        },
+    )
+
+
+def _eq17_form() -> Outcome:
+    import sympy as sp
+
+    from .models import mode_transfer_function
+
+    S = _syms()
+    s, lam, gamma = S["s"], S["lam"], S["gamma"]
+    W, Z = sp.symbols("W Z")
+    Wsol = sp.solve(sp.Eq(s * W, -gamma * W - lam * (W + Z)), W)[0]
+    H = sp.simplify((Wsol + Z) / Z)
+    model = mode_transfer_function("pi").subs(
+        {sp.Symbol("gamma", nonnegative=True): gamma, sp.Symbol("lambda", positive=True): lam}
+    )
+    ok = sp.simplify(H - (s + gamma) / (s + gamma + lam)) == 0 and sp.simplify(H - model) == 0
+    ok = ok and sp.simplify(H.subs(gamma, 0) - s / (s + lam)) == 0
+    return Outcome(
+        "proved" if ok else "unknown",
+        None,
+        "From (17), xd = wd + phid = -gamma w - L x + phid (L 1 = 0 not even needed). Per mode with "
+        f"w(0) = 0: X = {H} Z, which for gamma = 0 is s/(s+lambda), the transfer function of (13) "
+        "with z = phi(p).",
+        {"latex": {"H_mode": latex(H)}},
+    )
+
+
+def _eq17_mean() -> Outcome:
+    import sympy as sp
+
+    t = sp.Symbol("t", nonnegative=True)
+    gamma = sp.Symbol("gamma", nonnegative=True)
+    Sw = sp.Function("S")
+    sol = sp.dsolve(sp.Eq(Sw(t).diff(t), -gamma * Sw(t)), Sw(t), ics={Sw(0): sp.Symbol("S_0")})
+    ok = sp.simplify(sol.rhs - sp.Symbol("S_0") * sp.exp(-gamma * t)) == 0
+    n = 3
+    Lc = n * np.eye(n) - np.ones((n, n))  # complete graph
+
+    def z(t: float) -> np.ndarray:
+        return np.sin(t + np.arange(n))
+
+    def run(w0: np.ndarray, gam: float) -> float:
+        def rhs(t: float, w: np.ndarray) -> np.ndarray:
+            return -gam * w - Lc @ (w + z(t))
+
+        wT = _rk4(rhs, w0, 10.0, 0.005)
+        return float((wT + z(10.0)).mean() - z(10.0).mean())
+
+    inside = run(np.array([0.5, -0.2, -0.3]), 0.0)
+    outside = run(np.array([1.0, 0.0, 0.0]), 0.0)
+    decays = run(np.array([1.0, 0.0, 0.0]), 0.5)
+    ok = (
+        ok
+        and abs(inside) < 1e-9
+        and abs(outside - 1 / 3) < 1e-9
+        and abs(decays - np.exp(-5) / 3) < 1e-8
+    )
+    return Outcome(
+        "conditional" if ok else "unknown",
+        "sum_i w_i(0) = 0 (exact tracking of the mean for every gamma >= 0; with gamma > 0 an "
+        "initial sum decays as exp(-gamma t))",
+        "Summing (17) over agents (1^T L = 0): d/dt sum w = -gamma sum w, so sum w(t) = "
+        "exp(-gamma t) sum w(0) (sympy dsolve) and mean(x) - f = sum w / n. Re-check (RK4, complete "
+        f"graph n=3, z_i = sin(t+i)): sum w(0) = 0 gives mean error {inside:.1e}; w(0) = e_1, "
+        f"gamma = 0 keeps {outside:.6f} = 1/3 at t = 10; gamma = 0.5 leaves {decays:.3e} = e^-5/3.",
+        {
+            "counterexample": {"gamma": 0.0, "w0": [1.0, 0.0, 0.0], "mean_error_t10": outside},
+            "inside": {"w0": [0.5, -0.2, -0.3], "mean_error_t10": inside},
+            "latex": {"sum_w": latex(sol.rhs)},
+        },
+    )
+
+
+def _eq17_bias() -> Outcome:
+    import sympy as sp
+
+    S = _syms()
+    lam, gamma = S["lam"], S["gamma"]
+    w, z = sp.symbols("w z")
+    wss = sp.solve(sp.Eq(0, -gamma * w - lam * (w + z)), w)[0]
+    gain = sp.simplify((wss + z) / z)
+    ok = sp.simplify(gain - gamma / (gamma + lam)) == 0
+    n, gam = 2, 1.0
+    L = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    zv = np.array([0.0, 1.0])
+    x_ss = gam * np.linalg.solve(gam * np.eye(n) + L, zv)
+    wT = _rk4(lambda t, w_: -gam * w_ - L @ (w_ + zv), np.zeros(n), 30.0, 0.01)
+    x_sim = wT + zv
+    e = x_sim - zv.mean()
+    ok = ok and np.abs(x_sim - x_ss).max() < 1e-9 and np.abs(x_ss - [1 / 3, 2 / 3]).max() < 1e-12
+    return Outcome(
+        "refuted" if ok else "unknown",
+        None,
+        "Static input z, gamma > 0: the equilibrium of (17) is x = gamma (gamma I + L)^-1 z, i.e. "
+        f"mode k of z is scaled by {gain} (sympy): the mean (lambda_1 = 0) passes, every other mode "
+        "stays in the estimate, so x_i does not converge to f. Counterexample: n = 2, one edge, "
+        f"gamma = 1, z = (0, 1): x -> {np.round(x_sim, 9).tolist()} (RK4; predicted (1/3, 2/3)), "
+        f"estimate errors {np.round(e, 9).tolist()} instead of 0.",
+        {
+            "bias_factor": str(gain),
+            "counterexample": {
+                "L": L.tolist(),
+                "gamma": gam,
+                "z": zv.tolist(),
+                "x_inf": x_sim.tolist(),
+            },
+            "latex": {"bias_factor": latex(gain)},
+        },
+    )
+
+
+SPECS: list[Spec] = [
+    Spec("eq13.tf", "sec. 4, eq. (13)", "H_xz = s(sI + L)^-1 for xd = -Lx + zd", SECTION, _eq13_tf),
+    Spec(
+        "eq13.steady",
+        "sec. 4, eq. (13)",
+        "(13) reaches consensus on the mean of z for inputs with at most one pole at 0; ramp error c/lambda_k per mode",
+        SECTION,
+        _eq13_steady,
+    ),
+    Spec(
+        "Hez.spectral",
+        "sec. 4, H_ez",
+        "H_ez = sum_{i>1} s^2/((1+l_i)s^2 + 2 a l_i s + a^2 l_i) P_i for H_xz = G(GI+L)^-1",
+        SECTION,
+        _hez_spectral,
+    ),
+    Spec(
+        "Hez.hurwitz",
+        "sec. 4, H_ez",
+        "every term of H_ez is stable for all lambda_i > 0, alpha > 0",
+        SECTION,
+        _eq14_hurwitz,
+    ),
+    Spec(
+        "Hez.steady",
+        "sec. 4, H_ez",
+        "e(t) -> 0 for inputs with at most two poles at s = 0",
+        SECTION,
+        _eq14_steady,
+    ),
+    Spec(
+        "eq14.derivation",
+        "eq. (14)",
+        "(14) is the per-agent form of H_xz = G(GI+L)^-1",
+        SECTION,
+        _eq14_derivation,
+    ),
+    Spec(
+        "eq14.input",
+        "eq. (14)",
+        "the input signal of (14) is the vehicle's acceleration",
+        SECTION,
+        _eq14_input,
+    ),
+    Spec(
+        "eq17.form",
+        "eq. (17)",
+        "xd = -gamma w - L x + phid: (17) is (13) plus a forgetting factor",
+        SECTION,
+        _eq17_form,
+    ),
+    Spec(
+        "eq17.mean",
+        "eq. (17)",
+        "the mean of the estimates x_i tracks f(p) (MODEL.md reconstruction)",
+        SECTION,
+        _eq17_mean,
+    ),
+    Spec(
+        "eq17.bias",
+        "eq. (17)",
+        "with forgetting factor gamma > 0, (17) still makes x_i converge to f",
+        SECTION,
+        _eq17_bias,
+    ),
+]
+
+_ = num

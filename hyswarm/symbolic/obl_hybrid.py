@@ -1,0 +1,351 @@
+"""Section 6 obligations: gyroscopic/braking terms (20), (22) and the common Lyapunov claim (23)-(24)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import numeric as nm
+from ._spec import Outcome, Spec, latex
+from .conditions import delta_lower_bound, psi_condition_margin
+from .obl_lyapunov import CONDITION, COUNTEREXAMPLE, eq19_counterexample, two_agent_state
+
+SECTION = "section6"
+J2 = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+
+def _eq22_skew() -> Outcome:
+    import sympy as sp
+
+    from .models import skew
+
+    vx, vy, s = sp.symbols("v_x v_y s", real=True)
+    v = sp.Matrix([vx, vy])
+    work = sp.expand((v.T * skew(s) * v)[0])
+    Sg = sp.Matrix(2, 2, sp.symbols("S_00 S_01 S_10 S_11", real=True))
+    # any S with S + S^T = 0: S_00 = S_11 = 0, S_10 = -S_01
+    Sk = Sg.subs({Sg[0, 0]: 0, Sg[1, 1]: 0, Sg[1, 0]: -Sg[0, 1]})
+    work_g = sp.expand((v.T * Sk * v)[0])
+    rng = np.random.default_rng(22)
+    A = rng.normal(size=(100, 2, 2))
+    S = A - A.transpose(0, 2, 1)
+    vv = rng.normal(size=(100, 2))
+    num_ = float(np.abs(np.einsum("ni,nij,nj->n", vv, S, vv)).max())
+    ok = work == 0 and work_g == 0 and num_ < 1e-14
+    return Outcome(
+        "proved" if ok else "unknown",
+        None,
+        f"v^T S v = {work} for S = s J and {work_g} for a generic S with S + S^T = 0 (sympy): the "
+        f"gyroscopic force F_G = S pdot does no work; 100 random skew matrices: max |v^T S v| = {num_:.1e}.",
+        {"latex": {"work": r"\dot p^T S\dot p = 0"}},
+    )
+
+
+def _eq22_brake() -> Outcome:
+    import sympy as sp
+
+    vx, vy = sp.symbols("v_x v_y", real=True)
+    d00, d01, d11 = sp.symbols("d_00 d_01 d_11", real=True)
+    D = sp.Matrix([[d00, d01], [d01, d11]])
+    v = sp.Matrix([vx, vy])
+    q = (v.T * D * v)[0]
+    det = d00 * d11 - d01**2
+    identity = sp.expand(d00 * q - ((d00 * vx + d01 * vy) ** 2 + det * vy**2))
+    ok = identity == 0
+    rng = np.random.default_rng(23)
+    A = rng.normal(size=(200, 2, 2))
+    Dn = A @ A.transpose(0, 2, 1) + 1e-3 * np.eye(2)
+    vv = rng.normal(size=(200, 2))
+    mn = float(np.einsum("ni,nij,nj->n", vv, Dn, vv).min())
+    ok = ok and mn > 0
+    return Outcome(
+        "proved" if ok else "unknown",
+        None,
+        "d00 v^T D v = (d00 v_x + d01 v_y)^2 + det(D) v_y^2 (sympy identity), so d00 > 0, det D > 0 "
+        "(D > 0) give v^T D v > 0 for v != 0: the braking force -D pdot removes energy "
+        f"(-2 v^T D v < 0). 200 random SPD D: min v^T D v = {mn:.2e} > 0.",
+        {
+            "latex": {
+                "completing_square": latex(sp.Eq(d00 * q, (d00 * vx + d01 * vy) ** 2 + det * vy**2))
+            }
+        },
+    )
+
+
+def _mode_identity() -> tuple[Any, Any, Any]:
+    import sympy as sp
+
+    from .models import agent_psi_dot, agent_symbols
+
+    a = agent_symbols()
+    dD = sp.expand(2 * (a.v.T * a.D * a.v)[0])
+    tlb = sp.expand(agent_psi_dot("TLB") - agent_psi_dot("N") + dD)
+    trb = sp.expand(agent_psi_dot("TRB") - agent_psi_dot("N") + dD)
+    printed = sp.expand((a.v.T * (a.D + a.D.T) * a.v)[0] - dD)
+    return tlb, trb, printed
+
+
+def _sample_modes(Delta: np.ndarray, *, seed: int, n_samples: int = 100) -> dict[str, float]:
+    """Psidot along mixed modes (compiled sympy model) vs the bound of (24), at random states."""
+    from .models import psi_dot
+
+    rng = np.random.default_rng(seed)
+    n, nu, lam2 = 4, 0.5, 4.0
+    L = 4 * np.eye(n) - np.ones((n, n))
+    G = np.diag([1.0, 2.0, 0.5, 3.0, 1.2])
+    B = np.array([[1.0, 0.4], [-0.2, 0.8]])
+    eps = 2 * lam2
+    worst_gap, worst_model_err = -np.inf, 0.0
+    for _ in range(n_samples):
+        p = rng.normal(scale=2.0, size=(n, 2))
+        v = rng.normal(size=(n, 2))
+        w = rng.normal(scale=rng.choice([0.01, 0.1, 1.0]), size=(n, 5))
+        w -= w.mean(axis=0)
+        modes = list(rng.choice(["N", "TLB", "TRB"], size=n))
+        dist = rng.uniform(0.05, 2.0, size=n)
+        Dm = (1.0 / dist)[:, None, None] * np.eye(2)  # D = (k_b / d) I, k_b = 1
+        s = rng.choice([-1.0, 1.0], size=n) / dist  # S = sigma (k_g / d) J
+        active = np.array([m != "N" for m in modes], dtype=float)[:, None, None]
+        pd = psi_dot(
+            p, v, w, L, B=B, Delta=Delta, Gamma=G, nu=nu, fstar=np.zeros(5), modes=modes, S=s, D=Dm
+        )
+        cs = nm.psi_dot_complex_step(
+            p, v, w, L, B=B, Delta=Delta, Gamma=G, nu=nu, fstar=np.zeros(5),
+            S=active * s[:, None, None] * J2, D=active * Dm,
+        )  # fmt: skip
+        e = w + nm.phi(p) - nm.phi(p).mean(axis=0)
+        brake = 2 * float(np.einsum("ni,nij,nj->", v, active * Dm, v))
+        bound = nm.claimed_bound(v, e, B=B, nu=nu, eps=eps) - brake
+        scale = max(1.0, abs(pd), abs(bound))
+        worst_gap = max(worst_gap, (pd - bound) / scale)
+        worst_model_err = max(worst_model_err, abs(pd - cs) / scale)
+    return {"max_scaled_gap": worst_gap, "model_vs_numpy": worst_model_err}
+
+
+def _outside_tlb() -> dict[str, float]:
+    c = COUNTEREXAMPLE
+    G = np.diag(c["Gamma"])
+    p, v, w = two_agent_state(c["R"], c["t"], Gamma=G, nu=c["nu"], fstar=np.array(c["fstar"]))
+    L = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    Dm = np.stack([0.05 * np.eye(2), np.zeros((2, 2))])
+    S = np.stack([J2, np.zeros((2, 2))])
+    cs = nm.psi_dot_complex_step(
+        p,
+        v,
+        w,
+        L,
+        B=np.array(c["B"]),
+        Delta=0.0,
+        Gamma=G,
+        nu=c["nu"],
+        fstar=np.array(c["fstar"]),
+        S=S,
+        D=Dm,
+    )
+    e = w + nm.phi(p) - nm.phi(p).mean(axis=0)
+    bound = nm.claimed_bound(v, e, B=np.array(c["B"]), nu=c["nu"], eps=0.0) - 2 * float(
+        v[0] @ Dm[0] @ v[0]
+    )
+    return {"psi_dot": cs, "bound_any_eps": bound}
+
+
+def _delta_inside() -> np.ndarray:
+    G = np.diag([1.0, 2.0, 0.5, 3.0, 1.2])
+    return delta_lower_bound(G, 0.5, 8.0) + 1e-6 * np.eye(5)
+
+
+def _eq23() -> Outcome:
+    inside = _sample_modes(_delta_inside(), seed=3)
+    ce = eq19_counterexample()
+    ok = inside["max_scaled_gap"] <= 1e-12 and ce["psi_dot"] > ce["bound_eps0"]
+    return Outcome(
+        "conditional" if ok else "unknown",
+        CONDITION,
+        "(23) is (19) for the mode N, so it inherits eq19.condition. Inside (Delta = M^TM/(2eps) + "
+        f"1e-6 I, random states): max scaled (Psidot - bound) = {inside['max_scaled_gap']:.2e} <= 0; "
+        f"outside: the eq19 counterexample (Delta = 0) has Psidot = {ce['psi_dot']:.4f} > "
+        f"{ce['bound_eps0']:.4f}.",
+        {"inside": inside, "outside": {"psi_dot": ce["psi_dot"], "bound": ce["bound_eps0"]}},
+    )
+
+
+def _eq24() -> Outcome:
+    tlb, trb, printed = _mode_identity()
+    Din = _delta_inside()
+    inside = _sample_modes(Din, seed=4)
+    out = _outside_tlb()
+    ok = tlb == 0 and trb == 0 and printed == 0
+    ok = ok and inside["max_scaled_gap"] <= 1e-12 and inside["model_vs_numpy"] < 1e-10
+    ok = ok and out["psi_dot"] > out["bound_any_eps"]
+    return Outcome(
+        "conditional" if ok else "unknown",
+        CONDITION + "; D_i symmetric >= 0 in TLB/TRB (S_L, S_R skew)",
+        "From the one-agent models of (21): psi_TLB - psi_N = psi_TRB - psi_N = -2 v^T D v for any "
+        f"skew S and symmetric D (sympy remainders {tlb}, {trb}); v^T(D + D^T)v = 2 v^T D v, so (24) "
+        "as printed equals Psidot_N - 2 sum v^T D v and inherits the condition of (19). Inside "
+        "(LMI Delta, random mixed modes, D = I/d, S = +-J/d, d in [0.05, 2]): max scaled (Psidot - "
+        f"bound) = {inside['max_scaled_gap']:.2e} <= 0, compiled model vs numpy complex step "
+        f"{inside['model_vs_numpy']:.1e}. Outside: eq19 counterexample with agent 0 in TLB "
+        f"(D = 0.05 I, S = J): Psidot = {out['psi_dot']:.4f} > {out['bound_any_eps']:.4f}.",
+        {
+            "inside": inside,
+            "outside": out,
+            "latex": {
+                "identity": r"\dot\Psi_{TLB}=\dot\Psi_N-2\sum_{i\in TLB}\dot p_i^TD_i\dot p_i"
+            },
+        },
+    )
+
+
+def _eq22_clf() -> Outcome:
+    n = 2
+    p = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    v = np.zeros((n, 2))
+    f = nm.phi(p).mean(axis=0)
+    w = f - nm.phi(p)  # e = 0
+    fstar = np.array([0.0, 0.0, 3.0, 0.0, 3.0])
+    L = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    kw: dict[str, Any] = dict(B=np.eye(2), Delta=0.0, Gamma=np.eye(5), fstar=fstar)
+    pdot = nm.psi_dot_complex_step(p, v, w, L, nu=1.0, **kw)
+    psi = float(nm.psi(p, v, w, Gamma=np.eye(5), nu=1.0, fstar=fstar))
+    _, acc, _ = nm.closed_loop(p, v, w, L, **kw)
+    Wval = 0.0 - nm.claimed_bound(v, np.zeros((n, 5)), B=np.eye(2), nu=1.0, eps=4.0) + 0.0
+    ok = abs(pdot) < 1e-12 and psi > 0 and np.abs(acc).max() > 0.1 and Wval == 0
+    return Outcome(
+        "refuted" if ok else "unknown",
+        None,
+        "The quoted definition needs W(x) > 0 for every x != 0, but W = sum v^T(B+B^T)v + nu eps|e|^2 "
+        "vanishes whenever v = 0 and E = 0, whatever p: Psi is only a weak (non-strict) common "
+        "Lyapunov function (Psidot <= -W <= 0 under eq19.condition), which gives boundedness, not "
+        "convergence (an invariance argument for the switched system is missing). Counterexample: "
+        f"n = 2, p = (+-1, 0), v = 0, e = 0, f* = [0,0,3,0,3], Gamma = I: W = {Wval}, Psidot = "
+        f"{pdot:.1e}, Psi = {psi:.1f} > 0 and the state is not an equilibrium (|pdd| = "
+        f"{np.abs(acc).max():.1f}). Psi = 0 on the set {{v = 0, E = 0, f(p) = f*}}, not at a point.",
+        {
+            "counterexample": {
+                "p": p,
+                "v": v,
+                "w": w,
+                "fstar": fstar,
+                "W": Wval,
+                "psi_dot": pdot,
+                "psi": psi,
+                "accel": acc,
+            }
+        },
+    )
+
+
+def simulate_switching(
+    Delta: Any, *, t_end: float = 1.0, dt: float = 1e-3, seed: int = 5, start: str = "random"
+) -> dict[str, Any]:
+    """RK4 on (16)+(17)+(21), n = 2, modes switched arbitrarily every 0.05 s; Psi along the way."""
+    rng = np.random.default_rng(seed)
+    n, nu = 2, 1.0
+    c = COUNTEREXAMPLE
+    G = np.diag(c["Gamma"])
+    fstar = np.array(c["fstar"])
+    L = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    B = np.array(c["B"])
+    if start == "counterexample":
+        p, v, w = two_agent_state(c["R"], c["t"], Gamma=G, nu=nu, fstar=fstar)
+    else:
+        p = rng.normal(size=(n, 2))
+        v = rng.normal(size=(n, 2))
+        w = rng.normal(scale=0.3, size=(n, 5))
+        w -= w.mean(axis=0)
+    k_switch = round(0.05 / dt)
+    psis = [float(nm.psi(p, v, w, Gamma=G, nu=nu, fstar=fstar))]
+    S = Dm = np.zeros((n, 2, 2))
+    for k in range(round(t_end / dt)):
+        if k % k_switch == 0:
+            modes = rng.integers(0, 3, size=n)  # 0 N, 1 TLB, 2 TRB
+            sign = np.where(modes == 1, 1.0, -1.0)
+            act = (modes > 0).astype(float)[:, None, None]
+            S = act * sign[:, None, None] * 2.0 * J2
+            Dm = act * 0.5 * np.eye(2)
+
+        def f(
+            state: tuple[np.ndarray, ...], S: np.ndarray = S, Dm: np.ndarray = Dm
+        ) -> tuple[np.ndarray, ...]:
+            p_, v_, w_ = state
+            return nm.closed_loop(p_, v_, w_, L, B=B, Delta=Delta, Gamma=G, fstar=fstar, S=S, D=Dm)
+
+        y = (p, v, w)
+        k1 = f(y)
+        k2 = f(tuple(a + dt / 2 * b for a, b in zip(y, k1, strict=True)))
+        k3 = f(tuple(a + dt / 2 * b for a, b in zip(y, k2, strict=True)))
+        k4 = f(tuple(a + dt * b for a, b in zip(y, k3, strict=True)))
+        p, v, w = (
+            a + dt / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
+            for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)
+        )
+        psis.append(float(nm.psi(p, v, w, Gamma=G, nu=nu, fstar=fstar)))
+    ps = np.array(psis)
+    return {"psi0": ps[0], "psi_end": ps[-1], "max_increase": float(np.max(np.diff(ps)))}
+
+
+def _hybrid_switching() -> Outcome:
+    G = np.diag(COUNTEREXAMPLE["Gamma"])
+    nu, lam2 = 1.0, 2.0
+    Din = delta_lower_bound(G, nu, 2 * lam2) + 0.05 * np.eye(5)
+    margin = psi_condition_margin(Din, G, nu, lam2, 2 * lam2)
+    inside = simulate_switching(Din, start="counterexample")
+    inside_r = simulate_switching(Din, start="random")
+    outside = simulate_switching(0.0, start="counterexample", t_end=0.05)
+    tol = 1e-9
+    ok = margin >= 0 and inside["max_increase"] <= tol and inside_r["max_increase"] <= tol
+    ok = ok and outside["max_increase"] > 1e-6
+    return Outcome(
+        "conditional" if ok else "unknown",
+        CONDITION + "; no reset of (p, v, w) at mode switches",
+        "Psi depends only on (p, v, w), which (21) does not reset at a switch, so Psi is continuous "
+        "and non-increasing under arbitrary switching whenever each mode has Psidot <= 0 (eq24). "
+        "Re-check, RK4 dt = 1e-3, n = 2, modes drawn at random every 0.05 s (S = +-2J, D = 0.5 I): "
+        f"with Delta = M^TM/(2eps) + 0.05 I (margin {margin:.3f}) the largest one-step increase of Psi "
+        f"is {inside['max_increase']:.2e} from the eq19 state and {inside_r['max_increase']:.2e} from "
+        f"a random state (<= {tol:g}); with Delta = 0 from the eq19 state Psi rises by "
+        f"{outside['max_increase']:.2e} per step.",
+        {"inside": inside, "inside_random": inside_r, "outside": outside, "margin": margin},
+    )
+
+
+SPECS: list[Spec] = [
+    Spec(
+        "eq22.skew",
+        "eq. (20), (22)",
+        "S skew => pdot^T S pdot = 0: the gyroscopic force does no work",
+        SECTION,
+        _eq22_skew,
+    ),
+    Spec(
+        "eq22.brake",
+        "eq. (20), (22)",
+        "D > 0 => the braking force -D pdot removes energy",
+        SECTION,
+        _eq22_brake,
+    ),
+    Spec("eq23", "eq. (23)", "Psidot_N <= -W(p, pdot, E)", SECTION, _eq23),
+    Spec(
+        "eq24",
+        "eq. (24)",
+        "Psidot_TLB = Psidot_TRB <= -sum[pdot^T(B+B^T+D+D^T)pdot + nu eps|e|^2] <= -W",
+        SECTION,
+        _eq24,
+    ),
+    Spec(
+        "eq22.clf",
+        "sec. 6, CLF definition",
+        "Psi is a common Lyapunov function in the quoted sense (W(x) > 0 for x != 0)",
+        SECTION,
+        _eq22_clf,
+    ),
+    Spec(
+        "hybrid.switching",
+        "sec. 6, (21)-(24)",
+        "Psi does not increase under arbitrary switching among N, TLB, TRB",
+        SECTION,
+        _hybrid_switching,
+    ),
+]

@@ -1,0 +1,490 @@
+"""Section 5 obligations: gradient law (16) and the decrease claim (19) for Psi of (18).
+
+The symbolic derivation is done on a generic two-agent network (every gain a free symbol,
+estimator (17) with forgetting factor gamma, a moving reference f*(t)); the identities it proves
+are sums of per-agent terms plus one Laplacian quadratic form, so they hold for any n (re-checked
+numerically on larger random graphs).  Counterexamples are re-checked with the plain numpy code
+of :mod:`hyswarm.symbolic.numeric` (complex-step derivative of Psi along the flow).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+
+from . import numeric as nm
+from ._spec import Outcome, Spec, latex, num
+from .conditions import delta_lower_bound, psi_condition_margin
+
+SECTION = "section5"
+
+
+@functools.cache
+def network2() -> dict[str, Any]:
+    """Generic two-agent closed loop (16)+(17): symbols, Psi, and Psi-dot by the chain rule."""
+    import sympy as sp
+
+    from .models import dphi_sym, phi_sym, sym_matrix
+
+    n = 2
+    P = [sp.Matrix(sp.symbols(f"px{i} py{i}", real=True)) for i in range(n)]
+    V = [sp.Matrix(sp.symbols(f"vx{i} vy{i}", real=True)) for i in range(n)]
+    W = [sp.Matrix(sp.symbols(f"w{i}_0:5", real=True)) for i in range(n)]
+    B = [sym_matrix(f"B{i}", 2) for i in range(n)]
+    Dl = [sym_matrix(f"Delta{i}", 5, symmetric=True) for i in range(n)]
+    G = sym_matrix("Gamma", 5, symmetric=True)
+    fs = sp.Matrix(sp.symbols("fs0:5", real=True))
+    fsd = sp.Matrix(sp.symbols("fsd0:5", real=True))
+    a = sp.Symbol("a", positive=True)
+    gam = sp.Symbol("gamma", nonnegative=True)
+    nu = sp.Symbol("nu", positive=True)
+    eps = sp.Symbol("epsilon", positive=True)
+    Lap = sp.Matrix([[a, -a], [-a, a]])
+    f = (phi_sym(P[0]) + phi_sym(P[1])) / n
+    X = [W[i] + phi_sym(P[i]) for i in range(n)]
+    E = [X[i] - f for i in range(n)]
+    Xi = ((f - fs).T * G * (f - fs))[0]
+    Psi = sum((v.T * v)[0] for v in V) + n * Xi + (1 + nu) * sum((e.T * e)[0] for e in E)
+    J = [dphi_sym(P[i]) for i in range(n)]
+    acc = [-B[i] * V[i] - J[i].T * Dl[i] * J[i] * V[i] - J[i].T * G * (X[i] - fs) for i in range(n)]
+    wdot = [-gam * W[i] - (Lap[i, 0] * X[0] + Lap[i, 1] * X[1]) for i in range(n)]
+    state, rhs = [], []
+    for i in range(n):
+        state += [*P[i], *V[i], *W[i]]
+        rhs += [*V[i], *acc[i], *wdot[i]]
+    psidot = sum(sp.diff(Psi, x) * r for x, r in zip(state, rhs, strict=True))
+    psidot += sum(sp.diff(Psi, x) * r for x, r in zip(fs, fsd, strict=True))
+    Y = [J[i] * V[i] for i in range(n)]
+    M = (1 + nu) * sp.eye(5) - G
+    Le = [Lap[i, 0] * E[0] + Lap[i, 1] * E[1] for i in range(n)]
+    return dict(
+        n=n, P=P, V=V, W=W, B=B, Delta=Dl, Gamma=G, fs=fs, fsd=fsd, a=a, gamma=gam, nu=nu,
+        eps=eps, Lap=Lap, f=f, E=E, Y=Y, M=M, Le=Le, Psi=Psi, psidot=psidot, acc=acc,
+    )  # fmt: skip
+
+
+def structured_psidot(net: dict[str, Any]) -> Any:
+    """The derived form of Psi-dot (the formula of :func:`numeric.psi_dot_formula`)."""
+    import sympy as sp
+
+    n, V, B, Y, E, W, M = net["n"], net["V"], net["B"], net["Y"], net["E"], net["W"], net["M"]
+    nu, gam, G = net["nu"], net["gamma"], net["Gamma"]
+    fdot = (Y[0] + Y[1]) / n
+    sumE = E[0] + E[1]
+    terms = sp.Integer(0)
+    for i in range(n):
+        terms += (
+            -V[i].T * (B[i] + B[i].T) * V[i]
+            - 2 * Y[i].T * net["Delta"][i] * Y[i]
+            + 2 * E[i].T * M * Y[i]
+            - 2 * (1 + nu) * E[i].T * net["Le"][i]
+            - 2 * gam * (1 + nu) * E[i].T * W[i]
+        )[0]
+    terms += (-2 * n * (net["f"] - net["fs"]).T * G * net["fsd"])[0]
+    terms += (-2 * (1 + nu) * sumE.T * fdot)[0]
+    return terms
+
+
+def _eq16_gradient() -> Outcome:
+    import sympy as sp
+
+    from .models import dphi_sym
+
+    net = network2()
+    n, f, fs, G = net["n"], net["f"], net["fs"], net["Gamma"]
+    Xi = ((f - fs).T * G * (f - fs))[0]
+    ok = True
+    for i in range(n):
+        grad = sp.Matrix([sp.diff(n * Xi / 2, c) for c in net["P"][i]])
+        ok = ok and sp.expand(grad - dphi_sym(net["P"][i]).T * G * (f - fs)) == sp.zeros(2, 1)
+    return Outcome(
+        "proved" if ok else "unknown",
+        "x_i = f(p) (exact estimate); with x_i != f the term is -Dphi_i^T Gamma(f - f*) - Dphi_i^T Gamma e_i",
+        "d(n Xi/2)/dp_i = Dphi(p_i)^T Gamma (f - f*) (sympy, generic symmetric Gamma): the last "
+        "term of (16) is minus the gradient of n Xi/2 once the estimate x_i equals f(p).",
+        {"latex": {"gradient": r"\nabla_{p_i}\tfrac{n}{2}\Xi = D\phi(p_i)^T\Gamma(f-f^*)"}},
+    )
+
+
+def _eq19_psidot() -> Outcome:
+    import sympy as sp
+
+    from .models import MODES
+
+    net = network2()
+    diff = sp.expand(net["psidot"] - structured_psidot(net))
+    ok = diff == 0
+    # numeric: the same formula on a random 7-agent graph, gamma > 0, moving f*, sum e != 0
+    rng = np.random.default_rng(19)
+    n = 7
+    A = np.triu((rng.uniform(size=(n, n)) < 0.5).astype(float), 1)
+    A = A + A.T
+    L = np.diag(A.sum(1)) - A
+    Dl = rng.normal(size=(n, 5, 5))
+    Dl = Dl + Dl.transpose(0, 2, 1)
+    G = rng.normal(size=(5, 5))
+    G = G + G.T
+    kw: dict[str, Any] = dict(B=rng.normal(size=(n, 2, 2)), Delta=Dl, Gamma=G, nu=0.6, fstar=rng.normal(size=5),
+              fstar_dot=rng.normal(size=5), gamma=0.4)  # fmt: skip
+    p, v, w = rng.normal(size=(n, 2)), rng.normal(size=(n, 2)), rng.normal(size=(n, 5))
+    cs = nm.psi_dot_complex_step(p, v, w, L, **kw)
+    fm = nm.psi_dot_formula(p, v, w, L, **kw)
+    rel = abs(cs - fm) / max(1.0, abs(cs))
+    ok = ok and rel < 1e-12
+    cross = sp.expand(2 * (net["E"][0].T * net["M"] * net["Y"][0])[0])
+    return Outcome(
+        "proved" if ok else "unknown",
+        None,
+        "Chain rule on Psi = sum|v|^2 + n Xi + (1+nu) sum|e|^2 along (16)+(17) with a moving f*: "
+        "Psidot = sum_i[-v^T(B+B^T)v - 2 y^T Delta y + 2 e^T((1+nu)I - Gamma) y - 2(1+nu) e^T(Le) "
+        "- 2 gamma(1+nu) e^T w] - 2n(f-f*)^T Gamma fstar_dot - 2(1+nu)(sum e)^T fdot, y_i = Dphi_i v_i "
+        f"(sympy: difference expands to {diff} on the generic 2-agent network). The cross term "
+        "2 e_i^T((1+nu)I - Gamma) Dphi_i v_i is what Delta_i must dominate. Random 7-agent graph: "
+        f"complex-step Psidot {cs:.6f} vs formula {fm:.6f} (rel {rel:.1e}).",
+        {
+            "modes": list(MODES),
+            "recheck": {"complex_step": cs, "formula": fm},
+            "latex": {
+                "psidot": r"\dot\Psi=\sum_i\big[-v_i^T(B_i+B_i^T)v_i-2y_i^T\Delta_iy_i+2e_i^TMy_i"
+                r"-2(1+\nu)e_i^T(Le)_i-2\gamma(1+\nu)e_i^Tw_i\big]-2n(f-f^*)^T\Gamma\dot f^*"
+                r"-2(1+\nu)\big(\textstyle\sum_ie_i\big)^T\dot f",
+                "M": r"M=(1+\nu)I-\Gamma",
+                "cross_term_agent0": latex(cross),
+            },
+        },
+    )
+
+
+def two_agent_state(
+    R: float, t: float, *, Gamma: np.ndarray, nu: float, fstar: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The counterexample family: agents at (+-R, 0), agent 0 moving along x, e_0 = t M y_0 = -e_1."""
+    p = np.array([[R, 0.0], [-R, 0.0]])
+    v = np.array([[1.0, 0.0], [0.0, 0.0]])
+    M = (1 + nu) * np.eye(5) - Gamma
+    y0 = nm.dphi(p[0]) @ v[0]
+    e0 = t * (M @ y0)
+    e = np.stack([e0, -e0])
+    f = nm.phi(p).mean(axis=0)
+    w = e + f - nm.phi(p)
+    _ = fstar
+    return p, v, w
+
+
+COUNTEREXAMPLE: dict[str, Any] = {
+    "n": 2,
+    "edge_weight": 1.0,
+    "lambda2": 2.0,
+    "B": [[1.0, 0.0], [0.0, 1.0]],
+    "Delta": 0.0,
+    "Gamma": [1.0, 1.0, 1.0, 1.0, 1.0],
+    "nu": 1.0,
+    "fstar": [0.0, 0.0, 3.0, 0.0, 3.0],
+    "R": 3.0,
+    "t": 1.0 / 16.0,
+}
+
+
+def eq19_counterexample() -> dict[str, Any]:
+    """Evaluate the (19) counterexample with plain numpy (complex step and formula)."""
+    c = COUNTEREXAMPLE
+    G = np.diag(c["Gamma"])
+    fstar = np.array(c["fstar"])
+    p, v, w = two_agent_state(c["R"], c["t"], Gamma=G, nu=c["nu"], fstar=fstar)
+    L = c["edge_weight"] * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    kw: dict[str, Any] = dict(B=np.array(c["B"]), Delta=0.0, Gamma=G, nu=c["nu"], fstar=fstar)
+    cs = nm.psi_dot_complex_step(p, v, w, L, **kw)
+    fm = nm.psi_dot_formula(p, v, w, L, **kw)
+    e = w + nm.phi(p) - nm.phi(p).mean(axis=0)
+    b0 = nm.claimed_bound(v, e, B=np.array(c["B"]), nu=c["nu"], eps=0.0)
+    return {"p": p, "v": v, "w": w, "psi_dot": cs, "psi_dot_formula": fm, "bound_eps0": b0}
+
+
+def _eq19() -> Outcome:
+    ce = eq19_counterexample()
+    ok = (
+        ce["psi_dot"] > ce["bound_eps0"] + 1e-9
+        and abs(ce["psi_dot"] - ce["psi_dot_formula"]) < 1e-9
+    )
+    return Outcome(
+        "refuted" if ok else "unknown",
+        None,
+        "Without a condition on Delta_i, (19) fails. Counterexample (n = 2, one edge, lambda2 = 2, "
+        "B = I, Delta = 0, Gamma = I, nu = 1, f* = [0,0,3,0,3], p = (+-3, 0), v_0 = (1, 0), v_1 = 0, "
+        "e_0 = -e_1 = M Dphi(p_0) v_0 / 16, sum w = 0): Psidot = "
+        f"{ce['psi_dot']:.6f} > -sum v^T(B+B^T)v = {ce['bound_eps0']:.6f}, so the inequality is "
+        "violated for every epsilon > 0 (the nu eps |e|^2 term only lowers the bound). Re-checked by "
+        "complex-step differentiation of Psi along the numpy closed loop.",
+        {
+            "counterexample": {**COUNTEREXAMPLE, "p": ce["p"], "v": ce["v"], "w": ce["w"],
+                               "psi_dot": ce["psi_dot"], "bound_any_eps": ce["bound_eps0"]},
+            "latex": {"claim": r"\dot\Psi\le-\sum_i[v_i^T(B_i+B_i^T)v_i+\nu\epsilon|e_i|^2]"},
+        },
+    )  # fmt: skip
+
+
+def _eq19_delta0() -> Outcome:
+    ce = eq19_counterexample()
+    ok = ce["psi_dot"] > 0
+    # the same construction grows with the distance R for any B: max over t is
+    # -b + |M y|^2 / (8 a (1+nu)) with |y|^2 = 1 + 4R^2
+    return Outcome(
+        "refuted" if ok else "unknown",
+        None,
+        "With Delta_i = 0 (the paper's simulations) Psi is not non-increasing: the (19) "
+        f"counterexample has Psidot = {ce['psi_dot']:.6f} > 0. The construction works for every B "
+        "and every Gamma != (1+nu)I: with agents at (+-R, 0) and e_0 = -e_1 = M y_0/(8a(1+nu)), "
+        "Psidot = -v^T(B+B^T)v + |M Dphi(p_0) v_0|^2/(8a(1+nu)), and |M Dphi(p_0) v_0| grows with R.",
+        {"counterexample": {**COUNTEREXAMPLE, "psi_dot": ce["psi_dot"]}},
+    )
+
+
+def _inside_outside_samples(
+    Delta: np.ndarray, *, seed: int, n_samples: int = 200
+) -> tuple[float, float]:
+    """max over random states (sum w = 0) of Psidot - bound(eps = 2 lambda2), and of Psidot."""
+    rng = np.random.default_rng(seed)
+    n, nu = 4, 0.5
+    L = 4 * np.eye(n) - np.ones((n, n))  # complete graph, lambda2 = 4
+    lam2 = 4.0
+    eps = 2 * lam2
+    G = np.diag([1.0, 2.0, 0.5, 3.0, 1.2])
+    B = np.array([[1.0, 0.4], [-0.2, 0.8]])
+    worst_gap, worst = -np.inf, -np.inf
+    for _ in range(n_samples):
+        p = rng.normal(scale=2.0, size=(n, 2))
+        v = rng.normal(size=(n, 2))
+        w = rng.normal(scale=rng.choice([0.01, 0.1, 1.0]), size=(n, 5))
+        w -= w.mean(axis=0)
+        pd = nm.psi_dot_formula(p, v, w, L, B=B, Delta=Delta, Gamma=G, nu=nu, fstar=np.zeros(5))
+        e = w + nm.phi(p) - nm.phi(p).mean(axis=0)
+        bound = nm.claimed_bound(v, e, B=B, nu=nu, eps=eps)
+        scale = max(1.0, abs(pd), abs(bound))
+        worst_gap = max(worst_gap, (pd - bound) / scale)
+        worst = max(worst, pd)
+    return worst_gap, worst
+
+
+CONDITION = (
+    "Q_i = [[2 Delta_i, -M^T], [-M, (2(1+nu) lambda2 - nu eps) I5]] >= 0 for every agent i, "
+    "M = (1+nu)I - Gamma (with eps = 2 lambda2: Delta_i >= M^T M / (2 eps)); gamma = 0; "
+    "f* constant; sum_i w_i(0) = 0"
+)
+
+
+def _eq19_condition() -> Outcome:
+    import sympy as sp
+
+    net = network2()
+    # Sum e = 0 (sum w = 0): substitute w_1 = -w_0; gamma = 0; fstar_dot = 0
+    sub = {wi1: -wi0 for wi0, wi1 in zip(net["W"][0], net["W"][1], strict=True)}
+    sub.update({net["gamma"]: 0, **{c: 0 for c in net["fsd"]}})
+    nu, eps, a = net["nu"], net["eps"], net["a"]
+    lam2 = 2 * a
+    lhs = net["psidot"] + sum(
+        (net["V"][i].T * (net["B"][i] + net["B"][i].T) * net["V"][i])[0] + nu * eps * (net["E"][i].T * net["E"][i])[0]
+        for i in range(2)
+    )  # fmt: skip
+    quad = sp.Integer(0)
+    for i in range(2):
+        z = net["Y"][i].col_join(net["E"][i])
+        Q = sp.BlockMatrix(
+            [
+                [2 * net["Delta"][i], -net["M"].T],
+                [-net["M"], (2 * (1 + nu) * lam2 - nu * eps) * sp.eye(5)],
+            ]
+        ).as_explicit()
+        quad += (z.T * Q * z)[0]
+    lap_gap = sum((net["E"][i].T * net["Le"][i])[0] for i in range(2)) - lam2 * sum(
+        (net["E"][i].T * net["E"][i])[0] for i in range(2)
+    )
+    identity = sp.expand((lhs + quad + 2 * (1 + nu) * lap_gap).subs(sub))
+    lap_gap0 = sp.expand(lap_gap.subs(sub))
+    ok = identity == 0 and lap_gap0 == 0
+    # Courant-Fischer on larger graphs: e^T L e >= lambda2 |e|^2 when sum e = 0
+    rng = np.random.default_rng(20)
+    cf = np.inf
+    for _ in range(20):
+        n = 8
+        Wt = np.triu(rng.uniform(size=(n, n)) * (rng.uniform(size=(n, n)) < 0.6), 1)
+        Wt = Wt + Wt.T + np.diag(np.ones(n - 1), 1) + np.diag(np.ones(n - 1), -1)
+        Lr = np.diag(Wt.sum(1)) - Wt
+        l2 = np.linalg.eigvalsh(Lr)[1]
+        e = rng.normal(size=(n, 5))
+        e -= e.mean(axis=0)
+        cf = min(cf, float(np.sum(e * (Lr @ e)) - l2 * np.sum(e * e)))
+    # inside / outside
+    nu_n, lam2_n = 0.5, 4.0
+    G = np.diag([1.0, 2.0, 0.5, 3.0, 1.2])
+    eps_n = 2 * lam2_n
+    Din = delta_lower_bound(G, nu_n, eps_n) + 1e-6 * np.eye(5)
+    margin_in = psi_condition_margin(Din, G, nu_n, lam2_n, eps_n)
+    margin_out = psi_condition_margin(np.zeros((5, 5)), G, nu_n, lam2_n, eps_n)
+    gap_in, _ = _inside_outside_samples(Din, seed=1)
+    ce = eq19_counterexample()
+    ok = ok and cf >= -1e-9 and margin_in >= 0 and gap_in <= 1e-12 and margin_out < 0
+    ok = ok and ce["psi_dot"] > ce["bound_eps0"]
+    return Outcome(
+        "conditional" if ok else "unknown",
+        CONDITION,
+        "With gamma = 0, constant f* and sum e = 0 the derived Psidot gives the identity "
+        "Psidot + W = -sum_i z_i^T Q_i z_i - 2(1+nu)(e^T L e - lambda2 |e|^2), z_i = (Dphi_i v_i, e_i) "
+        f"(sympy on the generic 2-agent network: remainder {identity}); e^T L e >= lambda2|e|^2 for "
+        f"sum e = 0 (Courant-Fischer; min gap on 20 random 8-node graphs {cf:.2e}), hence Q_i >= 0 "
+        "suffices (not necessary: y_i only spans range Dphi(p_i)). Inside: n = 4 complete, nu = 0.5, "
+        f"Gamma = diag(1,2,.5,3,1.2), Delta = M^TM/(2eps) + 1e-6 I (margin {margin_in:.1e}): max "
+        f"(Psidot - bound)/scale over 200 random states = {gap_in:.2e} <= 0. Outside: Delta = 0 "
+        f"(margin {margin_out:.2f}) and the eq19 counterexample violates it.",
+        {
+            "condition_latex": r"\begin{bmatrix}2\Delta_i & -M^T\\ -M & (2(1+\nu)\lambda_2-\nu\epsilon)I\end{bmatrix}\succeq0,\ M=(1+\nu)I-\Gamma",
+            "inside": {"nu": nu_n, "lambda2": lam2_n, "eps": eps_n, "Gamma_diag": [1.0, 2.0, 0.5, 3.0, 1.2],
+                       "Delta": Din, "margin": margin_in, "max_scaled_gap": gap_in},
+            "outside": {"Delta": 0.0, "margin": margin_out},
+            "latex": {
+                "condition": r"\begin{bmatrix}2\Delta_i & -M^T\\ -M & (2(1+\nu)\lambda_2-\nu\epsilon)I\end{bmatrix}\succeq0",
+                "schur": r"\epsilon=2\lambda_2:\ \Delta_i\succeq\frac{M^TM}{2\epsilon}",
+            },
+        },
+    )  # fmt: skip
+
+
+def _eq19_gamma() -> Outcome:
+    n, nu, gamma = 2, 1.0, 0.5
+    L = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    G = np.eye(5)
+    p = np.array([[1.0, 0.5], [-1.0, 0.0]])
+    v = np.zeros((n, 2))
+    f = nm.phi(p).mean(axis=0)
+    t = 0.05
+    e = t * (nm.phi(p) - f)
+    w = e + f - nm.phi(p)
+    kw: dict[str, Any] = dict(
+        B=np.eye(2), Delta=0.0, Gamma=G, nu=nu, fstar=np.zeros(5), gamma=gamma
+    )
+    cs = nm.psi_dot_complex_step(p, v, w, L, **kw)
+    extra = -2 * gamma * (1 + nu) * float(np.sum(e * w))
+    ok = cs > 0 and abs(np.sum(w, axis=0)).max() < 1e-12
+    return Outcome(
+        "refuted" if ok else "unknown",
+        "gamma = 0",
+        "With gamma > 0 the derived Psidot has the extra term -2 gamma (1+nu) sum_i e_i^T w_i, "
+        "w_i = e_i + f - phi(p_i), which is positive for e_i = t(phi(p_i) - f), 0 < t < 1; at v = 0 "
+        "no choice of Delta helps (y_i = 0). Counterexample: n = 2, one edge, gamma = 0.5, nu = 1, "
+        f"Gamma = I, f* = 0, p = (1, .5), (-1, 0), v = 0, t = 0.05: Psidot = {cs:.6f} > 0 "
+        f"(extra term {extra:.6f}); the estimates keep the bias of eq17.bias, so Psi does not decay to 0.",
+        {"counterexample": {"gamma": gamma, "nu": nu, "p": p, "v": v, "w": w, "psi_dot": cs}},
+    )
+
+
+def _eq19_ramp() -> Outcome:
+    n, nu = 3, 1.0
+    L = 3 * np.eye(n) - np.ones((n, n))
+    G = np.eye(5)
+    p = np.array([[-1.0, -1.0], [-0.5, -1.5], [-1.5, -0.5]])
+    v = np.zeros((n, 2))
+    f = nm.phi(p).mean(axis=0)
+    w = f - nm.phi(p)  # e = 0
+    fstar = np.array([0.0, 0.0, 3.0, 0.0, 3.0])
+    fstar_dot = np.array([1.0, 1.0, 0.0, 0.0, 0.0])  # centre of mass ramping at (1, 1) from mu = 0
+    kw: dict[str, Any] = dict(
+        B=np.eye(2), Delta=0.0, Gamma=G, nu=nu, fstar=fstar, fstar_dot=fstar_dot
+    )
+    cs = nm.psi_dot_complex_step(p, v, w, L, **kw)
+    extra = float(-2 * n * (f - fstar) @ G @ fstar_dot)
+    ok = cs > 0 and abs(cs - extra) < 1e-9
+    return Outcome(
+        "refuted" if ok else "unknown",
+        "fstar_dot = 0 (f* constant)",
+        "While f* moves, Psidot gets -2n (f - f*)^T Gamma fstar_dot, of either sign. Counterexample: "
+        "n = 3 (complete), Gamma = I, swarm centred at (-1, -1) at rest with exact estimates, f* = "
+        f"[0,0,3,0,3] ramping its centre at (1, 1)/s: Psidot = {cs:.6f} > 0 (= the extra term "
+        f"{extra:.6f}). This is the situation of the paper's experiment (3 s < t < 21 s).",
+        {"counterexample": {"p": p, "fstar": fstar, "fstar_dot": fstar_dot, "psi_dot": cs}},
+    )
+
+
+def _eq19_sumw() -> Outcome:
+    n, nu, eps = 2, 1.0, 4.0
+    L = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    p = np.array([[1.0, 0.0], [-1.0, 0.5]])
+    v = np.zeros((n, 2))
+    f = nm.phi(p).mean(axis=0)
+    c = np.array([0.1, 0.0, 0.0, 0.0, 0.0])
+    w = c + f - nm.phi(p)  # e_i = c for both agents: sum w = n c != 0
+    kw: dict[str, Any] = dict(B=np.eye(2), Delta=0.0, Gamma=np.eye(5), nu=nu, fstar=np.zeros(5))
+    cs = nm.psi_dot_complex_step(p, v, w, L, **kw)
+    bound = nm.claimed_bound(v, np.stack([c, c]), B=np.eye(2), nu=nu, eps=eps)
+    ok = abs(cs) < 1e-12 and bound < 0
+    return Outcome(
+        "refuted" if ok else "unknown",
+        "sum_i w_i(0) = 0",
+        "With gamma = 0 and sum_i w_i(0) != 0 the estimate errors keep a common offset "
+        "(eq17.mean) that the Laplacian term cannot see. Counterexample: n = 2, v = 0, e_0 = e_1 = "
+        f"(0.1,0,0,0,0): Psidot = {cs:.2e} but the bound of (19) is {bound:.3f} < 0 (eps = 4, nu = 1); "
+        "it fails for every eps > 0.",
+        {"counterexample": {"p": p, "w": w, "psi_dot": cs, "bound": bound}},
+    )
+
+
+SPECS: list[Spec] = [
+    Spec(
+        "eq16.gradient",
+        "eq. (16)",
+        "the last term of (16) follows the gradient of Xi",
+        SECTION,
+        _eq16_gradient,
+    ),
+    Spec(
+        "eq19.psidot",
+        "eq. (18)-(19)",
+        "derivation of Psidot along (16)+(17): cross term 2 e_i^T((1+nu)I - Gamma) Dphi_i v_i",
+        SECTION,
+        _eq19_psidot,
+    ),
+    Spec(
+        "eq19",
+        "eq. (19)",
+        "Psidot <= -sum_i[v_i^T(B_i+B_i^T)v_i + nu eps |e_i|^2] along (16)+(17)",
+        SECTION,
+        _eq19,
+    ),
+    Spec(
+        "eq19.condition",
+        "eq. (19)",
+        "(19) holds under the derived matrix condition on Delta_i",
+        SECTION,
+        _eq19_condition,
+    ),
+    Spec(
+        "eq19.delta0",
+        "eq. (16), (19)",
+        "Psi is non-increasing with Delta_i = 0 (as in the paper's simulations)",
+        SECTION,
+        _eq19_delta0,
+    ),
+    Spec(
+        "eq19.gamma",
+        "eq. (17), (19)",
+        "(19) holds with forgetting factor gamma > 0",
+        SECTION,
+        _eq19_gamma,
+    ),
+    Spec(
+        "eq19.ramp",
+        "eq. (19), sec. 7",
+        "(19) holds while the reference f* ramps",
+        SECTION,
+        _eq19_ramp,
+    ),
+    Spec(
+        "eq19.sumw",
+        "eq. (17), (19)",
+        "(19) holds for any initial estimator state w(0)",
+        SECTION,
+        _eq19_sumw,
+    ),
+]
+
+_ = num
