@@ -1,0 +1,468 @@
+r"""The Ψ-decrease gain condition behind claim (19), decided by LMI, with the smallest Δ.
+
+Derivation (re-derived here and, symbolically, in ``hyswarm prove`` obligation
+``eq19.condition``; the numeric block is :func:`hyswarm.symbolic.conditions.psi_condition_matrix`).
+Law (16), estimator (17) with :math:`\gamma = 0`, constant :math:`f^*`, :math:`\sum_i e_i = 0`,
+:math:`y_i = D\phi(p_i)v_i`, :math:`M = (1+\nu)I - \Gamma` (symmetric):
+
+.. math:: \dot\Psi = -\sum_i v_i^T(B_i+B_i^T)v_i - 2\sum_i y_i^T\Delta_iy_i
+          - 2(1+\nu)E^T(L\otimes I)E + 2\sum_i e_i^TMy_i,
+
+from :math:`\tfrac{d}{dt}\sum|v_i|^2 + n\dot\Xi = \dots - 2\sum_i y_i^T\Gamma e_i` and
+:math:`\dot U = -2E^T(L\otimes I)E + 2\sum_i e_i^Ty_i` (using :math:`L\mathbf 1 = 0`,
+:math:`\sum e_i = 0`).  With :math:`E^T(L\otimes I)E \ge \lambda_2|E|^2`, (19) holds with
+:math:`\epsilon > 0` whenever, for every agent,
+
+.. math:: Q_i(\nu,\epsilon) = \begin{bmatrix}2\Delta_i & -M\\ -M & (2(1+\nu)\lambda_2 - \nu\epsilon)I\end{bmatrix} \succeq 0.
+
+:math:`Q_i` is affine in :math:`(\nu, \eta)` with :math:`\eta = \nu\epsilon`, so the search over
+:math:`\nu` and :math:`\epsilon` is one LMI.  The condition is sufficient, not necessary
+(:math:`y_i` only ranges over the column space of :math:`D\phi(p_i)`), so its failure alone is
+*inconclusive*; a ``fail`` needs a state at which (19) is violated, which
+:func:`psi_counterexample` constructs: :math:`E = u\otimes m` along the Fiedler vector
+:math:`u` (so :math:`E^T(L\otimes I)E = \lambda_2|m|^2` exactly) and velocities maximising the
+cross term, checked by a finite-difference derivative of :math:`\Psi` along an independent
+implementation of the vector field.  Note :math:`\Gamma = (1+\nu)I` makes :math:`M = 0`, and
+then :math:`\Delta = 0` (the paper's simulations) satisfies the condition.
+
+Smallest Δ: for fixed :math:`\nu,\epsilon` with :math:`c = 2(1+\nu)\lambda_2 - \nu\epsilon > 0`,
+the set :math:`\{\Delta: Q \succeq 0\} = \{\Delta \succeq M^TM/(2c)\}` has a least element in the
+Loewner order, :math:`\Delta_{min} = M^TM/(2c)`, which therefore minimises trace, :math:`\lambda_{max}`
+and every other monotone norm at once; the smallest scalar :math:`\Delta = \delta I` is
+:math:`\delta = \lambda_{max}(M^TM)/(2c)`.  With :math:`\nu` free the trace-minimal Δ is an SDP
+(:func:`minimal_delta`).  As :math:`\epsilon \to 0`, :math:`c \to 2(1+\nu)\lambda_2` (an infimum).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..verdict import Check, Status
+from ._sdp import EPS, RECHECK_TOL, SolveInfo, make_check, solve, sym
+
+__all__ = [
+    "GainResult",
+    "gain_condition",
+    "gain_condition_check",
+    "minimal_delta",
+    "psi_block",
+    "psi_counterexample",
+    "psi_dot_fd",
+]
+
+Array = NDArray[np.float64]
+NU_MAX = 1e3
+"""Upper bound on ν in the search (keeps the SDP bounded)."""
+
+
+def psi_block(Delta: ArrayLike, Gamma: ArrayLike, nu: float, lam2: float, eps: float) -> Array:
+    """:math:`Q_i` (..., 10, 10); the symbolic helper's ``psi_condition_matrix`` when available."""
+    try:
+        from ..symbolic.conditions import psi_condition_matrix
+    except ImportError:  # pragma: no cover - sibling module missing
+        return _own_block(Delta, Gamma, nu, lam2, eps)
+    return np.asarray(psi_condition_matrix(Delta, Gamma, nu, lam2, eps), dtype=float)
+
+
+def _own_block(Delta: ArrayLike, Gamma: ArrayLike, nu: float, lam2: float, eps: float) -> Array:
+    d = np.asarray(Delta, dtype=float)
+    m = (1.0 + nu) * np.eye(5) - np.asarray(Gamma, dtype=float)
+    q = np.zeros((*d.shape[:-2], 10, 10))
+    q[..., :5, :5] = 2.0 * d
+    q[..., :5, 5:] = -m.T
+    q[..., 5:, :5] = -m
+    q[..., 5:, 5:] = (2.0 * (1.0 + nu) * lam2 - nu * eps) * np.eye(5)
+    return q
+
+
+def _unique_deltas(Delta: ArrayLike) -> Array:
+    d = np.asarray(Delta, dtype=float)
+    if d.shape == (5, 5):
+        return d[None]
+    flat = np.unique(d.reshape(-1, 25), axis=0)
+    return flat.reshape(-1, 5, 5)
+
+
+@dataclass(frozen=True)
+class GainResult:
+    """LMI decision on :math:`Q_i(\\nu,\\epsilon) \\succeq 0` for all agents.
+
+    ``nu``, ``eps``: the values found (or given); ``margin``: numpy re-check, the
+    smallest eigenvalue of :math:`Q_i` over agents at those values; ``status``:
+    ``pass`` or ``inconclusive`` (a ``fail`` needs :func:`psi_counterexample`).
+    """
+
+    status: Status
+    nu: float | None
+    eps: float | None
+    margin: float | None
+    t_sdp: float | None
+    info: SolveInfo
+
+
+def _live_basis(deltas: Array, m: Array, *, rtol: float = 1e-12) -> Array:
+    """Orthonormal basis (5, r) of the complement of the common kernel of all Δ_i and M.
+
+    Along a direction ``y`` with ``Δ_i y = 0`` for all i and ``M y = 0`` the quadratic form
+    of :math:`Q_i` is identically zero whatever ``e`` is, so such directions cannot affect
+    the sign; removing them keeps exact structural zeros (``Δ = 0`` with
+    ``Γ = (1+ν)I``) from being misread as a zero margin.
+    """
+    stack = np.concatenate([*deltas, m], axis=0)
+    u, sv, vt = np.linalg.svd(stack)
+    tol = rtol * max(1.0, float(sv[0]) if sv.size else 0.0)
+    r = int(np.sum(sv > tol))
+    return vt[:r].T
+
+
+def _reduced_margin(deltas: Array, m: Array, c: float, basis: Array) -> float:
+    r = basis.shape[1]
+    out = float("inf")
+    for d in deltas:
+        q = np.zeros((r + 5, r + 5))
+        q[:r, :r] = 2.0 * basis.T @ sym(d) @ basis
+        q[:r, r:] = -(m @ basis).T
+        q[r:, :r] = -(m @ basis)
+        q[r:, r:] = c * np.eye(5)
+        out = min(out, float(np.linalg.eigvalsh(sym(q))[0]))
+    return out
+
+
+def gain_condition(
+    Delta: ArrayLike,
+    Gamma: ArrayLike,
+    lam2: float,
+    *,
+    nu: float | None = None,
+    eps: float | None = None,
+    eps_min: float = EPS,
+    nu_min: float = EPS,
+) -> GainResult:
+    r"""Maximise :math:`t` s.t. :math:`Q_i(\nu,\epsilon) \succeq tI` for every distinct :math:`\Delta_i`.
+
+    ``nu`` / ``eps`` ``None`` means free (searched; :math:`\nu \in [\nu_{min}, 10^3]`,
+    :math:`\epsilon \ge \epsilon_{min}`).  ``lam2`` should be a *certified lower bound* on
+    :math:`\lambda_2` (the condition is monotone in it, so that is sound).  With ``nu``
+    fixed, directions in the common kernel of the Δ_i and M are removed first
+    (:func:`_live_basis`); the margin is the smallest eigenvalue of the reduced
+    :math:`Q_i`, recomputed in numpy (and equals that of the full :math:`Q_i` when
+    nothing is removed, which the symbolic helper's ``psi_condition_matrix`` confirms).
+    """
+    deltas = _unique_deltas(Delta)
+    g = sym(Gamma)
+    basis = _live_basis(deltas, (1.0 + nu) * np.eye(5) - g) if nu is not None else np.eye(5)
+    r = basis.shape[1]
+    nu_v = cp.Variable() if nu is None else None
+    nu_e: Any = nu_v if nu_v is not None else float(nu)  # type: ignore[arg-type]
+    if eps is None:
+        eta = cp.Variable()  # eta = nu * eps
+        eta_cons = [eta >= eps_min * nu_e]
+    else:
+        eta = nu_e * float(eps)
+        eta_cons = []
+    t = cp.Variable()
+    m = ((1 + nu_e) * np.eye(5) - g) @ basis  # (5, r)
+    c = 2 * (1 + nu_e) * lam2 - eta
+    cons: list[Any] = list(eta_cons)
+    if nu_v is not None:
+        cons += [nu_v >= nu_min, nu_v <= NU_MAX]
+    for d in deltas:
+        if r:
+            q = cp.bmat([[2 * (basis.T @ sym(d) @ basis), -m.T], [-m, c * np.eye(5)]])
+        else:
+            q = c * np.eye(5)
+        cons.append(0.5 * (q + q.T) - t * np.eye(r + 5) >> 0)
+    cons.append(t <= 1e3)  # bounded when both blocks may grow with nu
+    info = solve(cp.Problem(cp.Maximize(t), cons))
+    if t.value is None:
+        return GainResult("inconclusive", nu, eps, None, None, info)
+    nu_f = float(nu_v.value) if nu_v is not None else float(nu)  # type: ignore[arg-type]
+    if eps is None:
+        eta_f = float(eta.value)  # type: ignore[union-attr,arg-type]
+        eps_f = eta_f / nu_f if nu_f > 0 else float("nan")
+    else:
+        eps_f = float(eps)
+    if not np.isfinite(eps_f) or eps_f <= 0 or nu_f <= 0:
+        return GainResult("inconclusive", nu_f, eps_f, None, float(t.value), info)
+    m_f = (1.0 + nu_f) * np.eye(5) - g
+    c_f = 2.0 * (1.0 + nu_f) * lam2 - nu_f * eps_f
+    if r == 5:
+        blocks = psi_block(deltas, g, nu_f, lam2, eps_f)
+        margin = float(np.min(np.linalg.eigvalsh(sym(blocks))))
+    else:
+        margin = _reduced_margin(deltas, m_f, c_f, basis)
+    status: Status = "pass" if info.ok and margin > RECHECK_TOL else "inconclusive"
+    return GainResult(status, nu_f, eps_f, margin, float(t.value), info)
+
+
+def minimal_delta(
+    Gamma: ArrayLike,
+    lam2: float,
+    *,
+    nu: float | None,
+    eps: float,
+    structure: str = "full",
+) -> tuple[Array | None, float | None, SolveInfo]:
+    r"""Smallest Δ (trace for ``structure="full"``, :math:`\delta` for ``"scalar"`` Δ = δI)
+    making :math:`Q(\nu,\epsilon) \succeq 0`; returns ``(Delta, nu, info)``.
+
+    For fixed ``nu`` the closed form is :math:`M^TM/(2c)` (see module docstring); the
+    SDP is used so that ``nu=None`` (free) is covered too.
+    """
+    g = sym(Gamma)
+    nu_v = cp.Variable() if nu is None else None
+    nu_e: Any = nu_v if nu_v is not None else float(nu)  # type: ignore[arg-type]
+    m = (1 + nu_e) * np.eye(5) - g
+    c = 2 * (1 + nu_e) * lam2 - nu_e * eps
+    if structure == "full":
+        dv: Any = cp.Variable((5, 5), symmetric=True)
+        obj = cp.trace(dv)
+    elif structure == "scalar":
+        delta = cp.Variable()
+        dv = delta * np.eye(5)
+        obj = delta
+    else:
+        raise ValueError(f"structure: expected 'full' or 'scalar', got {structure!r}")
+    q = cp.bmat([[2 * dv, -m], [-m, c * np.eye(5)]])
+    cons: list[Any] = [0.5 * (q + q.T) >> 0]
+    if nu_v is not None:
+        cons += [nu_v >= EPS, nu_v <= NU_MAX, c >= EPS]
+    info = solve(cp.Problem(cp.Minimize(obj), cons))
+    if info.ok and (dv.value if structure == "full" else delta.value) is not None:
+        d_out = sym(dv.value) if structure == "full" else float(delta.value) * np.eye(5)  # type: ignore[arg-type]
+        return d_out, (float(nu_v.value) if nu_v is not None else nu), info  # type: ignore[arg-type]
+    return None, None, info
+
+
+# --------------------------------------------------------------------------- counterexample
+
+
+def _dphi(p: Array) -> Array:
+    x, y = p[:, 0], p[:, 1]
+    out = np.zeros((p.shape[0], 5, 2))
+    out[:, 0, 0] = 1.0
+    out[:, 1, 1] = 1.0
+    out[:, 2, 0] = 2 * x
+    out[:, 3, 0] = y
+    out[:, 3, 1] = x
+    out[:, 4, 1] = 2 * y
+    return out
+
+
+def _phi(p: Array) -> Array:
+    x, y = p[:, 0], p[:, 1]
+    return np.stack([x, y, x * x, x * y, y * y], axis=-1)
+
+
+def _psi(p: Array, v: Array, w: Array, f_star: Array, gamma_m: Array, nu: float) -> float:
+    n = p.shape[0]
+    ph = _phi(p)
+    f = ph.mean(axis=0)
+    x = w + ph
+    xi = float((f - f_star) @ gamma_m @ (f - f_star))
+    return float(np.sum(v * v) + n * xi + (1 + nu) * np.sum((x - f) ** 2))
+
+
+def _field(
+    p: Array, v: Array, w: Array, f_star: Array, gamma_m: Array, B: Array, Delta: Array, L: Array
+) -> tuple[Array, Array, Array]:
+    """Law (16) + estimator (17) with gamma = 0 — an implementation independent of the derivation."""
+    dp = _dphi(p)
+    x = w + _phi(p)
+    y = np.einsum("nij,nj->ni", dp, v)
+    acc = (
+        -np.einsum("nij,nj->ni", B, v)
+        - np.einsum("nji,njk,nk->ni", dp, Delta, y)
+        - np.einsum("nji,jk,nk->ni", dp, gamma_m, x - f_star)
+    )
+    return v, acc, -(L @ x)
+
+
+def psi_dot_fd(
+    p: Array,
+    v: Array,
+    w: Array,
+    *,
+    f_star: Array,
+    Gamma: Array,
+    B: Array,
+    Delta: Array,
+    L: Array,
+    nu: float,
+    h: float = 1e-6,
+) -> float:
+    """Central finite difference of Ψ along the closed-loop vector field (order h^2)."""
+    dp, dv, dw = _field(p, v, w, f_star, Gamma, B, Delta, L)
+    plus = _psi(p + h * dp, v + h * dv, w + h * dw, f_star, Gamma, nu)
+    minus = _psi(p - h * dp, v - h * dv, w - h * dw, f_star, Gamma, nu)
+    return (plus - minus) / (2 * h)
+
+
+def psi_counterexample(
+    p: ArrayLike,
+    L: ArrayLike,
+    *,
+    B: ArrayLike,
+    Delta: ArrayLike,
+    Gamma: ArrayLike,
+    nu: float,
+    f_star: ArrayLike | None = None,
+) -> dict[str, Any] | None:
+    r"""A state at which :math:`\dot\Psi + \sum_i v_i^T(B_i+B_i^T)v_i > 0`, refuting (19) for every
+    :math:`\epsilon > 0`; ``None`` if the construction finds none.
+
+    ``p`` (n, 2) positions, ``L`` (n, n) the Laplacian at ``p``; ``B`` (n, 2, 2), ``Delta``
+    (n, 5, 5).  The returned dict holds the state (``p``, ``v``, ``w``), the predicted
+    excess from the derivation and the excess recomputed by :func:`psi_dot_fd`; it is
+    only returned when both agree in sign and the recomputed excess is positive.
+    """
+    p = np.asarray(p, dtype=float)
+    n = p.shape[0]
+    lap = L.toarray() if hasattr(L, "toarray") else np.asarray(L, dtype=float)
+    b = np.broadcast_to(np.asarray(B, dtype=float), (n, 2, 2))
+    dl = np.broadcast_to(np.asarray(Delta, dtype=float), (n, 5, 5))
+    g = sym(Gamma)
+    m = (1.0 + nu) * np.eye(5) - g
+    w_l, u_l = np.linalg.eigh(lap)
+    lam2, u = float(w_l[1]), u_l[:, 1]
+    dp = _dphi(p)
+    h = np.einsum("nji,njk,nkl->nil", dp, dl, dp)  # (n,2,2) Dphi^T Delta Dphi
+    scale = max(1.0, float(np.max(np.abs(h))))
+    hinv = np.linalg.inv(h + 1e-9 * scale * np.eye(2))
+    # W = 1/2 sum_i u_i^2 M Dphi_i H_i^-1 Dphi_i^T M
+    wmat = 0.5 * np.einsum("n,ij,njk,nkl,nml,mp->ip", u**2, m, dp, hinv, dp, m, optimize=True)
+    wv, wvec = np.linalg.eigh(sym(wmat))
+    mvec = wvec[:, -1]
+    gi = u[:, None] * np.einsum("nji,jk,k->ni", dp, m, mvec)  # u_i Dphi_i^T M m
+    v0 = 0.5 * np.einsum("nij,nj->ni", hinv, gi)
+    quad = float(np.einsum("ni,nij,nj->", v0, h, v0))
+    lin = float(np.sum(gi * v0))
+    if lin <= 0:
+        return None
+    cfac = lin / (2 * quad) if quad > 1e-300 else 1.0 / max(lin, 1e-300) * 1e3
+    v = cfac * v0
+    pred = -2 * float(np.einsum("ni,nij,nj->", v, h, v)) + 2 * float(np.sum(gi * v))
+    pred -= 2 * (1 + nu) * lam2 * float(mvec @ mvec)
+    ph = _phi(p)
+    f = ph.mean(axis=0)
+    fs = f.copy() if f_star is None else np.asarray(f_star, dtype=float)
+    x = f[None, :] + u[:, None] * mvec[None, :]
+    w = x - ph
+    psidot = psi_dot_fd(
+        p,
+        v,
+        w,
+        f_star=fs,
+        Gamma=g,
+        B=np.asarray(b),
+        Delta=np.asarray(dl),
+        L=lap,
+        nu=nu,
+        h=1e-6 * max(1.0, float(np.max(np.abs(v)))) ** -1,
+    )
+    excess = psidot + float(np.einsum("ni,nij,nj->", v, b + np.swapaxes(b, -1, -2), v))
+    if pred > 0 and excess > 0 and np.isclose(excess, pred, rtol=1e-3, atol=1e-8):
+        return {
+            "p": p,
+            "v": v,
+            "w": w,
+            "f_star": fs,
+            "predicted_excess": pred,
+            "recomputed_excess": excess,
+            "lam2": lam2,
+        }
+    return None
+
+
+def gain_condition_check(
+    Delta: ArrayLike,
+    Gamma: ArrayLike,
+    lam2_lower: float,
+    *,
+    nu: float,
+    p: ArrayLike | None = None,
+    L: ArrayLike | None = None,
+    B: ArrayLike | None = None,
+    gamma: float = 0.0,
+    id: str = "gains.psi_decrease",
+) -> Check:
+    r"""Check that (19) holds for the configured gains with some :math:`\epsilon > 0`.
+
+    ``pass``: the LMI holds at the configured :math:`\nu` (re-checked margin reported);
+    ``fail``: :func:`psi_counterexample` found a violating state (needs ``p``, ``L``, ``B``);
+    ``inconclusive`` otherwise, or when :math:`\gamma \ne 0` (the derivation needs
+    :math:`\gamma = 0`).  ``data`` carries the free-:math:`\nu` search and the smallest Δ.
+    """
+    title = "Psi-decrease (19): cross terms of dPsi/dt dominated (LMI in nu, eps)"
+    if lam2_lower <= 0:
+        return make_check(
+            id,
+            title,
+            "inconclusive",
+            None,
+            "no positive lambda2 bound: the estimator error is not damped",
+        )
+    res = gain_condition(Delta, Gamma, lam2_lower, nu=nu)
+    free = gain_condition(Delta, Gamma, lam2_lower, nu=None)
+    eps_paper = 2.0 * lam2_lower
+    dmin, _, dinfo = minimal_delta(Gamma, lam2_lower, nu=nu, eps=eps_paper)
+    dmin_free, nu_best, _ = minimal_delta(Gamma, lam2_lower, nu=None, eps=EPS)
+    data: dict[str, Any] = {
+        "lam2_lower": lam2_lower,
+        "nu": nu,
+        "eps_found": res.eps,
+        "solver": res.info,
+        "free_nu": {"status": free.status, "nu": free.nu, "eps": free.eps, "margin": free.margin},
+        "min_delta_at_eps_2lam2": dmin,
+        "min_delta_lambda_max": None if dmin is None else float(np.linalg.eigvalsh(dmin)[-1]),
+        "min_delta_trace": None if dmin is None else float(np.trace(dmin)),
+        "min_delta_free_nu_trace": None if dmin_free is None else float(np.trace(dmin_free)),
+        "nu_for_min_delta": nu_best,
+    }
+    if gamma != 0.0:
+        return make_check(
+            id,
+            title,
+            "inconclusive",
+            res.margin,
+            f"estimator gamma={gamma} != 0: the derivation of (19) needs gamma = 0",
+            **data,
+        )
+    if res.status == "pass":
+        return make_check(
+            id,
+            title,
+            "pass",
+            res.margin,
+            f"Q_i >= {res.margin:.3g} I at nu={nu:g}, eps={res.eps:.3g} (lambda2 >= {lam2_lower:.4g})",
+            **data,
+        )
+    cex = None
+    if p is not None and L is not None and B is not None:
+        cex = psi_counterexample(p, L, B=B, Delta=Delta, Gamma=Gamma, nu=nu)
+    if cex is not None:
+        data["counterexample"] = cex
+        return make_check(
+            id,
+            title,
+            "fail",
+            -cex["recomputed_excess"],
+            f"(19) violated for every eps > 0: at a constructed state dPsi/dt + sum v^T(B+B^T)v = "
+            f"{cex['recomputed_excess']:.3g} > 0 (finite-difference recomputation); "
+            f"smallest Delta (trace) at eps=2*lambda2: {data['min_delta_trace']}",
+            **data,
+        )
+    return make_check(
+        id,
+        title,
+        "inconclusive",
+        res.margin,
+        f"LMI not satisfied at nu={nu:g} (best margin {res.margin}); sufficient condition only, "
+        f"no violating state found; free-nu search: {free.status}",
+        **data,
+    )

@@ -1,0 +1,494 @@
+r"""Certificates on Laplacian spectra: :math:`\lambda_2(L) \ge t` and :math:`\lambda_{max}(L) \le t`.
+
+Three ways to certify a lower bound on the algebraic connectivity of an undirected
+graph (section 4 of the paper: consensus converges at rate :math:`\lambda_2`):
+
+1. **Direct SDP** (:func:`lambda2_sdp_direct`): maximise :math:`t` subject to
+   :math:`L - t(I - \mathbf 1\mathbf 1^T/n) \succeq 0`.  The constraint matrix has
+   :math:`\mathbf 1` in its kernel for *every* :math:`t`, so the problem has no strictly
+   feasible point (Slater fails) and the numpy re-check margin — the smallest
+   eigenvalue of the returned matrix — is :math:`0` up to round-off.  By the rules of
+   :mod:`._sdp` such a certificate can only ever be *inconclusive*; the benchmark
+   measures how Clarabel copes (status, iterations, accuracy of :math:`t`).
+2. **Disagreement-subspace SDP** (:func:`lambda2_sdp_subspace`): with :math:`Q` an
+   orthonormal basis of :math:`\mathbf 1^\perp` (the last :math:`n-1` columns of the
+   Householder reflector sending :math:`e_1` to :math:`\mathbf 1/\sqrt n`), maximise
+   :math:`t` subject to :math:`Q^T L Q - tI \succeq 0`.  Strictly feasible for every
+   :math:`t < \lambda_2`; its size still grows with :math:`n`.
+3. **Structured path** (:func:`certify_lambda2`): an inertia count that needs no SDP.
+
+Structured path: the mathematics
+--------------------------------
+Let :math:`L \succeq 0` with :math:`L\mathbf 1 = 0` and eigenvalues
+:math:`0 = \lambda_1 \le \lambda_2 \le \dots`.  For a shift :math:`\tau > 0` the
+eigenvalues of :math:`A_\tau = L - \tau I` are :math:`-\tau < 0` and
+:math:`\lambda_k - \tau`.  Hence
+
+.. math:: \lambda_2(L) > \tau \iff A_\tau \text{ has exactly one negative and no zero eigenvalue.}
+
+No rank-one term :math:`\mathbf 1\mathbf 1^T` is needed, so :math:`A_\tau` keeps the
+sparsity of :math:`L`.  Its inertia is read off a sparse symmetric factorisation
+:math:`P^T A_\tau P \approx \hat L \hat D \hat L^T` (SuperLU in symmetric mode, diagonal
+pivots only, fill-reducing ordering on :math:`A + A^T`; we verify that the row and
+column permutations coincide).  By Sylvester's law of inertia
+:math:`S = \hat L \hat D \hat L^T` (a real matrix, whatever rounding produced
+:math:`\hat L, \hat D`) has the inertia of :math:`\hat D`.  Rounding is accounted
+for a posteriori, not assumed away: with :math:`F = S - P^TA_\tau P`,
+
+.. math:: \|F\|_2 \le \|\hat F\|_F + \gamma_{k+2}\,(\||\hat L||\hat D||\hat L^T|\|_F + \|A_\tau\|_F)
+   =: r,\qquad \gamma_m = \frac{mu}{1-mu},
+
+where :math:`\hat F` is the computed residual, :math:`k` the largest row count of
+:math:`\hat L` and :math:`u` the unit round-off.  Weyl's inequality gives
+:math:`|\lambda_j(A_\tau) - \lambda_j(S)| \le r`.  Therefore, to certify
+:math:`\lambda_2 > t` we factor at :math:`\tau = t + s` with a rounding margin
+:math:`s`: if :math:`\hat D` has exactly one negative entry, none zero, and
+:math:`r \le s`, then :math:`\lambda_2(A_\tau) \ge \lambda_2(S) - r > -s`, i.e.
+:math:`\lambda_2(L) > \tau - s = t`.  Conversely, to *refute*
+:math:`\lambda_2 \ge t` we factor at :math:`\tau = t - s`: two or more negative
+pivots with :math:`r \le s` give :math:`\lambda_2(A_\tau) \le \lambda_2(S) + r < s`,
+i.e. :math:`\lambda_2(L) < t`.  When :math:`t` lies within :math:`s` of the true
+:math:`\lambda_2` neither test succeeds and the answer is *inconclusive*.
+
+The cost is one sparse factorisation plus one sparse product, :math:`O(\mathrm{nnz}(\hat L))`
+memory — a 10,000-agent radius graph factors in a fraction of a second.
+
+The upper bound :math:`\lambda_{max}(L) < t` (step-size and gain bounds) is the
+same argument on :math:`tI - L` shifted by :math:`-s`: *all* pivots positive.
+A combinatorial bound that needs no arithmetic at all is
+:func:`lambda_max_degree_bound` (Anderson–Morley:
+:math:`\lambda_{max} \le \max_{(i,j)\in E} (d_i + d_j)`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+from ..verdict import Check, Status
+from ._sdp import SolveInfo, classify, make_check, solve
+
+__all__ = [
+    "Inertia",
+    "Lambda2SDP",
+    "SpectralCertificate",
+    "certify_lambda2",
+    "certify_lambda_max",
+    "lambda2_check",
+    "lambda2_sdp_direct",
+    "lambda2_sdp_subspace",
+    "lambda_max_check",
+    "lambda_max_degree_bound",
+    "ldl_inertia",
+    "orthonormal_complement",
+]
+
+Array = NDArray[np.float64]
+UNIT_ROUNDOFF = np.finfo(float).eps / 2
+DEFAULT_REL_MARGIN = 1e-6
+"""Default gap between the estimated eigenvalue and the bound certified: t = lam2 * (1 - 1e-6)."""
+
+
+def _as_sparse(L: Any) -> sp.csc_array:
+    if sp.issparse(L):
+        return sp.csc_array(L, dtype=float)
+    a = np.asarray(L, dtype=float)
+    if a.ndim != 2 or a.shape[0] != a.shape[1]:
+        raise ValueError(f"L: expected a square matrix, got shape {a.shape}")
+    return sp.csc_array(a)
+
+
+def _dense(L: Any) -> Array:
+    return L.toarray() if sp.issparse(L) else np.asarray(L, dtype=float)
+
+
+def orthonormal_complement(n: int) -> Array:
+    r"""Orthonormal basis :math:`Q` (n, n-1) of :math:`\mathbf 1^\perp`.
+
+    The last ``n - 1`` columns of the Householder reflector
+    :math:`H = I - 2ww^T/w^Tw`, :math:`w = e_1 - \mathbf 1/\sqrt n`, which maps
+    :math:`e_1` to :math:`\mathbf 1/\sqrt n`; so :math:`Q^TQ = I`, :math:`Q^T\mathbf 1 = 0`.
+    """
+    if n < 2:
+        raise ValueError(f"n: need at least 2 nodes, got {n}")
+    w = -np.full(n, 1.0 / np.sqrt(n))
+    w[0] += 1.0
+    h = np.eye(n) - 2.0 * np.outer(w, w) / (w @ w)
+    return h[:, 1:]
+
+
+# --------------------------------------------------------------------------- SDP forms
+
+
+@dataclass(frozen=True)
+class Lambda2SDP:
+    """Result of an SDP for :math:`\\lambda_2`: solver value, status and numpy re-check.
+
+    ``margin`` is the smallest eigenvalue of the returned constraint matrix
+    (``L - t(I - 11^T/n)`` for the direct form, ``Q^T L Q - tI`` for the subspace
+    form) recomputed by numpy; ``error`` is ``|t - lambda2|`` against dense ``eigvalsh``.
+    """
+
+    form: str
+    t: float | None
+    info: SolveInfo
+    margin: float | None
+    error: float | None
+
+
+def _lambda2_dense(L: Any) -> float:
+    return float(np.linalg.eigvalsh(_dense(L))[1])
+
+
+def lambda2_sdp_direct(L: Any, **solver_options: Any) -> Lambda2SDP:
+    r"""Maximise :math:`t` s.t. :math:`L - t(I - \mathbf 1\mathbf 1^T/n) \succeq 0` (no Slater point)."""
+    a = _dense(L)
+    n = a.shape[0]
+    t = cp.Variable()
+    proj = np.eye(n) - np.ones((n, n)) / n
+    m = a - t * proj
+    prob = cp.Problem(cp.Maximize(t), [0.5 * (m + m.T) >> 0])
+    info = solve(prob, **solver_options)
+    if t.value is None:
+        return Lambda2SDP("direct", None, info, None, None)
+    tv = float(t.value)
+    margin = float(np.linalg.eigvalsh(a - tv * proj)[0])
+    return Lambda2SDP("direct", tv, info, margin, abs(tv - _lambda2_dense(a)))
+
+
+def lambda2_sdp_subspace(L: Any, **solver_options: Any) -> Lambda2SDP:
+    r"""Maximise :math:`t` s.t. :math:`Q^TLQ - tI \succeq 0` on the disagreement subspace."""
+    a = _dense(L)
+    n = a.shape[0]
+    q = orthonormal_complement(n)
+    lq = q.T @ a @ q
+    lq = 0.5 * (lq + lq.T)
+    t = cp.Variable()
+    prob = cp.Problem(cp.Maximize(t), [lq - t * np.eye(n - 1) >> 0])
+    info = solve(prob, **solver_options)
+    if t.value is None:
+        return Lambda2SDP("subspace", None, info, None, None)
+    tv = float(t.value)
+    margin = float(np.linalg.eigvalsh(lq)[0] - tv)
+    return Lambda2SDP("subspace", tv, info, margin, abs(tv - _lambda2_dense(a)))
+
+
+# --------------------------------------------------------------------------- inertia
+
+
+@dataclass(frozen=True)
+class Inertia:
+    """Inertia of a sparse symmetric matrix from a verified LDL^T factorisation.
+
+    ``residual_bound`` is the rigorous-in-spirit bound ``r`` on the spectral norm of
+    ``L D L^T - P^T A P`` described in the module docstring; ``valid`` is False when
+    the permutation was not symmetric (a diagonal pivot was rejected).
+    """
+
+    n_neg: int
+    n_zero: int
+    n_pos: int
+    residual_bound: float
+    valid: bool
+    seconds: float
+    fill: int
+
+
+def ldl_inertia(A: Any) -> Inertia:
+    r"""Inertia of the symmetric sparse matrix ``A`` via SuperLU with diagonal pivoting.
+
+    See the module docstring for the a-posteriori residual bound that makes the
+    count trustworthy (inertia of :math:`A + F` with :math:`\|F\|_2 \le` ``residual_bound``).
+    """
+    t0 = time.perf_counter()
+    a = _as_sparse(A)
+    n = a.shape[0]
+    try:
+        lu = spla.splu(
+            a,
+            permc_spec="MMD_AT_PLUS_A",
+            diag_pivot_thresh=0.0,
+            options={"SymmetricMode": True},
+        )
+    except RuntimeError:  # exactly singular pivot
+        return Inertia(0, 1, 0, float("inf"), False, time.perf_counter() - t0, 0)
+    valid = bool(np.array_equal(lu.perm_r, lu.perm_c))
+    d = lu.U.diagonal()
+    lf = sp.csc_array(lu.L)
+    pr = sp.csc_array((np.ones(n), (lu.perm_r, np.arange(n))), shape=(n, n))
+    pc = sp.csc_array((np.ones(n), (np.arange(n), lu.perm_c)), shape=(n, n))
+    b = pr @ a @ pc
+    s = lf @ sp.diags_array(d) @ lf.T
+    resid = float(spla.norm(s - b))
+    abs_prod = abs(lf) @ sp.diags_array(np.abs(d)) @ abs(lf).T
+    k = int(np.max(np.diff(sp.csr_array(lf).indptr))) + 2
+    gamma = k * UNIT_ROUNDOFF / (1.0 - k * UNIT_ROUNDOFF)
+    bound = resid + gamma * (float(spla.norm(abs_prod)) + float(spla.norm(b)))
+    n_neg = int(np.sum(d < 0))
+    n_zero = int(np.sum(d == 0))
+    return Inertia(
+        n_neg, n_zero, n - n_neg - n_zero, bound, valid, time.perf_counter() - t0, int(lf.nnz)
+    )
+
+
+# --------------------------------------------------------------------------- structured path
+
+
+@dataclass(frozen=True)
+class SpectralCertificate:
+    """Outcome of a structured eigenvalue certificate.
+
+    ``status``: ``pass`` (bound certified), ``fail`` (bound refuted) or
+    ``inconclusive``; ``t`` the bound asked about; ``estimate`` the iterative
+    eigenvalue estimate; ``shift`` and ``inertia`` the factorisation(s) behind the verdict.
+    """
+
+    status: Status
+    t: float
+    estimate: float | None
+    shift: float
+    rounding_margin: float
+    inertia: Inertia
+    seconds: float
+
+    @property
+    def margin(self) -> float:
+        """Relative gap between the estimate and the bound (positive = room)."""
+        if self.estimate is None:
+            return float("nan")
+        return (self.estimate - self.t) / max(abs(self.estimate), 1e-300)
+
+
+def _rounding_margin(a: sp.csc_array) -> float:
+    # Generous multiple of the round-off of a factorisation of a matrix of this size/scale.
+    scale = float(abs(a).sum(axis=1).max()) if a.nnz else 1.0
+    return 1e-9 * max(scale, 1.0)
+
+
+def certify_lambda2(
+    L: Any,
+    t: float | None = None,
+    *,
+    rel_margin: float = DEFAULT_REL_MARGIN,
+    rounding_margin: float | None = None,
+) -> SpectralCertificate:
+    r"""Certify (or refute) :math:`\lambda_2(L) \ge t` without an SDP (structured path).
+
+    Parameters
+    ----------
+    L : sparse or array (n, n)
+        Graph Laplacian (symmetric, rows summing to zero, non-negative weights).
+    t : float, optional
+        Bound to certify.  Default: the iterative estimate
+        :func:`hyswarm.graphs.lambda2` times ``1 - rel_margin``.
+    rel_margin : float, keyword-only
+        Relative gap left below the estimate when ``t`` is not given.
+    rounding_margin : float, keyword-only
+        The shift ``s`` of the module docstring (default ``1e-9 * max(1, ||L||_inf)``);
+        the residual bound of the factorisation must not exceed it.
+
+    Returns
+    -------
+    SpectralCertificate
+        ``pass``: :math:`\lambda_2 > t` certified; ``fail``: :math:`\lambda_2 < t`
+        certified; ``inconclusive`` otherwise (t within the rounding margin of
+        :math:`\lambda_2`, or a factorisation that could not be verified).
+    """
+    t0 = time.perf_counter()
+    a = _as_sparse(L)
+    n = a.shape[0]
+    estimate = _lambda2_estimate(a)
+    if t is None:
+        t = estimate * (1.0 - rel_margin)
+    s = _rounding_margin(a) if rounding_margin is None else float(rounding_margin)
+    eye = sp.eye_array(n, format="csc")
+    if t <= 0:
+        # lambda_2 >= 0 >= t holds for every Laplacian (L is PSD): nothing to factor,
+        # but confirm PSD-ness of L (all pivots of L + s I non-negative) for honesty.
+        inert = ldl_inertia(a + s * eye)
+        ok = inert.valid and inert.n_neg == 0 and inert.n_zero == 0 and inert.residual_bound <= s
+        status: Status = "pass" if ok else "inconclusive"
+        return SpectralCertificate(
+            status, float(t), estimate, -s, s, inert, time.perf_counter() - t0
+        )
+    up = ldl_inertia(a - (t + s) * eye)
+    if up.valid and up.residual_bound <= s and up.n_zero == 0 and up.n_neg == 1:
+        return SpectralCertificate(
+            "pass", float(t), estimate, t + s, s, up, time.perf_counter() - t0
+        )
+    down = ldl_inertia(a - (t - s) * eye)
+    if down.valid and down.residual_bound <= s and down.n_zero == 0 and down.n_neg >= 2:
+        return SpectralCertificate(
+            "fail", float(t), estimate, t - s, s, down, time.perf_counter() - t0
+        )
+    return SpectralCertificate(
+        "inconclusive", float(t), estimate, t + s, s, up, time.perf_counter() - t0
+    )
+
+
+def _lambda2_estimate(a: sp.csc_array) -> float:
+    try:
+        from ..graphs import lambda2 as _graphs_lambda2
+    except ImportError:  # pragma: no cover - graphs is a sibling module; fallback for safety
+        return _lambda2_dense(a) if a.shape[0] <= 500 else float("nan")
+    return float(_graphs_lambda2(sp.csr_array(a)))
+
+
+def _lambda_max_estimate(a: sp.csc_array) -> float:
+    from ..graphs import lambda_max as _graphs_lambda_max
+
+    return float(_graphs_lambda_max(sp.csr_array(a)))
+
+
+def lambda_max_degree_bound(L: Any) -> float:
+    r"""Anderson–Morley bound :math:`\lambda_{max}(L) \le \max_{(i,j)\in E}(d_i + d_j)` (unit weights).
+
+    For weighted Laplacians the weighted degrees are used (the bound still holds:
+    :math:`\lambda_{max} \le \max_{i \sim j} (d_i + d_j)` for non-negative weights).
+    Returns ``0`` for an edgeless graph.
+    """
+    a = sp.coo_array(_as_sparse(L))
+    deg = a.diagonal()
+    off = a.row != a.col
+    if not np.any(off):
+        return 0.0
+    return float(np.max(deg[a.row[off]] + deg[a.col[off]]))
+
+
+def certify_lambda_max(
+    L: Any,
+    t: float | None = None,
+    *,
+    rel_margin: float = DEFAULT_REL_MARGIN,
+    rounding_margin: float | None = None,
+) -> SpectralCertificate:
+    r"""Certify (or refute) :math:`\lambda_{max}(L) \le t` by the inertia of :math:`tI - L`.
+
+    ``pass`` if every pivot of :math:`(t - s)I - L` is positive with residual bound
+    :math:`\le s` (then :math:`\lambda_{max} < t`); ``fail`` if :math:`(t+s)I - L` has a
+    negative pivot (then :math:`\lambda_{max} > t`).  Default ``t``: the iterative
+    estimate times ``1 + rel_margin``.
+    """
+    t0 = time.perf_counter()
+    a = _as_sparse(L)
+    n = a.shape[0]
+    estimate = _lambda_max_estimate(a)
+    if t is None:
+        t = estimate * (1.0 + rel_margin)
+    s = _rounding_margin(a) if rounding_margin is None else float(rounding_margin)
+    eye = sp.eye_array(n, format="csc")
+    low = ldl_inertia((t - s) * eye - a)
+    if low.valid and low.residual_bound <= s and low.n_zero == 0 and low.n_neg == 0:
+        return SpectralCertificate(
+            "pass", float(t), estimate, t - s, s, low, time.perf_counter() - t0
+        )
+    high = ldl_inertia((t + s) * eye - a)
+    if high.valid and high.residual_bound <= s and high.n_zero == 0 and high.n_neg >= 1:
+        return SpectralCertificate(
+            "fail", float(t), estimate, t + s, s, high, time.perf_counter() - t0
+        )
+    return SpectralCertificate(
+        "inconclusive", float(t), estimate, t - s, s, low, time.perf_counter() - t0
+    )
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def lambda2_check(
+    L: Any,
+    t: float | None = None,
+    *,
+    method: str = "structured",
+    id: str = "spectral.lambda2",
+    rel_margin: float = DEFAULT_REL_MARGIN,
+) -> Check:
+    r"""A :class:`~hyswarm.verdict.Check` that :math:`\lambda_2(L) \ge t` (connectivity, section 4).
+
+    ``method``: ``"structured"`` (inertia count, any n), ``"subspace"`` or ``"direct"`` (SDPs).
+    With ``t=None`` the check certifies the largest bound it can (the estimate less
+    ``rel_margin``), and the margin is that bound (so ``pass`` means connected with
+    :math:`\lambda_2 >` margin).  With ``t`` given the margin is ``lambda2_estimate - t``.
+    """
+    if method == "structured":
+        c = certify_lambda2(L, t, rel_margin=rel_margin)
+        margin = c.t if t is None else (c.estimate or 0.0) - c.t
+        status = c.status
+        if t is None and c.t <= 0:
+            status = "fail"  # the graph is disconnected: nothing positive to certify
+            detail = "graph is disconnected (lambda2 = 0)"
+        else:
+            word = {"pass": "certified", "fail": "refuted", "inconclusive": "not certified"}
+            detail = (
+                f"lambda2 >= {c.t:.6g} {word[c.status]} by LDL^T inertia of L - {c.shift:.6g} I "
+                f"(residual bound {c.inertia.residual_bound:.2e} <= margin {c.rounding_margin:.1e}: "
+                f"{c.inertia.residual_bound <= c.rounding_margin}); estimate {c.estimate:.6g}"
+            )
+        return make_check(
+            id,
+            "algebraic connectivity lambda2(L) >= t (structured path)",
+            status,
+            margin,
+            detail,
+            t=c.t,
+            estimate=c.estimate,
+            shift=c.shift,
+            n_negative_pivots=c.inertia.n_neg,
+            residual_bound=c.inertia.residual_bound,
+            seconds=c.seconds,
+        )
+    if method not in ("subspace", "direct"):
+        raise ValueError(f"method: expected 'structured', 'subspace' or 'direct', got {method!r}")
+    res = lambda2_sdp_subspace(L) if method == "subspace" else lambda2_sdp_direct(L)
+    if res.t is None or res.margin is None:
+        return make_check(
+            id,
+            f"lambda2(L) >= t ({method} SDP)",
+            "inconclusive",
+            None,
+            f"solver status {res.info.status}",
+            solver=res.info,
+        )
+    target = res.t * (1.0 - rel_margin) if t is None else float(t)
+    # re-check: smallest eigenvalue of the constraint matrix at the *requested* bound
+    a = _dense(L)
+    n = a.shape[0]
+    if method == "subspace":
+        q = orthonormal_complement(n)
+        recheck = float(np.linalg.eigvalsh(q.T @ a @ q)[0] - target)
+    else:
+        recheck = float(np.linalg.eigvalsh(a - target * (np.eye(n) - 1.0 / n))[0])
+    status = classify(res.info, recheck)
+    if t is not None and res.info.ok and res.t < t and recheck < -1e-6 * max(1.0, abs(t)):
+        status = "fail"
+    return make_check(
+        id,
+        f"lambda2(L) >= t ({method} SDP)",
+        status,
+        recheck,
+        f"solver {res.info.status}, t_sdp={res.t:.6g}, numpy re-check margin {recheck:.3e}",
+        solver=res.info,
+        t_sdp=res.t,
+    )
+
+
+def lambda_max_check(L: Any, t: float, *, id: str = "spectral.lambda_max") -> Check:
+    r"""Check :math:`\lambda_{max}(L) \le t` (structured inertia path); margin ``t - estimate``."""
+    c = certify_lambda_max(L, t)
+    return make_check(
+        id,
+        "largest Laplacian eigenvalue lambda_max(L) <= t",
+        c.status,
+        c.t - (c.estimate or 0.0),
+        f"lambda_max <= {c.t:.6g}: {c.status} by LDL^T inertia of {c.shift:.6g} I - L; "
+        f"estimate {c.estimate:.6g}, Anderson-Morley bound {lambda_max_degree_bound(L):.6g}",
+        estimate=c.estimate,
+        residual_bound=c.inertia.residual_bound,
+    )
