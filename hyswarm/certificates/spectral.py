@@ -50,6 +50,14 @@ pivots with :math:`r \le s` give :math:`\lambda_2(A_\tau) \le \lambda_2(S) + r <
 i.e. :math:`\lambda_2(L) < t`.  When :math:`t` lies within :math:`s` of the true
 :math:`\lambda_2` neither test succeeds and the answer is *inconclusive*.
 
+Diagonal pivoting without interchanges can suffer element growth (the star graph
+shifted next to its leaf degree 1 = :math:`\lambda_2` gives a pivot :math:`1-\tau \approx 10^{-6}`);
+the residual bound then exceeds :math:`s` and the count is *not* trusted.  Two
+remedies, both still sound: a larger margin :math:`s` (tried up to half the gap
+between :math:`t` and the estimate — any :math:`s` works as long as the inertia test
+succeeds), and, for :math:`n \le` ``DENSE_LDL_MAX``, a dense Bunch–Kaufman
+factorisation (stable symmetric pivoting; same residual bound).
+
 The cost is one sparse factorisation plus one sparse product, :math:`O(\mathrm{nnz}(\hat L))`
 memory — a 10,000-agent radius graph factors in a fraction of a second.
 
@@ -238,6 +246,59 @@ def ldl_inertia(A: Any) -> Inertia:
     )
 
 
+DENSE_LDL_MAX = 2000
+"""Up to this size a failed sparse verification is retried with dense Bunch-Kaufman LDL^T."""
+
+
+def ldl_inertia_dense(A: Any) -> Inertia:
+    r"""Inertia via dense Bunch–Kaufman :math:`PAP^T = LDL^T` (``scipy.linalg.ldl``), same residual bound.
+
+    ``D`` is block diagonal with 1x1 and 2x2 blocks, hence tridiagonal: its inertia is
+    counted from ``eigvalsh_tridiagonal``.  Used as the fallback when diagonal pivoting
+    suffers element growth (e.g. the star graph shifted near its leaf degree).
+    """
+    import scipy.linalg as sla
+
+    t0 = time.perf_counter()
+    a = _dense(A)
+    a = 0.5 * (a + a.T)
+    n = a.shape[0]
+    lu, d, _ = sla.ldl(a, lower=True)
+    resid = float(np.linalg.norm(lu @ d @ lu.T - a))
+    abs_prod = np.abs(lu) @ np.abs(d) @ np.abs(lu).T
+    k = n + 2
+    gamma = k * UNIT_ROUNDOFF / (1.0 - k * UNIT_ROUNDOFF)
+    bound = resid + gamma * (float(np.linalg.norm(abs_prod)) + float(np.linalg.norm(a)))
+    w = sla.eigvalsh_tridiagonal(np.diag(d).copy(), np.diag(d, 1).copy())
+    n_neg = int(np.sum(w < 0))
+    n_zero = int(np.sum(w == 0))
+    return Inertia(n_neg, n_zero, n - n_neg - n_zero, bound, True, time.perf_counter() - t0, n * n)
+
+
+def _verified(inert: Inertia, s: float) -> bool:
+    return inert.valid and inert.n_zero == 0 and inert.residual_bound <= s
+
+
+def _inertia_at(a: sp.csc_array, sign: float, shift: float, s: float) -> Inertia:
+    """Inertia of ``sign * (a - shift I)``, sparse first, dense Bunch-Kaufman as fallback."""
+    n = a.shape[0]
+    m = sign * (a - shift * sp.eye_array(n, format="csc"))
+    inert = ldl_inertia(m)
+    if not _verified(inert, s) and n <= DENSE_LDL_MAX:
+        dense = ldl_inertia_dense(m)
+        if _verified(dense, s):
+            return dense
+    return inert
+
+
+def _margins(s0: float, room: float) -> list[float]:
+    """Rounding margins to try: s0, 10 s0, ... while below half the room left by the estimate."""
+    out = [s0]
+    while out[-1] * 10 < 0.5 * room and len(out) < 6:
+        out.append(out[-1] * 10)
+    return out
+
+
 # --------------------------------------------------------------------------- structured path
 
 
@@ -318,16 +379,25 @@ def certify_lambda2(
         return SpectralCertificate(
             status, float(t), estimate, -s, s, inert, time.perf_counter() - t0
         )
-    up = ldl_inertia(a - (t + s) * eye)
-    if up.valid and up.residual_bound <= s and up.n_zero == 0 and up.n_neg == 1:
-        return SpectralCertificate(
-            "pass", float(t), estimate, t + s, s, up, time.perf_counter() - t0
-        )
-    down = ldl_inertia(a - (t - s) * eye)
-    if down.valid and down.residual_bound <= s and down.n_zero == 0 and down.n_neg >= 2:
-        return SpectralCertificate(
-            "fail", float(t), estimate, t - s, s, down, time.perf_counter() - t0
-        )
+    room = estimate - t if np.isfinite(estimate) else 0.0
+    up = None
+    for s_try in _margins(s, room):
+        up = _inertia_at(a, 1.0, t + s_try, s_try)
+        if _verified(up, s_try) and up.n_neg == 1:
+            return SpectralCertificate(
+                "pass", float(t), estimate, t + s_try, s_try, up, time.perf_counter() - t0
+            )
+        if _verified(up, s_try) and up.n_neg >= 2:
+            break  # shift already past lambda_2: larger margins cannot help
+    for s_try in _margins(s, -room):
+        down = _inertia_at(a, 1.0, t - s_try, s_try)
+        if _verified(down, s_try) and down.n_neg >= 2:
+            return SpectralCertificate(
+                "fail", float(t), estimate, t - s_try, s_try, down, time.perf_counter() - t0
+            )
+        if _verified(down, s_try) and down.n_neg == 1:
+            break
+    assert up is not None
     return SpectralCertificate(
         "inconclusive", float(t), estimate, t + s, s, up, time.perf_counter() - t0
     )
@@ -383,17 +453,25 @@ def certify_lambda_max(
     if t is None:
         t = estimate * (1.0 + rel_margin)
     s = _rounding_margin(a) if rounding_margin is None else float(rounding_margin)
-    eye = sp.eye_array(n, format="csc")
-    low = ldl_inertia((t - s) * eye - a)
-    if low.valid and low.residual_bound <= s and low.n_zero == 0 and low.n_neg == 0:
-        return SpectralCertificate(
-            "pass", float(t), estimate, t - s, s, low, time.perf_counter() - t0
-        )
-    high = ldl_inertia((t + s) * eye - a)
-    if high.valid and high.residual_bound <= s and high.n_zero == 0 and high.n_neg >= 1:
-        return SpectralCertificate(
-            "fail", float(t), estimate, t + s, s, high, time.perf_counter() - t0
-        )
+    room = t - estimate if np.isfinite(estimate) else 0.0
+    low = None
+    for s_try in _margins(s, room):
+        low = _inertia_at(a, -1.0, t - s_try, s_try)  # (t - s) I - L
+        if _verified(low, s_try) and low.n_neg == 0:
+            return SpectralCertificate(
+                "pass", float(t), estimate, t - s_try, s_try, low, time.perf_counter() - t0
+            )
+        if _verified(low, s_try):
+            break
+    for s_try in _margins(s, -room):
+        high = _inertia_at(a, -1.0, t + s_try, s_try)
+        if _verified(high, s_try) and high.n_neg >= 1:
+            return SpectralCertificate(
+                "fail", float(t), estimate, t + s_try, s_try, high, time.perf_counter() - t0
+            )
+        if _verified(high, s_try):
+            break
+    assert low is not None
     return SpectralCertificate(
         "inconclusive", float(t), estimate, t - s, s, low, time.perf_counter() - t0
     )

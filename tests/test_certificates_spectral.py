@@ -1,0 +1,115 @@
+"""Tests for hyswarm.certificates.spectral: lambda2 / lambda_max certificates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from hyswarm.certificates import spectral as S
+from hyswarm.graphs import laplacian, radius_edges, topology_edges
+
+
+def _graph(name: str, n: int) -> sp.csr_array:
+    return laplacian(topology_edges(name, n), n=n)
+
+
+def _radius_graph(n: int, seed: int) -> sp.csr_array:
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(0.0, np.sqrt(n), size=(n, 2))
+    return laplacian(radius_edges(p, 2.5), n=n)
+
+
+GRAPHS = [
+    ("path12", _graph("path", 12)),
+    ("cycle15", _graph("cycle", 15)),
+    ("star9", _graph("star", 9)),
+    ("complete7", _graph("complete", 7)),
+    ("radius400", _radius_graph(400, 3)),
+]
+
+
+def test_orthonormal_complement() -> None:
+    q = S.orthonormal_complement(7)
+    np.testing.assert_allclose(q.T @ q, np.eye(6), atol=1e-14)
+    np.testing.assert_allclose(q.T @ np.ones(7), 0.0, atol=1e-14)
+
+
+@pytest.mark.parametrize(("name", "lap"), GRAPHS, ids=[g[0] for g in GRAPHS])
+def test_structured_lambda2_just_below_above_and_at(name: str, lap: sp.csr_array) -> None:
+    from hyswarm.graphs import is_connected
+
+    assert is_connected(lap), name
+    lam = np.linalg.eigvalsh(lap.toarray())
+    l2 = lam[1]
+    # relative gap 1e-6 is >> the rounding margin 1e-9 * ||L||_inf used by the certificate
+    assert S.certify_lambda2(lap, l2 * (1 - 1e-6)).status == "pass"
+    assert S.certify_lambda2(lap, l2 * (1 + 1e-6)).status == "fail"
+    # exactly at lambda2 (within the rounding margin): neither provable
+    assert S.certify_lambda2(lap, l2).status == "inconclusive"
+    assert S.certify_lambda2(lap, 0.5 * l2).status == "pass"
+    assert S.certify_lambda2(lap, 2.0 * l2 + 1e-3).status == "fail"
+
+
+def test_structured_lambda2_default_bound_matches_dense() -> None:
+    lap = _radius_graph(300, 5)
+    c = S.certify_lambda2(lap)
+    l2 = np.linalg.eigvalsh(lap.toarray())[1]
+    assert c.status == "pass"
+    # the default bound is the estimate less a relative 1e-6
+    np.testing.assert_allclose(c.t, l2, rtol=2e-6)
+    assert c.t < l2
+
+
+def test_structured_lambda2_disconnected_is_fail() -> None:
+    e = np.array([[0, 1], [1, 2], [3, 4]])
+    lap = laplacian(e, n=5)
+    assert S.certify_lambda2(lap, 1e-3).status == "fail"
+    chk = S.lambda2_check(lap)
+    assert chk.status == "fail"
+
+
+def test_ldl_inertia_matches_eigenvalues() -> None:
+    rng = np.random.default_rng(0)
+    n = 60
+    a = sp.random_array((n, n), density=0.08, random_state=1)
+    a = (a + a.T).tocsc() + sp.diags_array(rng.normal(size=n) * 2)
+    w = np.linalg.eigvalsh(a.toarray())
+    assert np.min(np.abs(w)) > 1e-6  # well away from singular for this seed
+    inert = S.ldl_inertia(a)
+    assert inert.valid
+    assert inert.residual_bound < 1e-10
+    assert (inert.n_neg, inert.n_zero, inert.n_pos) == (int(np.sum(w < 0)), 0, int(np.sum(w > 0)))
+
+
+@pytest.mark.parametrize(("name", "lap"), GRAPHS[:4], ids=[g[0] for g in GRAPHS[:4]])
+def test_lambda_max_certificate(name: str, lap: sp.csr_array) -> None:
+    lmax = np.linalg.eigvalsh(lap.toarray())[-1]
+    assert S.certify_lambda_max(lap, lmax * (1 + 1e-6)).status == "pass"
+    assert S.certify_lambda_max(lap, lmax * (1 - 1e-6)).status == "fail"
+    assert S.certify_lambda_max(lap, lmax).status == "inconclusive"
+    assert lmax <= S.lambda_max_degree_bound(lap) + 1e-12
+
+
+def test_subspace_sdp_value_and_check() -> None:
+    lap = _graph("path", 10)
+    l2 = np.linalg.eigvalsh(lap.toarray())[1]
+    res = S.lambda2_sdp_subspace(lap)
+    assert res.info.status == "optimal"
+    np.testing.assert_allclose(res.t, l2, rtol=1e-6)  # interior-point accuracy ~1e-8
+    assert S.lambda2_check(lap, 0.9 * l2, method="subspace").status == "pass"
+    assert S.lambda2_check(lap, 1.1 * l2, method="subspace").status == "fail"
+    # at the SDP optimum itself the re-checked margin is ~0: not a pass
+    assert S.lambda2_check(lap, l2, method="subspace").status == "inconclusive"
+
+
+def test_direct_sdp_never_has_a_positive_margin() -> None:
+    # L - t(I - 11^T/n) has 1 in its kernel for every t: no Slater point, so the
+    # numpy re-check margin is 0 up to round-off and the check cannot pass.
+    lap = _graph("cycle", 12)
+    l2 = np.linalg.eigvalsh(lap.toarray())[1]
+    res = S.lambda2_sdp_direct(lap)
+    assert res.margin is not None and abs(res.margin) < 1e-8
+    chk = S.lambda2_check(lap, 0.5 * l2, method="direct")
+    assert chk.status == "inconclusive"
+    assert chk.margin is not None and abs(chk.margin) < 1e-8
