@@ -448,7 +448,6 @@ def certify_lambda_max(
     """
     t0 = time.perf_counter()
     a = _as_sparse(L)
-    n = a.shape[0]
     estimate = _lambda_max_estimate(a)
     if t is None:
         t = estimate * (1.0 + rel_margin)
