@@ -175,7 +175,7 @@ def _latex_doc(obligations: Sequence[Obligation]) -> str:
         s = s.replace("\\", r"\textbackslash{}")
         for ch in "_%&#$":
             s = s.replace(ch, "\\" + ch)
-        return s
+        return s.replace("^", r"\^{}").replace("~", r"\~{}")
 
     out = ["% hyswarm prove: key expressions of each obligation", ""]
     for o in obligations:
@@ -209,3 +209,33 @@ def write_latex_dir(out_dir: str | Path, obligations: Sequence[Obligation]) -> N
     for o in obligations:
         atomic_write_text(out / f"{o.id}.tex", _latex_doc([o]))
     atomic_write_text(out / "audit.tex", _latex_doc(obligations))
+
+
+def proof_script_main(
+    section: str, name: str, title: str, default_out: str | Path, argv: Sequence[str] | None = None
+) -> int:
+    """Body of the ``proofs/<name>.py`` scripts: decide one section, print it, write its certificate.
+
+    Prints, per obligation, the claim, the derivation steps, the detail and the verdict; writes
+    ``<out>/<name>.json`` and ``<out>/<name>.tex``.  Exit 0, or 3 if an obligation is unknown.
+    """
+    import argparse
+
+    parser = argparse.ArgumentParser(prog=f"{name}.py", description=title)
+    parser.add_argument("--out", default=str(default_out), help="certificate folder")
+    parser.add_argument("--budget", type=float, default=60.0, help="seconds per obligation")
+    ns = parser.parse_args(argv)
+    obligations = run_audit([section], budget_s=ns.budget)
+    print(title)
+    print("=" * len(title))
+    for o in obligations:
+        print(f"\n[{o.id}] {o.source}: {o.claim}")
+        for step in o.data.get("steps", []):
+            print(f"  - {step}")
+        print(f"  {o.detail}")
+        if o.condition:
+            print(f"  condition: {o.condition}")
+        print(f"  verdict: {o.status.upper()}  ({o.data.get('elapsed_s', 0.0):.2f} s)")
+    jpath, tpath = write_certificate(obligations, ns.out, name)
+    print(f"\ncertificate: {jpath}  latex: {tpath}")
+    return 3 if any(o.status == "unknown" for o in obligations) else 0

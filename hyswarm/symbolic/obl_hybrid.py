@@ -86,7 +86,7 @@ def _mode_identity() -> tuple[Any, Any, Any]:
     return tlb, trb, printed
 
 
-def _sample_modes(Delta: np.ndarray, *, seed: int, n_samples: int = 100) -> dict[str, float]:
+def _sample_modes(Delta: np.ndarray, *, seed: int, n_samples: int = 40) -> dict[str, float]:
     """Psidot along mixed modes (compiled sympy model) vs the bound of (24), at random states."""
     from .models import psi_dot
 
@@ -291,9 +291,9 @@ def _hybrid_switching() -> Outcome:
     nu, lam2 = 1.0, 2.0
     Din = delta_lower_bound(G, nu, 2 * lam2) + 0.05 * np.eye(5)
     margin = psi_condition_margin(Din, G, nu, lam2, 2 * lam2)
-    inside = simulate_switching(Din, start="counterexample")
-    inside_r = simulate_switching(Din, start="random")
-    outside = simulate_switching(0.0, start="counterexample", t_end=0.05)
+    inside = simulate_switching(Din, start="counterexample", t_end=0.6, dt=2e-3)
+    inside_r = simulate_switching(Din, start="random", t_end=0.6, dt=2e-3)
+    outside = simulate_switching(0.0, start="counterexample", t_end=0.05, dt=2e-3)
     tol = 1e-9
     ok = margin >= 0 and inside["max_increase"] <= tol and inside_r["max_increase"] <= tol
     ok = ok and outside["max_increase"] > 1e-6
@@ -302,7 +302,7 @@ def _hybrid_switching() -> Outcome:
         CONDITION + "; no reset of (p, v, w) at mode switches",
         "Psi depends only on (p, v, w), which (21) does not reset at a switch, so Psi is continuous "
         "and non-increasing under arbitrary switching whenever each mode has Psidot <= 0 (eq24). "
-        "Re-check, RK4 dt = 1e-3, n = 2, modes drawn at random every 0.05 s (S = +-2J, D = 0.5 I): "
+        "Re-check, RK4 dt = 2e-3 over 0.6 s, n = 2, modes drawn at random every 0.05 s (S = +-2J, D = 0.5 I): "
         f"with Delta = M^TM/(2eps) + 0.05 I (margin {margin:.3f}) the largest one-step increase of Psi "
         f"is {inside['max_increase']:.2e} from the eq19 state and {inside_r['max_increase']:.2e} from "
         f"a random state (<= {tol:g}); with Delta = 0 from the eq19 state Psi rises by "

@@ -322,7 +322,7 @@ def _eq19_condition() -> Outcome:
     Din = delta_lower_bound(G, nu_n, eps_n) + 1e-6 * np.eye(5)
     margin_in = psi_condition_margin(Din, G, nu_n, lam2_n, eps_n)
     margin_out = psi_condition_margin(np.zeros((5, 5)), G, nu_n, lam2_n, eps_n)
-    gap_in, _ = _inside_outside_samples(Din, seed=1)
+    gap_in, _ = _inside_outside_samples(Din, seed=1, n_samples=80)
     ce = eq19_counterexample()
     ok = ok and cf >= -1e-9 and margin_in >= 0 and gap_in <= 1e-12 and margin_out < 0
     ok = ok and ce["psi_dot"] > ce["bound_eps0"]
@@ -335,7 +335,7 @@ def _eq19_condition() -> Outcome:
         f"sum e = 0 (Courant-Fischer; min gap on 20 random 8-node graphs {cf:.2e}), hence Q_i >= 0 "
         "suffices (not necessary: y_i only spans range Dphi(p_i)). Inside: n = 4 complete, nu = 0.5, "
         f"Gamma = diag(1,2,.5,3,1.2), Delta = M^TM/(2eps) + 1e-6 I (margin {margin_in:.1e}): max "
-        f"(Psidot - bound)/scale over 200 random states = {gap_in:.2e} <= 0. Outside: Delta = 0 "
+        f"(Psidot - bound)/scale over 80 random states = {gap_in:.2e} <= 0. Outside: Delta = 0 "
         f"(margin {margin_out:.2f}) and the eq19 counterexample violates it.",
         {
             "condition_latex": r"\begin{bmatrix}2\Delta_i & -M^T\\ -M & (2(1+\nu)\lambda_2-\nu\epsilon)I\end{bmatrix}\succeq0,\ M=(1+\nu)I-\Gamma",

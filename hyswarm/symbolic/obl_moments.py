@@ -131,8 +131,12 @@ def _eq6() -> Outcome:
     cross = sp.expand((c * c - s * s) * cxy - s * c * (cxx - cyy))
     q = 2 * cxy / (cxx - cyy)
     theta6 = sp.atan(q) / 2
-    residual = sp.simplify(cross.subs(th, theta6))
-    ok_sym = residual == 0
+    # in terms of 2 theta: cos(atan q) = 1/sqrt(1+q^2), sin(atan q) = q/sqrt(1+q^2) (automatic)
+    two = sp.Symbol("two_theta", real=True)
+    cross2 = cxy * sp.cos(two) - (cxx - cyy) / 2 * sp.sin(two)
+    same = sp.expand(sp.expand_trig(cross2.subs(two, 2 * th)) - cross).subs(s**2, 1 - c**2)
+    residual = sp.cancel(sp.together(cross2.subs(two, 2 * theta6)))
+    ok_sym = residual == 0 and sp.expand(same) == 0
     rng = np.random.default_rng(6)
     p = rng.normal(size=(9, 2)) @ np.array([[1.0, 0.8], [0.0, 0.5]])
     d = p - p.mean(axis=0)
