@@ -1,0 +1,197 @@
+"""Tests for hyswarm.certificates.gain_condition: the Psi-decrease condition behind (19)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hyswarm.certificates.gain_condition import (
+    _own_block,
+    gain_condition,
+    gain_condition_check,
+    minimal_delta,
+    psi_block,
+    psi_counterexample,
+    psi_dot_fd,
+)
+
+GAMMA = np.diag([1.0, 1.5, 0.5, 0.7, 0.5])
+NU = 1.0
+M = (1 + NU) * np.eye(5) - GAMMA
+
+
+def _complete(n: int) -> np.ndarray:
+    return n * np.eye(n) - np.ones((n, n))
+
+
+def _state(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    p = rng.normal(size=(n, 2))
+    v = rng.normal(size=(n, 2))
+    e = rng.normal(size=(n, 5))
+    e -= e.mean(axis=0)  # sum_i e_i = 0 (sum_i w_i = 0 for gamma = 0)
+    ph = np.stack([p[:, 0], p[:, 1], p[:, 0] ** 2, p[:, 0] * p[:, 1], p[:, 1] ** 2], -1)
+    w = ph.mean(axis=0) + e - ph  # x_i = f + e_i
+    return p, v, w
+
+
+def test_block_matches_symbolic_helper_and_own() -> None:
+    from hyswarm.symbolic.conditions import psi_condition_matrix
+
+    d = np.random.default_rng(0).normal(size=(3, 5, 5))
+    d = d @ np.swapaxes(d, -1, -2)
+    a = psi_condition_matrix(d, GAMMA, NU, 0.7, 0.3)
+    np.testing.assert_allclose(psi_block(d, GAMMA, NU, 0.7, 0.3), a, atol=0)
+    np.testing.assert_allclose(_own_block(d, GAMMA, NU, 0.7, 0.3), a, atol=0)
+
+
+def test_psi_dot_identity_against_finite_differences() -> None:
+    # the reconstructed identity of MODEL.md, checked against an independent vector field
+    rng = np.random.default_rng(1)
+    n = 6
+    adj = np.ones((n, n)) - np.eye(n)
+    adj[4, 5] = adj[5, 4] = 0.0  # complete graph minus one edge
+    lap = np.diag(adj.sum(axis=1)) - adj
+    b = rng.normal(size=(n, 2, 2)) + 2 * np.eye(2)
+    dl = rng.normal(size=(n, 5, 5))
+    dl = dl @ np.swapaxes(dl, -1, -2) * 0.1
+    f_star = rng.normal(size=5)
+    for _ in range(3):
+        p, v, w = _state(n, rng)
+        got = psi_dot_fd(p, v, w, f_star=f_star, Gamma=GAMMA, B=b, Delta=dl, L=lap, nu=NU)
+        ph = np.stack([p[:, 0], p[:, 1], p[:, 0] ** 2, p[:, 0] * p[:, 1], p[:, 1] ** 2], -1)
+        e = w + ph - ph.mean(axis=0)
+        dp = np.zeros((n, 5, 2))
+        dp[:, 0, 0] = dp[:, 1, 1] = 1
+        dp[:, 2, 0], dp[:, 3, 0], dp[:, 3, 1], dp[:, 4, 1] = (
+            2 * p[:, 0],
+            p[:, 1],
+            p[:, 0],
+            2 * p[:, 1],
+        )
+        y = np.einsum("nij,nj->ni", dp, v)
+        pred = (
+            -np.einsum("ni,nij,nj->", v, b + np.swapaxes(b, 1, 2), v)
+            - 2 * np.einsum("ni,nij,nj->", y, dl, y)
+            - 2 * (1 + NU) * np.trace(e.T @ lap @ e)
+            + 2 * np.einsum("ni,ij,nj->", e, M, y)
+        )
+        # central difference, h = 1e-6: relative error ~1e-8 on O(10-100) values
+        np.testing.assert_allclose(got, pred, rtol=1e-6, atol=1e-6)
+
+
+def test_condition_passes_above_threshold_and_bound_19_holds() -> None:
+    lam2 = 0.8
+    dl = 1.5 * M @ M / (2 * 2 * lam2)  # 1.5 x the eps = 2 lambda2 Schur bound
+    res = gain_condition(dl, GAMMA, lam2, nu=NU)
+    assert res.status == "pass" and res.margin is not None and res.margin > 1e-3
+    # (19) at random states of a graph with lambda2 >= 0.8 (complete graph, n=5: lambda2 = 5)
+    rng = np.random.default_rng(3)
+    n = 5
+    lap = _complete(n)
+    b = np.broadcast_to(2 * np.eye(2), (n, 2, 2))
+    dls = np.broadcast_to(dl, (n, 5, 5))
+    for _ in range(5):
+        p, v, w = _state(n, rng)
+        pd = psi_dot_fd(p, v, w, f_star=np.zeros(5), Gamma=GAMMA, B=b, Delta=dls, L=lap, nu=NU)
+        ph = np.stack([p[:, 0], p[:, 1], p[:, 0] ** 2, p[:, 0] * p[:, 1], p[:, 1] ** 2], -1)
+        e = w + ph - ph.mean(axis=0)
+        rhs = -np.sum(4 * v * v) - NU * res.eps * np.sum(e * e)
+        assert pd <= rhs + 1e-6 * max(1.0, abs(rhs))
+
+
+def test_condition_without_delta_fails_with_a_violating_state() -> None:
+    rng = np.random.default_rng(5)
+    n = 6
+    p = rng.normal(size=(n, 2))
+    lap = _complete(n)
+    chk = gain_condition_check(
+        np.zeros((n, 5, 5)),
+        GAMMA,
+        5.0,
+        nu=NU,
+        p=p,
+        L=lap,
+        B=np.broadcast_to(2 * np.eye(2), (n, 2, 2)),
+    )
+    assert chk.status == "fail"
+    cex = chk.data["counterexample"]
+    # replay: dPsi/dt + sum v^T (B + B^T) v > 0 at the returned state
+    pd = psi_dot_fd(
+        np.asarray(cex["p"]),
+        np.asarray(cex["v"]),
+        np.asarray(cex["w"]),
+        f_star=np.asarray(cex["f_star"]),
+        Gamma=GAMMA,
+        B=np.broadcast_to(2 * np.eye(2), (n, 2, 2)),
+        Delta=np.zeros((n, 5, 5)),
+        L=lap,
+        nu=NU,
+    )
+    assert pd + 4 * np.sum(np.asarray(cex["v"]) ** 2) > 0
+    w = np.asarray(cex["w"])
+    assert np.allclose(w.sum(axis=0), 0.0, atol=1e-9)  # sum e_i = 0 <=> sum w_i = 0
+
+
+def test_condition_at_limit_threshold_is_inconclusive() -> None:
+    lam2 = 0.8
+    dl = M @ M / (2 * 2 * (1 + NU) * lam2)  # the eps -> 0 infimum: Q singular for every eps > 0
+    res = gain_condition(dl, GAMMA, lam2, nu=NU)
+    assert res.status == "inconclusive"
+    n = 5
+    chk = gain_condition_check(
+        np.broadcast_to(dl, (n, 5, 5)),
+        GAMMA,
+        lam2,
+        nu=NU,
+        p=np.random.default_rng(0).normal(size=(n, 2)),
+        L=_complete(n),
+        B=np.broadcast_to(2 * np.eye(2), (n, 2, 2)),
+    )
+    assert chk.status == "inconclusive"
+
+
+def test_gamma_equal_one_plus_nu_needs_no_delta() -> None:
+    assert gain_condition(np.zeros((5, 5)), 2.0 * np.eye(5), 0.3, nu=1.0).status == "pass"
+    # with nu fixed elsewhere the cross term is back and the LMI fails
+    assert gain_condition(np.zeros((5, 5)), 2.0 * np.eye(5), 0.3, nu=1.5).status == "inconclusive"
+
+
+@pytest.mark.parametrize("eps", [0.1, 1.6])
+def test_minimal_delta_closed_form(eps: float) -> None:
+    lam2 = 0.8
+    c = 2 * (1 + NU) * lam2 - NU * eps
+    d, _, info = minimal_delta(GAMMA, lam2, nu=NU, eps=eps)
+    assert info.ok and d is not None
+    # Loewner-least element M^T M / (2c); solver accuracy ~1e-7
+    np.testing.assert_allclose(d, M.T @ M / (2 * c), atol=1e-6)
+    ds, _, _ = minimal_delta(GAMMA, lam2, nu=NU, eps=eps, structure="scalar")
+    assert ds is not None
+    np.testing.assert_allclose(ds[0, 0], np.linalg.eigvalsh(M.T @ M)[-1] / (2 * c), rtol=1e-6)
+    # just above passes, just below does not, at that eps
+    assert gain_condition(d * 1.01 + 1e-9 * np.eye(5), GAMMA, lam2, nu=NU, eps=eps).status == "pass"
+    assert gain_condition(d * 0.99, GAMMA, lam2, nu=NU, eps=eps).status == "inconclusive"
+
+
+def test_paper_schur_bound_matches_symbolic_delta_lower_bound() -> None:
+    from hyswarm.symbolic.conditions import delta_lower_bound
+
+    lam2 = 0.6
+    eps = 2 * lam2
+    d, _, _ = minimal_delta(GAMMA, lam2, nu=NU, eps=eps)
+    assert d is not None
+    np.testing.assert_allclose(d, delta_lower_bound(GAMMA, NU, eps), atol=1e-6)
+
+
+def test_counterexample_none_when_condition_holds() -> None:
+    lam2 = 5.0
+    n = 5
+    dl = 2.0 * M @ M / (2 * 2 * lam2)
+    cex = psi_counterexample(
+        np.random.default_rng(2).normal(size=(n, 2)),
+        _complete(n),
+        B=np.broadcast_to(2 * np.eye(2), (n, 2, 2)),
+        Delta=np.broadcast_to(dl, (n, 5, 5)),
+        Gamma=GAMMA,
+        nu=NU,
+    )
+    assert cex is None
