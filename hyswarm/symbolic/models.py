@@ -205,7 +205,7 @@ def agent_psi_dot(mode: str) -> sp.Expr:
         + 2 * (d.T * a.Gamma * (J * a.v - a.fstar_dot))[0]
         + 2 * (1 + a.nu) * (a.e.T * edot)[0]
     )
-    return sp.expand(expr)
+    return expr
 
 
 # ----------------------------------------------------------------------------- compiled models

@@ -277,31 +277,42 @@ CONDITION = (
 def _eq19_condition() -> Outcome:
     import sympy as sp
 
-    net = network2()
-    # Sum e = 0 (sum w = 0): substitute w_1 = -w_0; gamma = 0; fstar_dot = 0
-    sub = {wi1: -wi0 for wi0, wi1 in zip(net["W"][0], net["W"][1], strict=True)}
-    sub.update({net["gamma"]: 0, **{c: 0 for c in net["fsd"]}})
-    nu, eps, a = net["nu"], net["eps"], net["a"]
-    lam2 = 2 * a
-    lhs = net["psidot"] + sum(
-        (net["V"][i].T * (net["B"][i] + net["B"][i].T) * net["V"][i])[0] + nu * eps * (net["E"][i].T * net["E"][i])[0]
+    from .models import sym_matrix
+
+    # Abstract per-agent vectors: y_i = Dphi(p_i) v_i and e_i (eq19.psidot expresses Psidot in
+    # them); gamma = 0, f* constant and sum e = 0 (e_1 = -e_0) remove the other terms.
+    nu, eps, a = (
+        sp.Symbol("nu", positive=True),
+        sp.Symbol("epsilon", positive=True),
+        sp.Symbol("a", positive=True),
+    )
+    lam2 = 2 * a  # the one-edge graph with weight a
+    v = [sp.Matrix(sp.symbols(f"vx{i} vy{i}", real=True)) for i in range(2)]
+    y = [sp.Matrix(sp.symbols(f"y{i}_0:5", real=True)) for i in range(2)]
+    e0 = sp.Matrix(sp.symbols("e0_0:5", real=True))
+    e = [e0, -e0]
+    B = [sym_matrix(f"B{i}", 2) for i in range(2)]
+    Dl = [sym_matrix(f"Delta{i}", 5, symmetric=True) for i in range(2)]
+    M = (1 + nu) * sp.eye(5) - sym_matrix("Gamma", 5, symmetric=True)
+    Le = [a * (e[0] - e[1]), a * (e[1] - e[0])]
+    psidot = sum(
+        (-v[i].T * (B[i] + B[i].T) * v[i] - 2 * y[i].T * Dl[i] * y[i] + 2 * e[i].T * M * y[i]
+         - 2 * (1 + nu) * e[i].T * Le[i])[0]
         for i in range(2)
     )  # fmt: skip
+    W = sum((v[i].T * (B[i] + B[i].T) * v[i])[0] + nu * eps * (e[i].T * e[i])[0] for i in range(2))
     quad = sp.Integer(0)
     for i in range(2):
-        z = net["Y"][i].col_join(net["E"][i])
+        z = y[i].col_join(e[i])
         Q = sp.BlockMatrix(
-            [
-                [2 * net["Delta"][i], -net["M"].T],
-                [-net["M"], (2 * (1 + nu) * lam2 - nu * eps) * sp.eye(5)],
-            ]
+            [[2 * Dl[i], -M.T], [-M, (2 * (1 + nu) * lam2 - nu * eps) * sp.eye(5)]]
         ).as_explicit()
         quad += (z.T * Q * z)[0]
-    lap_gap = sum((net["E"][i].T * net["Le"][i])[0] for i in range(2)) - lam2 * sum(
-        (net["E"][i].T * net["E"][i])[0] for i in range(2)
+    lap_gap = sum((e[i].T * Le[i])[0] for i in range(2)) - lam2 * sum(
+        (e[i].T * e[i])[0] for i in range(2)
     )
-    identity = sp.expand((lhs + quad + 2 * (1 + nu) * lap_gap).subs(sub))
-    lap_gap0 = sp.expand(lap_gap.subs(sub))
+    identity = sp.expand(psidot + W + quad + 2 * (1 + nu) * lap_gap)
+    lap_gap0 = sp.expand(lap_gap)
     ok = identity == 0 and lap_gap0 == 0
     # Courant-Fischer on larger graphs: e^T L e >= lambda2 |e|^2 when sum e = 0
     rng = np.random.default_rng(20)
@@ -331,7 +342,7 @@ def _eq19_condition() -> Outcome:
         CONDITION,
         "With gamma = 0, constant f* and sum e = 0 the derived Psidot gives the identity "
         "Psidot + W = -sum_i z_i^T Q_i z_i - 2(1+nu)(e^T L e - lambda2 |e|^2), z_i = (Dphi_i v_i, e_i) "
-        f"(sympy on the generic 2-agent network: remainder {identity}); e^T L e >= lambda2|e|^2 for "
+        f"(sympy, generic gains, 2 agents, y_i and e_i free: remainder {identity}); e^T L e >= lambda2|e|^2 for "
         f"sum e = 0 (Courant-Fischer; min gap on 20 random 8-node graphs {cf:.2e}), hence Q_i >= 0 "
         "suffices (not necessary: y_i only spans range Dphi(p_i)). Inside: n = 4 complete, nu = 0.5, "
         f"Gamma = diag(1,2,.5,3,1.2), Delta = M^TM/(2eps) + 1e-6 I (margin {margin_in:.1e}): max "
