@@ -323,9 +323,9 @@ def _eq19_condition() -> Outcome:
         Wt = Wt + Wt.T + np.diag(np.ones(n - 1), 1) + np.diag(np.ones(n - 1), -1)
         Lr = np.diag(Wt.sum(1)) - Wt
         l2 = np.linalg.eigvalsh(Lr)[1]
-        e = rng.normal(size=(n, 5))
-        e -= e.mean(axis=0)
-        cf = min(cf, float(np.sum(e * (Lr @ e)) - l2 * np.sum(e * e)))
+        en = rng.normal(size=(n, 5))
+        en -= en.mean(axis=0)
+        cf = min(cf, float(np.sum(en * (Lr @ en)) - l2 * np.sum(en * en)))
     # inside / outside
     nu_n, lam2_n = 0.5, 4.0
     G = np.diag([1.0, 2.0, 0.5, 3.0, 1.2])
