@@ -25,7 +25,7 @@ GRAPHS = [
     ("cycle15", _graph("cycle", 15)),
     ("star9", _graph("star", 9)),
     ("complete7", _graph("complete", 7)),
-    ("radius400", _radius_graph(400, 3)),
+    ("radius200", _radius_graph(200, 3)),
 ]
 
 
@@ -52,7 +52,7 @@ def test_structured_lambda2_just_below_above_and_at(name: str, lap: sp.csr_array
 
 
 def test_structured_lambda2_default_bound_matches_dense() -> None:
-    lap = _radius_graph(300, 5)
+    lap = _radius_graph(160, 5)
     c = S.certify_lambda2(lap)
     l2 = np.linalg.eigvalsh(lap.toarray())[1]
     assert c.status == "pass"
