@@ -20,7 +20,11 @@ SCRIPTS = ["section3_moments", "section4_consensus", "section5_lyapunov", "secti
 # The audit's conclusions (what the derivations and counterexamples establish).  A change in the
 # code that flips one of these must be looked at, not just re-recorded.
 EXPECTED = {
-    "eq6": "conditional", "eq8": "proved", "eq9": "proved", "eq10": "conditional",
+    "eq6": "conditional",
+    "sec4.static": "proved",
+    "eq14.jacobi": "proved",
+    "eq15": "conditional",
+    "eq18.radial": "conditional", "eq8": "proved", "eq9": "proved", "eq10": "conditional",
     "eq11": "refuted", "eq12": "refuted", "eq13.tf": "proved", "eq13.steady": "conditional",
     "Hez.spectral": "proved", "Hez.hurwitz": "proved", "Hez.steady": "conditional",
     "eq14.derivation": "proved", "eq14.input": "refuted", "eq17.form": "proved",

@@ -463,3 +463,41 @@ def test_hybrid_switching_inside_monotone_outside_increases() -> None:
     assert inside.max() <= 1e-7  # solver tolerance 1e-10 on O(10) values
     outside = _switching_run(0.0, p, v, w, seed=1, t_end=0.05, active_frac=0.0)  # all in N
     assert outside.max() > 1e-4
+
+
+def test_eq15_inside_unique_minimum_outside_singular_or_unrealisable() -> None:
+    from scipy.optimize import minimize
+
+    def xi_min(G, fstar, n=4):
+        rng = np.random.default_rng(2)
+
+        def xi(flat):
+            d = moments.swarm_moments(flat.reshape(n, 2)) - fstar
+            return float(d @ G @ d)
+
+        return min(minimize(xi, rng.normal(size=2 * n), method="BFGS").fun for _ in range(3))
+
+    target = moments.moments_from_shape([1.0, -1.0], 0.4, 2.0, 0.5)
+    assert xi_min(np.diag([1.0, 2.0, 1.0, 1.0, 0.5]), target) < 1e-9
+    assert float(moments.realisability_margin(np.array([0.0, 0.0, 1.0, 2.0, 1.0]))) < 0
+    assert xi_min(np.eye(5), np.array([0.0, 0.0, 1.0, 2.0, 1.0])) > 0.1
+    G_sing = np.diag([1.0, 1.0, 1.0, 1.0, 0.0])
+    d = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
+    assert float(controller.xi(target + d, target, G_sing)) == 0.0  # f != f*, Xi = 0
+
+
+def test_eq18_radial_inside_grows_outside_flat() -> None:
+    fstar = np.array([0.0, 0.0, 3.0, 0.0, 3.0])
+    v = np.zeros((2, 2))
+    vals = {}
+    for name, G in (
+        ("pd", np.diag([1.0, 2.0, 0.5, 1.0, 3.0])),
+        ("singular", np.diag([1.0, 1.0, 0.0, 0.0, 0.0])),
+    ):
+        vals[name] = []
+        for R in (1.0, 10.0, 100.0):
+            p = np.array([[R, 0.0], [-R, 0.0]])
+            x = np.broadcast_to(moments.swarm_moments(p), (2, 5))  # exact estimates: E = 0
+            vals[name].append(float(controller.psi(v, x, moments.swarm_moments(p), fstar, G, 1.0)))
+    assert vals["pd"][0] < vals["pd"][1] < vals["pd"][2] and vals["pd"][2] > 1e6
+    assert max(vals["singular"]) == 0.0

@@ -451,7 +451,76 @@ def _eq17_bias() -> Outcome:
     )
 
 
+def _static() -> Outcome:
+    import sympy as sp
+
+    t = sp.Symbol("t", positive=True)
+    lam = sp.Symbol("lambda", positive=True)
+    xk = sp.Function("x_k")
+    sol = sp.dsolve(sp.Eq(xk(t).diff(t), -lam * xk(t)), xk(t), ics={xk(0): sp.Symbol("c")}).rhs
+    lim = sp.limit(sol, t, sp.oo)
+    ok = lim == 0
+    L = _random_laplacian(7, 4)
+    x0 = np.arange(7.0) ** 2
+    x50 = expm_mul(L, x0, 50.0)
+    err = float(np.abs(x50 - x0.mean()).max())
+    ok = ok and err < 1e-12
+    return Outcome(
+        "proved" if ok else "unknown",
+        "connected graph (lambda_2 > 0), as the paper assumes",
+        f"Per mode of xd = -Lx: x_k(t) = {sol} -> {lim} for lambda_k > 0, while the mode lambda_1 = 0 "
+        "(the mean) is constant, so x(t) -> (1/n) 1 1^T x(0). Random weighted 7-node graph, x(0)_i "
+        f"= i^2: |x(50) - mean x(0)| = {err:.1e}.",
+        {"latex": {"mode": latex(sol)}},
+    )
+
+
+def expm_mul(L: np.ndarray, x0: np.ndarray, t: float) -> np.ndarray:
+    """exp(-L t) x0 by the eigen-decomposition of the symmetric Laplacian."""
+    lam, V = np.linalg.eigh(L)
+    return np.asarray(V @ (np.exp(-lam * t) * (V.T @ x0)))
+
+
+def _jacobi() -> Outcome:
+    import sympy as sp
+
+    d = sp.Symbol("d", nonnegative=True)
+    row = d / (1 + d)  # infinity-norm row of (I + Deg)^-1 A for a node of degree d
+    gap = sp.simplify(1 - row)
+    ok = bool(sp.ask(sp.Q.positive(gap), sp.Q.nonnegative(d)))
+    rng = np.random.default_rng(141)
+    worst_rho, worst_res = 0.0, 0.0
+    for _ in range(10):
+        L = _random_laplacian(12, int(rng.integers(1 << 30)))
+        A = np.diag(np.diag(L)) - L
+        T = A / (1.0 + np.diag(L))[:, None]
+        worst_rho = max(worst_rho, float(np.abs(np.linalg.eigvals(T)).max()))
+        r = rng.normal(size=12)
+        x = np.zeros(12)
+        for _k in range(400):
+            x = (r + A @ x) / (1.0 + np.diag(L))
+        worst_res = max(worst_res, float(np.abs((np.eye(12) + L) @ x - r).max()))
+    ok = ok and worst_rho < 1 and worst_res < 1e-8
+    return Outcome(
+        "proved" if ok else "unknown",
+        None,
+        "Jacobi on (I + L) xdd = r: the iteration matrix (I + Deg)^-1 A has row sums d_i/(1+d_i), and "
+        f"1 - d/(1+d) = {gap} > 0, so its infinity norm is < 1 and the neighbour-to-neighbour "
+        "iteration converges for every graph (rate max d_i/(1+d_i): slow on high-degree nodes). "
+        f"10 random weighted 12-node graphs: spectral radius <= {worst_rho:.3f}, residual after 400 "
+        f"sweeps {worst_res:.1e}.",
+        {"max_spectral_radius": worst_rho, "latex": {"row_sum": latex(row)}},
+    )
+
+
 SPECS: list[Spec] = [
+    Spec(
+        "sec4.static",
+        "sec. 4, static consensus",
+        "xd = -Lx converges to the average of x(0)",
+        SECTION,
+        _static,
+    ),
     Spec("eq13.tf", "sec. 4, eq. (13)", "H_xz = s(sI + L)^-1 for xd = -Lx + zd", SECTION, _eq13_tf),
     Spec(
         "eq13.steady",
@@ -487,6 +556,13 @@ SPECS: list[Spec] = [
         "(14) is the per-agent form of H_xz = G(GI+L)^-1",
         SECTION,
         _eq14_derivation,
+    ),
+    Spec(
+        "eq14.jacobi",
+        "eq. (14), MODEL.md",
+        "a decentralised agent can solve the implicit (14) by Jacobi sweeps with its neighbours",
+        SECTION,
+        _jacobi,
     ),
     Spec(
         "eq14.input",

@@ -439,7 +439,116 @@ def _eq19_sumw() -> Outcome:
     )
 
 
+def _xi_min_over_swarms(
+    Gamma: np.ndarray, fstar: np.ndarray, *, n: int = 4, starts: int = 3
+) -> float:
+    """min over positions of Xi (15), by BFGS from a few random starts."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(15)
+
+    def xi(flat: np.ndarray) -> float:
+        d = nm.phi(flat.reshape(n, 2)).mean(axis=0) - fstar
+        return float(d @ Gamma @ d)
+
+    return min(minimize(xi, rng.normal(size=2 * n), method="BFGS").fun for _ in range(starts))
+
+
+def _eq15() -> Outcome:
+    import sympy as sp
+
+    from .models import sym_matrix
+
+    d = sp.Matrix(sp.symbols("d0:5", real=True))
+    G = sym_matrix("Gamma", 5, symmetric=True)
+    # Cholesky-type witness: Gamma = R^T R (R upper triangular, positive diagonal) => Xi = |R d|^2
+    R = sp.Matrix(5, 5, lambda i, j: sp.Symbol(f"r_{i}{j}", real=True) if j >= i else 0)
+    xi = (d.T * G * d)[0]
+    ok = (
+        sp.expand(xi.subs(dict(zip(list(G), list(R.T * R), strict=True))) - (R * d).dot(R * d)) == 0
+    )
+    inside = _xi_min_over_swarms(
+        np.diag([1.0, 1.0, 2.0, 1.0, 0.5]), np.array([1.0, -1.0, 3.0, -0.5, 2.0])
+    )
+    G_sing = np.diag([1.0, 1.0, 1.0, 1.0, 0.0])
+    fstar = np.array([0.0, 0.0, 3.0, 0.0, 3.0])
+    f_other = fstar + np.array([0.0, 0.0, 0.0, 0.0, 1.0])
+    xi_other = float((f_other - fstar) @ G_sing @ (f_other - fstar))
+    unreal = np.array([0.0, 0.0, 1.0, 2.0, 1.0])  # covariance [[1, 2], [2, 1]] is indefinite
+    out_unreal = _xi_min_over_swarms(np.eye(5), unreal)
+    ok = ok and inside < 1e-10 and xi_other == 0 and out_unreal > 0.1
+    return Outcome(
+        "conditional" if ok else "unknown",
+        "Gamma symmetric positive definite, and f* realisable (its covariance [[M2x - mu_x^2, "
+        "Mxy - mu_x mu_y], [., M2y - mu_y^2]] positive semidefinite)",
+        "For Gamma = R^T R (R invertible) Xi = |R(f - f*)|^2 (sympy), zero only at f = f*. Inside: "
+        f"a realisable f* is reached (min over 4-agent swarms {inside:.1e}). Outside: Gamma = "
+        "diag(1,1,1,1,0) gives Xi = 0 at f = f* + e5 != f*; f* = [0,0,1,2,1] (indefinite "
+        f"covariance) cannot be reached: min Xi over swarms = {out_unreal:.3f} > 0. The minimiser "
+        "is unique in f, not in p (every swarm with the same moments).",
+        {"counterexample": {"Gamma_singular": np.diag(G_sing), "f": f_other, "fstar": fstar,
+                            "unrealisable_fstar": unreal, "min_xi": out_unreal}},
+    )  # fmt: skip
+
+
+def _eq18_radial() -> Outcome:
+    import sympy as sp
+
+    u3, u5 = sp.symbols("u3 u5", real=True)
+    ok = sp.expand(2 * (u3**2 + u5**2) - (u3 + u5) ** 2 - (u3 - u5) ** 2) == 0
+    # Psi >= n lmin(Gamma) |f - f*|^2 >= n lmin/2 ((M2x + M2y) - (f*_3 + f*_5))^2, and
+    # M2x + M2y = (1/n) sum |p_i|^2 >= max|p_i|^2 / n
+    rng = np.random.default_rng(18)
+    n, G, fstar = 4, np.diag([1.0, 2.0, 0.5, 1.0, 3.0]), np.array([0.0, 0.0, 3.0, 0.0, 3.0])
+    lmin = float(np.linalg.eigvalsh(G)[0])
+    worst = np.inf
+    for R in (1.0, 10.0, 100.0):
+        for _ in range(20):
+            p = rng.normal(size=(n, 2)) * R
+            v, w = rng.normal(size=(n, 2)), rng.normal(size=(n, 5))
+            val = float(nm.psi(p, v, w, Gamma=G, nu=0.5, fstar=fstar))
+            s2 = float(np.sum(p * p)) / n
+            lower = n * lmin / 2 * (s2 - fstar[2] - fstar[4]) ** 2
+            worst = min(worst, val - lower)
+    G_sing = np.diag([1.0, 1.0, 0.0, 0.0, 0.0])
+    big = [float(nm.psi(np.array([[R, 0.0], [-R, 0.0]]), np.zeros((2, 2)),
+                        nm.phi(np.array([[R, 0.0], [-R, 0.0]])).mean(0) - nm.phi(np.array([[R, 0.0], [-R, 0.0]])),
+                        Gamma=G_sing, nu=1.0, fstar=fstar)) for R in (1.0, 1e3)]  # fmt: skip
+    ok = ok and worst >= -1e-9 and max(big) == 0.0
+    return Outcome(
+        "conditional" if ok else "unknown",
+        "Gamma positive definite",
+        "Psi >= |v|^2 + (1+nu)|E|^2 + n lmin(Gamma)|f - f*|^2 and 2(u3^2 + u5^2) >= (u3 + u5)^2 (sympy), "
+        "with M2x + M2y = (1/n) sum|p_i|^2: Psi -> infinity as |(p, v, E)| -> infinity, so a "
+        "non-increasing Psi (eq19.condition, eq24) bounds every signal. Random states at scales 1, "
+        f"10, 100 respect the lower bound (min slack {worst:.2e}). Outside: Gamma = diag(1,1,0,0,0) "
+        f"(only the centre weighted): agents at (+-R, 0), v = 0, E = 0 give Psi = {big[0]} for R = 1 "
+        f"and {big[1]} for R = 1000 -- the positions are not bounded by Psi.",
+        {
+            "counterexample": {
+                "Gamma_diag": [1.0, 1.0, 0.0, 0.0, 0.0],
+                "R": [1.0, 1000.0],
+                "psi": big,
+            }
+        },
+    )
+
+
 SPECS: list[Spec] = [
+    Spec(
+        "eq15",
+        "eq. (15)",
+        "Xi has the unique global minimum at f(p) = f*",
+        SECTION,
+        _eq15,
+    ),
+    Spec(
+        "eq18.radial",
+        "eq. (18)",
+        "Psi bounds all signals (radially unbounded in p, pdot, E)",
+        SECTION,
+        _eq18_radial,
+    ),
     Spec(
         "eq16.gradient",
         "eq. (16)",
