@@ -1,0 +1,303 @@
+"""Running a campaign on Dask, recording into SQLite, resuming after any interruption.
+
+:func:`run_campaign` opens (or, with ``resume``, re-opens and checks) the
+campaign in the database, submits the trials not yet recorded to Dask — a
+``LocalCluster(n_workers=K, threads_per_worker=1, processes=True)`` started for
+the run, or an existing scheduler — with a bounded number in flight, and stores
+each finished trial in its own transaction.  A killed worker's task is
+rescheduled by Dask (and resubmitted here if Dask gives up on it); a killed
+campaign process loses only the trials in flight, which ``--resume`` reruns.
+Then failing trials are shrunk and, on request, the falsification search runs.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..config import Config
+from ..verdict import Check, Result, combine
+from . import spec as _spec
+from . import trials as _trials
+from .db import CampaignDB
+
+__all__ = ["CampaignResult", "dask_client", "run_campaign", "THREAD_ENV"]
+
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""Set in every worker: one BLAS thread per single-threaded worker, no oversubscription."""
+
+Mapper = Callable[[Callable[..., Any], Sequence[tuple[Any, ...]]], list[Any]]
+
+
+@contextmanager
+def dask_client(
+    *, workers: int | None = None, scheduler: str | None = None, client: Any = None
+) -> Iterator[Any]:
+    """A ``distributed.Client``: ``client`` as given, one to ``scheduler``, or a local cluster."""
+    from distributed import Client, LocalCluster
+
+    if client is not None:
+        yield client
+        return
+    if scheduler is not None:
+        from ..errors import ConfigError
+
+        try:
+            c = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError("--scheduler", f"cannot reach {scheduler!r}: {exc}") from None
+        with c:
+            yield c
+        return
+    k = workers or os.cpu_count() or 1
+    with (
+        LocalCluster(
+            n_workers=k,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+            env=THREAD_ENV,
+        ) as cluster,
+        Client(cluster) as c,
+    ):
+        yield c
+
+
+def client_mapper(client: Any) -> Mapper:
+    """``mapper(fn, [args, ...]) -> [fn(*args), ...]`` evaluated in parallel on ``client``."""
+
+    def mapper(fn: Callable[..., Any], arglist: Sequence[tuple[Any, ...]]) -> list[Any]:
+        futs = [client.submit(fn, *a, pure=False) for a in arglist]
+        return list(client.gather(futs))
+
+    return mapper
+
+
+@dataclass
+class CampaignResult:
+    """What a campaign run did; :meth:`result` gives the verdict with its checks."""
+
+    campaign_id: int
+    db: str
+    trials: int
+    counts: dict[str, int]
+    failing_ids: list[int]
+    inconclusive_ids: list[int]
+    ran: int
+    wall_s: float
+    counterexamples: list[dict[str, Any]] = field(default_factory=list)
+    falsification: dict[str, Any] | None = None
+
+    @property
+    def trials_per_s(self) -> float:
+        return self.ran / self.wall_s if self.wall_s > 0 else 0.0
+
+    def result(self) -> Result:
+        fails = self.counts.get("fail", 0)
+        inc = self.counts.get("inconclusive", 0)
+        status = "fail" if fails else ("inconclusive" if inc else "pass")
+        ids = ", ".join(str(i) for i in self.failing_ids[:10])
+        checks = [
+            Check(
+                "campaign-trials",
+                f"{self.trials} random trials pass their checks",
+                status,  # type: ignore[arg-type]
+                None,
+                f"{fails} failed{f' (trial ids {ids})' if fails else ''}, {inc} inconclusive, "
+                f"{self.counts.get('pass', 0)} passed",
+                {
+                    "counts": self.counts,
+                    "failing_trial_ids": self.failing_ids,
+                    "inconclusive_trial_ids": self.inconclusive_ids,
+                    "counterexamples": self.counterexamples,
+                },
+            )
+        ]
+        if self.falsification is not None:
+            fz = self.falsification
+            found = fz.get("first_violation") is not None
+            checks.append(
+                Check(
+                    "falsification",
+                    f"falsification search ({fz['method']}) on objective {fz['objective']!r}",
+                    "fail" if found else "pass",
+                    fz.get("best_objective"),
+                    (
+                        f"violation after {fz['first_violation']} simulations (trial id "
+                        f"{fz.get('trial_id')})"
+                        if found
+                        else f"no violation in {fz['evaluations']} simulations"
+                    ),
+                    fz,
+                )
+            )
+        meta = {
+            "campaign_id": self.campaign_id,
+            "db": self.db,
+            "trials": self.trials,
+            "ran_this_session": self.ran,
+            "wall_s": self.wall_s,
+            "trials_per_s": self.trials_per_s,
+        }
+        return Result(tuple(checks), meta)
+
+
+def _submit_all(
+    client: Any,
+    db: CampaignDB,
+    cid: int,
+    todo: list[int],
+    base_raw: dict[str, Any],
+    spec_dict: dict[str, Any],
+    seed: int,
+    *,
+    progress: bool,
+    total: int,
+    failures: int,
+) -> int:
+    """Run the trials ``todo``; store each as it finishes. Returns how many were stored."""
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    nworkers = max(1, len(client.scheduler_info().get("workers", {})))
+    window = max(4, 3 * nworkers)
+    queue = iter(todo)
+    retries: dict[int, int] = {}
+    futures: dict[Any, int] = {}
+    ac = as_completed()
+
+    def submit(i: int) -> None:
+        fut = client.submit(_trials.random_trial, base_raw, spec_dict, seed, i, pure=False)
+        futures[fut] = i
+        ac.add(fut)
+
+    for i in queue:
+        submit(i)
+        if len(futures) >= window:
+            break
+    stored = 0
+    bar = tqdm(
+        total=total,
+        initial=total - len(todo),
+        unit="trial",
+        disable=not progress,
+        dynamic_ncols=True,
+        desc="campaign",
+    )
+    bar.set_postfix(failures=failures)
+    try:
+        for fut in ac:
+            i = futures.pop(fut)
+            try:
+                rec = fut.result()
+            except Exception as exc:  # a worker died too often (KilledWorker) or similar
+                retries[i] = retries.get(i, 0) + 1
+                if retries[i] <= 2:
+                    submit(i)
+                    continue
+                rec = {
+                    "params": {},
+                    "outcome": "inconclusive",
+                    "failed": [],
+                    "figures": {},
+                    "checks": [],
+                    "error": f"task lost: {type(exc).__name__}: {exc}",
+                    "wall_s": None,
+                }
+            if db.insert_trial(cid, "random", i, seed, rec) is not None:
+                stored += 1
+                failures += rec["outcome"] == "fail"
+            bar.update(1)
+            bar.set_postfix(failures=failures)
+            nxt = next(queue, None)
+            if nxt is not None:
+                submit(nxt)
+    finally:
+        bar.close()
+    return stored
+
+
+def run_campaign(
+    config: Config,
+    *,
+    trials: int,
+    db: str | Path,
+    seed: int = 0,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client: Any = None,
+    resume: bool = False,
+    falsify: bool = False,
+    progress: bool = True,
+) -> CampaignResult:
+    """Run (or resume) the campaign of ``config``'s ``[campaign]`` section.
+
+    Raises
+    ------
+    ConfigError
+        For an invalid ``[campaign]`` section (``campaign.<key>``), a resume
+        whose stored parameters differ (``--resume``), an unreachable scheduler.
+    """
+    from ..errors import ConfigError
+
+    if trials < 1:
+        raise ConfigError("--trials", f"expected a positive integer, got {trials}")
+    if seed < 0:
+        raise ConfigError("--seed", f"expected a non-negative integer, got {seed}")
+    spec = _spec.parse_spec(config.campaign, config)
+    base_raw = dict(config.raw)
+    spec_dict = dict(config.campaign or {})
+    t0 = time.perf_counter()
+    with CampaignDB(db) as store:
+        cid = store.open_campaign(config.name, base_raw, seed, trials, resume=resume)
+        todo = sorted(set(range(trials)) - store.done_indices(cid))
+        with dask_client(workers=workers, scheduler=scheduler, client=client) as c:
+            ran = 0
+            if todo:
+                ran = _submit_all(
+                    c,
+                    store,
+                    cid,
+                    todo,
+                    base_raw,
+                    spec_dict,
+                    seed,
+                    progress=progress,
+                    total=trials,
+                    failures=store.counts(cid).get("fail", 0),
+                )
+            wall = time.perf_counter() - t0
+            mapper = client_mapper(c)
+            fz = None
+            if falsify:
+                from .falsify import falsify_campaign
+
+                fz = falsify_campaign(store, cid, spec, config, seed, mapper)
+            from .shrink import shrink_failures
+
+            cex = shrink_failures(store, cid, spec, base_raw, mapper)
+        rows = store.trials(cid, kind="random")
+        res = CampaignResult(
+            campaign_id=cid,
+            db=str(db),
+            trials=trials,
+            counts=store.counts(cid),
+            failing_ids=[int(r["id"]) for r in rows if r["outcome"] == "fail"],
+            inconclusive_ids=[int(r["id"]) for r in rows if r["outcome"] == "inconclusive"],
+            ran=ran,
+            wall_s=wall,
+            counterexamples=cex,
+            falsification=fz,
+        )
+    return res
+
+
+def verdict_status(res: CampaignResult) -> str:
+    return combine(c.status for c in res.result().checks)

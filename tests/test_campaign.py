@@ -1,0 +1,399 @@
+"""Campaigns: the [campaign] section, trial draws, SQLite, shrinking, falsification, replay,
+and resuming after a killed worker and a killed campaign process."""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import pdist
+
+from hyswarm import graphs
+from hyswarm.campaign import (
+    CampaignDB,
+    build_config,
+    cli_main,
+    draw_trial,
+    parse_spec,
+    replay,
+    replay_main,
+)
+from hyswarm.campaign import falsify as fz
+from hyswarm.campaign import shrink as sh
+from hyswarm.campaign import spec as sp
+from hyswarm.campaign import trials as tr
+from hyswarm.config import config_from_dict
+from hyswarm.errors import ConfigError
+
+REPO = Path(__file__).resolve().parents[1]
+CHECKS = ["sim.psi-decrease", "sim.collision", "sim.clearance", "sim.finite"]
+
+BASE: dict[str, Any] = {
+    "name": "small",
+    "swarm": {"n": 4},
+    "network": {"topology": "complete"},
+    "estimator": {"kind": "pi"},
+    "gains": {"B": 2.0, "Gamma": 2.0, "nu": 1.0},
+    "reference": {"waypoints": [{"t": 0.0, "mu": [0.0, 0.0], "a1": 2.0, "a2": 2.0, "theta": 0.0}]},
+    "sim": {"t_end": 0.6, "max_step": 0.02},
+    "campaign": {
+        "n": [3, 6],
+        "topology": ["complete", "path", "radius", "erdos_renyi", "tree"],
+        "B": [1.0, 3.0],
+        "B_skew": [-0.5, 0.5],
+        "Gamma": [1.5, 2.5],
+        "Gamma_rotate": True,
+        "Delta": [0.0, 0.5],
+        "speed": [0.0, 0.5],
+        "box": [-3.0, 3.0],
+        "min_separation": 0.5,
+        "t_end": 0.6,
+        "max_step": 0.02,
+        "checks": CHECKS,
+        "shrink": 0,
+    },
+}
+
+# B = 0.1, Gamma = 0.2 far from (1 + nu) I, Delta = 0: Psi rises (the cross term of MODEL.md)
+FAILING: dict[str, Any] = {
+    **copy.deepcopy(BASE),
+    "name": "failing",
+    "gains": {"B": 0.1, "Gamma": 0.2, "nu": 1.0},
+    "sim": {"t_end": 1.5, "max_step": 0.02},
+    "campaign": {
+        "n": 6,
+        "topology": "complete",
+        "box": [-3.0, 3.0],
+        "min_separation": 0.5,
+        "t_end": 1.5,
+        "max_step": 0.02,
+        "checks": ["sim.psi-decrease"],
+        "shrink_budget": 12,
+    },
+}
+
+
+def serial(fn, arglist):
+    return [fn(*a) for a in arglist]
+
+
+def cfg(doc: dict[str, Any]):
+    return config_from_dict(copy.deepcopy(doc))
+
+
+# --------------------------------------------------------------------------- the [campaign] section
+
+
+@pytest.mark.parametrize(
+    ("patch", "field"),
+    [
+        ({"n": [1, 4]}, "campaign.n"),
+        ({"n": [5, 3]}, "campaign.n"),
+        ({"n": 2.5}, "campaign.n"),
+        ({"topology": ["ring"]}, "campaign.topology"),
+        ({"B": [2.0, 1.0]}, "campaign.B"),
+        ({"B": [0.0, 1.0]}, "campaign.B"),
+        ({"Gamma": "big"}, "campaign.Gamma"),
+        ({"Delta": [-1.0, 0.0]}, "campaign.Delta"),
+        ({"edge_probability": [0.2, 1.5]}, "campaign.edge_probability"),
+        ({"k_brake": [0.1, 1.0]}, "campaign.k_brake"),  # no [avoidance] in the base
+        ({"objective": "speed"}, "campaign.objective"),
+        ({"t_end": -1.0}, "campaign.t_end"),
+        ({"shrink": -1}, "campaign.shrink"),
+        ({"n": [40, 40], "min_separation": 2.0}, "campaign.box"),  # cannot fit
+        ({"bogus": 1}, "campaign.bogus"),
+    ],
+    ids=lambda x: json.dumps(x) if isinstance(x, dict) else x,
+)
+def test_bad_campaign_section_names_field(patch: dict, field: str) -> None:
+    doc = copy.deepcopy(BASE)
+    doc["campaign"].update(patch)
+    with pytest.raises(ConfigError) as exc:
+        c = cfg(doc)
+        parse_spec(c.campaign, c)
+    assert exc.value.field == field
+
+
+def test_missing_section_is_bad_input(tmp_path: Path) -> None:
+    doc = copy.deepcopy(BASE)
+    doc.pop("campaign")
+    with pytest.raises(ConfigError, match="campaign"):
+        parse_spec(None, cfg(doc))
+
+
+# --------------------------------------------------------------------------- drawing trials
+
+
+def test_trials_are_a_pure_function_of_seed_and_index() -> None:
+    c = cfg(BASE)
+    s = parse_spec(c.campaign, c)
+    a = [draw_trial(s, c, 7, i)[2] for i in range(12)]
+    b = [draw_trial(s, c, 7, i)[2] for i in reversed(range(12))][::-1]
+    assert json.dumps(a) == json.dumps(b)  # bit for bit, independent of order
+    assert json.dumps(draw_trial(s, c, 8, 0)[2]) != json.dumps(a[0])
+    assert len({p["topology"] for p in a}) >= 3
+
+
+def test_drawn_trials_respect_ranges_and_build_valid_configs() -> None:
+    c = cfg(BASE)
+    s = parse_spec(c.campaign, c)
+    for i in range(25):
+        _, u, p = draw_trial(s, c, 0, i)
+        assert np.all((u >= 0) & (u < 1))
+        assert 3 <= p["n"] <= 6
+        B = np.array(p["B"])
+        ev = np.linalg.eigvalsh((B + B.T) / 2)
+        assert 1.0 - 1e-12 <= ev[0] and ev[1] <= 3.0 + 1e-12
+        assert abs(B[1, 0] - B[0, 1]) / 2 <= 0.5 + 1e-12
+        g = np.linalg.eigvalsh(np.array(p["Gamma"]))
+        assert 1.5 - 1e-12 <= g[0] and g[-1] <= 2.5 + 1e-12
+        pos = np.array(p["p0"])
+        assert pdist(pos).min() >= 0.5 and np.all(np.abs(pos) <= 3.0)
+        assert np.all(np.linalg.norm(p["v0"], axis=1) <= 0.5 + 1e-12)
+        conf = build_config(c.raw, p)
+        assert conf.n == p["n"] and conf.campaign is None
+        np.testing.assert_array_equal(conf.swarm.p0, pos)
+        if p["topology"] == "radius":
+            L = graphs.laplacian(graphs.radius_edges(pos, p["radius"]), n=p["n"])
+        else:
+            L = graphs.laplacian(conf.network.edges, n=p["n"])
+        assert graphs.is_connected(L)
+
+
+# --------------------------------------------------------------------------- database
+
+
+def test_db_records_each_trial_once_and_checks_resume(tmp_path: Path) -> None:
+    c = cfg(BASE)
+    db = tmp_path / "c.sqlite"
+    with CampaignDB(db) as store:
+        cid = store.open_campaign("x", c.raw, 3, 10, resume=False)
+        rec = tr.random_trial(c.raw, c.campaign, 3, 0)
+        assert store.insert_trial(cid, "random", 0, 3, rec) is not None
+        assert store.insert_trial(cid, "random", 0, 3, rec) is None  # a redelivered task
+        assert store.done_indices(cid) == {0}
+        with pytest.raises(ConfigError) as exc:
+            store.open_campaign("x", c.raw, 3, 10, resume=False)
+        assert exc.value.field == "--resume"
+        assert store.open_campaign("x", c.raw, 3, 10, resume=True) == cid
+        with pytest.raises(ConfigError, match="seed 3 vs 4"):
+            store.open_campaign("x", c.raw, 4, 10, resume=True)
+        assert store.integrity() == "ok"
+        row = store.trial(1)
+        assert json.loads(row["figures_json"]) == rec["figures"]
+
+
+# --------------------------------------------------------------------------- shrink, falsify, replay
+
+
+def test_shrink_keeps_failing_with_fewer_agents_and_rounder_numbers() -> None:
+    c = cfg(FAILING)
+    s = parse_spec(c.campaign, c)
+    _, _, params = draw_trial(s, c, 0, 0)
+    rec = tr.evaluate(c.raw, params, checks=s.checks)
+    assert rec["outcome"] == "fail" and rec["failed"] == ["sim.psi-decrease"]
+    small, srec, spent, steps = sh.shrink(
+        c.raw, params, rec["failed"], checks=s.checks, mapper=serial, budget=12
+    )
+    assert srec is not None and steps >= 1 and spent <= 12
+    assert srec["outcome"] == "fail" and "sim.psi-decrease" in srec["failed"]
+    assert small["n"] < params["n"]
+    # the shrunk trial is self-contained: evaluating it again fails the same way
+    again = tr.evaluate(c.raw, small, checks=s.checks)
+    assert again["figures"] == srec["figures"]
+
+
+def test_falsification_climbs_into_a_violating_corner() -> None:
+    """Only B near its lower end with Gamma far from (1+nu)I and Delta = 0 violates."""
+    doc = copy.deepcopy(FAILING)
+    doc["campaign"].update(
+        {"n": 4, "B": [0.1, 3.0], "Gamma": [0.2, 2.0], "falsify_vary": ["B"], "falsify_popsize": 2}
+    )
+    c = cfg(doc)
+    s = parse_spec(c.campaign, c)
+    disc, u, _ = draw_trial(s, c, 0, 0)
+    u = u.copy()
+    u[:3] = 0.9  # start far from the violating corner
+    u[3:8] = 0.0  # Gamma = 0.2 I
+    res = fz.search(c.raw, c.campaign, s, disc, mapper=serial, method="de", budget=30, x0=u)
+    assert res["first_violation"] is not None, res
+    assert res["violation"]["outcome"] == "fail"
+    assert res["dimensions"] == 3
+
+
+def _args(**kw: Any) -> argparse.Namespace:
+    base = dict(
+        workers=None,
+        scheduler=None,
+        db=None,
+        seed=0,
+        resume=False,
+        falsify=False,
+        json=None,
+        no_progress=True,
+        report=None,
+    )
+    base.update(kw)
+    return argparse.Namespace(**base)
+
+
+def test_replay_reproduces_bit_for_bit_and_detects_tampering(tmp_path: Path, capsys) -> None:
+    c = cfg(FAILING)
+    db = tmp_path / "f.sqlite"
+    with CampaignDB(db) as store:
+        cid = store.open_campaign(c.name, c.raw, 0, 1, resume=False)
+        store.insert_trial(cid, "random", 0, 0, tr.random_trial(c.raw, c.campaign, 0, 0))
+    out = tmp_path / "r.json"
+    assert replay_main(_args(db=str(db), trial_id=1, json=str(out))) == 1  # the failure, again
+    doc = json.loads(out.read_text())
+    assert doc["verdict"] == "fail"
+    ident = [ch for ch in doc["checks"] if ch["id"] == "replay-identical"][0]
+    assert ident["status"] == "pass"
+    assert replay(db, 1).reproduced
+    con = sqlite3.connect(db)
+    figs = json.loads(con.execute("SELECT figures_json FROM trials WHERE id = 1").fetchone()[0])
+    figs["Xi"] = np.nextafter(figs["Xi"], np.inf)  # one ulp
+    con.execute("UPDATE trials SET figures_json = ? WHERE id = 1", (json.dumps(figs),))
+    con.commit()
+    con.close()
+    rp = replay(db, 1)
+    assert not rp.reproduced and any(d.startswith("Xi") for d in rp.differences)
+    assert replay_main(_args(db=str(db), trial_id=1)) == 3
+    with pytest.raises(ConfigError, match="trial_id"):
+        replay(db, 99)
+
+
+# --------------------------------------------------------------------------- Dask: run, kill, resume
+
+
+def test_local_cluster_campaign_cli(tmp_path: Path) -> None:
+    path = tmp_path / "c.toml"
+    doc = copy.deepcopy(FAILING)
+    doc["campaign"].update({"n": [3, 4], "shrink": 1, "shrink_budget": 4})
+    path.write_text(_toml(doc))
+    out = tmp_path / "c.json"
+    db = tmp_path / "c.sqlite"
+    code = cli_main(_args(config=str(path), trials=3, workers=1, db=str(db), json=str(out)))
+    res = json.loads(out.read_text())
+    assert code == 1 and res["verdict"] == "fail"
+    data = res["checks"][0]["data"]
+    assert data["counts"]["fail"] == 3
+    cex = data["counterexamples"][0]
+    assert cex["trial_id"] == data["failing_trial_ids"][0]
+    if cex["shrunk_id"] is not None:
+        assert replay(db, cex["shrunk_id"]).reproduced
+
+
+def _toml(doc: dict[str, Any]) -> str:
+    """A tiny TOML writer for the test documents (tables of scalars, lists, inline tables)."""
+
+    def val(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + " }"
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return repr(v)
+
+    lines = [f"{k} = {val(v)}" for k, v in doc.items() if not isinstance(v, dict)]
+    for k, v in doc.items():
+        if isinstance(v, dict):
+            lines.append(f"[{k}]")
+            lines += [f"{a} = {val(b)}" for a, b in v.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _count(db: Path) -> int:
+    if not db.exists():
+        return 0
+    con = sqlite3.connect(db, timeout=30)
+    try:
+        return int(con.execute("SELECT COUNT(*) FROM trials WHERE kind='random'").fetchone()[0])
+    except sqlite3.OperationalError:
+        return 0
+    finally:
+        con.close()
+
+
+def _wait_for(db: Path, k: int, proc: subprocess.Popen, timeout: float = 60.0) -> int:
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        n = _count(db)
+        if n >= k or proc.poll() is not None:
+            return n
+        time.sleep(0.1)
+    raise AssertionError(f"no {k} trials after {timeout} s")
+
+
+def test_killed_worker_and_killed_campaign_resume_to_exactly_n(tmp_path: Path) -> None:
+    from distributed import Client, LocalCluster
+
+    N = 30
+    path = tmp_path / "c.toml"
+    doc = copy.deepcopy(BASE)
+    doc["campaign"]["t_end"] = 1.0
+    path.write_text(_toml(doc))
+    db = tmp_path / "k.sqlite"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        cmd = [sys.executable, "-m", "hyswarm", "campaign", str(path), "--trials", str(N)]
+        cmd += ["--db", str(db), "--scheduler", cluster.scheduler_address, "--no-progress"]
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        try:
+            _wait_for(db, 3, proc)
+            worker_pids = list(client.run(os.getpid).values())
+            os.kill(worker_pids[0], signal.SIGKILL)  # a worker dies mid-trial
+            seen = _wait_for(db, 10, proc)
+            assert proc.poll() is None, proc.communicate()
+            os.kill(proc.pid, signal.SIGKILL)  # then the campaign process itself
+            proc.wait(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        partial = _count(db)
+        assert seen <= partial < N
+        con = sqlite3.connect(db)
+        assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        con.close()
+        client.wait_for_workers(2, timeout=60)  # the nanny restarted the killed worker
+        code = cli_main(
+            _args(
+                config=str(path),
+                trials=N,
+                db=str(db),
+                scheduler=cluster.scheduler_address,
+                resume=True,
+            )
+        )
+    assert code == 0
+    con = sqlite3.connect(db)
+    rows = con.execute("SELECT trial_index FROM trials WHERE kind='random'").fetchall()
+    assert sorted(r[0] for r in rows) == list(range(N))  # exactly N distinct trials
+    assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    # the resumed trials equal a fresh draw of the same (seed, index)
+    c = cfg(doc)
+    s = parse_spec(c.campaign, c)
+    k = N - 1
+    stored = con.execute("SELECT params_json FROM trials WHERE trial_index = ?", (k,)).fetchone()
+    assert json.loads(stored[0]) == json.loads(json.dumps(sp.draw_trial(s, c, 0, k)[2]))
+    con.close()
