@@ -151,3 +151,13 @@ def test_cli_entry_point_exit_codes(tmp_path) -> None:
     )  # fmt: skip
     assert ok.returncode == 0, ok.stderr
     assert json.loads((tmp_path / "a.json").read_text())["obligations"][0]["status"] == "proved"
+
+
+def test_proofs_readme_lists_every_obligation_with_its_status() -> None:
+    text = (ROOT / "proofs" / "README.md").read_text()
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) >= 3 and cells[0].startswith("`"):
+            rows[cells[0].strip("`")] = cells[2]
+    assert rows == EXPECTED

@@ -347,7 +347,9 @@ def _eq19_condition() -> Outcome:
         "suffices (not necessary: y_i only spans range Dphi(p_i)). Inside: n = 4 complete, nu = 0.5, "
         f"Gamma = diag(1,2,.5,3,1.2), Delta = M^TM/(2eps) + 1e-6 I (margin {margin_in:.1e}): max "
         f"(Psidot - bound)/scale over 80 random states = {gap_in:.2e} <= 0. Outside: Delta = 0 "
-        f"(margin {margin_out:.2f}) and the eq19 counterexample violates it.",
+        f"(margin {margin_out:.2f}) and the eq19 counterexample violates it. For a radius graph "
+        "the identity holds at each instant with L(t), so lambda2 must be the smallest over the "
+        "graphs visited; a disconnection (lambda2 = 0) voids it (the e-block becomes -nu eps I).",
         {
             "condition_latex": r"\begin{bmatrix}2\Delta_i & -M^T\\ -M & (2(1+\nu)\lambda_2-\nu\epsilon)I\end{bmatrix}\succeq0,\ M=(1+\nu)I-\Gamma",
             "inside": {"nu": nu_n, "lambda2": lam2_n, "eps": eps_n, "Gamma_diag": [1.0, 2.0, 0.5, 3.0, 1.2],
@@ -543,18 +545,18 @@ SPECS: list[Spec] = [
         _eq15,
     ),
     Spec(
-        "eq18.radial",
-        "eq. (18)",
-        "Psi bounds all signals (radially unbounded in p, pdot, E)",
-        SECTION,
-        _eq18_radial,
-    ),
-    Spec(
         "eq16.gradient",
         "eq. (16)",
         "the last term of (16) follows the gradient of Xi",
         SECTION,
         _eq16_gradient,
+    ),
+    Spec(
+        "eq18.radial",
+        "eq. (18)",
+        "Psi bounds all signals (radially unbounded in p, pdot, E)",
+        SECTION,
+        _eq18_radial,
     ),
     Spec(
         "eq19.psidot",
