@@ -167,3 +167,25 @@ def test_unknown_mode_is_rejected() -> None:
         c = _case(0)
         models.psi_dot(c["p"], c["v"], c["w"], c["L"], B=c["B"], Delta=c["Delta"], Gamma=c["Gamma"],
                        nu=1.0, fstar=c["fstar"], modes=["N"])  # fmt: skip
+
+
+def test_ramp_error_model_holds_along_estimator_14() -> None:
+    # network form of (14): (I+L) xdd = -2 alpha L xd - alpha^2 L x + zdd, z = phi(p)
+    c = _case(8)
+    rng = np.random.default_rng(8)
+    n, alpha, L = 5, 0.8, c["L"]
+    p, v, a = c["p"], c["v"], rng.normal(size=(n, 2))
+    x, xd = rng.normal(size=(n, 5)), rng.normal(size=(n, 5))
+    J = numeric.dphi(p)
+    zd = np.einsum("nij,nj->ni", J, v)
+    zdd = np.einsum("nij,nj->ni", J, a) + np.stack(
+        [0 * v[:, 0], 0 * v[:, 0], 2 * v[:, 0] ** 2, 2 * v[:, 0] * v[:, 1], 2 * v[:, 1] ** 2], -1
+    )
+    xdd = np.linalg.solve(np.eye(n) + L, -2 * alpha * L @ xd - alpha**2 * L @ x + zdd)
+    f = numeric.phi(p).mean(axis=0)
+    e, ed, edd = x - f, xd - zd.mean(axis=0), xdd - zdd.mean(axis=0)
+    res = models.ramp_error_fn()(p, v, a, e, ed, edd, L, alpha=alpha)
+    np.testing.assert_allclose(res, 0.0, atol=1e-12)
+    # and the residual sees a wrong acceleration (the Hessian terms matter)
+    bad = models.ramp_error_fn()(p, np.zeros_like(v), a, e, ed, edd, L, alpha=alpha)
+    assert np.abs(bad).max() > 1e-3

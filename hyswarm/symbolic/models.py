@@ -32,6 +32,8 @@ __all__ = [
     "mode_transfer_function",
     "phi_sym",
     "psi_dot",
+    "ramp_error_fn",
+    "ramp_error_relation",
     "skew",
     "sym_matrix",
 ]
@@ -354,6 +356,71 @@ def estimator_error_fn() -> Callable[..., NDArray[np.float64]]:
         return _stack(fn(*args), n)
 
     return edot
+
+
+def ramp_error_relation() -> sp.Matrix:
+    r"""Agent i's error relation for the ramp estimator (14), zero along its trajectories.
+
+    From :math:`(I+L)\ddot x = -2\alpha L\dot x - \alpha^2 L x + \ddot z` with
+    :math:`e = x - \mathbf 1 f^T` and :math:`L\mathbf 1 = 0`:
+    :math:`\ddot e_i + (L\ddot e)_i + 2\alpha (L\dot e)_i + \alpha^2 (Le)_i
+    - (\ddot z_i - \ddot f) = 0`, where
+    :math:`\ddot z_i = D\phi(p_i)\ddot p_i + [0, 0, 2v_x^2, 2v_xv_y, 2v_y^2]` is *not* the
+    acceleration alone (obligation ``eq14.input``).  Symbols: ``edd``, ``Ledd``, ``Led``,
+    ``Le`` (neighbour sums), ``fdd``, ``a`` (acceleration), ``alpha``.
+    """
+    a = agent_symbols()
+    alpha = sp.Symbol("alpha", positive=True)
+    edd, Ledd, Led, fdd = _vec("edd", 5), _vec("Ledd", 5), _vec("Led", 5), _vec("fdd", 5)
+    acc = _vec("a", 2)
+    zdd = dphi_sym(a.p) * acc + sp.Matrix(
+        [0, 0, 2 * a.v[0] ** 2, 2 * a.v[0] * a.v[1], 2 * a.v[1] ** 2]
+    )
+    return edd + Ledd + 2 * alpha * Led + alpha**2 * a.Le - (zdd - fdd)
+
+
+@functools.cache
+def _ramp_compiled() -> Callable[..., Any]:
+    a = agent_symbols()
+    names = ["edd", "Ledd", "Led", "fdd"]
+    syms = [*a.p, *a.v, *_vec("a", 2), *a.Le]
+    for nm_ in names:
+        syms += list(_vec(nm_, 5))
+    syms.append(sp.Symbol("alpha", positive=True))
+    return sp.lambdify(syms, list(ramp_error_relation()), modules="numpy", cse=True)
+
+
+def ramp_error_fn() -> Callable[..., NDArray[np.float64]]:
+    """Compiled :func:`ramp_error_relation`: ``residual(p, v, a, e, ed, edd, L, *, alpha)`` -> (n,5)."""
+    fn = _ramp_compiled()
+
+    def residual(
+        p: ArrayLike,
+        v: ArrayLike,
+        a: ArrayLike,
+        e: ArrayLike,
+        ed: ArrayLike,
+        edd: ArrayLike,
+        L: ArrayLike,
+        *,
+        alpha: float,
+    ) -> NDArray[np.float64]:
+        p, v, a, e, ed, edd = (np.asarray(x_, dtype=float) for x_ in (p, v, a, e, ed, edd))
+        n = p.shape[0]
+        Lm = np.asarray(L, dtype=float)
+        x_, y_ = p[:, 0], p[:, 1]
+        zdd = np.stack(
+            [a[:, 0], a[:, 1], 2 * x_ * a[:, 0] + 2 * v[:, 0] ** 2,
+             y_ * a[:, 0] + x_ * a[:, 1] + 2 * v[:, 0] * v[:, 1], 2 * y_ * a[:, 1] + 2 * v[:, 1] ** 2],
+            axis=-1,
+        )  # fmt: skip
+        fdd = np.broadcast_to(zdd.mean(axis=0), (n, 5))
+        cols = [p[:, 0], p[:, 1], v[:, 0], v[:, 1], a[:, 0], a[:, 1]]
+        for arr in (Lm @ e, edd, Lm @ edd, Lm @ ed, fdd):
+            cols += [arr[:, k] for k in range(5)]
+        return _stack(fn(*cols, float(alpha)), n)
+
+    return residual
 
 
 def agent_psi_dot_fn(mode: str) -> Callable[..., Any]:
