@@ -186,7 +186,7 @@ def _path(n):
     return np.diag(A.sum(1)) - A
 
 
-def test_eq13_inside_step_outside_ramp() -> None:
+def test_eq13_steady_inside_step_outside_ramp() -> None:
     n = 4
     L = _path(n)
     c = np.array([1.0, 0.0, -2.0, 0.5])
@@ -211,7 +211,7 @@ def _eq14_network(L, alpha, zdd, t_end):
     return solve_ivp(rhs, (0, t_end), np.zeros(2 * n), rtol=1e-10, atol=1e-12).y[:n, -1]
 
 
-def test_hez_inside_ramp_outside_three_poles() -> None:
+def test_hez_steady_inside_ramp_outside_three_poles() -> None:
     n, alpha = 4, 0.9
     L = _path(n)
     c = np.array([1.0, -1.0, 0.5, 0.0])
@@ -346,7 +346,7 @@ def _condition_case(seed):
 
 
 @pytest.mark.parametrize("seed", range(3))
-def test_eq19_condition_inside_holds_outside_fails(seed) -> None:
+def test_eq19_condition_and_eq23_inside_holds_outside_fails(seed) -> None:
     rng, G, n, nu, L, lam2 = _condition_case(seed)
     eps = 2 * lam2
     Din = delta_lower_bound(G, nu, eps) + 1e-8 * np.eye(5)
@@ -501,3 +501,22 @@ def test_eq18_radial_inside_grows_outside_flat() -> None:
             vals[name].append(float(controller.psi(v, x, moments.swarm_moments(p), fstar, G, 1.0)))
     assert vals["pd"][0] < vals["pd"][1] < vals["pd"][2] and vals["pd"][2] > 1e6
     assert max(vals["singular"]) == 0.0
+
+
+def test_every_refuted_and_conditional_obligation_has_a_recheck_here() -> None:
+    """Guards the rule: a finding without an independent numeric re-check is not done."""
+    import inspect
+    import sys
+
+    from .test_symbolic_audit import EXPECTED
+
+    names = [
+        n
+        for n, _ in inspect.getmembers(sys.modules[__name__], inspect.isfunction)
+        if n.startswith("test_")
+    ]
+    for oid, status in EXPECTED.items():
+        if status in ("refuted", "conditional"):
+            key = oid.lower().replace(".", "_")
+            assert any(key in n for n in names), f"no re-check test for {oid} ({status})"
+    assert set(REFUTED) == {k for k, v in EXPECTED.items() if v == "refuted"}

@@ -47,6 +47,8 @@ def _deadline(seconds: float) -> Iterator[None]:
     use_alarm = threading.current_thread() is threading.main_thread() and hasattr(
         signal, "setitimer"
     )
+    if use_alarm and signal.getitimer(signal.ITIMER_REAL)[0] > 0:
+        use_alarm = False  # somebody else's timer is running: do not clobber it (post-hoc check)
     if not use_alarm or seconds <= 0:
         yield
         return
