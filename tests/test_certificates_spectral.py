@@ -69,6 +69,14 @@ def test_structured_lambda2_disconnected_is_fail() -> None:
     assert chk.status == "fail"
 
 
+def test_nonpositive_bound_is_a_theorem_for_laplacians_only() -> None:
+    lap = _graph("path", 5)
+    assert S.certify_lambda2(lap, 0.0).status == "pass"
+    not_lap = lap.toarray()
+    not_lap[0, 1] = not_lap[1, 0] = 0.5  # positive off-diagonal: not a Laplacian
+    assert S.certify_lambda2(not_lap, -1.0).status == "inconclusive"
+
+
 def test_ldl_inertia_matches_eigenvalues() -> None:
     rng = np.random.default_rng(0)
     n = 60

@@ -291,12 +291,17 @@ def _inertia_at(a: sp.csc_array, sign: float, shift: float, s: float) -> Inertia
     return inert
 
 
-def _margins(s0: float, room: float) -> list[float]:
-    """Rounding margins to try: s0, 10 s0, ... while below half the room left by the estimate."""
-    out = [s0]
-    while out[-1] * 10 < 0.5 * room and len(out) < 6:
-        out.append(out[-1] * 10)
-    return out
+def _next_margin(s_try: float, inert: Inertia, room: float) -> float | None:
+    """Next rounding margin after an unverified factorisation, or None when out of room.
+
+    Grows to twice the observed residual bound (at least 10x), and must stay below half
+    the gap ``room`` between the bound asked about and the estimate (a larger shift
+    would move past the eigenvalue and the inertia test could no longer succeed).
+    """
+    nxt = max(10.0 * s_try, 2.0 * inert.residual_bound)
+    if not np.isfinite(nxt) or nxt >= 0.5 * room:
+        return None
+    return nxt
 
 
 # --------------------------------------------------------------------------- structured path
@@ -328,9 +333,10 @@ class SpectralCertificate:
 
 
 def _rounding_margin(a: sp.csc_array) -> float:
-    # Generous multiple of the round-off of a factorisation of a matrix of this size/scale.
+    # Starting rounding margin: ~50x the unit round-off times the matrix scale; raised
+    # adaptively (:func:`_next_margin`) when the observed residual bound is larger.
     scale = float(abs(a).sum(axis=1).max()) if a.nnz else 1.0
-    return 1e-9 * max(scale, 1.0)
+    return 1e-14 * max(scale, 1.0)
 
 
 def certify_lambda2(
@@ -352,8 +358,9 @@ def certify_lambda2(
     rel_margin : float, keyword-only
         Relative gap left below the estimate when ``t`` is not given.
     rounding_margin : float, keyword-only
-        The shift ``s`` of the module docstring (default ``1e-9 * max(1, ||L||_inf)``);
-        the residual bound of the factorisation must not exceed it.
+        Starting shift ``s`` of the module docstring (default ``1e-14 * max(1, ||L||_inf)``,
+        raised to twice the observed residual bound while it stays below half the gap
+        to the estimate); the residual bound of the factorisation must not exceed it.
 
     Returns
     -------
@@ -369,34 +376,43 @@ def certify_lambda2(
     if t is None:
         t = estimate * (1.0 - rel_margin)
     s = _rounding_margin(a) if rounding_margin is None else float(rounding_margin)
-    eye = sp.eye_array(n, format="csc")
     if t <= 0:
-        # lambda_2 >= 0 >= t holds for every Laplacian (L is PSD): nothing to factor,
-        # but confirm PSD-ness of L (all pivots of L + s I non-negative) for honesty.
-        inert = ldl_inertia(a + s * eye)
-        ok = inert.valid and inert.n_neg == 0 and inert.n_zero == 0 and inert.residual_bound <= s
-        status: Status = "pass" if ok else "inconclusive"
+        # lambda_2 >= 0 >= t for every Laplacian: symmetric, non-positive off-diagonal,
+        # zero row sums => diagonally dominant with non-negative diagonal => PSD.  The
+        # structure is checked exactly (up to round-off in the row sums); no factorisation.
+        coo = sp.coo_array(a)
+        off = coo.row != coo.col
+        sym_ok = abs(a - a.T).max() == 0 if a.nnz else True
+        rows = np.abs(np.asarray(a.sum(axis=1)).ravel())
+        scale = float(abs(a).sum(axis=1).max()) if a.nnz else 1.0
+        lap_ok = bool(sym_ok and np.all(coo.data[off] <= 0) and np.all(rows <= 1e-12 * scale))
+        inert = Inertia(0, 0, n, 0.0, lap_ok, 0.0, 0)
+        status: Status = "pass" if lap_ok else "inconclusive"
         return SpectralCertificate(
-            status, float(t), estimate, -s, s, inert, time.perf_counter() - t0
+            status, float(t), estimate, 0.0, 0.0, inert, time.perf_counter() - t0
         )
     room = estimate - t if np.isfinite(estimate) else 0.0
+    s_try: float | None = s
     up = None
-    for s_try in _margins(s, room):
+    while s_try is not None:
         up = _inertia_at(a, 1.0, t + s_try, s_try)
-        if _verified(up, s_try) and up.n_neg == 1:
-            return SpectralCertificate(
-                "pass", float(t), estimate, t + s_try, s_try, up, time.perf_counter() - t0
-            )
-        if _verified(up, s_try) and up.n_neg >= 2:
+        if _verified(up, s_try):
+            if up.n_neg == 1:
+                return SpectralCertificate(
+                    "pass", float(t), estimate, t + s_try, s_try, up, time.perf_counter() - t0
+                )
             break  # shift already past lambda_2: larger margins cannot help
-    for s_try in _margins(s, -room):
+        s_try = _next_margin(s_try, up, room)
+    s_try = s
+    while s_try is not None:
         down = _inertia_at(a, 1.0, t - s_try, s_try)
-        if _verified(down, s_try) and down.n_neg >= 2:
-            return SpectralCertificate(
-                "fail", float(t), estimate, t - s_try, s_try, down, time.perf_counter() - t0
-            )
-        if _verified(down, s_try) and down.n_neg == 1:
+        if _verified(down, s_try):
+            if down.n_neg >= 2:
+                return SpectralCertificate(
+                    "fail", float(t), estimate, t - s_try, s_try, down, time.perf_counter() - t0
+                )
             break
+        s_try = _next_margin(s_try, down, -room)
     assert up is not None
     return SpectralCertificate(
         "inconclusive", float(t), estimate, t + s, s, up, time.perf_counter() - t0
@@ -453,23 +469,27 @@ def certify_lambda_max(
         t = estimate * (1.0 + rel_margin)
     s = _rounding_margin(a) if rounding_margin is None else float(rounding_margin)
     room = t - estimate if np.isfinite(estimate) else 0.0
+    s_try: float | None = s
     low = None
-    for s_try in _margins(s, room):
+    while s_try is not None:
         low = _inertia_at(a, -1.0, t - s_try, s_try)  # (t - s) I - L
-        if _verified(low, s_try) and low.n_neg == 0:
-            return SpectralCertificate(
-                "pass", float(t), estimate, t - s_try, s_try, low, time.perf_counter() - t0
-            )
         if _verified(low, s_try):
+            if low.n_neg == 0:
+                return SpectralCertificate(
+                    "pass", float(t), estimate, t - s_try, s_try, low, time.perf_counter() - t0
+                )
             break
-    for s_try in _margins(s, -room):
+        s_try = _next_margin(s_try, low, room)
+    s_try = s
+    while s_try is not None:
         high = _inertia_at(a, -1.0, t + s_try, s_try)
-        if _verified(high, s_try) and high.n_neg >= 1:
-            return SpectralCertificate(
-                "fail", float(t), estimate, t + s_try, s_try, high, time.perf_counter() - t0
-            )
         if _verified(high, s_try):
+            if high.n_neg >= 1:
+                return SpectralCertificate(
+                    "fail", float(t), estimate, t + s_try, s_try, high, time.perf_counter() - t0
+                )
             break
+        s_try = _next_margin(s_try, high, -room)
     assert low is not None
     return SpectralCertificate(
         "inconclusive", float(t), estimate, t - s, s, low, time.perf_counter() - t0
