@@ -80,3 +80,24 @@ def test_radius_ramp_config_switching_fail(tmp_path: Path) -> None:
 def test_missing_file_is_bad_input(tmp_path: Path) -> None:
     with pytest.raises(ConfigError):
         cli_main(Namespace(config=str(tmp_path / "nope.toml"), json=None))
+
+
+def test_avoidance_section_adds_the_mode_cqlf(tmp_path: Path) -> None:
+    text = (
+        GOOD
+        + """
+[avoidance]
+r_s = 2.0
+alpha_s_deg = 60.0
+k_gyro = 1.0
+k_brake = 0.5
+agents_as_obstacles = true
+safety_radius = 0.1
+obstacles = [{ kind = "circle", center = [8.0, 8.0], radius = 1.0 }]
+"""
+    )
+    checks = {c.id: c for c in run_checks(load_config(_write(tmp_path, text)))}
+    chk = checks["avoidance.cqlf"]
+    assert chk.status == "pass"
+    assert chk.data["d_min"] == 0.1
+    assert len(chk.data["points"]) == 5

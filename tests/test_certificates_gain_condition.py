@@ -195,3 +195,9 @@ def test_counterexample_none_when_condition_holds() -> None:
         nu=NU,
     )
     assert cex is None
+
+
+def test_forgetting_factor_makes_the_check_inconclusive() -> None:
+    # the derivation of (19) needs gamma = 0; with gamma > 0 nothing is claimed either way
+    chk = gain_condition_check(np.zeros((5, 5)), 2.0 * np.eye(5), 0.5, nu=1.0, gamma=0.1)
+    assert chk.status == "inconclusive"

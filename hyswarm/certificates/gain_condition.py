@@ -303,6 +303,24 @@ def psi_dot_fd(
     return (plus - minus) / (2 * h)
 
 
+def _fiedler(lap: Any) -> tuple[float, Array]:
+    """(lambda2, unit Fiedler vector): dense ``eigh`` up to 2000 nodes, else shift-invert Lanczos."""
+    n = lap.shape[0]
+    if n <= 2000:
+        dense = lap.toarray() if hasattr(lap, "toarray") else np.asarray(lap)
+        w_l, u_l = np.linalg.eigh(dense)
+        return float(w_l[1]), u_l[:, 1]
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    a = sp.csc_array(lap, dtype=float)
+    scale = float(abs(a).sum(axis=1).max())
+    w_l, u_l = spla.eigsh(a, k=2, sigma=-1e-6 * scale, which="LM")
+    k = int(np.argsort(w_l)[1])
+    v = u_l[:, k] - u_l[:, k].mean()
+    return float(w_l[k]), v / np.linalg.norm(v)
+
+
 def psi_counterexample(
     p: ArrayLike,
     L: ArrayLike,
@@ -323,13 +341,12 @@ def psi_counterexample(
     """
     p = np.asarray(p, dtype=float)
     n = p.shape[0]
-    lap = L.toarray() if hasattr(L, "toarray") else np.asarray(L, dtype=float)
+    lap: Any = L if hasattr(L, "toarray") else np.asarray(L, dtype=float)
     b = np.broadcast_to(np.asarray(B, dtype=float), (n, 2, 2))
     dl = np.broadcast_to(np.asarray(Delta, dtype=float), (n, 5, 5))
     g = sym(Gamma)
     m = (1.0 + nu) * np.eye(5) - g
-    w_l, u_l = np.linalg.eigh(lap)
-    lam2, u = float(w_l[1]), u_l[:, 1]
+    lam2, u = _fiedler(lap)
     dp = _dphi(p)
     h = np.einsum("nji,njk,nkl->nil", dp, dl, dp)  # (n,2,2) Dphi^T Delta Dphi
     scale = max(1.0, float(np.max(np.abs(h))))
