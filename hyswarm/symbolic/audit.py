@@ -182,6 +182,8 @@ def _latex_doc(obligations: Sequence[Obligation]) -> str:
     out = ["% hyswarm prove: key expressions of each obligation", ""]
     for o in obligations:
         out.append(rf"\paragraph{{{esc(o.id)} ({esc(o.source)}): {o.status}}} {esc(o.claim)}")
+        if o.condition:
+            out.append(rf"\emph{{Condition:}} {esc(o.condition)}")
         for name, tex in o.data.get("latex", {}).items():
             out.append(f"% {name}")
             out.append(r"\begin{equation*}" + tex + r"\end{equation*}")

@@ -9,7 +9,13 @@ import numpy as np
 from . import numeric as nm
 from ._spec import Outcome, Spec, latex
 from .conditions import delta_lower_bound, psi_condition_margin
-from .obl_lyapunov import CONDITION, COUNTEREXAMPLE, eq19_counterexample, two_agent_state
+from .obl_lyapunov import (
+    CONDITION,
+    CONDITION_LATEX,
+    COUNTEREXAMPLE,
+    eq19_counterexample,
+    two_agent_state,
+)
 
 SECTION = "section6"
 J2 = np.array([[0.0, -1.0], [1.0, 0.0]])
@@ -166,7 +172,11 @@ def _eq23() -> Outcome:
         f"1e-6 I, random states): max scaled (Psidot - bound) = {inside['max_scaled_gap']:.2e} <= 0; "
         f"outside: the eq19 counterexample (Delta = 0) has Psidot = {ce['psi_dot']:.4f} > "
         f"{ce['bound_eps0']:.4f}.",
-        {"inside": inside, "outside": {"psi_dot": ce["psi_dot"], "bound": ce["bound_eps0"]}},
+        {
+            "inside": inside,
+            "outside": {"psi_dot": ce["psi_dot"], "bound": ce["bound_eps0"]},
+            "latex": {"condition": CONDITION_LATEX},
+        },
     )
 
 
@@ -192,7 +202,8 @@ def _eq24() -> Outcome:
             "inside": inside,
             "outside": out,
             "latex": {
-                "identity": r"\dot\Psi_{TLB}=\dot\Psi_N-2\sum_{i\in TLB}\dot p_i^TD_i\dot p_i"
+                "condition": CONDITION_LATEX + r",\ D_i\succeq0",
+                "identity": r"\dot\Psi_{TLB}=\dot\Psi_N-2\sum_{i\in TLB}\dot p_i^TD_i\dot p_i",
             },
         },
     )
@@ -307,7 +318,13 @@ def _hybrid_switching() -> Outcome:
         f"is {inside['max_increase']:.2e} from the eq19 state and {inside_r['max_increase']:.2e} from "
         f"a random state (<= {tol:g}); with Delta = 0 from the eq19 state Psi rises by "
         f"{outside['max_increase']:.2e} per step.",
-        {"inside": inside, "inside_random": inside_r, "outside": outside, "margin": margin},
+        {
+            "inside": inside,
+            "inside_random": inside_r,
+            "outside": outside,
+            "margin": margin,
+            "latex": {"condition": CONDITION_LATEX},
+        },
     )
 
 

@@ -267,6 +267,10 @@ def _inside_outside_samples(
     return worst_gap, worst
 
 
+CONDITION_LATEX = (
+    r"\begin{bmatrix}2\Delta_i & -M^T\\ -M & (2(1+\nu)\lambda_2-\nu\epsilon)I_5\end{bmatrix}"
+    r"\succeq0,\quad M=(1+\nu)I-\Gamma,\quad \gamma=0,\ \dot f^*=0,\ \textstyle\sum_iw_i(0)=0"
+)
 CONDITION = (
     "Q_i = [[2 Delta_i, -M^T], [-M, (2(1+nu) lambda2 - nu eps) I5]] >= 0 for every agent i, "
     "M = (1+nu)I - Gamma (with eps = 2 lambda2: Delta_i >= M^T M / (2 eps)); gamma = 0; "
