@@ -1,0 +1,464 @@
+"""Communication graphs: edge sets, Laplacians, connectivity and spectra.
+
+The paper (section 4) uses an undirected graph with adjacency matrix ``A``
+(``A_ij = 1`` when agents ``i`` and ``j`` communicate), degree matrix
+``D_ii = sum_j A_ij`` and Laplacian ``L = D - A``.  For a connected graph the
+eigenvalues are ``0 = lambda_1 < lambda_2 <= ... <= lambda_n``.
+
+Edges are ``(m, 2)`` integer arrays with ``i < j`` in every row, rows sorted
+lexicographically.  Laplacians are ``scipy.sparse.csr_array`` of dtype float64.
+The communication-radius graph of section 2 is built with a k-d tree
+(:func:`radius_edges`), in time close to linear in ``n``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .errors import ConfigError
+
+__all__ = [
+    "TOPOLOGIES",
+    "DENSE_MAX",
+    "validate_edges",
+    "laplacian",
+    "topology_edges",
+    "radius_edges",
+    "edges_of",
+    "degrees",
+    "is_connected",
+    "spectrum",
+    "lambda2",
+    "lambda_max",
+]
+
+#: Topology names accepted by the configuration (``network.topology``).
+TOPOLOGIES: tuple[str, ...] = ("complete", "path", "cycle", "star", "radius", "explicit")
+
+#: Largest ``n`` for which :func:`lambda2` / :func:`lambda_max` use a dense ``eigh``.
+DENSE_MAX = 500
+
+_NAMED = ("complete", "path", "cycle", "star")
+
+
+def _check_n(n: Any, field: str = "n") -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        raise ConfigError(field, f"expected a positive integer number of agents, got {n!r}")
+    if int(n) < 1:
+        raise ConfigError(field, f"expected a positive integer number of agents, got {n!r}")
+    return int(n)
+
+
+def _sort_rows(e: NDArray[np.int64]) -> NDArray[np.int64]:
+    if e.shape[0] == 0:
+        return e
+    order = np.lexsort((e[:, 1], e[:, 0]))
+    return np.ascontiguousarray(e[order])
+
+
+def validate_edges(edges: ArrayLike, n: int, *, field: str = "edges") -> NDArray[np.int64]:
+    """Check an undirected edge list and return it in canonical form.
+
+    Parameters
+    ----------
+    edges : array_like, shape (m, 2)
+        Integer node pairs; ``(i, j)`` and ``(j, i)`` denote the same edge.
+    n : int
+        Number of nodes; every index must lie in ``[0, n)``.
+    field : str, keyword-only
+        Dotted name used in error messages (e.g. ``"network.edges"``).
+
+    Returns
+    -------
+    ndarray of int64, shape (m, 2)
+        Rows ``(i, j)`` with ``i < j``, sorted lexicographically.
+
+    Raises
+    ------
+    ConfigError
+        Wrong shape, non-integer entries, an index out of range, a self loop or
+        a duplicate edge (the message names the offending row).
+    """
+    n = _check_n(n)
+    raw = np.asarray(edges)
+    if raw.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    if raw.ndim != 2 or raw.shape[1] != 2:
+        raise ConfigError(field, f"expected an (m, 2) array of node pairs, got shape {raw.shape}")
+    if raw.dtype.kind == "f":
+        if not np.all(np.isfinite(raw)) or not np.all(raw == np.round(raw)):
+            bad = int(np.argmax(~np.isfinite(raw).all(axis=1) | (raw != np.round(raw)).any(axis=1)))
+            raise ConfigError(
+                field, f"expected integer node indices, got row {bad} = {raw[bad].tolist()}"
+            )
+    elif raw.dtype.kind not in "iu":
+        raise ConfigError(field, f"expected integer node indices, got dtype {raw.dtype}")
+    e = raw.astype(np.int64)
+    out = (e < 0) | (e >= n)
+    if out.any():
+        bad = int(np.argmax(out.any(axis=1)))
+        raise ConfigError(
+            field, f"edge {bad} = {e[bad].tolist()} has a node index outside [0, {n - 1}] (n={n})"
+        )
+    loops = e[:, 0] == e[:, 1]
+    if loops.any():
+        bad = int(np.argmax(loops))
+        raise ConfigError(field, f"edge {bad} = {e[bad].tolist()} is a self loop; expected i != j")
+    canon = np.sort(e, axis=1)
+    key = canon[:, 0] * n + canon[:, 1]
+    uniq, first, counts = np.unique(key, return_index=True, return_counts=True)
+    if uniq.size != key.size:
+        dup_key = uniq[np.argmax(counts > 1)]
+        rows = np.flatnonzero(key == dup_key)
+        raise ConfigError(
+            field,
+            f"duplicate edge {canon[rows[0]].tolist()} (rows {rows.tolist()}); "
+            "each undirected edge must appear once",
+        )
+    return _sort_rows(canon)
+
+
+def _laplacian_from_adjacency(a: sp.csr_array) -> sp.csr_array:
+    deg = np.asarray(a.sum(axis=1)).ravel()
+    lap = sp.diags_array(deg, format="csr") - a
+    lap = sp.csr_array(lap, dtype=np.float64)
+    lap.sum_duplicates()
+    lap.eliminate_zeros()
+    lap.sort_indices()
+    return lap
+
+
+def _adjacency_from_edges(e: NDArray[np.int64], n: int) -> sp.csr_array:
+    rows = np.concatenate([e[:, 0], e[:, 1]])
+    cols = np.concatenate([e[:, 1], e[:, 0]])
+    data = np.ones(rows.size, dtype=np.float64)
+    return sp.csr_array(sp.coo_array((data, (rows, cols)), shape=(n, n)))
+
+
+def _validate_adjacency(adjacency: Any, n: int) -> sp.csr_array:
+    field = "adjacency"
+    if sp.issparse(adjacency):
+        a = sp.csr_array(adjacency, dtype=np.float64)
+    else:
+        arr = np.asarray(adjacency)
+        if arr.dtype.kind not in "biuf":
+            raise ConfigError(field, f"expected a numeric (n, n) matrix, got dtype {arr.dtype}")
+        a = sp.csr_array(arr.astype(np.float64))
+    if a.shape != (n, n):
+        raise ConfigError(field, f"expected shape ({n}, {n}), got {a.shape}")
+    a.sum_duplicates()
+    if not np.all(np.isfinite(a.data)):
+        raise ConfigError(field, "entries must be finite, got NaN or inf")
+    if np.any(a.data < 0):
+        raise ConfigError(
+            field, f"entries must be non-negative weights, got {float(a.data.min())!r}"
+        )
+    diag = a.diagonal()
+    if np.any(diag != 0):
+        i = int(np.argmax(diag != 0))
+        raise ConfigError(
+            field, f"diagonal entry ({i}, {i}) = {diag[i]!r}: self loops are not allowed"
+        )
+    asym = abs(a - a.T)
+    if asym.nnz and float(asym.max()) > 0:
+        coo = sp.coo_array(asym)
+        k = int(np.argmax(coo.data))
+        i, j = int(coo.row[k]), int(coo.col[k])
+        raise ConfigError(
+            field,
+            f"must be symmetric (undirected graph): A[{i},{j}] = {a[i, j]!r} but "
+            f"A[{j},{i}] = {a[j, i]!r}",
+        )
+    return a
+
+
+def _edges_from_networkx(graph: Any, n: int) -> NDArray[np.int64]:
+    field = "graph"
+    if not hasattr(graph, "nodes") or not hasattr(graph, "edges"):
+        raise ConfigError(field, f"expected a networkx graph, got {type(graph).__name__}")
+    if getattr(graph, "is_directed", lambda: False)():
+        raise ConfigError(field, "expected an undirected networkx graph, got a directed one")
+    if getattr(graph, "is_multigraph", lambda: False)():
+        raise ConfigError(field, "expected a simple graph, got a multigraph")
+    nodes = set(graph.nodes)
+    if nodes != set(range(n)):
+        extra = sorted(nodes - set(range(n)), key=repr)[:3]
+        raise ConfigError(
+            field,
+            f"nodes must be exactly the integers 0..{n - 1} (n={n}); got {len(nodes)} nodes"
+            + (f", e.g. unexpected {extra}" if extra else ""),
+        )
+    e = np.array(list(graph.edges), dtype=np.int64).reshape(-1, 2)
+    return validate_edges(e, n, field=field)
+
+
+def laplacian(
+    edges: ArrayLike | None = None,
+    *,
+    n: int,
+    adjacency: Any = None,
+    graph: Any = None,
+) -> sp.csr_array:
+    r"""Graph Laplacian :math:`L = D - A` (section 4 of the paper).
+
+    Exactly one of ``edges``, ``adjacency`` or ``graph`` must be given.
+
+    Parameters
+    ----------
+    edges : array_like, shape (m, 2), optional
+        Undirected edge list (unit weights); validated by :func:`validate_edges`.
+    n : int, keyword-only
+        Number of agents.
+    adjacency : array_like or sparse, shape (n, n), optional
+        Symmetric non-negative adjacency matrix with zero diagonal (weights allowed).
+    graph : networkx.Graph, optional
+        Undirected simple graph whose nodes are ``0..n-1`` (edge weights ignored).
+
+    Returns
+    -------
+    scipy.sparse.csr_array, float64, shape (n, n)
+        Symmetric, rows summing to zero, positive semidefinite.
+    """
+    n = _check_n(n)
+    given = [x is not None for x in (edges, adjacency, graph)]
+    if sum(given) != 1:
+        raise ConfigError(
+            "edges",
+            f"give exactly one of edges=, adjacency=, graph= (got {sum(given)})",
+        )
+    if adjacency is not None:
+        return _laplacian_from_adjacency(_validate_adjacency(adjacency, n))
+    if graph is not None:
+        e = _edges_from_networkx(graph, n)
+    else:
+        assert edges is not None
+        e = validate_edges(edges, n)
+    return _laplacian_from_adjacency(_adjacency_from_edges(e, n))
+
+
+def topology_edges(name: str, n: int) -> NDArray[np.int64]:
+    """Edges of a named topology on ``n`` nodes.
+
+    ``complete``: every pair; ``path``: ``i -- i+1`` (the paper's Figures 1-2
+    graph); ``cycle``: the path plus ``0 -- n-1`` (for ``n >= 3``); ``star``:
+    node 0 linked to every other node.
+
+    Returns
+    -------
+    ndarray of int64, shape (m, 2), ``i < j``, rows sorted.
+    """
+    n = _check_n(n)
+    if name in ("radius", "explicit"):
+        raise ConfigError(
+            "topology",
+            f"{name!r} has no fixed edge set: use radius_edges(p, radius) for 'radius' "
+            "or give the edges for 'explicit'",
+        )
+    if name not in _NAMED:
+        raise ConfigError("topology", f"unknown topology {name!r}; expected one of {TOPOLOGIES}")
+    idx = np.arange(n, dtype=np.int64)
+    if name == "complete":
+        i, j = np.triu_indices(n, k=1)
+        e = np.stack([i, j], axis=1).astype(np.int64)
+    elif name == "path":
+        e = np.stack([idx[:-1], idx[1:]], axis=1)
+    elif name == "cycle":
+        e = np.stack([idx[:-1], idx[1:]], axis=1)
+        if n >= 3:
+            e = np.concatenate([e, np.array([[0, n - 1]], dtype=np.int64)])
+    else:  # star
+        e = np.stack([np.zeros(n - 1, dtype=np.int64), idx[1:]], axis=1)
+    return _sort_rows(e.reshape(-1, 2))
+
+
+def radius_edges(p: ArrayLike, radius: float) -> NDArray[np.int64]:
+    """Edges of the communication-radius graph: ``i -- j`` iff ``|p_i - p_j| <= radius``.
+
+    Built with ``scipy.spatial.cKDTree.query_pairs`` (cost close to linear in
+    ``n`` at bounded density), never with a dense distance matrix.
+
+    Parameters
+    ----------
+    p : array_like, shape (n, 2)
+        Agent positions (finite).
+    radius : float
+        Communication radius, finite and ``> 0``.
+
+    Returns
+    -------
+    ndarray of int64, shape (m, 2), ``i < j``, rows sorted.
+    """
+    pos = np.asarray(p, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 2:
+        raise ConfigError("p", f"expected positions of shape (n, 2), got {pos.shape}")
+    if not np.all(np.isfinite(pos)):
+        raise ConfigError("p", "positions must be finite, got NaN or inf")
+    r = float(radius)
+    if not np.isfinite(r) or r <= 0:
+        raise ConfigError("radius", f"expected a finite communication radius > 0, got {radius!r}")
+    if pos.shape[0] < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    pairs = cKDTree(pos).query_pairs(r, output_type="ndarray")
+    return _sort_rows(np.asarray(pairs, dtype=np.int64).reshape(-1, 2))
+
+
+def edges_of(L: Any) -> NDArray[np.int64]:
+    """Edge list ``(i < j)`` of the non-zero off-diagonal pattern of ``L``."""
+    coo = sp.coo_array(sp.triu(sp.csr_array(L), k=1))
+    mask = coo.data != 0
+    e = np.stack([coo.row[mask], coo.col[mask]], axis=1).astype(np.int64)
+    return _sort_rows(e.reshape(-1, 2))
+
+
+def degrees(L: Any) -> NDArray[np.float64]:
+    """Diagonal of ``L`` (the weighted degree of each node)."""
+    return np.asarray(sp.csr_array(L).diagonal(), dtype=np.float64)
+
+
+def _as_laplacian(L: Any) -> sp.csr_array:
+    lap = sp.csr_array(L, dtype=np.float64)
+    if lap.ndim != 2 or lap.shape[0] != lap.shape[1]:
+        raise ConfigError("L", f"expected a square Laplacian, got shape {lap.shape}")
+    return lap
+
+
+def is_connected(L: Any) -> bool:
+    """True when the graph of ``L`` has a single connected component."""
+    lap = _as_laplacian(L)
+    if lap.shape[0] <= 1:
+        return True
+    ncomp, _ = connected_components(abs(lap), directed=False)
+    return bool(ncomp == 1)
+
+
+def spectrum(L: Any) -> NDArray[np.float64]:
+    """All eigenvalues of ``L`` in ascending order (dense ``eigvalsh``; O(n^3))."""
+    lap = _as_laplacian(L)
+    return np.asarray(np.linalg.eigvalsh(lap.toarray()), dtype=np.float64)
+
+
+def _start_vector(n: int) -> NDArray[np.float64]:
+    v0 = np.random.default_rng(20060614).standard_normal(n)
+    return v0 - v0.mean()
+
+
+def _lambda2_sparse(lap: sp.csr_array, *, tol: float) -> float:
+    """lambda_2 of a connected Laplacian via Lanczos on its pseudo-inverse.
+
+    ``L^+`` restricted to ``1^perp`` is applied exactly with a sparse LU of the
+    grounded Laplacian (``L`` with the row and column of the highest-degree node
+    removed, non-singular when the graph is connected): for ``b`` with zero mean,
+    ``y`` solving the grounded system (``y_k = 0``) satisfies ``L y = b`` and its
+    mean-free part is ``L^+ b``.  The largest eigenvalue of ``L^+`` is
+    ``1/lambda_2``, well separated from ``1/lambda_3`` in the graphs we meet, so
+    Lanczos converges in few iterations even when ``lambda_2`` is tiny.  The
+    eigenvector is then refined by one Rayleigh quotient with ``L`` itself.
+    """
+    n = lap.shape[0]
+    k = int(np.argmax(lap.diagonal()))
+    keep = np.concatenate([np.arange(k), np.arange(k + 1, n)])
+    grounded = sp.csc_array(lap[keep][:, keep])
+    lu = spla.splu(grounded)
+
+    def matvec(b: NDArray[np.float64]) -> NDArray[np.float64]:
+        b = np.asarray(b, dtype=np.float64).ravel()
+        b = b - b.mean()
+        y = np.zeros(n)
+        y[keep] = lu.solve(b[keep])
+        return y - y.mean()
+
+    op = spla.LinearOperator((n, n), matvec=matvec, dtype=np.float64)
+    vals, vecs = spla.eigsh(op, k=1, which="LA", v0=_start_vector(n), tol=tol, maxiter=10 * n)
+    v = vecs[:, 0]
+    v = v - v.mean()
+    rq = float(v @ (lap @ v) / (v @ v))
+    if not np.isfinite(rq) or rq <= 0:  # pragma: no cover - defensive
+        return float(1.0 / vals[0])
+    return rq
+
+
+def lambda2(L: Any, *, method: str = "auto", tol: float = 1e-10) -> float:
+    r"""Algebraic connectivity :math:`\lambda_2(L)` (second-smallest eigenvalue).
+
+    Parameters
+    ----------
+    L : sparse or array, shape (n, n), ``n >= 2``
+        Graph Laplacian.
+    method : {"auto", "dense", "sparse"}, keyword-only
+        ``"auto"`` uses dense ``eigvalsh`` for ``n <= DENSE_MAX`` and otherwise a
+        sparse Lanczos iteration on the pseudo-inverse (see ``_lambda2_sparse``).
+    tol : float, keyword-only
+        Relative tolerance of the sparse iteration.
+
+    Returns
+    -------
+    float
+        ``0.0`` exactly when the graph is disconnected (checked combinatorially
+        for the sparse path); ``> 0`` when it is connected.
+    """
+    lap = _as_laplacian(L)
+    n = lap.shape[0]
+    if n < 2:
+        raise ConfigError("L", f"lambda2 needs at least 2 nodes, got n={n}")
+    if method not in ("auto", "dense", "sparse"):
+        raise ConfigError("method", f"expected 'auto', 'dense' or 'sparse', got {method!r}")
+    if method == "dense" or (method == "auto" and n <= DENSE_MAX):
+        ev = np.linalg.eigvalsh(lap.toarray())
+        if not is_connected(lap):
+            return 0.0
+        return float(ev[1])
+    if not is_connected(lap):
+        return 0.0
+    return _lambda2_sparse(lap, tol=tol)
+
+
+def lambda_max(L: Any, *, method: str = "auto", tol: float = 1e-10) -> float:
+    """Largest eigenvalue of ``L`` (dense for ``n <= DENSE_MAX``, else Lanczos)."""
+    lap = _as_laplacian(L)
+    n = lap.shape[0]
+    if method not in ("auto", "dense", "sparse"):
+        raise ConfigError("method", f"expected 'auto', 'dense' or 'sparse', got {method!r}")
+    if lap.nnz == 0:
+        return 0.0
+    if method == "dense" or (method == "auto" and n <= DENSE_MAX) or n < 3:
+        return float(np.linalg.eigvalsh(lap.toarray())[-1])
+    try:
+        vals = spla.eigsh(
+            lap,
+            k=1,
+            which="LA",
+            v0=_start_vector(n) + 1e-3,
+            tol=tol,
+            maxiter=30,
+            return_eigenvectors=False,
+        )
+        return float(vals[0])
+    except spla.ArpackNoConvergence:
+        pass
+    # Clustered top of the spectrum (e.g. a long path): shift-invert just above a proven
+    # upper bound, so the eigenvalue nearest the shift is lambda_max itself.
+    d = lap.diagonal()
+    ub = 2.0 * float(d.max())  # Gershgorin
+    e = edges_of(lap)
+    if e.size and np.all(
+        lap.data[lap.indices != np.repeat(np.arange(n), np.diff(lap.indptr))] == -1
+    ):
+        ub = min(ub, float((d[e[:, 0]] + d[e[:, 1]]).max()))  # Anderson-Morley (unit weights)
+    sigma = ub * (1 + 1e-6) + 1e-9
+    vals = spla.eigsh(
+        lap,
+        k=1,
+        sigma=sigma,
+        which="LM",
+        v0=_start_vector(n) + 1e-3,
+        tol=tol,
+        return_eigenvectors=False,
+    )
+    return float(vals[0])
