@@ -180,3 +180,19 @@ def test_switching_cqlf_scalar_estimators_pass_and_mode_level_only_is_inconclusi
     # without a graph realisation the mode-level counterexample is not a fail
     chk = switching_topology_check("ramp", lo, hi, alpha=1.0)
     assert chk.status == "inconclusive"
+
+
+def test_interval_mode_cover_matches_per_mode_on_the_spectrum() -> None:
+    lam = np.linalg.eigvalsh(laplacian(topology_edges("cycle", 9), n=9).toarray())
+    bounds = np.array([0.0, lam[1], lam[-1]])
+    cover = per_mode_checks("ramp", bounds, alpha=0.7, interval=True)[0]
+    assert cover.status == "pass"
+    assert "interval" in cover.detail
+    # the common P certifies every mode of the actual spectrum, re-checked here
+    from hyswarm.certificates.cqlf import common_lyapunov
+
+    p = common_lyapunov([mode_matrix("ramp", float(x), alpha=0.7) for x in (lam[1], lam[-1])]).P
+    assert p is not None
+    for x in lam[1:]:
+        a = mode_matrix("ramp", float(x), alpha=0.7)
+        assert np.linalg.eigvalsh(a.T @ p + p @ a)[-1] < 0

@@ -169,7 +169,11 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
     else:
         top = certify_lambda_max(lap).t
         eig = np.array([0.0, lam2_lower, top]) if lam2_lower > 0 else np.array([0.0, 0.0, top])
-    checks.extend(per_mode_checks(kind, eig, alpha=est.alpha, gamma=est.gamma, eps=eps))
+    checks.extend(
+        per_mode_checks(
+            kind, eig, alpha=est.alpha, gamma=est.gamma, eps=eps, interval=n > DENSE_SPECTRUM_MAX
+        )
+    )
     if kind == "pi" and est.gamma == 0.0:
         w0 = np.asarray(est.w0, dtype=float)
         drift = float(np.max(np.abs(w0.sum(axis=0)))) / n

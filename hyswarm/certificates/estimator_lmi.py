@@ -202,12 +202,16 @@ def per_mode_checks(
     gamma: float = 0.0,
     eps: float = EPS,
     max_modes: int = MAX_MODES,
+    interval: bool = False,
     id_prefix: str = "estimator",
 ) -> list[Check]:
     """Lyapunov LMI per non-zero Laplacian mode + H-infinity / steady-error figures.
 
     ``eigenvalues``: the Laplacian spectrum (zeros are the mean mode and skipped;
     a second zero means a disconnected graph and the error mode is not stable).
+    ``interval=True`` says the values are only bounds (smallest non-zero and largest
+    eigenvalue): every mode in between is then covered by one common P at the two ends,
+    which is exact because the realisations are affine in kappa (monotone in lambda).
     Returns two checks: ``{id_prefix}.modes_lyapunov`` and ``{id_prefix}.modes_hinf``.
     """
     lam = np.asarray(eigenvalues, dtype=float)
@@ -229,7 +233,7 @@ def per_mode_checks(
             )
         )
         return checks
-    if modes.size > max_modes:
+    if modes.size > max_modes or (interval and modes.size > 1):
         modes = np.array([modes[0], modes[-1]])
         covered = "interval [lambda2, lambda_max] by a common P at its ends (affine in kappa)"
         results = [
