@@ -520,3 +520,21 @@ def test_every_refuted_and_conditional_obligation_has_a_recheck_here() -> None:
             key = oid.lower().replace(".", "_")
             assert any(key in n for n in names), f"no re-check test for {oid} ({status})"
     assert set(REFUTED) == {k for k, v in EXPECTED.items() if v == "refuted"}
+
+
+def test_eq19_delta0_centre_only_mismatch_is_dominated_by_b() -> None:
+    # the edge case stated in eq19.delta0: M acting only on the centre columns, Delta = 0
+    rng = np.random.default_rng(11)
+    n, nu = 4, 1.0
+    L = n * np.eye(n) - np.ones((n, n))
+    G = (1 + nu) * np.eye(5)
+    G[0, 0] -= 0.5  # M = diag(0.5, 0, 0, 0, 0)
+    for _ in range(50):
+        p = rng.normal(scale=5.0, size=(n, 2))
+        v = rng.normal(size=(n, 2))
+        w = rng.normal(size=(n, 5))
+        w -= w.mean(axis=0)
+        assert (
+            psi_dot_ctrl(p, v, w, L, B=5 * np.eye(2), Delta=0.0, Gamma=G, nu=nu, fstar=np.zeros(5))
+            <= 0
+        )

@@ -234,9 +234,12 @@ def _eq19_delta0() -> Outcome:
         "refuted" if ok else "unknown",
         None,
         "With Delta_i = 0 (the paper's simulations) Psi is not non-increasing: the (19) "
-        f"counterexample has Psidot = {ce['psi_dot']:.6f} > 0. The construction works for every B "
-        "and every Gamma != (1+nu)I: with agents at (+-R, 0) and e_0 = -e_1 = M y_0/(8a(1+nu)), "
-        "Psidot = -v^T(B+B^T)v + |M Dphi(p_0) v_0|^2/(8a(1+nu)), and |M Dphi(p_0) v_0| grows with R.",
+        f"counterexample has Psidot = {ce['psi_dot']:.6f} > 0. With agents at (+-R, 0), v_1 = 0 and "
+        "e_0 = -e_1 = M y_0/(8a(1+nu)), Psidot = -v_0^T(B+B^T)v_0 + |M Dphi(p_0) v_0|^2/(8a(1+nu)); "
+        "Dphi(p_0) v_0 grows with |p_0| in the second-moment rows, so for every B the state can be "
+        "chosen with Psidot > 0 as soon as M = (1+nu)I - Gamma has a nonzero entry in a "
+        "second-moment column (3-5). If M only acts on the centre columns the cross term does not "
+        "grow with |p| and a large enough B + B^T restores the decrease.",
         {"counterexample": {**COUNTEREXAMPLE, "psi_dot": ce["psi_dot"]}},
     )
 
@@ -486,7 +489,7 @@ def _eq15() -> Outcome:
     return Outcome(
         "conditional" if ok else "unknown",
         "Gamma symmetric positive definite, and f* realisable (its covariance [[M2x - mu_x^2, "
-        "Mxy - mu_x mu_y], [., M2y - mu_y^2]] positive semidefinite)",
+        "Mxy - mu_x mu_y], [., M2y - mu_y^2]] positive semidefinite; of rank <= 1 if n = 2)",
         "For Gamma = R^T R (R invertible) Xi = |R(f - f*)|^2 (sympy), zero only at f = f*. Inside: "
         f"a realisable f* is reached (min over 4-agent swarms {inside:.1e}). Outside: Gamma = "
         "diag(1,1,1,1,0) gives Xi = 0 at f = f* + e5 != f*; f* = [0,0,1,2,1] (indefinite "
