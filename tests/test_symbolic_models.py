@@ -189,3 +189,24 @@ def test_ramp_error_model_holds_along_estimator_14() -> None:
     # and the residual sees a wrong acceleration (the Hessian terms matter)
     bad = models.ramp_error_fn()(p, np.zeros_like(v), a, e, ed, edd, L, alpha=alpha)
     assert np.abs(bad).max() > 1e-3
+
+
+def test_avoidance_matrices_meet_22_and_the_mode_models() -> None:
+    from hyswarm import avoidance
+
+    c = _case(9)
+    rng = np.random.default_rng(9)
+    d = rng.uniform(0.05, 3.0, size=5)
+    sigma = rng.choice([-1.0, 1.0], size=5)
+    S = avoidance.gyro_matrix(d, sigma, 1.3)
+    D = avoidance.brake_matrix(d, 0.7)
+    np.testing.assert_allclose(S + S.transpose(0, 2, 1), 0.0, atol=0)
+    assert np.linalg.eigvalsh(D).min() > 0
+    modes = ["TLB" if s > 0 else "TRB" for s in sigma]
+    kw = dict(B=c["B"], Delta=c["Delta"], Gamma=c["Gamma"], nu=c["nu"], fstar=c["fstar"])
+    got = models.psi_dot(c["p"], c["v"], c["w"], c["L"], modes=modes, S=S[:, 1, 0], D=D, **kw)
+    base = models.psi_dot(c["p"], c["v"], c["w"], c["L"], **kw)
+    want = base - 2 * np.einsum("ni,nij,nj->", c["v"], D, c["v"])
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * max(1.0, abs(base)))
+    cs = numeric.psi_dot_complex_step(c["p"], c["v"], c["w"], c["L"], S=S, D=D, **kw)
+    np.testing.assert_allclose(got, cs, rtol=0, atol=1e-11 * max(1.0, abs(cs)))
