@@ -30,6 +30,7 @@ EXPECTED = {
     "eq14.derivation": "proved", "eq14.input": "refuted", "eq17.form": "proved",
     "eq17.mean": "conditional", "eq17.bias": "refuted", "eq16.gradient": "proved",
     "eq19.psidot": "proved", "eq19": "refuted", "eq19.condition": "conditional",
+    "eq19.delta_free": "conditional",
     "eq19.delta0": "refuted", "eq19.gamma": "refuted", "eq19.ramp": "refuted",
     "eq19.sumw": "refuted", "eq22.skew": "proved", "eq22.brake": "proved", "eq23": "conditional",
     "eq24": "conditional", "eq22.clf": "refuted", "hybrid.switching": "conditional",

@@ -538,3 +538,33 @@ def test_eq19_delta0_centre_only_mismatch_is_dominated_by_b() -> None:
             psi_dot_ctrl(p, v, w, L, B=5 * np.eye(2), Delta=0.0, Gamma=G, nu=nu, fstar=np.zeros(5))
             <= 0
         )
+
+
+@pytest.mark.parametrize("g", [1.5, 3.0])
+def test_eq19_delta_free_inside_holds_outside_fails(g) -> None:
+    rng = np.random.default_rng(int(10 * g))
+    n, nu = 5, g - 1.0
+    L = n * np.eye(n) - np.ones((n, n))
+    lam2 = float(n)
+    eps = 2 * g * lam2 / (g - 1) * 0.999  # just inside the largest admissible eps
+    B = np.array([[0.2, 0.1], [0.0, 0.3]])
+    for _ in range(40):
+        p, v = rng.normal(scale=4.0, size=(n, 2)), rng.normal(size=(n, 2))
+        w = rng.normal(scale=rng.choice([0.01, 1.0]), size=(n, 5))
+        w -= w.mean(axis=0)
+        pd = psi_dot_ctrl(p, v, w, L, B=B, Delta=0.0, Gamma=g * np.eye(5), nu=nu, fstar=np.zeros(5))
+        bound = bound19(v, errors(p, w), B, nu, eps)
+        assert pd <= bound + 1e-9 * max(1.0, abs(bound))
+    # outside: same Gamma, a different nu (M = (1 + nu - g) I != 0): the construction violates it
+    nu_out = g  # M = I
+    M = (1 + nu_out - g) * np.eye(5)
+    p = np.zeros((n, 2))
+    p[0], p[1] = [8.0, 0.0], [-8.0, 0.0]
+    v = np.zeros((n, 2))
+    v[0] = [1.0, 0.0]
+    e = np.zeros((n, 5))
+    e[0] = M @ (moments.dphi(p)[0] @ v[0]) / (4 * n * (1 + nu_out))
+    e[1] = -e[0]
+    w = e + moments.swarm_moments(p) - moments.phi(p)
+    pd = psi_dot_ctrl(p, v, w, L, B=B, Delta=0.0, Gamma=g * np.eye(5), nu=nu_out, fstar=np.zeros(5))
+    assert pd > bound19(v, e, B, nu_out, 1e-6)

@@ -543,6 +543,49 @@ def _eq18_radial() -> Outcome:
     )
 
 
+def _eq19_delta_free() -> Outcome:
+    import sympy as sp
+
+    g, nu, lam2, eps = sp.symbols("g nu lambda_2 epsilon", positive=True)
+    M = (1 + nu) * sp.eye(5) - g * sp.eye(5)
+    M_at = M.subs(nu, g - 1)
+    eps_max = sp.solve(sp.Eq(2 * (1 + nu) * lam2 - nu * eps, 0), eps)[0].subs(nu, g - 1)
+    ok = M_at == sp.zeros(5, 5) and sp.simplify(eps_max - 2 * g * lam2 / (g - 1)) == 0
+    gi, nui, lam2i = 2.0, 1.0, 4.0
+    epsi = 2 * lam2i
+    margin_in = psi_condition_margin(np.zeros((5, 5)), gi * np.eye(5), nui, lam2i, epsi)
+    rng = np.random.default_rng(191)
+    n = 4
+    L = 4 * np.eye(n) - np.ones((n, n))
+    B = np.array([[1.0, 0.4], [-0.2, 0.8]])
+    worst = -np.inf
+    for _ in range(60):
+        p, v = rng.normal(scale=3.0, size=(n, 2)), rng.normal(size=(n, 2))
+        w = rng.normal(scale=rng.choice([0.01, 1.0]), size=(n, 5))
+        w -= w.mean(axis=0)
+        kw: dict[str, Any] = dict(B=B, Delta=0.0, Gamma=gi * np.eye(5), nu=nui, fstar=np.zeros(5))
+        pd = nm.psi_dot_formula(p, v, w, L, **kw)
+        bound = nm.claimed_bound(v, w + nm.phi(p) - nm.phi(p).mean(axis=0), B=B, nu=nui, eps=epsi)
+        worst = max(worst, (pd - bound) / max(1.0, abs(bound)))
+    ce = eq19_counterexample()
+    ok = ok and margin_in >= 0 and worst <= 1e-12 and ce["psi_dot"] > ce["bound_eps0"]
+    return Outcome(
+        "conditional" if ok else "unknown",
+        "Gamma = g I with g > 1 and nu = g - 1 (so M = 0), eps <= 2 g lambda2 / (g - 1); gamma = 0, "
+        "f* constant, sum_i w_i(0) = 0",
+        "The cross term vanishes when M = (1+nu)I - Gamma = 0, i.e. Gamma = gI and nu = g - 1 > 0 "
+        "(sympy); then Psidot = -sum v^T(B+B^T)v - 2(1+nu) e^T L e and (19) holds with Delta_i = 0 "
+        f"for eps up to {eps_max} (sympy). Inside: Gamma = 2I, nu = 1, lambda2 = 4, eps = 8, Delta = 0 "
+        f"(margin {margin_in:.2f}): max scaled (Psidot - bound) over 60 random states = {worst:.2e} "
+        "<= 0. Outside: Gamma = I forces M = nu I != 0 for every nu > 0, and the eq19 counterexample "
+        f"(Delta = 0) violates (19) (Psidot = {ce['psi_dot']:.4f}). The paper's simulations drop "
+        "Delta; this is the gain choice under which that is justified.",
+        {"inside": {"g": gi, "nu": nui, "lambda2": lam2i, "eps": epsi, "margin": margin_in,
+                    "max_scaled_gap": worst},
+         "latex": {"eps_max": latex(eps_max)}},
+    )  # fmt: skip
+
+
 SPECS: list[Spec] = [
     Spec(
         "eq15",
@@ -585,6 +628,13 @@ SPECS: list[Spec] = [
         "(19) holds under the derived matrix condition on Delta_i",
         SECTION,
         _eq19_condition,
+    ),
+    Spec(
+        "eq19.delta_free",
+        "eq. (16), (19)",
+        "(19) can hold without the second damping term (Delta_i = 0)",
+        SECTION,
+        _eq19_delta_free,
     ),
     Spec(
         "eq19.delta0",
