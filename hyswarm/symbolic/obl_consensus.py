@@ -237,6 +237,8 @@ def _eq14_input() -> Outcome:
     extra = sp.simplify(
         zdd - phi_sym(sp.Matrix([px, py])).jacobian([px, py]) * sp.Matrix([px, py]).diff(t, 2)
     )
+    vx, vy = sp.symbols("v_x v_y", real=True)
+    extra = extra.subs({px.diff(t): vx, py.diff(t): vy})
     # numeric: p(t) = p0 + v t (zero acceleration), second difference of phi
     p0, v, h = np.array([1.0, 2.0]), np.array([1.0, 1.0]), 1e-3
 
