@@ -2,7 +2,11 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from hyswarm import graphs, testing
+from hyswarm.symbolic import numeric
 from hyswarm.symbolic.conditions import (
     delta_lower_bound,
     psi_condition_margin,
@@ -64,3 +68,36 @@ def test_eps_too_large_breaks_the_condition() -> None:
 def test_bad_shapes_raise(bad: np.ndarray) -> None:
     with pytest.raises(ValueError, match="Delta"):
         psi_condition_matrix(bad, np.eye(5), 1.0, 1.0, 1.0)
+
+
+@settings(max_examples=25)
+@given(
+    graph=testing.connected_graphs(min_n=2, max_n=8, kinds=("erdos_renyi", "tree_plus")),
+    Gamma=testing.spd_matrices(5, lo=0.1, hi=5.0),
+    nu=st.floats(0.05, 5.0),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_condition_implies_claim_19_on_random_graphs_and_gains(graph, Gamma, nu, seed) -> None:
+    """Inside the derived condition (eps = 2 lambda2, Delta = M^T M/(2 eps)), (19) holds."""
+    L = graphs.laplacian(graph.edges, n=graph.n).toarray()
+    lam2 = graphs.lambda2(graphs.laplacian(graph.edges, n=graph.n))
+    eps = 2 * lam2
+    Delta = delta_lower_bound(Gamma, nu, eps) + 1e-9 * np.eye(5)
+    assert psi_condition_margin(Delta, Gamma, nu, lam2, eps) >= -1e-9
+    rng = np.random.default_rng(seed)
+    n = graph.n
+    B = np.eye(2) + 0.3 * rng.normal(size=(2, 2))
+    p, v = rng.normal(scale=3.0, size=(n, 2)), rng.normal(size=(n, 2))
+    # estimate errors aligned with the cross term 2 e_i^T M y_i (the adversarial direction), at
+    # several scales, plus a random part; sum_i e_i = 0
+    M = (1 + nu) * np.eye(5) - Gamma
+    my = np.einsum("nij,nj->ni", numeric.dphi(p), v) @ M
+    f = numeric.phi(p).mean(axis=0)
+    for t in (1e-3, 1e-2, 1e-1, 1.0):
+        e = t * my / (4 * (1 + nu) * max(lam2, 1e-3)) + 0.01 * rng.normal(size=(n, 5))
+        e -= e.mean(axis=0)
+        w = e + f - numeric.phi(p)
+        kw = dict(B=B, Delta=Delta, Gamma=Gamma, nu=nu, fstar=rng.normal(size=5))
+        pd = numeric.psi_dot_complex_step(p, v, w, L, **kw)
+        bound = numeric.claimed_bound(v, e, B=B, nu=nu, eps=eps)
+        assert pd <= bound + 1e-9 * max(1.0, abs(pd), abs(bound))
