@@ -132,6 +132,10 @@ class Avoidance:
     agents_as_obstacles: bool
     safety_radius: float
     obstacles: tuple[Obstacle, ...]
+    hysteresis_r: float = 0.0
+    """Leave-shell band: an avoiding agent leaves at radius ``r_s * (1 + hysteresis_r)``."""
+    hysteresis_alpha: float = 0.0
+    """Leave-shell / side band, radians: leave at ``alpha_s + hysteresis_alpha``, change side past it."""
 
 
 @dataclass(frozen=True)
@@ -364,6 +368,8 @@ def _avoidance(data: Any) -> Avoidance:
             "agents_as_obstacles",
             "safety_radius",
             "obstacles",
+            "hysteresis_r",
+            "hysteresis_deg",
         )
     )
     r_s = _positive(sec.get("r_s", required=True), "avoidance.r_s")
@@ -379,7 +385,17 @@ def _avoidance(data: Any) -> Avoidance:
         raise ConfigError("avoidance.agents_as_obstacles", f"expected true or false, got {aao!r}")
     safety = _positive(sec.get("safety_radius", 0.0), "avoidance.safety_radius", strict=False)
     obstacles = _obstacles(sec.get("obstacles", []), "avoidance.obstacles")
-    return Avoidance(r_s, math.radians(deg), k_gyro, k_brake, aao, safety, obstacles)
+    # hysteresis bands of the hybrid automaton (simulator's Zeno regularisation; 0 = as printed)
+    hr = _positive(sec.get("hysteresis_r", 0.0), "avoidance.hysteresis_r", strict=False)
+    hdeg = _positive(sec.get("hysteresis_deg", 0.0), "avoidance.hysteresis_deg", strict=False)
+    if deg + hdeg > 180:
+        raise ConfigError(
+            "avoidance.hysteresis_deg",
+            f"expected alpha_s_deg + hysteresis_deg <= 180, got {deg!r} + {hdeg!r}",
+        )
+    return Avoidance(
+        r_s, math.radians(deg), k_gyro, k_brake, aao, safety, obstacles, hr, math.radians(hdeg)
+    )
 
 
 def _place_random(
