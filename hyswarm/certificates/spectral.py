@@ -279,16 +279,32 @@ def _verified(inert: Inertia, s: float) -> bool:
     return inert.valid and inert.n_zero == 0 and inert.residual_bound <= s
 
 
-def _inertia_at(a: sp.csc_array, sign: float, shift: float, s: float) -> Inertia:
-    """Inertia of ``sign * (a - shift I)``, sparse first, dense Bunch-Kaufman as fallback."""
+def _attempt(
+    a: sp.csc_array,
+    sign: float,
+    shift_of: Any,
+    accept: Any,
+    s0: float,
+    room: float,
+) -> tuple[Inertia, float] | None:
+    """Factor ``sign * (a - shift_of(s) I)`` with growing margins ``s``; sparse first, then dense.
+
+    Returns ``(inertia, s)`` for the first *verified* factorisation whose inertia
+    satisfies ``accept``; ``None`` if a verified factorisation shows the opposite
+    outcome or no factorisation could be verified within the room.
+    """
     n = a.shape[0]
-    m = sign * (a - shift * sp.eye_array(n, format="csc"))
-    inert = ldl_inertia(m)
-    if not _verified(inert, s) and n <= DENSE_LDL_MAX:
-        dense = ldl_inertia_dense(m)
-        if _verified(dense, s):
-            return dense
-    return inert
+    eye = sp.eye_array(n, format="csc")
+    s_first = min(s0, 0.25 * room) if room > 0 else s0
+    for dense in (False, True) if n <= DENSE_LDL_MAX else (False,):
+        s_try: float | None = s_first
+        while s_try is not None:
+            m = sign * (a - shift_of(s_try) * eye)
+            inert = ldl_inertia_dense(m) if dense else ldl_inertia(m)
+            if _verified(inert, s_try):
+                return (inert, s_try) if accept(inert) else None
+            s_try = _next_margin(s_try, inert, room)
+    return None
 
 
 def _next_margin(s_try: float, inert: Inertia, room: float) -> float | None:
@@ -333,10 +349,10 @@ class SpectralCertificate:
 
 
 def _rounding_margin(a: sp.csc_array) -> float:
-    # Starting rounding margin: ~50x the unit round-off times the matrix scale; raised
+    # Starting rounding margin: ~5e4 x the unit round-off times the matrix scale; raised
     # adaptively (:func:`_next_margin`) when the observed residual bound is larger.
     scale = float(abs(a).sum(axis=1).max()) if a.nnz else 1.0
-    return 1e-14 * max(scale, 1.0)
+    return 1e-11 * max(scale, 1.0)
 
 
 def certify_lambda2(
@@ -358,7 +374,7 @@ def certify_lambda2(
     rel_margin : float, keyword-only
         Relative gap left below the estimate when ``t`` is not given.
     rounding_margin : float, keyword-only
-        Starting shift ``s`` of the module docstring (default ``1e-14 * max(1, ||L||_inf)``,
+        Starting shift ``s`` of the module docstring (default ``1e-11 * max(1, ||L||_inf)``,
         raised to twice the observed residual bound while it stays below half the gap
         to the estimate); the residual bound of the factorisation must not exceed it.
 
@@ -392,30 +408,19 @@ def certify_lambda2(
             status, float(t), estimate, 0.0, 0.0, inert, time.perf_counter() - t0
         )
     room = estimate - t if np.isfinite(estimate) else 0.0
-    s_try: float | None = s
-    up = None
-    while s_try is not None:
-        up = _inertia_at(a, 1.0, t + s_try, s_try)
-        if _verified(up, s_try):
-            if up.n_neg == 1:
-                return SpectralCertificate(
-                    "pass", float(t), estimate, t + s_try, s_try, up, time.perf_counter() - t0
-                )
-            break  # shift already past lambda_2: larger margins cannot help
-        s_try = _next_margin(s_try, up, room)
-    s_try = s
-    while s_try is not None:
-        down = _inertia_at(a, 1.0, t - s_try, s_try)
-        if _verified(down, s_try):
-            if down.n_neg >= 2:
-                return SpectralCertificate(
-                    "fail", float(t), estimate, t - s_try, s_try, down, time.perf_counter() - t0
-                )
-            break
-        s_try = _next_margin(s_try, down, -room)
-    assert up is not None
+    got = _attempt(a, 1.0, lambda m: t + m, lambda i: i.n_neg == 1, s, room)
+    if got is not None:
+        return SpectralCertificate(
+            "pass", float(t), estimate, t + got[1], got[1], got[0], time.perf_counter() - t0
+        )
+    got = _attempt(a, 1.0, lambda m: t - m, lambda i: i.n_neg >= 2, s, -room)
+    if got is not None:
+        return SpectralCertificate(
+            "fail", float(t), estimate, t - got[1], got[1], got[0], time.perf_counter() - t0
+        )
+    last = ldl_inertia(a - (t + s) * sp.eye_array(n, format="csc"))
     return SpectralCertificate(
-        "inconclusive", float(t), estimate, t + s, s, up, time.perf_counter() - t0
+        "inconclusive", float(t), estimate, t + s, s, last, time.perf_counter() - t0
     )
 
 
@@ -469,30 +474,20 @@ def certify_lambda_max(
         t = estimate * (1.0 + rel_margin)
     s = _rounding_margin(a) if rounding_margin is None else float(rounding_margin)
     room = t - estimate if np.isfinite(estimate) else 0.0
-    s_try: float | None = s
-    low = None
-    while s_try is not None:
-        low = _inertia_at(a, -1.0, t - s_try, s_try)  # (t - s) I - L
-        if _verified(low, s_try):
-            if low.n_neg == 0:
-                return SpectralCertificate(
-                    "pass", float(t), estimate, t - s_try, s_try, low, time.perf_counter() - t0
-                )
-            break
-        s_try = _next_margin(s_try, low, room)
-    s_try = s
-    while s_try is not None:
-        high = _inertia_at(a, -1.0, t + s_try, s_try)
-        if _verified(high, s_try):
-            if high.n_neg >= 1:
-                return SpectralCertificate(
-                    "fail", float(t), estimate, t + s_try, s_try, high, time.perf_counter() - t0
-                )
-            break
-        s_try = _next_margin(s_try, high, -room)
-    assert low is not None
+    got = _attempt(a, -1.0, lambda m: t - m, lambda i: i.n_neg == 0, s, room)
+    if got is not None:
+        return SpectralCertificate(
+            "pass", float(t), estimate, t - got[1], got[1], got[0], time.perf_counter() - t0
+        )
+    got = _attempt(a, -1.0, lambda m: t + m, lambda i: i.n_neg >= 1, s, -room)
+    if got is not None:
+        return SpectralCertificate(
+            "fail", float(t), estimate, t + got[1], got[1], got[0], time.perf_counter() - t0
+        )
+    n = a.shape[0]
+    last = ldl_inertia((t - s) * sp.eye_array(n, format="csc") - a)
     return SpectralCertificate(
-        "inconclusive", float(t), estimate, t - s, s, low, time.perf_counter() - t0
+        "inconclusive", float(t), estimate, t - s, s, last, time.perf_counter() - t0
     )
 
 
