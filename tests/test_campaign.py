@@ -397,3 +397,25 @@ def test_killed_worker_and_killed_campaign_resume_to_exactly_n(tmp_path: Path) -
     stored = con.execute("SELECT params_json FROM trials WHERE trial_index = ?", (k,)).fetchone()
     assert json.loads(stored[0]) == json.loads(json.dumps(sp.draw_trial(s, c, 0, k)[2]))
     con.close()
+
+
+def test_psi_rate_max_is_scale_free_and_signed() -> None:
+    from types import SimpleNamespace
+
+    t = np.linspace(0.0, 2.0, 401)
+    q = np.exp(-t)
+    v = np.zeros((t.size, 1, 2))
+    v[:, 0, 0] = np.sqrt(q)
+    x = np.zeros((t.size, 1, 5))
+    f = np.zeros((t.size, 5))
+
+    def rate(psi, scale=1.0):
+        tr_ = SimpleNamespace(t=t, v=v * np.sqrt(scale), x=x, f=f, psi=psi * scale)
+        return tr._psi_rate_max(tr_, [(0.0, 2.0)])
+
+    r = rate(3.0 * q)  # dPsi/dt = -3 q exactly; the finite difference is within ~dt/2
+    np.testing.assert_allclose(r, -3.0, rtol=5e-3)
+    assert rate(3.0 * q, scale=1e4) == pytest.approx(r, rel=1e-12)
+    bump = 3.0 * q + 0.5 * np.exp(-((t - 1.0) ** 2) / 0.01)  # max slope ~4.3 > 3 q(1) ~ 1.1: a rise
+    assert rate(bump) > 0
+    assert tr._psi_rate_max(SimpleNamespace(t=t, v=v, x=x, f=f, psi=q), [(5.0, 6.0)]) is None

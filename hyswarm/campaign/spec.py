@@ -365,7 +365,7 @@ def draw_discrete(spec: CampaignSpec, rng: np.random.Generator) -> Discrete:
     order = tuple(int(k) for k in rng.permutation(cells))
     edges = None
     if topology in ("erdos_renyi", "tree"):
-        parents = [int(rng.integers(k)) for k in range(1, n)]
+        parents = (rng.random(n - 1) * np.arange(1, n)).astype(np.int64)  # parent of k in [0, k)
         e = testing.tree_edges(parents, rng.permutation(n))
         if topology == "erdos_renyi":
             p = rng.uniform(*spec.edge_probability)

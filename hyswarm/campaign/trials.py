@@ -1,5 +1,10 @@
 """Running one trial: scenario -> simulation -> per-trial checks -> a JSON-ready record.
 
+The engine is :func:`hyswarm.simulate.simulate` (with ``check_halving=True``, so
+a Ψ rise is a ``fail`` only if it survives halving the step) followed by
+:func:`hyswarm.simulate.trace_checks`; the trial's outcome combines the checks
+named in ``campaign.checks`` (all of them by default).
+
 These functions run on Dask workers; they never raise for a trial that goes
 wrong (a simulation error is an ``inconclusive`` record carrying the message),
 so one bad trial cannot stop a campaign.
@@ -40,11 +45,17 @@ FIGURES = (
     "switches",
     "lambda2_min",
 )
-"""Figures stored per trial.  ``psi_rate_max`` is the largest relative rate
-``(dΨ/dt) / Ψ`` between samples on the intervals where f* is constant: negative
-when Ψ decreases everywhere, positive where it rises, and free of Ψ's scale — a
-smooth target for the falsification search (``psi_increase_max`` is 0 on every
-passing trial)."""
+r"""Figures stored per trial.  ``psi_rate_max`` is the largest normalised rate
+
+.. math:: r = \max_k \frac{(\Psi_{k+1} - \Psi_k)/(t_{k+1} - t_k)}
+              {\bar q_k},\qquad q = \sum_i |v_i|^2 + \sum_i |e_i|^2,
+
+over consecutive samples on the intervals where f* is constant (``\bar q_k`` the
+mean of ``q`` at both ends).  ``\dot\Psi`` is quadratic in ``(v, e)`` (18)-(19), so
+``r`` has no scale: negative when Ψ decreases everywhere, positive where it
+rises, and it does not drift to 0 as the swarm settles (``dΨ/dt`` and ``q``
+vanish together) — a margin the falsification search can climb
+(``psi_increase_max`` is 0 on every passing trial)."""
 
 
 def _single_thread() -> None:
@@ -52,22 +63,22 @@ def _single_thread() -> None:
         os.environ.setdefault(var, "1")
 
 
-def _psi_figures(t: np.ndarray, psi: np.ndarray, intervals: list[tuple[float, float]]) -> dict:
-    """Largest increase and largest relative rate of Ψ over the constant-f* intervals."""
-    inc = -math.inf
-    rate = -math.inf
+def _psi_rate_max(trace: Any, intervals: list[tuple[float, float]]) -> float | None:
+    """``psi_rate_max`` of a trace (see :data:`FIGURES`); ``None`` without two samples."""
+    t = np.asarray(trace.t)
+    v = np.asarray(trace.v)
+    e = np.asarray(trace.x) - np.asarray(trace.f)[:, None, :]
+    q = np.sum(v * v, axis=(1, 2)) + np.sum(e * e, axis=(1, 2))
+    psi = np.asarray(trace.psi)
+    best = -math.inf
     for a, b in intervals:
-        m = (t >= a) & (t <= b)
-        if m.sum() < 2:
+        m = np.flatnonzero((t >= a) & (t <= b))
+        m = m[np.diff(t[m], prepend=-math.inf) > 0]  # event times may repeat a sample time
+        if m.size < 2:
             continue
-        s = psi[m]
-        inc = max(inc, float(np.max(s - np.minimum.accumulate(s))))
-        scale = np.maximum(np.abs(s[:-1]), 1e-12)
-        rate = max(rate, float(np.max(np.diff(s) / np.diff(t[m]) / scale)))
-    return {
-        "psi_increase_max": inc if math.isfinite(inc) else 0.0,
-        "psi_rate_max": rate if math.isfinite(rate) else None,
-    }
+        qm = np.maximum(0.5 * (q[m[:-1]] + q[m[1:]]), 1e-300)
+        best = max(best, float(np.max(np.diff(psi[m]) / np.diff(t[m]) / qm)))
+    return best if math.isfinite(best) else None
 
 
 def _run_simulator(config: Any) -> tuple[dict[str, Any], list[Check], Any]:
@@ -76,109 +87,16 @@ def _run_simulator(config: Any) -> tuple[dict[str, Any], list[Check], Any]:
     trace = simulate(config, progress=False, check_halving=True)
     checks = list(trace_checks(trace, config))
     summary = trace.summary()
-    figs = _psi_figures(
-        np.asarray(trace.t),
-        np.asarray(trace.psi),
-        config.reference.constant_intervals(config.sim.t_end),
-    )
     figures = {
         "Xi": summary.get("Xi"),
         "min_distance": summary.get("min_distance"),
         "min_clearance": summary.get("min_clearance"),
         "psi_increase_max": summary.get("psi_increase_max"),
-        "psi_rate_max": figs["psi_rate_max"],
+        "psi_rate_max": _psi_rate_max(trace, config.reference.constant_intervals(config.sim.t_end)),
         "switches": summary.get("switches"),
         "lambda2_min": summary.get("lambda2_min"),
     }
     return figures, checks, trace
-
-
-def _run_reference(config: Any) -> tuple[dict[str, Any], list[Check], Any]:
-    """Interim engine while :mod:`hyswarm.simulate` is absent: RK4 of the Normal-mode loop.
-
-    Law (16) with the PI estimator (17) (``x_i = w_i + phi(p_i)``,
-    ``w' = -gamma w - L x``), fixed step ``sim.max_step``, no avoidance; the
-    radius graph is rebuilt at every step.
-    """
-    from .. import controller, graphs, moments
-
-    n, dt = config.n, config.sim.max_step
-    steps = max(1, int(math.ceil(config.sim.t_end / dt)))
-    dt = config.sim.t_end / steps
-    g, est = config.gains, config.estimator
-    fixed = None
-    if config.network.edges is not None:
-        fixed = graphs.laplacian(np.asarray(config.network.edges), n=n)
-
-    def lap(p: np.ndarray) -> Any:
-        if fixed is not None:
-            return fixed
-        return graphs.laplacian(graphs.radius_edges(p, config.network.radius), n=n)
-
-    def rhs(t: float, p: np.ndarray, v: np.ndarray, w: np.ndarray) -> tuple:
-        x = w + moments.phi(p)
-        a = controller.control_law(p, v, x, config.reference.f_star(t), g.B, g.Gamma, g.Delta)
-        return v, a, -est.gamma * w - lap(p) @ x
-
-    p, v, w = np.array(config.swarm.p0), np.array(config.swarm.v0), np.array(est.w0)
-    t_grid = np.linspace(0.0, config.sim.t_end, steps + 1)
-    psi = np.empty(steps + 1)
-    dmin = np.empty(steps + 1)
-    from scipy.spatial.distance import pdist
-
-    for k, t in enumerate(t_grid):
-        f = moments.swarm_moments(p)
-        psi[k] = controller.psi(v, w + moments.phi(p), f, config.reference.f_star(t), g.Gamma, g.nu)
-        dmin[k] = pdist(p).min()
-        if k == steps:
-            break
-        k1 = rhs(t, p, v, w)
-        k2 = rhs(t + dt / 2, *(s + dt / 2 * d for s, d in zip((p, v, w), k1, strict=True)))
-        k3 = rhs(t + dt / 2, *(s + dt / 2 * d for s, d in zip((p, v, w), k2, strict=True)))
-        k4 = rhs(t + dt, *(s + dt * d for s, d in zip((p, v, w), k3, strict=True)))
-        p, v, w = (
-            s + dt / 6 * (a + 2 * b + 2 * c + d)
-            for s, a, b, c, d in zip((p, v, w), k1, k2, k3, k4, strict=True)
-        )
-    f_end = moments.swarm_moments(p)
-    figs = _psi_figures(t_grid, psi, config.reference.constant_intervals(config.sim.t_end))
-    tol = 1e-9 * (1.0 + abs(psi[0]))
-    finite = bool(np.all(np.isfinite(psi)))
-    safety = config.avoidance.safety_radius if config.avoidance else 0.0
-    checks = [
-        Check(
-            "psi-decrease",
-            "Psi non-increasing where f* is constant (18)-(19)",
-            "fail" if figs["psi_increase_max"] > tol else "pass",
-            -figs["psi_increase_max"],
-            f"largest increase {figs['psi_increase_max']:.3g}",
-        ),
-        Check(
-            "collisions",
-            "minimum inter-agent distance above the safety radius",
-            "fail" if float(dmin.min()) <= safety else "pass",
-            float(dmin.min()) - safety,
-            f"min distance {float(dmin.min()):.3g}",
-        ),
-        Check("nonfinite", "states stay finite", "pass" if finite else "fail", None, ""),
-    ]
-    figures = {
-        "Xi": float(controller.xi(f_end, config.reference.f_star(config.sim.t_end), g.Gamma)),
-        "min_distance": float(dmin.min()),
-        "min_clearance": math.inf,
-        "switches": 0,
-        "lambda2_min": None,
-        **figs,
-    }
-    return figures, checks, None
-
-
-def _engine() -> Any:
-    try:
-        from ..simulate import simulate, trace_checks  # noqa: F401
-    except ImportError:
-        return _run_reference
-    return _run_simulator
 
 
 def evaluate(
@@ -200,7 +118,7 @@ def evaluate(
     rec: dict[str, Any] = {"params": dict(params), "error": None, "figures": {}, "checks": []}
     try:
         config = _spec.build_config(base_raw, params)
-        figures, cks, trace = _engine()(config)
+        figures, cks, trace = _run_simulator(config)
     except ConfigError as exc:
         rec.update(outcome="inconclusive", failed=[], error=f"invalid trial: {exc}")
     except Exception as exc:  # a simulator failure is a finding about this trial, not a crash
