@@ -190,17 +190,21 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
         )
     if config.network.topology == "radius":
         lo, hi = universal_interval(n)
-        checks.append(
-            switching_topology_check(
-                kind,
-                lo,
-                hi,
-                alpha=est.alpha,
-                gamma=est.gamma,
-                eps=eps,
-                realisable_by=RADIUS_SWITCHING_NOTE,
-            )
+        sw = switching_topology_check(
+            kind,
+            lo,
+            hi,
+            alpha=est.alpha,
+            gamma=est.gamma,
+            eps=eps,
+            realisable_by=RADIUS_SWITCHING_NOTE,
         )
+        sw.data["interval_choice"] = (
+            "[2(1-cos(pi/n)), n]: the non-zero Laplacian spectrum of every connected graph on "
+            "n agents (ends attained by the path and the complete graph), since a radius "
+            "network may pass through any of them"
+        )
+        checks.append(sw)
     if config.avoidance is not None:
         checks.extend(avoidance_checks(config, eps=eps))
     g = config.gains
@@ -225,6 +229,11 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
                 L=lap,
                 B=g.B,
                 gamma=est.gamma if kind == "pi" else 0.0,
+                note=(
+                    "lambda2 bound of the initial radius graph; the graph changes as agents move"
+                    if config.network.topology == "radius"
+                    else ""
+                ),
             )
         )
     return checks

@@ -406,6 +406,7 @@ def gain_condition_check(
     L: ArrayLike | None = None,
     B: ArrayLike | None = None,
     gamma: float = 0.0,
+    note: str = "",
     id: str = "gains.psi_decrease",
 ) -> Check:
     r"""Check that (19) holds for the configured gains with some :math:`\epsilon > 0`.
@@ -441,6 +442,8 @@ def gain_condition_check(
         "min_delta_free_nu_trace": None if dmin_free is None else float(np.trace(dmin_free)),
         "nu_for_min_delta": nu_best,
     }
+    if note:
+        data["note"] = note
     if gamma != 0.0:
         return make_check(
             id,
