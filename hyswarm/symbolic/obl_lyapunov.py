@@ -22,13 +22,16 @@ SECTION = "section5"
 
 
 @functools.cache
-def network2() -> dict[str, Any]:
-    """Generic two-agent closed loop (16)+(17): symbols, Psi, and Psi-dot by the chain rule."""
+def network(n: int = 2) -> dict[str, Any]:
+    """Generic n-agent closed loop (16)+(17): symbols, Psi, and Psi-dot by the chain rule.
+
+    Every edge weight ``a_ij`` (i < j) is a free positive symbol, so the Laplacian is that of
+    the complete weighted graph (any graph on n nodes is a specialisation).
+    """
     import sympy as sp
 
     from .models import dphi_sym, phi_sym, sym_matrix
 
-    n = 2
     P = [sp.Matrix(sp.symbols(f"px{i} py{i}", real=True)) for i in range(n)]
     V = [sp.Matrix(sp.symbols(f"vx{i} vy{i}", real=True)) for i in range(n)]
     W = [sp.Matrix(sp.symbols(f"w{i}_0:5", real=True)) for i in range(n)]
@@ -37,19 +40,24 @@ def network2() -> dict[str, Any]:
     G = sym_matrix("Gamma", 5, symmetric=True)
     fs = sp.Matrix(sp.symbols("fs0:5", real=True))
     fsd = sp.Matrix(sp.symbols("fsd0:5", real=True))
-    a = sp.Symbol("a", positive=True)
+    Wt = sp.zeros(n, n)
+    for i in range(n):
+        for j in range(i + 1, n):
+            Wt[i, j] = Wt[j, i] = sp.Symbol(f"a_{i}{j}", positive=True)
     gam = sp.Symbol("gamma", nonnegative=True)
     nu = sp.Symbol("nu", positive=True)
     eps = sp.Symbol("epsilon", positive=True)
-    Lap = sp.Matrix([[a, -a], [-a, a]])
-    f = (phi_sym(P[0]) + phi_sym(P[1])) / n
+    Lap = sp.diag(*[sum(Wt.row(i)) for i in range(n)]) - Wt
+    f = sum((phi_sym(P[i]) for i in range(n)), sp.zeros(5, 1)) / n
     X = [W[i] + phi_sym(P[i]) for i in range(n)]
     E = [X[i] - f for i in range(n)]
     Xi = ((f - fs).T * G * (f - fs))[0]
     Psi = sum((v.T * v)[0] for v in V) + n * Xi + (1 + nu) * sum((e.T * e)[0] for e in E)
     J = [dphi_sym(P[i]) for i in range(n)]
     acc = [-B[i] * V[i] - J[i].T * Dl[i] * J[i] * V[i] - J[i].T * G * (X[i] - fs) for i in range(n)]
-    wdot = [-gam * W[i] - (Lap[i, 0] * X[0] + Lap[i, 1] * X[1]) for i in range(n)]
+    wdot = [
+        -gam * W[i] - sum((Lap[i, j] * X[j] for j in range(n)), sp.zeros(5, 1)) for i in range(n)
+    ]
     state, rhs = [], []
     for i in range(n):
         state += [*P[i], *V[i], *W[i]]
@@ -58,9 +66,9 @@ def network2() -> dict[str, Any]:
     psidot += sum(sp.diff(Psi, x) * r for x, r in zip(fs, fsd, strict=True))
     Y = [J[i] * V[i] for i in range(n)]
     M = (1 + nu) * sp.eye(5) - G
-    Le = [Lap[i, 0] * E[0] + Lap[i, 1] * E[1] for i in range(n)]
+    Le = [sum((Lap[i, j] * E[j] for j in range(n)), sp.zeros(5, 1)) for i in range(n)]
     return dict(
-        n=n, P=P, V=V, W=W, B=B, Delta=Dl, Gamma=G, fs=fs, fsd=fsd, a=a, gamma=gam, nu=nu,
+        n=n, P=P, V=V, W=W, B=B, Delta=Dl, Gamma=G, fs=fs, fsd=fsd, gamma=gam, nu=nu,
         eps=eps, Lap=Lap, f=f, E=E, Y=Y, M=M, Le=Le, Psi=Psi, psidot=psidot, acc=acc,
     )  # fmt: skip
 
@@ -71,8 +79,8 @@ def structured_psidot(net: dict[str, Any]) -> Any:
 
     n, V, B, Y, E, W, M = net["n"], net["V"], net["B"], net["Y"], net["E"], net["W"], net["M"]
     nu, gam, G = net["nu"], net["gamma"], net["Gamma"]
-    fdot = (Y[0] + Y[1]) / n
-    sumE = E[0] + E[1]
+    fdot = sum(Y, sp.zeros(5, 1)) / n
+    sumE = sum(E, sp.zeros(5, 1))
     terms = sp.Integer(0)
     for i in range(n):
         terms += (
@@ -92,7 +100,7 @@ def _eq16_gradient() -> Outcome:
 
     from .models import dphi_sym
 
-    net = network2()
+    net = network(3)
     n, f, fs, G = net["n"], net["f"], net["fs"], net["Gamma"]
     Xi = ((f - fs).T * G * (f - fs))[0]
     ok = True
@@ -113,7 +121,7 @@ def _eq19_psidot() -> Outcome:
 
     from .models import MODES
 
-    net = network2()
+    net = network(3)
     diff = sp.expand(net["psidot"] - structured_psidot(net))
     ok = diff == 0
     # numeric: the same formula on a random 7-agent graph, gamma > 0, moving f*, sum e != 0
@@ -140,7 +148,8 @@ def _eq19_psidot() -> Outcome:
         "Chain rule on Psi = sum|v|^2 + n Xi + (1+nu) sum|e|^2 along (16)+(17) with a moving f*: "
         "Psidot = sum_i[-v^T(B+B^T)v - 2 y^T Delta y + 2 e^T((1+nu)I - Gamma) y - 2(1+nu) e^T(Le) "
         "- 2 gamma(1+nu) e^T w] - 2n(f-f*)^T Gamma fstar_dot - 2(1+nu)(sum e)^T fdot, y_i = Dphi_i v_i "
-        f"(sympy: difference expands to {diff} on the generic 2-agent network). The cross term "
+        f"(sympy: difference expands to {diff} on the generic 3-agent network, all three edge "
+        "weights free). The cross term "
         "2 e_i^T((1+nu)I - Gamma) Dphi_i v_i is what Delta_i must dominate. Random 7-agent graph: "
         f"complex-step Psidot {cs:.6f} vs formula {fm:.6f} (rel {rel:.1e}).",
         {
