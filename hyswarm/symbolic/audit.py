@@ -22,12 +22,13 @@ SECTIONS: tuple[str, ...] = ("section3", "section4", "section5", "section6")
 
 def specs() -> list[Spec]:
     """Every obligation of the audit, in paper order."""
-    from . import obl_consensus, obl_hybrid, obl_lyapunov, obl_moments
+    from . import obl_consensus, obl_decrease, obl_hybrid, obl_lyapunov, obl_moments
 
     return [
         *obl_moments.SPECS,
         *obl_consensus.SPECS,
         *obl_lyapunov.SPECS,
+        *obl_decrease.SPECS,
         *obl_hybrid.SPECS,
     ]
 

@@ -9,13 +9,8 @@ import numpy as np
 from . import numeric as nm
 from ._spec import Outcome, Spec, latex
 from .conditions import delta_lower_bound, psi_condition_margin
-from .obl_lyapunov import (
-    CONDITION,
-    CONDITION_LATEX,
-    COUNTEREXAMPLE,
-    eq19_counterexample,
-    two_agent_state,
-)
+from .obl_decrease import COUNTEREXAMPLE, eq19_counterexample, two_agent_state
+from .obl_lyapunov import CONDITION, CONDITION_LATEX
 
 SECTION = "section6"
 J2 = np.array([[0.0, -1.0], [1.0, 0.0]])
