@@ -1,0 +1,298 @@
+r"""``hyswarm validate``: the deployment gate for one gain set and scenario.
+
+:func:`validate` runs every check on a :class:`~hyswarm.config.Config` and returns a
+:class:`~hyswarm.verdict.Result`:
+
+1. structural margins of the gains (:mod:`.checks`; loading already rejected invalid ones);
+2. realisability of every waypoint (minimum covariance eigenvalue of :math:`f^*`);
+3. connectivity and :math:`\lambda_2` of the communication graph at the start;
+4. the certificates of ``hyswarm check`` (:func:`hyswarm.certificates.run_checks`: the
+   :math:`\Psi`-decrease gain condition behind (19) with a counterexample when it fails,
+   CQLF of the avoidance modes (21)-(24), estimator LMIs, spectral bounds);
+5. the proof obligations this gain set relies on (:mod:`.audit`);
+6. one simulation of the scenario (:func:`hyswarm.trace.trace_checks`: Ψ on constant-f*
+   intervals, collisions, clearance, chattering, finiteness, connectivity over the run
+   (minimum :math:`\lambda_2`), final Ξ);
+7. the estimator's tracking class against the reference, with the predicted steady error
+   per Laplacian mode, evaluated on the simulated motion (:mod:`.tracking`);
+8. a batch of simulations from perturbed initial conditions, seeds recorded (:mod:`.batch`).
+
+Verdict (DESIGN.md): ``fail`` if any check fails, ``inconclusive`` if any is inconclusive
+and none fails, ``pass`` otherwise; exit status 0 / 1 / 3, and 2 for bad input
+(:class:`~hyswarm.errors.ConfigError`, raised before anything is written).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__, graphs
+from ..config import Config, load_config
+from ..errors import ConfigError
+from ..verdict import Check, Result
+from .audit import audit_checks, cached_audit, relevant_ids
+from .batch import perturbation_check, perturbed_initial_conditions
+from .checks import graph_check, initial_laplacian, realisability_check, structural_checks
+from .tracking import estimator_poles, steady_error, tracking_check
+
+__all__ = [
+    "Settings",
+    "Validation",
+    "cli_main",
+    "perturbed_initial_conditions",
+    "run",
+    "steady_error",
+    "validate",
+]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Settings of a validation run; :meth:`for_mode` picks the quick or full defaults."""
+
+    quick: bool = False
+    perturbations: int = 8
+    """Number of perturbed initial conditions (4 with ``quick``)."""
+    perturb_t_end: float | None = None
+    """Horizon of the perturbed runs (``None``: the scenario's ``sim.t_end``)."""
+    position_sigma: float = 0.2
+    """Position perturbation, as a fraction of the smallest start spacing."""
+    velocity_sigma: float = 0.1
+    """Standard deviation of the velocity perturbation."""
+    seed: int = 0
+    """Base seed of the perturbation batch; run ``k`` uses ``seed + k``."""
+    tracking_tol: float = 0.1
+    """Tolerance on the predicted relative steady estimation error (:mod:`.tracking`)."""
+    audit_budget_s: float = 20.0
+    """Time budget per proof obligation."""
+    audit_cache: bool = True
+    """Reuse decided obligations from the on-disk cache (:func:`.audit.cached_audit`)."""
+    workers: int | None = None
+    """Processes for the perturbation batch (``None``: ``min(2, cpu_count)``)."""
+    max_step: float | None = None
+    """Integrator step override for every simulation (``None``: ``sim.max_step``)."""
+    check_halving: bool = True
+    """Re-run a Ψ rise at half the step, to tell a real rise from integration error."""
+
+    @classmethod
+    def for_mode(cls, quick: bool, **overrides: Any) -> Settings:
+        base: dict[str, Any] = {"quick": quick, "perturbations": 4 if quick else 8}
+        if quick:
+            base["audit_budget_s"] = 10.0
+        base.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**base)
+
+
+@dataclass
+class Validation:
+    """A validation's :class:`Result` plus what a report draws: the scenario's trace."""
+
+    result: Result
+    trace: Any | None
+    config: Config
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def _timed(timings: dict[str, float], key: str, fn: Any, *args: Any, **kw: Any) -> Any:
+    t0 = time.perf_counter()
+    try:
+        return fn(*args, **kw)
+    finally:
+        timings[key] = round(time.perf_counter() - t0, 3)
+
+
+def _missing(id: str, title: str, what: str, exc: BaseException) -> Check:
+    return Check(
+        id, title, "inconclusive", None, f"{what} unavailable: {type(exc).__name__}: {exc}"
+    )
+
+
+def _certificates(config: Config) -> list[Check]:
+    try:
+        from ..certificates import run_checks
+    except ImportError as exc:  # pragma: no cover - part of the package
+        return [_missing("certificates", "LMI/SDP certificates", "hyswarm.certificates", exc)]
+    return list(run_checks(config))
+
+
+def _audit(config: Config, settings: Settings) -> list[Check]:
+    try:
+        from ..symbolic import obligation_ids
+    except ImportError as exc:  # pragma: no cover
+        return [_missing("audit", "proof obligations", "hyswarm.symbolic", exc)]
+    ids = relevant_ids(config, list(obligation_ids()))
+    obligations, _ = cached_audit(ids, budget_s=settings.audit_budget_s,
+                                  use_cache=settings.audit_cache)  # fmt: skip
+    return audit_checks(config, obligations)
+
+
+def _simulate(config: Config, settings: Settings) -> tuple[Any, list[Check]]:
+    from ..simulate import simulate
+    from ..trace import trace_checks
+
+    tr = simulate(config, progress=False, max_step=settings.max_step,
+                  check_halving=settings.check_halving)  # fmt: skip
+    return tr, list(trace_checks(tr, config))
+
+
+def _meta(config: Config, settings: Settings, L0: Any) -> dict[str, Any]:
+    spec = graphs.spectrum(L0)
+    est = config.estimator
+    poles = estimator_poles(est.kind, spec, gamma=est.gamma, alpha=est.alpha)
+    obstacles = []
+    if config.avoidance is not None:
+        for ob in config.avoidance.obstacles:
+            d: dict[str, Any] = {"kind": ob.kind}
+            if ob.kind == "circle":
+                d.update(center=np.asarray(ob.center).tolist(), radius=ob.radius)
+            else:
+                d.update(vertices=np.asarray(ob.vertices).tolist())
+            obstacles.append(d)
+    desc = str(config.raw.get("description", "")) if config.raw else ""
+    notes = [
+        "Parameters the paper does not give (gains, obstacle geometry, shell parameters, initial "
+        "positions) are chosen in the scenario file; the verdict is about those choices.",
+        "Psi-decrease (19) is claimed, and checked, only while f* is constant (green bar in the "
+        "Psi figure); during ramps Psi may legitimately rise (audit obligation eq19.ramp).",
+    ]
+    return {
+        "name": config.name,
+        "config": config.source,
+        "description": desc,
+        "n": config.n,
+        "estimator_kind": est.kind
+        + (f" (gamma={est.gamma:g})" if est.kind == "pi" else "")
+        + (f" (alpha={est.alpha:g})" if est.kind == "ramp" else ""),
+        "topology": config.network.topology
+        + (f" (radius {config.network.radius:g})" if config.network.radius is not None else ""),
+        "mode": "quick" if settings.quick else "full",
+        "hyswarm_version": __version__,
+        "settings": {k: getattr(settings, k) for k in settings.__dataclass_fields__},
+        "graph": {"spectrum": spec.tolist(), "lambda2_0": float(spec[1]) if spec.size > 1 else 0.0},
+        "estimator": {
+            "kind": est.kind,
+            "gamma": est.gamma,
+            "alpha": est.alpha,
+            "poles": poles.tolist(),
+        },  # fmt: skip
+        "obstacles": obstacles,
+        "safety_radius": config.avoidance.safety_radius if config.avoidance else None,
+        "constant_intervals": [
+            list(iv) for iv in config.reference.constant_intervals(config.sim.t_end)
+        ],
+        "notes": notes,
+    }
+
+
+def run(config: Config, *, quick: bool = False, settings: Settings | None = None) -> Validation:
+    """Run every check of the validation on ``config``; see the module docstring.
+
+    Parameters
+    ----------
+    config : hyswarm.config.Config
+        A loaded scenario (use :func:`hyswarm.load_config`).
+    quick : bool, keyword-only
+        Smaller perturbation batch and audit budget (ignored when ``settings`` is given).
+    settings : Settings, keyword-only
+        Full control over the run.
+
+    Returns
+    -------
+    Validation
+        The :class:`~hyswarm.verdict.Result` (checks and ``meta``) and the scenario's trace.
+    """
+    s = settings if settings is not None else Settings.for_mode(quick)
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+    checks: list[Check] = []
+    checks += structural_checks(config)
+    L0 = initial_laplacian(config)
+    certs: list[Check] = _timed(timings, "certificates", _certificates, config)
+    if not any(c.id.startswith("reference.realisable") for c in certs):
+        checks.append(realisability_check(config))
+    checks.append(graph_check(config, L0))
+    checks += certs
+    checks += _timed(timings, "audit", _audit, config, s)
+    trace = None
+    try:
+        trace, sim_checks = _timed(timings, "simulation", _simulate, config, s)
+        checks += sim_checks
+    except ConfigError:
+        raise
+    except Exception as exc:  # the simulator failing is a finding, never a pass
+        checks.append(_missing("sim.run", "simulation of the scenario", "the simulation", exc))
+    checks.append(_timed(timings, "tracking", tracking_check, config, trace, tol=s.tracking_tol))
+    if s.perturbations > 0:
+        try:
+            batch, _ = _timed(timings, "perturbed", perturbation_check, config, s)
+            checks.append(batch)
+        except Exception as exc:
+            checks.append(_missing("perturbed.batch", "perturbed initial conditions",
+                                   "the perturbation batch", exc))  # fmt: skip
+    meta = _meta(config, s, L0)
+    meta["certificate_ids"] = [c.id for c in certs]
+    timings["total"] = round(time.perf_counter() - t_start, 3)
+    meta["timings_s"] = timings
+    meta["wall_s"] = timings["total"]
+    return Validation(Result(tuple(checks), meta), trace, config, timings)
+
+
+def validate(config: Config | str | os.PathLike[str], *, quick: bool = False) -> Result:
+    """Validate one gain set and scenario: the :class:`~hyswarm.verdict.Result` of :func:`run`.
+
+    ``config`` may be a loaded :class:`~hyswarm.config.Config` or a path to a TOML file
+    (a bad file raises :class:`~hyswarm.errors.ConfigError`).
+    """
+    cfg = config if isinstance(config, Config) else load_config(Path(config))
+    return run(cfg, quick=quick).result
+
+
+def _trace_path(json_path: Path) -> Path:
+    name = json_path.name
+    stem = name[: -len(".json")] if name.endswith(".json") else json_path.stem
+    return json_path.with_name(stem + ".trace.npz")
+
+
+def cli_main(args: Any) -> int:
+    """``hyswarm validate CONFIG [--json P] [--report P.html] [--markdown P.md] [--quick]``.
+
+    Prints one line per check and the verdict; writes the outputs atomically (the config is
+    loaded, and rejected with :class:`ConfigError`, before anything is written).  With
+    ``--json`` the trace is saved beside it (``RESULT.trace.npz``, named in ``meta.trace``)
+    so that ``hyswarm report RESULT.json`` can draw it.  Returns the verdict's exit code.
+    """
+    config = load_config(args.config)
+    outputs = [getattr(args, k, None) for k in ("json", "report", "markdown")]
+    src = Path(args.config).resolve()
+    for out in outputs:
+        if out and Path(out).resolve() == src:
+            raise ConfigError(
+                "--json/--report/--markdown", f"output {out!r} would overwrite the config"
+            )
+    v = run(config, quick=bool(getattr(args, "quick", False)))
+    res = v.result
+    width = max((len(c.id) for c in res.checks), default=10)
+    for c in res.checks:
+        margin = "" if c.margin is None else f" [margin {c.margin:.4g}]"
+        print(f"{c.status:<12} {c.id:<{width}}  {c.detail}{margin}")
+    print(f"verdict: {res.verdict}  ({len(res.checks)} checks, {v.timings.get('total', 0):.1f} s)")
+    from .._io import write_json
+
+    if args.json:
+        jp = Path(args.json)
+        if v.trace is not None:
+            tp = _trace_path(jp)
+            v.trace.save(tp)
+            res.meta["trace"] = tp.name
+        write_json(jp, res.to_dict())
+    if args.report or args.markdown:
+        from ..report import write_report
+
+        write_report(res, v.trace, html=args.report, markdown=args.markdown)
+    return res.exit_code

@@ -1,0 +1,140 @@
+r"""A batch of simulations from perturbed initial conditions (seeds recorded).
+
+Run ``k`` uses seed ``settings.seed + k``; positions move by a Gaussian scaled to the
+start spacing, velocities by a small Gaussian.  Runs go to a process pool (``fork``)
+when more than one worker is available; each returns only its checks and summary.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..config import Config
+from ..verdict import Check
+
+if TYPE_CHECKING:  # pragma: no cover
+    from . import Settings
+
+__all__ = ["perturbation_check", "perturbed_initial_conditions"]
+
+
+def perturbed_initial_conditions(
+    config: Config, k: int, settings: Settings
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Initial positions and velocities of perturbed run ``k`` and its seed.
+
+    Positions move by a Gaussian of standard deviation ``position_sigma`` times the minimum
+    start spacing (redrawn, up to 100 times, if two agents come closer than half that
+    spacing or an agent lands in an obstacle); velocities by ``velocity_sigma``.
+    """
+    from scipy.spatial import cKDTree
+
+    seed = settings.seed + k
+    rng = np.random.default_rng(seed)
+    p0 = np.asarray(config.swarm.p0)
+    d, _ = cKDTree(p0).query(p0, k=2)
+    spacing = float(d[:, 1].min())
+    obstacles = config.avoidance.obstacles if config.avoidance else ()
+    floor = max(
+        0.5 * spacing,
+        config.swarm.min_separation,
+        config.avoidance.safety_radius if config.avoidance else 0.0,
+    )
+    for _ in range(100):
+        p = p0 + rng.normal(0.0, settings.position_sigma * spacing, size=p0.shape)
+        dd, _ = cKDTree(p).query(p, k=2)
+        inside = any(bool(np.any(ob.contains(p))) for ob in obstacles)
+        if dd[:, 1].min() >= min(floor, spacing) and not inside:
+            break
+    else:
+        p = p0.copy()
+    v = np.asarray(config.swarm.v0) + rng.normal(0.0, settings.velocity_sigma, size=p0.shape)
+    return p, v, seed
+
+
+def _one_perturbed(args: tuple[Config, int, Settings]) -> dict[str, Any]:
+    from ..simulate import simulate
+    from ..trace import trace_checks
+
+    config, k, settings = args
+    p0, v0, seed = perturbed_initial_conditions(config, k, settings)
+    t0 = time.perf_counter()
+    tr = simulate(
+        config,
+        t_end=settings.perturb_t_end,
+        max_step=settings.max_step,
+        p0=p0,
+        v0=v0,
+        progress=False,
+        check_halving=settings.check_halving,
+    )
+    checks = trace_checks(tr, config)
+    summ = tr.summary()
+    return {
+        "k": k,
+        "seed": seed,
+        "wall_s": time.perf_counter() - t0,
+        "checks": [(c.id, c.status, c.margin, c.detail) for c in checks],
+        "Xi": summ.get("Xi"),
+        "min_distance": summ.get("min_distance"),
+    }
+
+
+def perturbation_check(config: Config, settings: Settings) -> tuple[Check, list[dict[str, Any]]]:
+    """Simulate ``settings.perturbations`` perturbed starts; fail if any run fails a trace check."""
+    jobs = [(config, k, settings) for k in range(settings.perturbations)]
+    workers = settings.workers or min(2, os.cpu_count() or 1)
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+            runs = list(ex.map(_one_perturbed, jobs))
+    else:
+        runs = [_one_perturbed(j) for j in jobs]
+    worst: dict[str, tuple[str, float | None, str, int]] = {}
+    rank = {"pass": 0, "inconclusive": 1, "fail": 2}
+    for r in runs:
+        for cid, st, m, det in r["checks"]:
+            cur = worst.get(cid)
+            mm = m if m is not None else math.inf
+            if (
+                cur is None
+                or rank[st] > rank[cur[0]]
+                or (rank[st] == rank[cur[0]] and mm < (cur[1] if cur[1] is not None else math.inf))
+            ):
+                worst[cid] = (st, m, det, r["seed"])
+    statuses = [w[0] for w in worst.values()]
+    status = (
+        "fail" if "fail" in statuses else ("inconclusive" if "inconclusive" in statuses else "pass")
+    )
+    bad = [f"{cid} {w[0]} (seed {w[3]}: {w[2]})" for cid, w in worst.items() if w[0] != "pass"]
+    margins = [w[1] for w in worst.values() if w[1] is not None and w[0] == status]
+    seeds = [r["seed"] for r in runs]
+    detail = (
+        f"{len(runs)} perturbed starts (seeds {seeds[0]}..{seeds[-1]}): every trace check passes"
+        if status == "pass"
+        else f"{len(runs)} perturbed starts: "
+        + "; ".join(bad[:3])
+        + (" ..." if len(bad) > 3 else "")
+    )
+    chk = Check(
+        id="perturbed.batch",
+        title="trace checks on perturbed initial conditions",
+        status=status,  # type: ignore[arg-type]
+        margin=float(min(margins)) if margins else None,
+        detail=detail,
+        data={
+            "seeds": seeds,
+            "runs": runs,
+            "position_sigma": settings.position_sigma,
+            "velocity_sigma": settings.velocity_sigma,
+        },  # fmt: skip
+    )
+    return chk, runs

@@ -1,0 +1,196 @@
+r"""Structural, reference and graph checks of ``hyswarm validate``.
+
+Configuration loading already rejects invalid gains; these checks report the
+*margins* of the conditions the paper's analysis needs (B_i + B_i^T > 0 and
+(19); Gamma > 0 (15); Delta_i >= 0 (16); nu > 0 (18); gamma >= 0 (17); alpha > 0
+(14); braking and gyroscopic gains (20)), the realisability of the reference and
+the connectivity of the communication graph (section 4 assumes it connected).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .. import graphs, moments
+from ..config import Config
+from ..verdict import Check
+
+__all__ = [
+    "LAMBDA2_TOL",
+    "graph_check",
+    "initial_laplacian",
+    "lambda2_run_check",
+    "make",
+    "realisability_check",
+    "structural_checks",
+]
+
+LAMBDA2_TOL = 1e-9
+"""A graph whose lambda2 is below this is treated as disconnected."""
+
+
+# ----------------------------------------------------------------------------- structural
+
+
+def make(
+    id: str, title: str, ok: bool | None, margin: float | None, detail: str, **data: Any
+) -> Check:
+    status = "inconclusive" if ok is None else ("pass" if ok else "fail")
+    return Check(id=id, title=title, status=status, margin=margin, detail=detail, data=data)  # type: ignore[arg-type]
+
+
+def structural_checks(config: Config) -> list[Check]:
+    """Margins of the gain conditions of (16)-(21) for this gain set.
+
+    Loading already rejects a violation; here each condition reports how much room it has.
+    """
+    g = config.gains
+    out: list[Check] = []
+    sym = g.B + np.swapaxes(g.B, -1, -2)
+    eb = np.linalg.eigvalsh(sym).min(axis=-1)
+    a = int(np.argmin(eb))
+    out.append(
+        make(
+            "gains.B",
+            "B_i + B_i^T positive definite (19)",
+            bool(eb.min() > 0),
+            float(eb.min()),
+            f"min eigenvalue of B_i + B_i^T over agents = {eb.min():.4g} (agent {a})",
+        )
+    )
+    eg = float(np.linalg.eigvalsh(g.Gamma).min())
+    out.append(
+        make(
+            "gains.Gamma",
+            "Gamma symmetric positive definite (15)",
+            eg > 0,
+            eg,
+            f"min eigenvalue of Gamma = {eg:.4g}; Gamma = (1+nu)I would cancel the cross term of dPsi/dt"
+            if eg > 0
+            else f"Gamma has eigenvalue {eg:.4g} <= 0",
+        )
+    )
+    ed = float(np.linalg.eigvalsh(g.Delta).min())
+    dmax = float(np.abs(g.Delta).max())
+    out.append(
+        make(
+            "gains.Delta",
+            "Delta_i symmetric positive semidefinite (16)",
+            ed >= -1e-12,
+            ed,
+            "Delta = 0: the second damping term of (16) is off (as in the paper's simulations)"
+            if dmax == 0.0
+            else f"min eigenvalue of Delta_i over agents = {ed:.4g}",
+        )
+    )
+    out.append(
+        make(
+            "gains.nu", "nu > 0 (18)", g.nu > 0, float(g.nu), f"nu = {g.nu:g} in Psi = V + (1+nu)U"
+        )
+    )
+    est = config.estimator
+    if est.kind == "pi":
+        out.append(
+            make(
+                "estimator.gains",
+                "forgetting factor gamma >= 0 (17)",
+                est.gamma >= 0,
+                float(est.gamma),
+                f"gamma = {est.gamma:g}"
+                + (
+                    ""
+                    if est.gamma == 0
+                    else " > 0: estimates carry a bias (see estimator.tracking)"
+                ),
+            )
+        )
+    elif est.kind == "ramp":
+        out.append(
+            make(
+                "estimator.gains",
+                "ramp-tracking gain alpha > 0 (14)",
+                est.alpha > 0,
+                float(est.alpha),
+                f"alpha = {est.alpha:g}",
+            )
+        )
+    av = config.avoidance
+    if av is None:
+        out.append(
+            make("avoidance.gains", "braking and gyroscopic gains (20)", True, None,
+                 "no [avoidance] section: modes TLB/TRB never entered")
+        )  # fmt: skip
+    else:
+        ok = av.k_brake > 0 and av.k_gyro >= 0 and av.r_s > av.safety_radius
+        out.append(
+            make(
+                "avoidance.gains",
+                "braking D = (k_b/d)I > 0, gyroscopic S = sigma (k_g/d)J skew (20), shell r_s > safety",
+                ok,
+                float(min(av.k_brake, av.r_s - av.safety_radius)),
+                f"k_brake = {av.k_brake:g}, k_gyro = {av.k_gyro:g}, r_s = {av.r_s:g}, "
+                f"alpha_s = {math.degrees(av.alpha_s):g} deg, safety radius = {av.safety_radius:g}",
+            )
+        )
+    return out
+
+
+def realisability_check(config: Config, *, samples: int = 401) -> Check:
+    """Smallest covariance eigenvalue of :math:`f^*` at the waypoints and along the reference."""
+    wps = config.reference.waypoints
+    m_wp = np.array([float(moments.realisability_margin(w.f)) for w in wps])
+    t = np.linspace(0.0, max(config.sim.t_end, wps[-1].t), samples)
+    m_t = np.asarray(moments.realisability_margin(config.reference.f_star(t)))
+    k = int(np.argmin(m_wp))
+    margin = float(min(m_wp.min(), m_t.min()))
+    return make(
+        "reference.realisable",
+        "every waypoint realisable: covariance of f* positive semidefinite",
+        margin >= -1e-9,
+        margin,
+        f"min covariance eigenvalue {margin:.4g} (waypoint {k} at t={wps[k].t:g}: {m_wp[k]:.4g})"
+        + ("; degenerate (collinear) target" if abs(margin) <= 1e-9 else ""),
+        waypoint_margins=m_wp,
+    )
+
+
+def initial_laplacian(config: Config) -> Any:
+    """Laplacian of the communication graph at ``t = 0`` (radius graphs from ``p0``)."""
+    n = config.n
+    if config.network.topology == "radius":
+        assert config.network.radius is not None
+        return graphs.laplacian(graphs.radius_edges(config.swarm.p0, config.network.radius), n=n)
+    return graphs.laplacian(config.network.edges, n=n)
+
+
+def graph_check(config: Config, L: Any) -> Check:
+    """Connectivity and :math:`\\lambda_2` of the graph at the start (section 4 assumes connected)."""
+    lam2 = float(graphs.lambda2(L))
+    connected = bool(graphs.is_connected(L))
+    net = config.network
+    what = net.topology + (f" (radius {net.radius:g})" if net.radius is not None else "")
+    return make(
+        "graph.initial",
+        "communication graph connected at t = 0 (lambda2 > 0)",
+        connected and lam2 > LAMBDA2_TOL,
+        lam2,
+        f"{what}: lambda2 = {lam2:.4g}"
+        + ("" if connected else ", graph DISCONNECTED: estimates cannot reach consensus"),
+    )
+
+
+def lambda2_run_check(trace: Any) -> Check:
+    """Minimum of :math:`\\lambda_2(L(t))` over the simulated run."""
+    lam = np.asarray(trace.lambda2, dtype=float)
+    k = int(np.nanargmin(lam))
+    m = float(lam[k])
+    return make(
+        "graph.run",
+        "communication graph connected over the simulated run",
+        m > LAMBDA2_TOL,
+        m,
+        f"min lambda2 over the run = {m:.4g} at t = {float(trace.t[k]):.3f} s",
+    )
