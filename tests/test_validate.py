@@ -142,6 +142,14 @@ def test_estimator_poles_are_roots_of_the_mode_polynomials() -> None:
         for r in roots:
             assert np.min(np.abs(s - r)) < 1e-9
     assert np.all(poles[:, 0] < 0)
+    # and python-control's poles of the mode transfer functions (hyswarm.consensus_tf)
+    from hyswarm.consensus_tf import mode_poles
+
+    for kind, kw in (("dynamic", {}), ("pi", {"gamma": 0.5}), ("ramp", {"alpha": 2.0})):
+        mine = estimator_poles(kind, lam, **kw)
+        mine_c = np.sort_complex(mine[:, 0] + 1j * mine[:, 1])
+        theirs = np.sort_complex(np.concatenate([mode_poles(l, kind, **kw) for l in lam[1:]]))
+        np.testing.assert_allclose(mine_c, theirs, atol=1e-9)
 
 
 def test_tracking_check_without_trace_fails_only_the_sparse_graph_ramp() -> None:

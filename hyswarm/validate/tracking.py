@@ -179,6 +179,17 @@ def _modal(L: Any, zdot: Array, top: int = 5) -> list[dict[str, float]]:
     return rows[:top]
 
 
+def _tracked_class(config: Config, trace: Any | None) -> str:
+    """Highest polynomial input class tracked with zero error (:func:`hyswarm.consensus_tf.tracking_class`)."""
+    from ..consensus_tf import tracking_class
+
+    p = np.asarray(trace.p[0]) if trace is not None else np.asarray(config.swarm.p0)
+    est = config.estimator
+    res = tracking_class(_laplacian_at(config, p), est.kind, alpha=est.alpha, gamma=est.gamma,
+                         method="closed")  # fmt: skip
+    return str(res.tracked)
+
+
 def tracking_check(config: Config, trace: Any | None, *, tol: float = 0.1) -> Check:
     """Predicted steady estimation error of this estimator on this reference vs ``tol``.
 
@@ -223,6 +234,7 @@ def tracking_check(config: Config, trace: Any | None, *, tol: float = 0.1) -> Ch
         row.update(predicted_rms=rms, rel=rms / max(spread, 1e-12), modes=_modal(L, zdot))
         rows.append(row)
     worst = max(rows, key=lambda r: r["rel"])
+    tracked = _tracked_class(config, trace)
     rel = float(worst["rel"])
     ok = rel <= tol
     ramp_text = "ramps on " + ", ".join(f"[{a:g}, {b:g}]" for a, b in ramps) if ramps else "no ramp"
@@ -231,7 +243,8 @@ def tracking_check(config: Config, trace: Any | None, *, tol: float = 0.1) -> Ch
     else:
         meas = worst["measured_rms"]
         detail = (
-            f"{est.kind} estimator ({TRACKING_CLASS[key].split(':')[0]}), reference with "
+            f"{est.kind} estimator ({TRACKING_CLASS[key].split(':')[0]}; tracks {tracked} inputs "
+            "exactly), reference with "
             f"{ramp_text}: predicted steady error RMS {worst['predicted_rms']:.3g} at "
             f"{worst['where']} = {100 * rel:.2g}% of a1+a2 = {worst['spread']:.3g} (tol {100 * tol:g}%)"
             + ("" if meas is None else f"; simulated {meas:.3g}")
@@ -243,6 +256,7 @@ def tracking_check(config: Config, trace: Any | None, *, tol: float = 0.1) -> Ch
         float(tol - rel) if np.isfinite(rel) else None,
         detail,
         tracking_class=TRACKING_CLASS[key],
+        tracked=tracked,
         evaluations=rows,
         tol=tol,
     )
