@@ -70,16 +70,16 @@ FAILING: dict[str, Any] = {
     **copy.deepcopy(BASE),
     "name": "failing",
     "gains": {"B": 0.1, "Gamma": 0.2, "nu": 1.0},
-    "sim": {"t_end": 1.5, "max_step": 0.02},
+    "sim": {"t_end": 0.8, "max_step": 0.02},
     "campaign": {
         "n": 6,
         "topology": "complete",
         "box": [-3.0, 3.0],
         "min_separation": 0.5,
-        "t_end": 1.5,
+        "t_end": 0.8,
         "max_step": 0.02,
         "checks": ["sim.psi-decrease"],
-        "shrink_budget": 12,
+        "shrink_budget": 8,
     },
 }
 
@@ -204,9 +204,9 @@ def test_shrink_keeps_failing_with_fewer_agents_and_rounder_numbers() -> None:
     rec = tr.evaluate(c.raw, params, checks=s.checks)
     assert rec["outcome"] == "fail" and rec["failed"] == ["sim.psi-decrease"]
     small, srec, spent, steps = sh.shrink(
-        c.raw, params, rec["failed"], checks=s.checks, mapper=serial, budget=12
+        c.raw, params, rec["failed"], checks=s.checks, mapper=serial, budget=8
     )
-    assert srec is not None and steps >= 1 and spent <= 12
+    assert srec is not None and steps >= 1 and spent <= 8
     assert srec["outcome"] == "fail" and "sim.psi-decrease" in srec["failed"]
     assert small["n"] < params["n"]
     # the shrunk trial is self-contained: evaluating it again fails the same way
@@ -261,6 +261,9 @@ def test_replay_reproduces_bit_for_bit_and_detects_tampering(tmp_path: Path, cap
     ident = [ch for ch in doc["checks"] if ch["id"] == "replay-identical"][0]
     assert ident["status"] == "pass"
     assert replay(db, 1).reproduced
+    html = tmp_path / "r.html"
+    assert replay_main(_args(db=str(db), trial_id=1, report=str(html))) == 1
+    assert "replay-identical" in html.read_text()
     con = sqlite3.connect(db)
     figs = json.loads(con.execute("SELECT figures_json FROM trials WHERE id = 1").fetchone()[0])
     figs["Xi"] = np.nextafter(figs["Xi"], np.inf)  # one ulp
@@ -280,11 +283,14 @@ def test_replay_reproduces_bit_for_bit_and_detects_tampering(tmp_path: Path, cap
 def test_local_cluster_campaign_cli(tmp_path: Path) -> None:
     path = tmp_path / "c.toml"
     doc = copy.deepcopy(FAILING)
-    doc["campaign"].update({"n": [3, 4], "shrink": 1, "shrink_budget": 4})
+    doc["campaign"].update(
+        {"n": [3, 4], "shrink": 1, "shrink_budget": 4, "falsify_budget": 4, "speed": [0.0, 0.3]}
+    )
     path.write_text(_toml(doc))
     out = tmp_path / "c.json"
     db = tmp_path / "c.sqlite"
-    code = cli_main(_args(config=str(path), trials=3, workers=1, db=str(db), json=str(out)))
+    args = _args(config=str(path), trials=3, workers=1, db=str(db), json=str(out), falsify=True)
+    code = cli_main(args)
     res = json.loads(out.read_text())
     assert code == 1 and res["verdict"] == "fail"
     data = res["checks"][0]["data"]
@@ -293,6 +299,14 @@ def test_local_cluster_campaign_cli(tmp_path: Path) -> None:
     assert cex["trial_id"] == data["failing_trial_ids"][0]
     if cex["shrunk_id"] is not None:
         assert replay(db, cex["shrunk_id"]).reproduced
+    fals = res["checks"][1]
+    assert fals["id"] == "falsification" and fals["status"] == "fail"
+    assert fals["data"]["first_violation"] == 1  # every trial of this scenario fails
+    assert fals["data"]["random_first_failure"] == 1
+    assert replay(db, fals["data"]["trial_id"]).reproduced
+    with pytest.raises(ConfigError) as exc:  # the same campaign again without --resume
+        cli_main(args)
+    assert exc.value.field == "--resume"
 
 
 def _toml(doc: dict[str, Any]) -> str:

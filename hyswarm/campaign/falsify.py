@@ -170,12 +170,6 @@ def falsify_campaign(
     viol = res.pop("violation")
     if viol is not None:
         k = store.next_index(cid, "falsify")
-        store.insert_trial(cid, "falsify", k, seed, viol)
-        res["trial_id"] = int(
-            store.con.execute(
-                "SELECT id FROM trials WHERE campaign_id=? AND kind='falsify' AND trial_index=?",
-                (cid, k),
-            ).fetchone()[0]
-        )
+        res["trial_id"] = store.insert_trial(cid, "falsify", k, seed, viol)
     store.add_search(cid, "de", res)
     return res

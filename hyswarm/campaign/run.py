@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import Config
-from ..verdict import Check, Result, combine
+from ..verdict import Check, Result
 from . import spec as _spec
 from . import trials as _trials
 from .db import CampaignDB
@@ -297,7 +297,3 @@ def run_campaign(
             falsification=fz,
         )
     return res
-
-
-def verdict_status(res: CampaignResult) -> str:
-    return combine(c.status for c in res.result().checks)

@@ -1,0 +1,172 @@
+"""Benchmark: campaign throughput on 1 vs 2 Dask workers, and falsification vs random sampling.
+
+Run:  python sims/bench/bench_campaign.py [--trials 200] [--reps 3] [--budget 200]
+
+1. The same 200-trial campaign (CPU-bound numpy simulations of ~0.2-0.5 s) runs on a
+   LocalCluster of 1 and then of 2 single-threaded worker processes
+   (OMP/OPENBLAS_NUM_THREADS=1), each into its own database; prints trials/s and the
+   speed-up (target >= 1.6x on a 2-core machine; other processes on the machine
+   lower it — the load average is printed).  Cluster start-up is excluded; the
+   records of both runs are checked to be identical (figures bit for bit).
+2. A case with a known violation: 4 agents, complete graph, Gamma = 0.2 I far
+   from (1 + nu) I, and ranges B in [0.1, 2.0], Delta in [0, 0.3].  Psi rises only
+   in the corner where B is small *and* Delta is nearly 0.  Random sampling of the
+   gain box and the differential-evolution search (objective: max relative dPsi/dt)
+   each run ``--reps`` times with different seeds; printed: simulations to the first
+   violation per repetition and their mean (a repetition that finds none within
+   the budget counts as the budget, a lower bound).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import sqlite3
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from hyswarm.campaign import dask_client, run_campaign  # noqa: E402
+from hyswarm.campaign import falsify as fz  # noqa: E402
+from hyswarm.campaign import spec as sp  # noqa: E402
+from hyswarm.campaign.run import client_mapper  # noqa: E402
+from hyswarm.config import config_from_dict  # noqa: E402
+
+WAYPOINT = {"t": 0.0, "mu": [0.0, 0.0], "a1": 3.0, "a2": 3.0, "theta": 0.0}
+
+THROUGHPUT = {
+    "name": "bench_throughput",
+    "swarm": {"n": 10},
+    "network": {"topology": "complete"},
+    "estimator": {"kind": "pi"},
+    "gains": {"B": 2.0, "Gamma": 2.0, "nu": 1.0},
+    "reference": {"waypoints": [WAYPOINT]},
+    "sim": {"t_end": 1.0, "max_step": 0.01},
+    "campaign": {
+        "n": [6, 10],
+        "topology": ["complete", "path", "radius", "erdos_renyi", "tree"],
+        "B": [0.5, 4.0],
+        "Gamma": [0.5, 3.0],
+        "Delta": [0.0, 1.0],
+        "speed": [0.0, 1.0],
+        "t_end": 1.0,
+        "max_step": 0.01,
+        "checks": ["sim.psi-decrease", "sim.collision", "sim.finite"],
+        "shrink": 0,
+    },
+}
+
+CORNER = {
+    "name": "bench_corner",
+    "swarm": {"n": 4},
+    "network": {"topology": "complete"},
+    "estimator": {"kind": "pi"},
+    "gains": {"B": 1.0, "Gamma": 0.2, "nu": 1.0},
+    "reference": {"waypoints": [{**WAYPOINT, "a1": 2.0, "a2": 2.0}]},
+    "sim": {"t_end": 1.5, "max_step": 0.02},
+    "campaign": {
+        "n": 4,
+        "topology": "complete",
+        "B": [0.1, 2.0],
+        "Delta": [0.0, 0.3],
+        "box": [-3.0, 3.0],
+        "min_separation": 0.5,
+        "t_end": 1.5,
+        "max_step": 0.02,
+        "checks": ["sim.psi-decrease"],
+        "falsify_vary": ["B", "Delta"],
+        "falsify_popsize": 3,
+    },
+}
+
+
+def _warm() -> None:
+    import hyswarm.campaign.trials  # noqa: F401
+    import hyswarm.simulate  # noqa: F401
+
+
+def throughput(trials: int, workers: int, db: Path) -> tuple[float, dict]:
+    config = config_from_dict(copy.deepcopy(THROUGHPUT))
+    with dask_client(workers=workers) as client:
+        client.wait_for_workers(workers)
+        client.run(_warm)  # imports done before the clock starts
+        res = run_campaign(config, trials=trials, db=db, client=client, progress=False)
+    con = sqlite3.connect(db)
+    figs = dict(con.execute("SELECT trial_index, figures_json FROM trials").fetchall())
+    con.close()
+    return res.trials_per_s, figs
+
+
+def falsification(reps: int, budget: int, workers: int) -> dict[str, list]:
+    config = config_from_dict(copy.deepcopy(CORNER))
+    spec = sp.parse_spec(config.campaign, config)
+    disc, u, _ = sp.draw_trial(spec, config, 0, 0)
+    out: dict[str, list] = {"random": [], "de": []}
+    with dask_client(workers=workers) as client:
+        mapper = client_mapper(client)
+        for method in ("random", "de"):
+            for r in range(reps):
+                res = fz.search(
+                    config.raw,
+                    config.campaign,
+                    spec,
+                    disc,
+                    mapper=mapper,
+                    method=method,
+                    budget=budget,
+                    seed=r,
+                    x0=u,
+                    batch=2 * workers,
+                )
+                out[method].append(res["first_violation"])
+                print(
+                    f"  {method:6s} rep {r}: first violation after "
+                    f"{res['first_violation'] or f'> {budget}'} simulations",
+                    flush=True,
+                )
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=200)
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--budget", type=int, default=200)
+    a = ap.parse_args()
+    print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        r1, f1 = throughput(a.trials, 1, Path(tmp) / "w1.sqlite")
+        r2, f2 = throughput(a.trials, 2, Path(tmp) / "w2.sqlite")
+        same = f1 == f2
+        print(f"{a.trials}-trial campaign ({time.perf_counter() - t0:.0f} s in all):")
+        print(f"  1 worker : {r1:.2f} trials/s  ({1 / r1:.3f} s per trial)")
+        print(f"  2 workers: {r2:.2f} trials/s")
+        print(f"  speed-up 2 vs 1 workers: {r2 / r1:.2f}x (target >= 1.6x)")
+        print(f"  records identical on 1 and 2 workers (figures bit for bit): {same}")
+    print(f"load average now: {os.getloadavg()[0]:.2f}")
+    print(f"falsification on a case with a known violation (budget {a.budget} per repetition):")
+    res = falsification(a.reps, a.budget, 2)
+    means = {}
+    for method, hits in res.items():
+        vals = [h if h is not None else a.budget for h in hits]
+        means[method] = sum(vals) / len(vals)
+        found = sum(h is not None for h in hits)
+        print(
+            f"  {method:6s}: simulations to first violation {hits} -> mean "
+            f"{'>= ' if found < len(hits) else ''}{means[method]:.1f} ({found}/{len(hits)} found)"
+        )
+    print(f"  random / DE simulations-to-first-violation: {means['random'] / means['de']:.2f}x")
+    print(json.dumps({"speedup": r2 / r1, "trials_per_s": [r1, r2], "falsify": res}))
+
+
+if __name__ == "__main__":
+    main()
