@@ -343,3 +343,29 @@ def test_bad_inputs():
         cs.pi_rhs(np.zeros((3, 1)), L, np.zeros((3, 1)), gamma=-1.0)
     with pytest.raises(ConfigError):
         cs.run_estimator("static", L, lambda t: np.zeros((3, 1)), None, t_end=1.0, dt=0.0)
+
+
+# -- the Figures 1-2 script runs (short horizon) ------------------------------------------------
+
+
+def test_fig1_2_script_runs_and_predictions_match(tmp_path, capsys):
+    import importlib.util
+    import re
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "sims" / "fig1_2_consensus.py"
+    spec = importlib.util.spec_from_file_location("fig1_2_consensus", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--t-end", "8", "--dt", "0.05", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "fig1_2_consensus.png").stat().st_size > 10_000
+    out = capsys.readouterr().out
+    rows = re.findall(r"\[\s*(.+?)\] (mu_[xy]) \((1[34])\): steady max\|e\| = (\S+); "
+                      r"TF prediction (\S+)", out)  # fmt: skip
+    assert len(rows) == 8, out
+    for drive, _, _, got, pred in rows:
+        # prescribed: exact modal solution vs RK4 (dt = 0.05) -> 1e-6; closed loop: replay of a
+        # cubic spline of positions recorded every 0.05 s -> 2 % (observed 0.4 % at t_end = 60)
+        rtol = 1e-6 if drive == "prescribed" else 2e-2
+        assert np.isfinite(float(got)) and float(got) > 0
+        np.testing.assert_allclose(float(got), float(pred), rtol=rtol, atol=1e-9)
