@@ -1,10 +1,10 @@
 """hyswarm.symbolic.models: compiled sympy models against the numeric implementations.
 
-The compiled models are checked against hyswarm.controller (law (16), exact Psi-dot), against
-the plain numpy reference hyswarm.symbolic.numeric (complex-step derivative of Psi), and the
-per-mode transfer functions against the matrix transfer functions on random graphs.
-hyswarm.consensus did not exist when this was written, so the estimator error model (17) is
-checked against the reference implementation of (17) in hyswarm.symbolic.numeric.
+The compiled models are checked against hyswarm.controller (law (16), exact Psi-dot),
+hyswarm.avoidance (S, D of (20)), hyswarm.consensus / hyswarm.consensus_tf (estimators (14),
+(17), per-mode transfer functions and steady errors), against the plain numpy reference
+hyswarm.symbolic.numeric (complex-step derivative of Psi), and the per-mode transfer functions
+against the matrix transfer functions on random graphs.
 """
 
 import numpy as np
@@ -210,3 +210,82 @@ def test_avoidance_matrices_meet_22_and_the_mode_models() -> None:
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * max(1.0, abs(base)))
     cs = numeric.psi_dot_complex_step(c["p"], c["v"], c["w"], c["L"], S=S, D=D, **kw)
     np.testing.assert_allclose(got, cs, rtol=0, atol=1e-11 * max(1.0, abs(cs)))
+
+
+# --------------------------------------------------------------------------- hyswarm.consensus
+
+
+def test_estimator_error_model_matches_consensus_pi_rhs() -> None:
+    from hyswarm import consensus
+
+    c = _case(12)
+    z = numeric.phi(c["p"])
+    zdot = np.einsum("nij,nj->ni", numeric.dphi(c["p"]), c["v"])
+    wdot = consensus.pi_rhs(c["w"], c["L"], z, gamma=c["gamma"])
+    got = models.estimator_error_fn()(c["p"], c["v"], c["w"], c["L"], gamma=c["gamma"])
+    np.testing.assert_allclose(got, wdot + zdot - zdot.mean(axis=0), rtol=1e-12, atol=1e-12)
+
+
+def test_ramp_error_model_matches_consensus_ramp_accel() -> None:
+    from hyswarm import consensus
+
+    c = _case(13)
+    rng = np.random.default_rng(13)
+    alpha, L = 1.3, c["L"]
+    p, v, a = c["p"], c["v"], rng.normal(size=(5, 2))
+    x, xd = rng.normal(size=(5, 5)), rng.normal(size=(5, 5))
+    J = numeric.dphi(p)
+    zd = np.einsum("nij,nj->ni", J, v)
+    zdd = np.einsum("nij,nj->ni", J, a)
+    zdd[:, 2:] += np.stack([2 * v[:, 0] ** 2, 2 * v[:, 0] * v[:, 1], 2 * v[:, 1] ** 2], -1)
+    xdd = consensus.ramp_accel(x, xd, L, zdd, alpha=alpha)
+    f = numeric.phi(p).mean(axis=0)
+    res = models.ramp_error_fn()(
+        p, v, a, x - f, xd - zd.mean(axis=0), xdd - zdd.mean(axis=0), L, alpha=alpha
+    )
+    np.testing.assert_allclose(res, 0.0, atol=1e-11)
+
+
+@pytest.mark.parametrize("kind", ["dynamic", "ramp", "pi"])
+def test_mode_transfer_functions_match_consensus_tf(kind: str) -> None:
+    import sympy as sp
+
+    from hyswarm import consensus_tf
+
+    H = models.mode_transfer_function(kind)
+    syms = {str(x): x for x in H.free_symbols}
+    alpha, gamma = 0.9, 0.35
+    for lam in (0.3, 1.0, 4.5):
+        for s0 in (0.2 + 0.7j, -0.1 + 2.0j, 3.0 + 0j):
+            vals = {"s": s0, "lambda": lam, "alpha": alpha, "gamma": gamma}
+            sym_xz = complex(H.subs({syms[k]: vals[k] for k in syms}))
+            h_xz = consensus_tf.mode_tf(lam, kind, alpha=alpha, gamma=gamma, which="xz")
+            h_ez = consensus_tf.mode_tf(lam, kind, alpha=alpha, gamma=gamma, which="ez")
+            # non-mean mode: the error is the estimate itself (P_k 1 = 0)
+            np.testing.assert_allclose(complex(h_xz(s0)), sym_xz, rtol=1e-12)
+            np.testing.assert_allclose(complex(h_ez(s0)), sym_xz, rtol=1e-12)
+    assert sp.simplify(H.subs(syms["lambda"], 0)) == 1  # the mean passes unchanged
+
+
+@pytest.mark.parametrize("kind", ["dynamic", "ramp", "pi"])
+def test_symbolic_final_values_match_consensus_tf_steady_errors(kind: str) -> None:
+    import sympy as sp
+
+    from hyswarm import consensus_tf
+
+    H = models.mode_transfer_function(kind)
+    syms = {str(x): x for x in H.free_symbols}
+    s = syms["s"]
+    alpha, gamma = 0.8, 0.5
+    for lam in (0.5, 2.0):
+        sub = {
+            syms[k]: v
+            for k, v in (("lambda", lam), ("alpha", alpha), ("gamma", gamma))
+            if k in syms
+        }
+        Hk = H.subs(sub)
+        got = consensus_tf.steady_errors(lam, kind, alpha=alpha, gamma=gamma)
+        for m, cls in enumerate(consensus_tf.INPUT_CLASSES):
+            fv = sp.limit(s * Hk / s ** (m + 1), s, 0)  # unit input of order m: 1/s^(m+1)
+            want = float("inf") if fv in (sp.oo, -sp.oo) else float(fv)
+            np.testing.assert_allclose(got[cls], want, rtol=1e-12)
