@@ -121,7 +121,7 @@ def render_html(
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">',
-        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">\n<link rel="icon" href="data:,">',
         f"<title>hyswarm report: {_e(title)}</title>",
         f"<style>{_CSS}</style></head><body>",
         f"<h1>hyswarm stability report: {_e(title)}</h1>",

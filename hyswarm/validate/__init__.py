@@ -46,6 +46,7 @@ __all__ = [
     "Validation",
     "cli_main",
     "perturbed_initial_conditions",
+    "report_meta",
     "run",
     "steady_error",
     "validate",
@@ -141,7 +142,7 @@ def _simulate(config: Config, settings: Settings) -> tuple[Any, list[Check]]:
     return tr, list(trace_checks(tr, config))
 
 
-def _meta(config: Config, settings: Settings, L0: Any) -> dict[str, Any]:
+def report_meta(config: Config, settings: Settings, L0: Any) -> dict[str, Any]:
     spec = graphs.spectrum(L0)
     est = config.estimator
     poles = estimator_poles(est.kind, spec, gamma=est.gamma, alpha=est.alpha)
@@ -235,7 +236,7 @@ def run(config: Config, *, quick: bool = False, settings: Settings | None = None
         except Exception as exc:
             checks.append(_missing("perturbed.batch", "perturbed initial conditions",
                                    "the perturbation batch", exc))  # fmt: skip
-    meta = _meta(config, s, L0)
+    meta = report_meta(config, s, L0)
     meta["certificate_ids"] = [c.id for c in certs]
     timings["total"] = round(time.perf_counter() - t_start, 3)
     meta["timings_s"] = timings
