@@ -79,7 +79,7 @@ FAILING: dict[str, Any] = {
         "t_end": 0.8,
         "max_step": 0.02,
         "checks": ["sim.psi-decrease"],
-        "shrink_budget": 8,
+        "shrink_budget": 12,
     },
 }
 
@@ -204,11 +204,15 @@ def test_shrink_keeps_failing_with_fewer_agents_and_rounder_numbers() -> None:
     rec = tr.evaluate(c.raw, params, checks=s.checks)
     assert rec["outcome"] == "fail" and rec["failed"] == ["sim.psi-decrease"]
     small, srec, spent, steps = sh.shrink(
-        c.raw, params, rec["failed"], checks=s.checks, mapper=serial, budget=8
+        c.raw, params, rec["failed"], checks=s.checks, mapper=serial, budget=12
     )
-    assert srec is not None and steps >= 1 and spent <= 8
+    assert srec is not None and steps >= 2 and spent <= 12
     assert srec["outcome"] == "fail" and "sim.psi-decrease" in srec["failed"]
-    assert small["n"] < params["n"]
+    assert small["n"] == 2 < params["n"]  # 6 -> 3 -> 2 agents
+    p0 = np.array(small["p0"])
+    assert np.array_equal(p0, np.round(p0, 2)) and not np.array_equal(
+        p0, np.array(params["p0"])[:2]
+    )
     # the shrunk trial is self-contained: evaluating it again fails the same way
     again = tr.evaluate(c.raw, small, checks=s.checks)
     assert again["figures"] == srec["figures"]

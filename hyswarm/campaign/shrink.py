@@ -48,7 +48,7 @@ def _subset(params: Mapping[str, Any], keep: Sequence[int]) -> dict[str, Any] | 
 
 
 def _round(x: Any, digits: int) -> Any:
-    return np.round(np.asarray(x, dtype=float), digits).tolist()
+    return (np.round(np.asarray(x, dtype=float), digits) + 0.0).tolist()  # + 0.0: no -0.0
 
 
 def candidates(params: Mapping[str, Any]) -> Iterator[dict[str, Any]]:
@@ -78,11 +78,12 @@ def candidates(params: Mapping[str, Any]) -> Iterator[dict[str, Any]]:
         val = params.get(key)
         if val is None:
             continue
-        for digits in (0, 1, 2):
+        tried: list[Any] = []
+        for digits in (0, 1, 2):  # coarsest first; an invalid one (e.g. B = 0) is skipped
             r = _round(val, digits)
-            if r != _round(val, 15) and not np.array_equal(np.asarray(r), np.asarray(val)):
+            if r not in tried and not np.array_equal(np.asarray(r), np.asarray(val)):
+                tried.append(r)
                 yield {**copy.deepcopy(dict(params)), key: r}
-                break
 
 
 def _still_fails(rec: Mapping[str, Any], failed: set[str]) -> bool:
