@@ -2,7 +2,11 @@
 
 import os
 
-from hypothesis import HealthCheck, settings
+# before numpy loads: one BLAS thread (see .ci/run)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from hypothesis import HealthCheck, settings  # noqa: E402
 
 settings.register_profile(
     "ci",
