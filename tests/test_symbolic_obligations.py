@@ -568,3 +568,54 @@ def test_eq19_delta_free_inside_holds_outside_fails(g) -> None:
     w = e + moments.swarm_moments(p) - moments.phi(p)
     pd = psi_dot_ctrl(p, v, w, L, B=B, Delta=0.0, Gamma=g * np.eye(5), nu=nu_out, fstar=np.zeros(5))
     assert pd > bound19(v, e, B, nu_out, 1e-6)
+
+
+def _scenario(tmp_path, name, p, v, w, delta) -> str:
+    def fmt(a):
+        return "[" + ", ".join(fmt(x) for x in a) + "]" if np.ndim(a) else repr(float(a))
+
+    path = tmp_path / f"{name}.toml"
+    path.write_text(
+        f"""name = "{name}"
+[swarm]
+n = {len(p)}
+initial = {{ kind = "explicit", positions = {fmt(p)}, velocities = {fmt(v)} }}
+[network]
+topology = "explicit"
+edges = [[0, 1]]
+[estimator]
+kind = "pi"
+gamma = 0.0
+w0 = {fmt(w)}
+[gains]
+B = 1.0
+Delta = {fmt(delta)}
+Gamma = [1.0, 1.0, 1.0, 1.0, 1.0]
+nu = 1.0
+[reference]
+waypoints = [{{ t = 0.0, mu = [0.0, 0.0], a1 = 3.0, a2 = 3.0, theta = 0.0 }}]
+[sim]
+t_end = 0.3
+max_step = 0.001
+"""
+    )
+    return str(path)
+
+
+def test_eq19_delta0_and_eq19_condition_in_the_simulator(refuted, tmp_path) -> None:
+    """The hybrid simulator, started at the eq19 counterexample state: Psi rises with Delta = 0
+    (the rise survives step halving) and does not rise with a Delta inside the condition."""
+    import hyswarm
+    from hyswarm.simulate import simulate
+
+    ce = refuted["eq19"].data["counterexample"]  # the state eq19.delta0 refers to
+    p, v, w = (np.array(ce[k]) for k in ("p", "v", "w"))
+    assert ce["fstar"] == [0.0, 0.0, 3.0, 0.0, 3.0] and ce["B"] == [[1.0, 0.0], [0.0, 1.0]]
+    G, nu, lam2 = np.diag(ce["Gamma"]), ce["nu"], ce["lambda2"]
+    out = simulate(hyswarm.load_config(_scenario(tmp_path, "delta0", p, v, w, 0.0)))
+    assert out.meta["psi_increase_max"] > 1e-3 and out.meta["psi_increase_survives_halving"]
+    Din = delta_lower_bound(G, nu, 2 * lam2) + 0.05 * np.eye(5)
+    assert psi_condition_margin(Din, G, nu, lam2, 2 * lam2) > 0
+    inside = simulate(hyswarm.load_config(_scenario(tmp_path, "lmi", p, v, w, Din)))
+    assert inside.meta["psi_increase_max"] <= inside.meta["psi_tolerance"]
+    assert np.diff(inside.psi).max() <= 1e-9 * inside.psi[0]
