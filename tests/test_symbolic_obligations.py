@@ -619,3 +619,20 @@ def test_eq19_delta0_and_eq19_condition_in_the_simulator(refuted, tmp_path) -> N
     inside = simulate(hyswarm.load_config(_scenario(tmp_path, "lmi", p, v, w, Din)))
     assert inside.meta["psi_increase_max"] <= inside.meta["psi_tolerance"]
     assert np.diff(inside.psi).max() <= 1e-9 * inside.psi[0]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_eq8_points_inside_the_spanning_rectangle_of_hyswarm_moments(seed) -> None:
+    rng = np.random.default_rng(seed)
+    n = 3 + 4 * seed
+    p = rng.normal(size=(n, 2)) @ rng.normal(size=(2, 2)) + rng.normal(size=2)
+    mu, th, a1, a2 = moments.shape_from_moments(moments.swarm_moments(p))
+    rel = moments.relative_coordinates(p, mu, float(th))
+    # (8) and the sharper bound sqrt((n-1) a) of obligation eq8
+    assert np.all(np.abs(rel[:, 0]) <= math.sqrt((n - 1) * float(a1)) * (1 + 1e-12))
+    assert np.all(np.abs(rel[:, 1]) <= math.sqrt((n - 1) * float(a2)) * (1 + 1e-12))
+    corners = moments.spanning_rectangle(mu, float(th), float(a1), float(a2), n)
+    local = moments.relative_coordinates(corners, mu, float(th))
+    np.testing.assert_allclose(
+        np.abs(local), np.sqrt([n * float(a1), n * float(a2)]) * np.ones((4, 2)), rtol=1e-12
+    )
