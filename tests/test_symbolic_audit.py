@@ -162,3 +162,13 @@ def test_proofs_readme_lists_every_obligation_with_its_status() -> None:
         if len(cells) >= 3 and cells[0].startswith("`"):
             rows[cells[0].strip("`")] = cells[2]
     assert rows == EXPECTED
+
+
+@pytest.mark.parametrize("budget", [0.0, -1.0, float("nan"), "10"])
+def test_bad_budget_is_bad_input(budget) -> None:
+    with pytest.raises(ConfigError, match="budget_s"):
+        run_audit(["eq22.skew"], budget_s=budget)
+
+
+def test_single_id_string_is_accepted() -> None:
+    assert [o.id for o in run_audit("eq22.skew")] == ["eq22.skew"]

@@ -38,8 +38,9 @@ def obligation_ids() -> list[str]:
     return [s.id for s in specs()]
 
 
-class _Timeout(Exception):
-    pass
+class _Timeout(BaseException):
+    """Raised by the alarm; a BaseException so that ``except Exception`` inside sympy cannot
+    swallow it."""
 
 
 @contextmanager
@@ -101,6 +102,10 @@ def run_audit(only: Iterable[str] | None = None, *, budget_s: float = 60.0) -> l
     ConfigError
         If ``only`` names an unknown obligation (field ``only``).
     """
+    if not (isinstance(budget_s, int | float) and budget_s > 0):
+        raise ConfigError("budget_s", f"expected a positive number of seconds, got {budget_s!r}")
+    if isinstance(only, str):
+        only = [only]
     selected = _select(only)
     results: list[Obligation] = []
     for spec in selected:
