@@ -52,11 +52,13 @@ from .errors import ConfigError
 __all__ = [
     "GRAPH_KINDS",
     "Graph",
+    "canonical_edges",
     "configs",
     "connected_graphs",
     "connecting_radius",
     "damping_from",
     "damping_gains",
+    "grid_side",
     "initial_positions",
     "jittered_grid",
     "orthogonal_from",
@@ -88,11 +90,11 @@ def tree_edges(parents: ArrayLike, labels: ArrayLike | None = None) -> NDArray[n
     lab = np.arange(n) if labels is None else np.asarray(labels, dtype=np.int64)
     if sorted(lab.tolist()) != list(range(n)):
         raise ConfigError("labels", f"expected a permutation of 0..{n - 1}, got {lab.tolist()}")
-    return _canonical(np.stack([lab[par], lab[child]], axis=1))
+    return canonical_edges(np.stack([lab[par], lab[child]], axis=1))
 
 
-def _canonical(e: ArrayLike) -> NDArray[np.int64]:
-    """Rows ``i < j``, duplicates removed, sorted lexicographically."""
+def canonical_edges(e: ArrayLike) -> NDArray[np.int64]:
+    """Edges ``(m, 2)`` with rows ``i < j``, duplicates removed, sorted lexicographically."""
     e = np.asarray(e, dtype=np.int64).reshape(-1, 2)
     e = np.sort(e, axis=1)
     return np.unique(e, axis=0).reshape(-1, 2)
@@ -152,7 +154,7 @@ def jittered_grid(
     width = hi - lo
     if not width > 0:
         raise ConfigError("box", f"expected low < high, got {[lo, hi]}")
-    cells = _grid_side(n, width, min_separation)
+    cells = grid_side(n, width, min_separation)
     s = width / cells
     j = max(0.0, (s - min_separation) / 2.0 - 1e-9 * s)  # a hair inside, against round-off
     k = np.arange(cells * cells)
@@ -171,7 +173,8 @@ def jittered_grid(
     return centres[chosen] + j * jit
 
 
-def _grid_side(n: int, width: float, min_separation: float) -> int:
+def grid_side(n: int, width: float, min_separation: float) -> int:
+    """Cells per side of the :func:`jittered_grid` for ``n`` agents in a box of ``width``."""
     need = math.ceil(math.sqrt(n))
     if min_separation <= 0:
         return max(need, 1)
@@ -304,7 +307,7 @@ def connected_graphs(
     else:
         picks = draw(st.lists(st.integers(0, iu.size - 1), max_size=min(n, 6)))
         extra = np.stack([iu, ju], axis=1)[np.asarray(picks, dtype=np.int64)]
-    return Graph(n, _canonical(np.concatenate([tree, extra])), kind)
+    return Graph(n, canonical_edges(np.concatenate([tree, extra])), kind)
 
 
 def spd_matrices(dim: int = 5, *, lo: float = 0.1, hi: float = 10.0) -> st.SearchStrategy[Array]:
@@ -373,7 +376,7 @@ def initial_positions(
     :class:`hyswarm.config.Obstacle` objects.
     """
     width = float(box[1]) - float(box[0])
-    cells = _grid_side(n, width, min_separation) ** 2
+    cells = grid_side(n, width, min_separation) ** 2
     order = draw(st.permutations(range(cells)))
     jitter = draw(hnp.arrays(np.float64, (n, 2), elements=st.floats(-1.0, 1.0)))
     return jittered_grid(

@@ -361,7 +361,7 @@ def blocks(spec: CampaignSpec, disc: Discrete) -> list[tuple[str, int]]:
 def draw_discrete(spec: CampaignSpec, rng: np.random.Generator) -> Discrete:
     n = int(rng.integers(spec.n[0], spec.n[1] + 1))
     topology = str(spec.topology[int(rng.integers(len(spec.topology)))])
-    cells = testing._grid_side(n, spec.box[1] - spec.box[0], spec.min_separation) ** 2
+    cells = testing.grid_side(n, spec.box[1] - spec.box[0], spec.min_separation) ** 2
     order = tuple(int(k) for k in rng.permutation(cells))
     edges = None
     if topology in ("erdos_renyi", "tree"):
@@ -371,7 +371,7 @@ def draw_discrete(spec: CampaignSpec, rng: np.random.Generator) -> Discrete:
             p = rng.uniform(*spec.edge_probability)
             iu, ju = np.triu_indices(n, k=1)
             extra = np.stack([iu, ju], axis=1)[rng.random(iu.size) < p]
-            e = testing._canonical(np.concatenate([e, extra]))
+            e = testing.canonical_edges(np.concatenate([e, extra]))
         edges = tuple((int(i), int(j)) for i, j in e)
     q = None
     if spec.Gamma_rotate:
