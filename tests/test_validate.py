@@ -287,3 +287,19 @@ def test_example_gain_sets_fail_for_the_stated_reason(name: str) -> None:
 def test_validate_accepts_a_path() -> None:
     res = validate(EXAMPLES / "gains_disconnected.toml", quick=True)
     assert res.verdict == "fail" and res.exit_code == 1
+
+
+def test_quick_perturbation_horizon() -> None:
+    from hyswarm.validate.batch import perturb_horizon
+
+    ramp = {"waypoints": [
+        {"t": 0.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0, "theta": 0.0},
+        {"t": 3.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0, "theta": 0.0},
+        {"t": 9.0, "mu": [2.0, 0.0], "a1": 1.0, "a2": 1.0, "theta": 0.0},
+    ]}  # fmt: skip
+    cfg = small(reference=ramp, sim={"t_end": 40.0})
+    assert perturb_horizon(cfg, Settings.for_mode(True)) == 10.0  # max(3, 40 / 4)
+    assert perturb_horizon(cfg, Settings.for_mode(False)) == 40.0
+    assert perturb_horizon(cfg, Settings(perturb_t_end=100.0)) == 40.0
+    short = small(reference=ramp, sim={"t_end": 8.0})
+    assert perturb_horizon(short, Settings.for_mode(True)) == 3.0

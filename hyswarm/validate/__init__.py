@@ -61,7 +61,8 @@ class Settings:
     perturbations: int = 8
     """Number of perturbed initial conditions (4 with ``quick``)."""
     perturb_t_end: float | None = None
-    """Horizon of the perturbed runs (``None``: the scenario's ``sim.t_end``)."""
+    """Horizon of the perturbed runs: ``None`` the scenario's ``sim.t_end``; ``0`` (quick) the
+    end of the first constant-f* interval or a quarter of the run, whichever is later."""
     position_sigma: float = 0.2
     """Position perturbation, as a fraction of the smallest start spacing."""
     velocity_sigma: float = 0.1
@@ -85,7 +86,7 @@ class Settings:
     def for_mode(cls, quick: bool, **overrides: Any) -> Settings:
         base: dict[str, Any] = {"quick": quick, "perturbations": 4 if quick else 8}
         if quick:
-            base["audit_budget_s"] = 10.0
+            base.update(audit_budget_s=10.0, perturb_t_end=0.0)
         base.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**base)
 

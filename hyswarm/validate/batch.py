@@ -21,7 +21,7 @@ from ..verdict import Check
 if TYPE_CHECKING:  # pragma: no cover
     from . import Settings
 
-__all__ = ["perturbation_check", "perturbed_initial_conditions"]
+__all__ = ["perturb_horizon", "perturbation_check", "perturbed_initial_conditions"]
 
 
 def perturbed_initial_conditions(
@@ -58,16 +58,32 @@ def perturbed_initial_conditions(
     return p, v, seed
 
 
+def perturb_horizon(config: Config, settings: Settings) -> float:
+    """End time of the perturbed runs: ``settings.perturb_t_end`` capped at ``sim.t_end``.
+
+    ``perturb_t_end = 0`` (the quick default) means: the end of the first constant-f*
+    interval or a quarter of the run, whichever is later.
+    """
+    te = config.sim.t_end
+    if settings.perturb_t_end is None:
+        return te
+    if settings.perturb_t_end == 0:
+        first = config.reference.constant_intervals(te)[0][1]
+        return float(min(te, max(first, 0.25 * te)))
+    return float(min(te, settings.perturb_t_end))
+
+
 def _one_perturbed(args: tuple[Config, int, Settings]) -> dict[str, Any]:
     from ..simulate import simulate
     from ..trace import trace_checks
 
     config, k, settings = args
     p0, v0, seed = perturbed_initial_conditions(config, k, settings)
+    horizon = perturb_horizon(config, settings)
     t0 = time.perf_counter()
     tr = simulate(
         config,
-        t_end=settings.perturb_t_end,
+        t_end=horizon,
         max_step=settings.max_step,
         p0=p0,
         v0=v0,
@@ -75,6 +91,8 @@ def _one_perturbed(args: tuple[Config, int, Settings]) -> dict[str, Any]:
         check_halving=settings.check_halving,
     )
     checks = trace_checks(tr, config)
+    if horizon < config.sim.t_end:  # a shortened run says nothing about the final target
+        checks = [c for c in checks if c.id != "sim.final-xi"]
     summ = tr.summary()
     return {
         "k": k,
@@ -117,8 +135,12 @@ def perturbation_check(config: Config, settings: Settings) -> tuple[Check, list[
     bad = [f"{cid} {w[0]} (seed {w[3]}: {w[2]})" for cid, w in worst.items() if w[0] != "pass"]
     margins = [w[1] for w in worst.values() if w[1] is not None and w[0] == status]
     seeds = [r["seed"] for r in runs]
+    horizon = perturb_horizon(config, settings)
+    span = f"to t = {horizon:g} s" + (
+        " (final Xi not judged)" if horizon < config.sim.t_end else ""
+    )
     detail = (
-        f"{len(runs)} perturbed starts (seeds {seeds[0]}..{seeds[-1]}): every trace check passes"
+        f"{len(runs)} perturbed starts {span}, seeds {seeds[0]}..{seeds[-1]}: every trace check passes"
         if status == "pass"
         else f"{len(runs)} perturbed starts: "
         + "; ".join(bad[:3])
