@@ -182,15 +182,16 @@ def ramp_accel_jacobi(
     """
     if isinstance(rounds, bool) or not isinstance(rounds, (int, np.integer)) or rounds < 1:
         raise ConfigError("rounds", f"expected a positive integer number of rounds, got {rounds!r}")
-    lap = sp.csr_array(L, dtype=np.float64)
+    lap = sp.csr_array(L, dtype=np.float64) if sp.issparse(L) else np.asarray(L, dtype=np.float64)
     d = lap.diagonal()
-    adj = sp.diags_array(d, format="csr") - lap  # neighbour weights A
     b = ramp_rhs_b(x, xdot, lap, zddot, alpha=alpha)
     y = np.zeros_like(b) if xddot0 is None else np.array(xddot0, dtype=np.float64)
-    inv = 1.0 / (1.0 + d)
-    inv = inv.reshape((-1,) + (1,) * (b.ndim - 1))
+    shape = (-1,) + (1,) * (b.ndim - 1)
+    dd = d.reshape(shape)
+    inv = 1.0 / (1.0 + dd)
     for _ in range(int(rounds)):
-        y = inv * (adj @ y + b)
+        # sum_j A_ij y_j = d_i y_i - (L y)_i: one neighbour exchange per round
+        y = inv * (dd * y - lap @ y + b)
     res = y + lap @ y - b
     return y, float(np.max(np.abs(res))) if res.size else 0.0
 
