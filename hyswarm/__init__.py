@@ -26,8 +26,9 @@ def load_config(path: Any) -> Config:
     return _load(path)
 
 
-def simulate(config: Any, **settings: Any) -> Any:
-    """Run the hybrid simulation of ``config``; see :func:`hyswarm.simulate.simulate`."""
-    from .simulate import simulate as _simulate
+# ``hyswarm.simulate`` is both a submodule and the public function of DESIGN.md.  Importing the
+# submodule sets the package attribute to the module, so import it here, once, and bind the name
+# to the function afterwards (``from hyswarm.simulate import Trace`` still finds the module).
+from . import simulate as _simulate_module  # noqa: E402
 
-    return _simulate(config, **settings)
+simulate = _simulate_module.simulate
