@@ -93,7 +93,8 @@ def _warm() -> None:
     import hyswarm.simulate  # noqa: F401
 
 
-def throughput(trials: int, workers: int, db: Path) -> tuple[float, dict]:
+def throughput(trials: int, workers: int, db: Path) -> tuple[float, dict, float, float]:
+    """trials/s, figures by index, mean in-task wall time per trial, busy fraction of workers."""
     config = config_from_dict(copy.deepcopy(THROUGHPUT))
     with dask_client(workers=workers) as client:
         client.wait_for_workers(workers)
@@ -101,8 +102,9 @@ def throughput(trials: int, workers: int, db: Path) -> tuple[float, dict]:
         res = run_campaign(config, trials=trials, db=db, client=client, progress=False)
     con = sqlite3.connect(db)
     figs = dict(con.execute("SELECT trial_index, figures_json FROM trials").fetchall())
+    busy = float(con.execute("SELECT SUM(wall_s) FROM trials").fetchone()[0])
     con.close()
-    return res.trials_per_s, figs
+    return res.trials_per_s, figs, busy / trials, busy / (workers * res.wall_s)
 
 
 def falsification(reps: int, budget: int, workers: int) -> dict[str, list]:
@@ -144,13 +146,21 @@ def main() -> None:
     print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        r1, f1 = throughput(a.trials, 1, Path(tmp) / "w1.sqlite")
-        r2, f2 = throughput(a.trials, 2, Path(tmp) / "w2.sqlite")
+        r1, f1, w1, b1 = throughput(a.trials, 1, Path(tmp) / "w1.sqlite")
+        r2, f2, w2, b2 = throughput(a.trials, 2, Path(tmp) / "w2.sqlite")
         same = f1 == f2
         print(f"{a.trials}-trial campaign ({time.perf_counter() - t0:.0f} s in all):")
-        print(f"  1 worker : {r1:.2f} trials/s  ({1 / r1:.3f} s per trial)")
-        print(f"  2 workers: {r2:.2f} trials/s")
+        print(
+            f"  1 worker : {r1:.2f} trials/s; a trial takes {w1:.3f} s in its task, workers busy {b1:.0%}"
+        )
+        print(
+            f"  2 workers: {r2:.2f} trials/s; a trial takes {w2:.3f} s in its task, workers busy {b2:.0%}"
+        )
         print(f"  speed-up 2 vs 1 workers: {r2 / r1:.2f}x (target >= 1.6x)")
+        print(
+            f"  in-task time per trial, 2 vs 1 workers: {w2 / w1:.2f}x (it excludes dispatch, so a"
+            " ratio above 1 is each worker getting less CPU: the 2 cores are shared)"
+        )
         print(f"  records identical on 1 and 2 workers (figures bit for bit): {same}")
     print(f"load average now: {os.getloadavg()[0]:.2f}")
     print(f"falsification on a case with a known violation (budget {a.budget} per repetition):")
