@@ -66,6 +66,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--only", metavar="ID", action="append", help="run only this obligation (repeatable)"
     )
     pr.add_argument("--latex", metavar="DIR", help="write the LaTeX of the key expressions here")
+    pr.add_argument(
+        "--budget",
+        type=float,
+        default=60.0,
+        metavar="SECONDS",
+        help="time budget per obligation; over it the obligation is 'unknown' and the exit status 3",
+    )
 
     s = sub.add_parser("simulate", help="hybrid simulation with located mode switches")
     s.add_argument("config", help="scenario TOML file")
