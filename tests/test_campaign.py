@@ -194,6 +194,16 @@ def test_db_records_each_trial_once_and_checks_resume(tmp_path: Path) -> None:
         assert json.loads(row["figures_json"]) == rec["figures"]
 
 
+def test_unknown_check_id_makes_the_trial_inconclusive_with_a_reason() -> None:
+    c = cfg(BASE)
+    s = parse_spec(c.campaign, c)
+    params = draw_trial(s, c, 0, 0)[2]
+    rec = tr.evaluate(c.raw, params, checks=["sim.psi-decrease", "psi-decrase"])
+    assert rec["outcome"] == "inconclusive"
+    assert "campaign.checks" in rec["error"] and "'psi-decrase'" in rec["error"]
+    assert tr.evaluate(c.raw, params, checks=CHECKS)["outcome"] == "pass"
+
+
 # --------------------------------------------------------------------------- shrink, falsify, replay
 
 

@@ -79,6 +79,8 @@ def cli_main(args: Any) -> int:
         f"{c.get('fail', 0)} fail, {c.get('inconclusive', 0)} inconclusive; "
         f"{res.ran} run now at {res.trials_per_s:.2f} trials/s"
     )
+    if res.first_error:
+        print(f"  first trial error: {res.first_error}", file=sys.stderr)
     for cx in res.counterexamples:
         if cx.get("shrunk_id") is not None:
             print(

@@ -92,6 +92,7 @@ class CampaignResult:
     inconclusive_ids: list[int]
     ran: int
     wall_s: float
+    first_error: str | None = None
     counterexamples: list[dict[str, Any]] = field(default_factory=list)
     falsification: dict[str, Any] | None = None
 
@@ -117,6 +118,7 @@ class CampaignResult:
                     "failing_trial_ids": self.failing_ids,
                     "inconclusive_trial_ids": self.inconclusive_ids,
                     "counterexamples": self.counterexamples,
+                    "first_error": self.first_error,
                 },
             )
         ]
@@ -291,6 +293,7 @@ def run_campaign(
             counts=store.counts(cid),
             failing_ids=[int(r["id"]) for r in rows if r["outcome"] == "fail"],
             inconclusive_ids=[int(r["id"]) for r in rows if r["outcome"] == "inconclusive"],
+            first_error=next((str(r["error"]) for r in rows if r["error"]), None),
             ran=ran,
             wall_s=wall,
             counterexamples=cex,

@@ -129,6 +129,13 @@ def evaluate(
         rec["failed"] = sorted(c.id for c in deciding if c.status == "fail")
         rec["figures"] = {k: _plain(figures.get(k)) for k in FIGURES}
         rec["checks"] = [c.to_dict() for c in cks]
+        unknown = sorted(set(checks or ()) - {c.id for c in cks})
+        if unknown:
+            rec["outcome"] = "inconclusive"
+            rec["error"] = (
+                f"campaign.checks: no check named {', '.join(map(repr, unknown))} in this trial; "
+                f"its checks are {', '.join(c.id for c in cks)}"
+            )
         if keep_trace:
             rec.update(trace=trace, config=config, check_objects=cks)
     rec["wall_s"] = time.perf_counter() - t0
