@@ -189,11 +189,12 @@ class Candidates:
 class Shell:
     """Detection-shell parameters with the automaton's hysteresis bands.
 
-    An agent in N enters when a candidate is inside the nominal shell
-    ``(r_s, alpha_s)``; an avoiding agent (TLB/TRB) leaves only when no
-    candidate is inside the enlarged shell ``(r_s (1 + band_r), alpha_s +
-    band_alpha)``, and changes side only when the approach angle of its nearest
-    in-shell point passes ``band_alpha`` beyond zero.  With both bands zero
+    A candidate (obstacle or agent) becomes an agent's target when it enters
+    the nominal shell ``(r_s, alpha_s)``; the held target is released only when
+    it leaves the enlarged shell ``(r_s (1 + band_r), alpha_s + band_alpha)``
+    (so an avoiding agent leaves, or changes target, with hysteresis); another
+    candidate takes over only when nearer by the factor ``1 - band_r``; the
+    side changes only when the approach angle passes ``band_alpha`` beyond zero.  With both bands zero
     this is the automaton as printed, which can be Zeno (an agent sliding along
     the shell boundary switches infinitely often in finite time); the bands
     are the regularisation, chosen per scenario (``avoidance.hysteresis_r``,
@@ -210,9 +211,10 @@ class Shell:
         return cls(av.r_s, av.alpha_s, float(getattr(av, "hysteresis_r", 0.0)),
                    float(getattr(av, "hysteresis_alpha", 0.0)))  # fmt: skip
 
-    def alphas(self, held: NDArray[np.int8]) -> Array:
-        """Per-agent half-angle: enlarged for agents already avoiding."""
-        return np.where(held != N, self.alpha_s + self.band_alpha, self.alpha_s)
+    @property
+    def alpha_out(self) -> float:
+        """Half-angle of the enlarged (leave) shell."""
+        return self.alpha_s + self.band_alpha
 
     @property
     def r_out(self) -> float:
@@ -248,9 +250,11 @@ def _obstacle_candidates(
     ``K ∩ C`` is the nearest point of ``K`` when that lies in ``C``, and otherwise
     lies on one of the two bounding rays (a minimiser interior to ``C`` would be
     a local, hence the global, minimiser over ``K``).  Returns ``d`` (distance to
-    that point; the global distance when the cone misses ``K``), ``beta`` (its
-    approach angle), ``gap`` (angular distance from the velocity to ``K`` as
-    seen from the agent) and ``d_obj`` (signed distance to ``K``).
+    that point; the global distance when the cone misses ``K``), ``beta`` (the
+    approach angle of ``K``'s nearest point, which sets the turning side as in
+    the paper: it moves continuously, unlike the side of the nearest in-cone
+    point, which jumps between the two rays), ``gap`` (angular distance from the
+    velocity to ``K`` as seen from the agent) and ``d_obj`` (signed distance to ``K``).
     """
     q, d_obj = obstacles.nearest(p, k)
     beta_star = approach_angle(v, q - p)
@@ -271,7 +275,7 @@ def _obstacle_candidates(
     inside = d_obj <= 0
     gap = np.where(inside, 0.0, gap)
     d = d_obj.copy()
-    beta = beta_star.copy()
+    beta = beta_star  # the side always follows the obstacle's nearest point (the paper's n_va)
     speed = np.hypot(v[:, 0], v[:, 1])
     off = (~inside) & (np.abs(beta_star) >= alpha) & (gap < alpha) & (speed > 0)
     if off.any():
@@ -279,14 +283,11 @@ def _obstacle_candidates(
         a = alpha[off]
         s_left = obstacles.ray_entry(p[off], _rotate(u, a), k)
         s_right = obstacles.ray_entry(p[off], _rotate(u, -a), k)
-        left = s_left <= s_right
-        d[off] = np.where(left, s_left, s_right)
-        beta[off] = np.where(left, a, -a)
+        d[off] = np.minimum(s_left, s_right)
         bad = ~np.isfinite(d[off])  # numerically grazing: fall back to the global point
         if bad.any():
             idx = np.flatnonzero(off)[bad]
             d[idx] = d_obj[idx]
-            beta[idx] = beta_star[idx]
     return d, beta, gap, d_obj
 
 
@@ -295,12 +296,14 @@ def candidates(
     v: Array,
     *,
     radius: float,
-    alpha: Any,
+    alpha: float,
     obstacles: ObstacleSet,
     agents_as_obstacles: bool,
     agents: IntArray | None = None,
     pairs: IntArray | None = None,
     tree: cKDTree | None = None,
+    alpha_held: float | None = None,
+    held_target: IntArray | None = None,
 ) -> Candidates:
     """Candidate reacting points of the given agents: one per obstacle, other agents within ``radius``.
 
@@ -310,8 +313,10 @@ def candidates(
     radius : float
         Search radius for other agents (at least the shell radius; a larger
         radius gives a candidate list that stays valid while agents move).
-    alpha : float or (n,) array
-        Shell half-angle of each agent (it differs with the held mode under hysteresis).
+    alpha : float
+        Shell half-angle (for the in-cone distance to obstacles).
+    alpha_held, held_target : optional
+        Enlarged half-angle used for each agent's held target obstacle (hysteresis).
     agents : int array, optional
         Subset of agents to evaluate (default all).
     pairs : (m, 2) int array, optional
@@ -321,7 +326,6 @@ def candidates(
     """
     n = p.shape[0]
     rad = radius
-    alpha_all = np.broadcast_to(np.asarray(alpha, dtype=float), (n,))
     idx = np.arange(n) if agents is None else np.asarray(agents, dtype=np.int64)
     srcs: list[IntArray] = []
     tgts: list[IntArray] = []
@@ -329,7 +333,10 @@ def candidates(
     bs: list[Array] = []
     gs: list[Array] = []
     for k in range(obstacles.k):
-        d, beta, gap, _ = _obstacle_candidates(obstacles, k, p[idx], v[idx], alpha_all[idx])
+        al = np.full(idx.size, float(alpha))
+        if held_target is not None and alpha_held is not None:
+            al = np.where(held_target[idx] == n + k, alpha_held, al)
+        d, beta, gap, _ = _obstacle_candidates(obstacles, k, p[idx], v[idx], al)
         srcs.append(idx)
         tgts.append(np.full(idx.size, n + k, dtype=np.int64))
         ds.append(d)
@@ -389,18 +396,29 @@ class Selection:
     G: Array
 
 
-def select(c: Candidates, n: int, shell: Shell, held: NDArray[np.int8] | None = None) -> Selection:
+def select(
+    c: Candidates,
+    n: int,
+    shell: Shell,
+    held: NDArray[np.int8] | None = None,
+    held_target: IntArray | None = None,
+) -> Selection:
     """Mode choice: the nearest in-shell candidate of each agent and its turning side.
 
-    ``held`` are the current modes (default all N): agents already avoiding use
-    the enlarged shell and the side band of :class:`Shell`.
+    ``held`` are the current modes and ``held_target`` their targets (default:
+    all N).  Hysteresis (:class:`Shell`) is per target: the held target stays
+    selectable until it leaves the enlarged shell; any other candidate must
+    enter the nominal shell, and replaces the held target only when nearer by
+    the factor ``1 - band_r``; the side changes only past the side band.
     """
     z = np.zeros(n, dtype=np.int8)
     hm = z if held is None else held
-    hs = hm[c.src]
-    avoiding = hs != N
-    r_eff = np.where(avoiding, shell.r_out, shell.r_s)
-    a_eff = np.where(avoiding, shell.alpha_s + shell.band_alpha, shell.alpha_s)
+    if held_target is None:
+        is_held = np.zeros(c.src.size, dtype=bool)
+    else:
+        is_held = (hm[c.src] != N) & (c.target == held_target[c.src])
+    r_eff = np.where(is_held, shell.r_out, shell.r_s)
+    a_eff = np.where(is_held, shell.alpha_s + shell.band_alpha, shell.alpha_s)
     g = shell_guard(c.d, c.gap, c.speed, r_eff, a_eff)
     G = np.full(n, np.inf)
     np.minimum.at(G, c.src, g)
@@ -410,7 +428,10 @@ def select(c: Candidates, n: int, shell: Shell, held: NDArray[np.int8] | None = 
     beta = np.full(n, np.nan)
     ins = np.flatnonzero(g < 0)
     if ins.size:
-        order = ins[np.lexsort((c.d[ins], c.src[ins]))]
+        rank = c.d[ins]
+        if shell.band_r > 0:
+            rank = np.where(is_held[ins], rank * (1.0 - min(shell.band_r, 0.99)), rank)
+        order = ins[np.lexsort((rank, c.src[ins]))]
         first = np.ones(order.size, dtype=bool)
         first[1:] = c.src[order[1:]] != c.src[order[:-1]]
         pick = order[first]

@@ -100,6 +100,10 @@ class _Model:
         self.target = np.full(n, -1, dtype=np.int64)
         self.active = np.zeros(0, dtype=np.int64)
         self.ref = config.reference
+        self._ref_t = np.array([w.t for w in config.reference.waypoints])
+        self._ref_shape = np.array(
+            [[w.mu[0], w.mu[1], w.a1, w.a2, w.theta] for w in config.reference.waypoints]
+        )
         self.L: sp.csr_array = sp.csr_array((n, n))
         self.lu: Any = None
         self.edges = np.zeros((0, 2), dtype=np.int64)
@@ -141,8 +145,25 @@ class _Model:
         xd = np.einsum("nkj,nj->nk", moments.dphi(p0), v0)
         return np.concatenate([moments.phi(p0), xd], axis=1)
 
+    def f_star(self, t: float) -> Array:
+        """Scalar-time f*(t): the config's piecewise-linear shape schedule mapped by (9)."""
+        tk = self._ref_t
+        if t <= tk[0]:
+            s = self._ref_shape[0]
+        elif t >= tk[-1]:
+            s = self._ref_shape[-1]
+        else:
+            j = int(np.searchsorted(tk, t, side="right")) - 1
+            w = (t - tk[j]) / (tk[j + 1] - tk[j])
+            s = (1.0 - w) * self._ref_shape[j] + w * self._ref_shape[j + 1]
+        mx, my, a1, a2, th = (float(u) for u in s)
+        c2 = math.cos(2.0 * th)
+        d = a1 - a2
+        return np.array([mx, my, 0.5 * (2 * mx * mx + a1 + a2 + d * c2), mx * my +
+                         d * math.sin(th) * math.cos(th), 0.5 * (2 * my * my + a1 + a2 - d * c2)])  # fmt: skip
+
     def accel(self, t: float, p: Array, v: Array, x: Array, jac: Array) -> Array:
-        fs = self.ref.f_star(t)
+        fs = self.f_star(t)
         a = controller.control_law(p, v, x, fs, self.B, self.Gamma, self.Delta, jac=jac)
         if self.active.size:
             assert self.av is not None
@@ -158,11 +179,11 @@ class _Model:
         x = self.estimates(p, s)
         a = self.accel(t, p, v, x, jac)
         if self.kind == "pi":
-            ds = -self.L @ x
+            ds = -(self.L @ x)
             if self.gamma:
                 ds -= self.gamma * s
         elif self.kind == "dynamic":
-            ds = -self.L @ x + np.einsum("nkj,nj->nk", jac, v)
+            ds = np.einsum("nkj,nj->nk", jac, v) - self.L @ x
         else:
             xd = s[:, 5:]
             zdd = np.einsum("nkj,nj->nk", jac, a) + moments.hessian_terms(v)
@@ -194,9 +215,11 @@ class _Shell:
         av = m.av
         assert av is not None
         hm = m.mode if held is None else held
-        c = candidates(p, v, radius=self.params.r_out, alpha=self.params.alphas(hm),
-                       obstacles=m.obstacles, agents_as_obstacles=av.agents_as_obstacles)  # fmt: skip
-        return select(c, m.n, self.params, hm)
+        sp = self.params
+        c = candidates(p, v, radius=sp.r_out, alpha=sp.alpha_s, obstacles=m.obstacles,
+                       agents_as_obstacles=av.agents_as_obstacles, alpha_held=sp.alpha_out,
+                       held_target=m.target)  # fmt: skip
+        return select(c, m.n, sp, hm, m.target)
 
     def pairs_for(
         self, y0: Array, y1: Array, agents: NDArray[np.int64], h: float
@@ -223,10 +246,11 @@ class _Shell:
         p, v, _ = m.split(y)
         av = m.av
         assert av is not None
-        c = candidates(p, v, radius=self.params.r_out, alpha=self.params.alphas(m.mode),
-                       obstacles=m.obstacles, agents_as_obstacles=av.agents_as_obstacles,
-                       agents=agents, pairs=pairs)  # fmt: skip
-        return select(c, m.n, self.params, m.mode)
+        sp = self.params
+        c = candidates(p, v, radius=sp.r_out, alpha=sp.alpha_s, obstacles=m.obstacles,
+                       agents_as_obstacles=av.agents_as_obstacles, agents=agents, pairs=pairs,
+                       alpha_held=sp.alpha_out, held_target=m.target)  # fmt: skip
+        return select(c, m.n, self.params, m.mode, m.target)
 
 
 def _locate(
@@ -235,9 +259,9 @@ def _locate(
 ) -> tuple[float, Array]:  # fmt: skip
     """Earliest ``s`` in ``(0, h]`` at which a changed agent's held mode stops matching the state.
 
-    Illinois on ``phi(s) = min_i margin_i(rk4(y, s))`` over the changed agents,
-    with a bisection every third iteration as a safeguard (margins may jump
-    when the nearest in-shell point changes).  Returns the right end of the
+    Illinois on ``phi(s) = min_i margin_i(rk4(y, s))`` over the changed agents
+    (bisection after 60 iterations as a safeguard: margins may jump when the
+    nearest in-shell point changes).  Returns the right end of the
     final bracket (``phi <= 0`` there) and the state at it.
     """
     pairs = shell.pairs_for(y, y1, changed, h)
@@ -260,13 +284,13 @@ def _locate(
     it = 0
     while b - a > tol and it < 200:
         it += 1
-        if it % 3 == 0 or not (math.isfinite(fa) and math.isfinite(fb)) or fa == fb:
+        if it > 60 or not (math.isfinite(fa) and math.isfinite(fb)) or fa == fb:
             c = 0.5 * (a + b)
         else:
             c = b - fb * (b - a) / (fb - fa)
-            lo, hi = a + 0.25 * tol, b - 0.25 * tol
-            if not (lo < c < hi):
-                c = min(max(c, lo), hi)
+            # a point within tol/2 of an end steps over by tol/2: closes the bracket when the
+            # secant estimate has converged (smooth guards need ~4-6 evaluations in all)
+            c = min(max(c, a + 0.5 * tol), b - 0.5 * tol)
         yc = _rk4(model, t, y, c, k1)
         fc = phi(yc)
         if fc > 0.0:
@@ -346,6 +370,9 @@ class _Recorder:
         m = self.m
         p, v, s = m.split(y)
         r = self.rows
+        if r["t"] and r["t"][-1] == t:  # a switch at the start of a step: replace the sample
+            for col in r.values():
+                col.pop()
         r["t"].append(t)
         r["p"].append(p.copy())
         r["v"].append(v.copy())
@@ -365,13 +392,14 @@ class _Recorder:
         p = np.array(r["p"], dtype=float)
         v = np.array(r["v"], dtype=float)
         x = np.array(r["x"], dtype=float)
-        f = moments.swarm_moments(p)
         fs = config.reference.f_star(t)
         G = config.gains.Gamma
-        xi = controller.xi(f, fs, G)
-        V = controller.V_function(v, f, fs, G)
-        U = controller.U_function(x, f)
-        psi = V + (1.0 + config.gains.nu) * U
+        with np.errstate(all="ignore"):  # a run that blew up records huge (finite) values
+            f = moments.swarm_moments(p)
+            xi = controller.xi(f, fs, G)
+            V = controller.V_function(v, f, fs, G)
+            U = controller.U_function(x, f)
+            psi = V + (1.0 + config.gains.nu) * U
         return Trace(t=t, p=p, v=v, x=x, f=f, f_star=np.asarray(fs), mode=np.array(r["mode"], dtype=np.int8),
                      target=np.array(r["target"], dtype=np.int64), xi=xi, V=V, U=U, psi=psi,
                      min_distance=np.array(r["min_distance"]), clearance=np.array(r["clearance"]),

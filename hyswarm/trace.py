@@ -29,9 +29,13 @@ from . import _io
 from .hybrid import Event, chattering, events_from_array, events_to_array, mode_events
 from .verdict import Check
 
-__all__ = ["PSI_RTOL", "Trace", "psi_rise", "trace_checks"]
+__all__ = ["PSI_RTOL", "XI_TOL", "Trace", "psi_rise", "trace_checks"]
 
 Array = NDArray[np.float64]
+
+XI_TOL = 0.05
+"""Default final-Ξ tolerance of ``sim.final-xi`` (``Ξ <= 0.05``: the Γ-weighted moment error
+norm is below 0.22); callers with other scales pass ``xi_tol``."""
 
 PSI_RTOL = 1e-9
 """A rise of Ψ below ``PSI_RTOL * max(Ψ on the interval, 1)`` is round-off, not a rise."""
@@ -194,7 +198,7 @@ def psi_tolerance(t: Array, psi: Array, interval: tuple[float, float] | None) ->
 
 
 def trace_checks(
-    trace: Trace, config: Any, *, xi_tol: float = 1e-2, settle_time: float = 5.0
+    trace: Trace, config: Any, *, xi_tol: float | None = None, settle_time: float = 5.0
 ) -> list[Check]:
     """Checks of a simulated run (the verdict of ``hyswarm simulate``).
 
@@ -211,6 +215,7 @@ def trace_checks(
     """
     s = trace.summary()
     m = trace.meta
+    xi_tol = XI_TOL if xi_tol is None else xi_tol
     out: list[Check] = []
     rise = float(m.get("psi_increase_max", 0.0))
     raw = float(m.get("psi_increase_raw", -rise))

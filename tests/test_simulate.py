@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 import scipy.linalg
 import scipy.optimize
 
-from hyswarm import graphs, moments
+from hyswarm import controller, graphs, moments
+from hyswarm.avoidance import ObstacleSet, avoidance_acceleration, target_distance
 from hyswarm.config import config_from_dict
-from hyswarm.hybrid import TLB
-from hyswarm.simulate import simulate
+from hyswarm.errors import ConfigError
+from hyswarm.hybrid import TLB, TRB, replay_modes
+from hyswarm.simulate import cli_main, simulate
+from hyswarm.trace import Trace, trace_checks
 
 
 def _raw(n: int, positions, velocities, *, t_end=2.0, h=0.01, avoidance=None, topology="complete",
@@ -156,3 +161,265 @@ def test_event_tol_is_honoured():
     t_loose = [e.t for e in simulate(cfg, check_halving=False).events][0]
     t_tight = [e.t for e in simulate(_shell_entry_cfg(), check_halving=False).events][0]
     assert abs(t_loose - t_tight) <= 1e-5 + 1e-9
+
+
+# ----------------------------------------------------------------------------- the paper scenario
+
+PAPER = "sims/paper_fig4_7.toml"
+
+
+@pytest.fixture(scope="module")
+def paper_trace():
+    from hyswarm.config import load_config
+
+    cfg = load_config(PAPER)
+    return cfg, simulate(cfg, t_end=12.0, check_halving=False)
+
+
+def test_paper_scenario_is_clean_over_the_obstacle_passage(paper_trace):
+    cfg, tr = paper_trace
+    s = tr.summary()
+    assert s["status"] == "completed" and not s["nonfinite"]
+    assert s["chattering"] == []
+    assert s["collisions"] == 0
+    assert s["min_distance"] > cfg.avoidance.safety_radius
+    assert s["min_clearance"] > cfg.avoidance.safety_radius
+    assert s["switches"] > 0  # the obstacle is met
+    checks = {c.id: c.status for c in trace_checks(tr, cfg)}
+    for cid in ("sim.collision", "sim.clearance", "sim.chattering", "sim.finite"):
+        assert checks[cid] == "pass", cid
+
+
+def test_event_log_consistent_with_mode_array(paper_trace):
+    _, tr = paper_trace
+    replay = replay_modes(tr.mode[0], tr.events, tr.t)
+    np.testing.assert_array_equal(replay, tr.mode)
+    # every switch has a sample at its time, and the from-mode is the mode before it
+    for e in [e for e in tr.events if e.cause != "graph"][:200]:
+        k = int(np.searchsorted(tr.t, e.t))
+        assert tr.t[k] == e.t
+        assert tr.mode[k, e.agent] == e.to_mode
+        assert tr.mode[k - 1, e.agent] == e.from_mode
+
+
+def test_S_does_no_work_and_D_only_removes_energy_along_the_trace(paper_trace):
+    cfg, tr = paper_trace
+    av = cfg.avoidance
+    obs = ObstacleSet(av.obstacles)
+    checked = 0
+    for k in range(tr.t.size):
+        act = np.flatnonzero(tr.target[k] >= 0)
+        if act.size == 0:
+            continue
+        p, v = tr.p[k], tr.v[k]
+        d = target_distance(p, tr.target[k], obs, act)
+        sigma = np.where(tr.mode[k, act] == TRB, -1.0, 1.0)
+        from hyswarm.avoidance import brake_matrix, gyro_matrix
+
+        S = gyro_matrix(d, sigma, av.k_gyro)
+        D = brake_matrix(d, av.k_brake)
+        va = v[act]
+        work_S = np.einsum("ni,nij,nj->n", va, S, va)
+        work_D = -np.einsum("ni,nij,nj->n", va, D, va)
+        scale = np.abs(S).max(axis=(1, 2)) * np.sum(va * va, axis=1)
+        assert np.all(np.abs(work_S) <= 1e-14 * scale + 1e-300)
+        assert np.all(work_D <= 0.0)
+        # the simulator's avoidance force has exactly the braking power
+        a = avoidance_acceleration(p, v, tr.mode[k], tr.target[k], obs, k_gyro=av.k_gyro,
+                                   k_brake=av.k_brake)  # fmt: skip
+        np.testing.assert_allclose(np.einsum("ni,ni->n", a[act], va), work_D, rtol=1e-10,
+                                   atol=1e-14)  # fmt: skip
+        checked += act.size
+    assert checked > 100
+
+
+def test_trace_save_load_is_lossless(paper_trace, tmp_path):
+    _, tr = paper_trace
+    path = tmp_path / "trace.npz"
+    tr.save(path)
+    back = Trace.load(path)
+    for name in ("t", "p", "v", "x", "f", "f_star", "mode", "target", "xi", "V", "U", "psi",
+                 "min_distance", "clearance", "lambda2"):  # fmt: skip
+        a, b = getattr(tr, name), getattr(back, name)
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    assert back.events == tr.events
+    assert back.config_name == tr.config_name and back.wall_s == tr.wall_s
+    assert json.dumps(back.meta, sort_keys=True) == json.dumps(
+        json.loads(json.dumps(tr.meta)), sort_keys=True
+    )
+    assert back.summary() == json.loads(json.dumps(tr.summary()))
+
+
+def test_trace_quantities_are_the_controller_functions(paper_trace):
+    cfg, tr = paper_trace
+    k = tr.t.size // 2
+    f = moments.swarm_moments(tr.p[k])
+    np.testing.assert_allclose(tr.f[k], f, rtol=1e-13)
+    np.testing.assert_allclose(tr.f_star[k], cfg.reference.f_star(tr.t[k]), rtol=1e-13)
+    np.testing.assert_allclose(tr.xi[k], controller.xi(f, tr.f_star[k], cfg.gains.Gamma),
+                               rtol=1e-12)  # fmt: skip
+    psi = controller.psi(tr.v[k], tr.x[k], f, tr.f_star[k], cfg.gains.Gamma, cfg.gains.nu)
+    np.testing.assert_allclose(tr.psi[k], psi, rtol=1e-12)
+    d = np.linalg.norm(tr.p[k][:, None] - tr.p[k][None], axis=-1) + np.diag(np.full(cfg.n, np.inf))
+    np.testing.assert_allclose(tr.min_distance[k], d.min(), rtol=1e-13)
+
+
+# ----------------------------------------------------------------------------- trouble detectors
+
+
+def test_collision_is_detected():
+    av = {"r_s": 0.5, "alpha_s_deg": 30.0, "agents_as_obstacles": False, "safety_radius": 0.1}
+    raw = _raw(2, [[-1.0, 0.0], [1.0, 0.0]], [[1.0, 0.0], [-1.0, 0.0]], avoidance=av, B=0.5,
+               t_end=4.0, waypoints=[{"t": 0.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0}])  # fmt: skip
+    cfg = _first_moment_only(config_from_dict(raw))
+    tr = simulate(cfg, check_halving=False)
+    assert tr.summary()["collisions"] > 0
+    checks = {c.id: c for c in trace_checks(tr, cfg)}
+    assert checks["sim.collision"].status == "fail"
+    assert checks["sim.collision"].margin < 0
+
+
+def test_nonfinite_state_stops_the_run_without_raising():
+    rng = np.random.default_rng(9)
+    raw = _raw(3, rng.uniform(-1, 1, (3, 2)).tolist(), np.zeros((3, 2)).tolist(), h=0.1,
+               t_end=5.0, Gamma=(1e6,) * 5)  # fmt: skip
+    cfg = config_from_dict(raw)
+    tr = simulate(cfg)
+    s = tr.summary()
+    assert s["nonfinite"] and s["status"] == "nonfinite"
+    assert tr.t[-1] < 5.0
+    assert np.all(np.isfinite(tr.p))  # only finite states are recorded
+    checks = {c.id: c.status for c in trace_checks(tr, cfg)}
+    assert checks["sim.finite"] == "inconclusive"
+
+
+def _sliding_cfg(hysteresis_deg: float):
+    """Agent 0 glides slowly past a circle while the swarm is pulled towards it (exact
+    estimates from t = 0: w0 = f - phi(p0), so the pull is a pure translation)."""
+    av = {"r_s": 1.5, "alpha_s_deg": 30.0, "k_gyro": 3.0, "k_brake": 0.2,
+          "agents_as_obstacles": False, "hysteresis_deg": hysteresis_deg,
+          "obstacles": [{"kind": "circle", "center": [0.0, 0.0], "radius": 0.5}]}  # fmt: skip
+    p = np.array([[0.0, 1.2], [0.0, -10.0]])
+    f = moments.swarm_moments(p)
+    raw = _raw(2, p.tolist(), [[0.3, 0.0], [0.3, 0.0]], avoidance=av, B=1.0, t_end=4.0,
+               estimator={"kind": "pi", "gamma": 0.0, "w0": (f - moments.phi(p)).tolist()},
+               waypoints=[{"t": 0.0, "mu": (f[:2] + [0.0, -3.0]).tolist(), "a1": 1.0,
+                           "a2": 1.0}])  # fmt: skip
+    return _first_moment_only(config_from_dict(raw), g=(2.0, 2.0))
+
+
+def test_zeno_chattering_is_detected_and_regularised():
+    """Pulled towards the obstacle that its gyroscope steers it away from, without hysteresis
+    the agent slides along the shell boundary: Zeno.  The run goes on (dwell regularisation)."""
+    cfg = _sliding_cfg(0.0)
+    tr = simulate(cfg, check_halving=False, max_events=5000)
+    s = tr.summary()
+    assert s["status"] == "completed"
+    assert [c["agent"] for c in s["chattering"]] == [0]
+    assert tr.meta["regularised"] and tr.meta["regularised"][0]["agent"] == 0
+    checks = {c.id: c.status for c in trace_checks(tr, cfg)}
+    assert checks["sim.chattering"] == "fail"
+    # the switches really pile up at one instant before the regularisation kicks in
+    t = np.array([e.t for e in tr.events])
+    assert np.sum(np.abs(t - tr.meta["regularised"][0]["from_t"]) < 1e-6) > cfg.sim.chatter_count
+    # with a hysteresis band the same approach is clean
+    clean = simulate(_sliding_cfg(15.0), check_halving=False)
+    assert clean.summary()["chattering"] == [] and clean.summary()["switches"] > 0
+
+
+# ----------------------------------------------------------------------------- CLI and input checks
+
+
+def _write_toml(path, raw):
+    import tomllib  # noqa: F401  (the writer below emits TOML that tomllib reads)
+
+    def val(x):
+        if isinstance(x, bool):
+            return "true" if x else "false"
+        if isinstance(x, str):
+            return json.dumps(x)
+        if isinstance(x, dict):
+            return "{ " + ", ".join(f"{k} = {val(v)}" for k, v in x.items()) + " }"
+        if isinstance(x, list | tuple):
+            return "[" + ", ".join(val(v) for v in x) + "]"
+        return repr(float(x)) if isinstance(x, float) else str(x)
+
+    lines = []
+    for k, v in raw.items():
+        if not isinstance(v, dict):
+            lines.append(f"{k} = {val(v)}")
+    for k, v in raw.items():
+        if isinstance(v, dict):
+            lines.append(f"[{k}]")
+            lines += [f"{kk} = {val(vv)}" for kk, vv in v.items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_cli_writes_trace_and_summary(tmp_path, capsys):
+    rng = np.random.default_rng(11)
+    raw = _raw(4, rng.uniform(-2, 2, (4, 2)).tolist(), np.zeros((4, 2)).tolist(), t_end=1.0)
+    cfg_path = _write_toml(tmp_path / "s.toml", raw)
+    args = argparse.Namespace(config=str(cfg_path), out=str(tmp_path / "t.npz"),
+                              json=str(tmp_path / "s.json"), t_end=0.5, no_progress=True)  # fmt: skip
+    code = cli_main(args)
+    summary = json.loads((tmp_path / "s.json").read_text())
+    for key in (
+        "Xi",
+        "min_distance",
+        "switches",
+        "psi_increase_max",
+        "wall_s",
+        "verdict",
+        "checks",
+    ):
+        assert key in summary
+    assert summary["t_final"] == pytest.approx(0.5)
+    assert code == {"pass": 0, "fail": 1, "inconclusive": 3}[summary["verdict"]]
+    # the run ends before the reference settles: final-xi is inconclusive, so is the verdict
+    assert summary["verdict"] == "inconclusive" and code == 3
+    assert Trace.load(tmp_path / "t.npz").t[-1] == pytest.approx(0.5)
+    assert "verdict" in capsys.readouterr().out
+
+
+def test_cli_nonfinite_run_exits_inconclusive(tmp_path):
+    raw = _raw(3, [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], np.zeros((3, 2)).tolist(), h=0.1,
+               t_end=3.0, Gamma=(1e6,) * 5)  # fmt: skip
+    args = argparse.Namespace(config=str(_write_toml(tmp_path / "bad.toml", raw)), out=None,
+                              json=None, t_end=None, no_progress=True)  # fmt: skip
+    assert cli_main(args) == 3
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"t_end": -1.0}, "t_end"),
+        ({"max_step": 0.0}, "max_step"),
+        ({"p0": np.zeros((3, 2))}, "p0"),
+        ({"v0": np.full((4, 2), np.nan)}, "v0"),
+        ({"record_every": 0.0}, "record_every"),
+    ],  # fmt: skip
+    ids=["t_end", "max_step", "p0-shape", "v0-nan", "record_every"],
+)
+def test_bad_settings_raise_config_error(kwargs, field):
+    rng = np.random.default_rng(12)
+    cfg = config_from_dict(_raw(4, rng.uniform(-2, 2, (4, 2)).tolist(), np.zeros((4, 2)).tolist()))
+    with pytest.raises(ConfigError) as exc:
+        simulate(cfg, **kwargs)
+    assert exc.value.field == field
+
+
+def test_radius_graph_events_are_located():
+    """Two agents drifting apart at constant relative speed: the link breaks at a known time."""
+    raw = _raw(3, [[0.0, 0.0], [1.0, 0.0], [0.5, 0.5]], [[-0.5, 0.0], [0.5, 0.0], [0.0, 0.0]],
+               topology="radius", radius=1.5, t_end=1.0, h=0.01, B=1e-3)  # fmt: skip
+    cfg = _first_moment_only(config_from_dict(raw), g=(1e-6, 1e-6))
+    tr = simulate(cfg, check_halving=False)
+    ev = [e for e in tr.events if e.cause == "graph" and {e.agent, e.other} == {0, 1}]
+    assert len(ev) == 1 and ev[0].from_mode == 1 and ev[0].to_mode == 0
+    # |p0 - p1| = 1 + ~t (B, Gamma ~ 0): the link (radius 1.5) breaks at t ~ 0.5
+    d = np.linalg.norm(tr.p[:, 0] - tr.p[:, 1], axis=1)
+    t_cross = np.interp(1.5, d, tr.t)
+    assert abs(ev[0].t - t_cross) < 1e-6
+    assert abs(ev[0].t / 0.01 - round(ev[0].t / 0.01)) > 1e-3
