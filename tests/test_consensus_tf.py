@@ -158,3 +158,39 @@ def test_bad_inputs():
         ct.tracking_class(np.array([0.0, 1.0]), "static")
     with pytest.raises(ConfigError):
         ct.steady_error_closed_form([1.0], "ramp", 3)
+
+
+# -- properties over random spectra / graphs ----------------------------------------------------
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_lams = st.lists(st.floats(1e-3, 50.0), min_size=1, max_size=6)
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(_lams, st.floats(0.05, 10.0), st.floats(0.0, 5.0))
+def test_tf_and_closed_form_tracking_agree_on_random_spectra(lams, alpha, gamma):
+    lam = np.r_[0.0, np.sort(lams)]
+    for kind in ct.TF_KINDS:
+        a = ct.tracking_class(lam, kind, alpha=alpha, gamma=gamma)
+        b = ct.tracking_class(lam, kind, alpha=alpha, gamma=gamma, method="closed")
+        assert a.tracked == b.tracked
+        for c in ct.INPUT_CLASSES:
+            np.testing.assert_allclose(a.per_mode[c], b.per_mode[c], rtol=1e-10)
+    # (14) poles: always complex, in the open left half-plane, for every alpha > 0, lambda > 0
+    p = ct.closed_form_poles(lam[1:], alpha=alpha)
+    assert np.all(p.real < 0) and np.all(np.abs(p.imag) > 0)
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(st.integers(2, 10), st.integers(0, 2**31 - 1))
+def test_ramp_14_preserves_the_sum_on_any_graph(n, seed):
+    rng = np.random.default_rng(seed)
+    iu, ju = np.triu_indices(n, k=1)
+    keep = rng.random(iu.size) < 0.5
+    L = graphs.laplacian(np.stack([iu[keep], ju[keep]], 1), n=n)
+    x, xd, zdd = rng.standard_normal((3, n, 5))
+    acc = cs.ramp_accel(x, xd, L, zdd, alpha=float(rng.uniform(0.1, 3)))
+    # 1^T (I+L) = 1^T: the agents' accelerations sum to the inputs', connected or not
+    np.testing.assert_allclose(acc.sum(0), zdd.sum(0), atol=1e-10 * (1 + np.abs(zdd).sum()))
