@@ -50,7 +50,9 @@ def best_of(fn, repeat: int) -> float:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000])
-    ap.add_argument("--dense-max", type=int, default=20_000, help="largest n for a full dense build")
+    ap.add_argument(
+        "--dense-max", type=int, default=20_000, help="largest n for a full dense build"
+    )
     ap.add_argument("--rows", type=int, default=4_000, help="rows timed when extrapolating dense")
     args = ap.parse_args(argv)
     r = float(np.sqrt(10.0 / np.pi))
