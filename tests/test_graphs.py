@@ -175,10 +175,11 @@ def test_lambda2_sparse_matches_dense_random_geometric(seed):
 
 
 def test_lambda2_large_path_closed_form():
-    # n = 20000: dense is out of reach in a unit test; the closed form 2 - 2cos(pi/n) is exact
+    # n = 20000: dense is out of reach in a unit test; the path spectrum is known in closed form
     n = 20000
     L = graphs.laplacian(graphs.topology_edges("path", n), n=n)
-    np.testing.assert_allclose(graphs.lambda2(L), 2 - 2 * np.cos(np.pi / n), rtol=1e-7)
+    # closed form written as 4 sin^2(pi/2n): 2 - 2cos(pi/n) loses ~1e-8 relative to cancellation
+    np.testing.assert_allclose(graphs.lambda2(L), 4 * np.sin(np.pi / (2 * n)) ** 2, rtol=1e-9)
     np.testing.assert_allclose(graphs.lambda_max(L), 2 - 2 * np.cos(np.pi * (n - 1) / n), rtol=1e-9)
 
 
