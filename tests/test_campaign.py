@@ -379,7 +379,7 @@ def test_killed_worker_and_killed_campaign_resume_to_exactly_n(tmp_path: Path) -
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     with (
         LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
         ) as cluster,
         Client(cluster) as client,
     ):

@@ -61,7 +61,7 @@ def dask_client(
             n_workers=k,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",  # a free port: several clusters may run on one machine
             silence_logs=logging.ERROR,
             env=THREAD_ENV,
         ) as cluster,
@@ -238,8 +238,13 @@ def run_campaign(
     resume: bool = False,
     falsify: bool = False,
     progress: bool = True,
+    limit: int | None = None,
 ) -> CampaignResult:
     """Run (or resume) the campaign of ``config``'s ``[campaign]`` section.
+
+    ``limit`` caps how many of the missing trials this call runs (lowest indices
+    first); the rest are left for a later ``resume=True`` call — a campaign can be
+    run in slices.
 
     Raises
     ------
@@ -259,7 +264,7 @@ def run_campaign(
     t0 = time.perf_counter()
     with CampaignDB(db) as store:
         cid = store.open_campaign(config.name, base_raw, seed, trials, resume=resume)
-        todo = sorted(set(range(trials)) - store.done_indices(cid))
+        todo = sorted(set(range(trials)) - store.done_indices(cid))[:limit]
         with dask_client(workers=workers, scheduler=scheduler, client=client) as c:
             ran = 0
             if todo:

@@ -3,11 +3,13 @@
 Run:  python sims/bench/bench_campaign.py [--trials 200] [--reps 3] [--budget 200]
 
 1. The same 200-trial campaign (CPU-bound numpy simulations of ~0.2-0.5 s) runs on a
-   LocalCluster of 1 and then of 2 single-threaded worker processes
-   (OMP/OPENBLAS_NUM_THREADS=1), each into its own database; prints trials/s and the
-   speed-up (target >= 1.6x on a 2-core machine; other processes on the machine
-   lower it — the load average is printed).  Cluster start-up is excluded; the
-   records of both runs are checked to be identical (figures bit for bit).
+   LocalCluster of 1 and on one of 2 single-threaded worker processes
+   (OMP/OPENBLAS_NUM_THREADS=1), each into its own database, in 4 interleaved slices
+   (``run_campaign(limit=..., resume=True)``) so that both see the same background
+   load; prints trials/s and the speed-up (target >= 1.6x on a 2-core machine; other
+   processes on the machine lower it — the load average is printed).  Cluster
+   start-up is excluded; the records of both runs are checked to be identical
+   (figures bit for bit).
 2. A case with a known violation: 4 agents, complete graph, Gamma = 0.2 I far
    from (1 + nu) I, and ranges B in [0.1, 2.0], Delta in [0, 0.3].  Psi rises only
    in the corner where B is small *and* Delta is nearly 0.  Random sampling of the
@@ -49,15 +51,15 @@ THROUGHPUT = {
     "estimator": {"kind": "pi"},
     "gains": {"B": 2.0, "Gamma": 2.0, "nu": 1.0},
     "reference": {"waypoints": [WAYPOINT]},
-    "sim": {"t_end": 1.0, "max_step": 0.01},
+    "sim": {"t_end": 1.5, "max_step": 0.01},
     "campaign": {
-        "n": [6, 10],
+        "n": [8, 14],
         "topology": ["complete", "path", "radius", "erdos_renyi", "tree"],
         "B": [0.5, 4.0],
         "Gamma": [0.5, 3.0],
         "Delta": [0.0, 1.0],
         "speed": [0.0, 1.0],
-        "t_end": 1.0,
+        "t_end": 1.5,
         "max_step": 0.01,
         "checks": ["sim.psi-decrease", "sim.collision", "sim.finite"],
         "shrink": 0,
@@ -93,18 +95,42 @@ def _warm() -> None:
     import hyswarm.simulate  # noqa: F401
 
 
-def throughput(trials: int, workers: int, db: Path) -> tuple[float, dict, float, float]:
-    """trials/s, figures by index, mean in-task wall time per trial, busy fraction of workers."""
+def throughput(trials: int, tmp: Path, *, slices: int = 4) -> dict[int, dict]:
+    """The same campaign on 1 and on 2 workers, run in interleaved slices (ABBA order).
+
+    Other processes on the machine come and go; alternating slices of the two runs
+    exposes both to the same load.  Returns per worker count: trials/s, figures by
+    trial index, mean in-task time per trial, busy fraction of the workers.
+    """
     config = config_from_dict(copy.deepcopy(THROUGHPUT))
-    with dask_client(workers=workers) as client:
-        client.wait_for_workers(workers)
-        client.run(_warm)  # imports done before the clock starts
-        res = run_campaign(config, trials=trials, db=db, client=client, progress=False)
-    con = sqlite3.connect(db)
-    figs = dict(con.execute("SELECT trial_index, figures_json FROM trials").fetchall())
-    busy = float(con.execute("SELECT SUM(wall_s) FROM trials").fetchone()[0])
-    con.close()
-    return res.trials_per_s, figs, busy / trials, busy / (workers * res.wall_s)
+    per = -(-trials // slices)
+    out: dict[int, dict] = {1: {"wall": 0.0}, 2: {"wall": 0.0}}
+    with dask_client(workers=1) as c1, dask_client(workers=2) as c2:
+        clients = {1: c1, 2: c2}
+        for k, c in clients.items():
+            c.wait_for_workers(k)
+            c.run(_warm)  # imports done before the clock starts
+        for s in range(slices):
+            for k in (1, 2) if s % 2 == 0 else (2, 1):
+                res = run_campaign(
+                    config,
+                    trials=trials,
+                    db=tmp / f"w{k}.sqlite",
+                    client=clients[k],
+                    progress=False,
+                    resume=True,
+                    limit=per,
+                )
+                out[k]["wall"] += res.wall_s
+    for k in (1, 2):
+        con = sqlite3.connect(tmp / f"w{k}.sqlite")
+        out[k]["figs"] = dict(con.execute("SELECT trial_index, figures_json FROM trials"))
+        busy = float(con.execute("SELECT SUM(wall_s) FROM trials").fetchone()[0])
+        n = int(con.execute("SELECT COUNT(*) FROM trials").fetchone()[0])
+        con.close()
+        assert n == trials, (k, n)
+        out[k].update(rate=n / out[k]["wall"], task=busy / n, busy=busy / (k * out[k]["wall"]))
+    return out
 
 
 def falsification(reps: int, budget: int, workers: int) -> dict[str, list]:
@@ -146,20 +172,21 @@ def main() -> None:
     print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        r1, f1, w1, b1 = throughput(a.trials, 1, Path(tmp) / "w1.sqlite")
-        r2, f2, w2, b2 = throughput(a.trials, 2, Path(tmp) / "w2.sqlite")
-        same = f1 == f2
-        print(f"{a.trials}-trial campaign ({time.perf_counter() - t0:.0f} s in all):")
+        m = throughput(a.trials, Path(tmp))
+        r1, r2 = m[1]["rate"], m[2]["rate"]
+        same = m[1]["figs"] == m[2]["figs"]
         print(
-            f"  1 worker : {r1:.2f} trials/s; a trial takes {w1:.3f} s in its task, workers busy {b1:.0%}"
+            f"{a.trials}-trial campaign, interleaved slices ({time.perf_counter() - t0:.0f} s in all):"
         )
-        print(
-            f"  2 workers: {r2:.2f} trials/s; a trial takes {w2:.3f} s in its task, workers busy {b2:.0%}"
-        )
+        for k in (1, 2):
+            print(
+                f"  {k} worker{'s' if k > 1 else ' '}: {m[k]['rate']:.2f} trials/s; a trial takes "
+                f"{m[k]['task']:.3f} s in its task; workers busy {m[k]['busy']:.0%}"
+            )
         print(f"  speed-up 2 vs 1 workers: {r2 / r1:.2f}x (target >= 1.6x)")
         print(
-            f"  in-task time per trial, 2 vs 1 workers: {w2 / w1:.2f}x (it excludes dispatch, so a"
-            " ratio above 1 is each worker getting less CPU: the 2 cores are shared)"
+            f"  in-task time per trial, 2 vs 1 workers: {m[2]['task'] / m[1]['task']:.2f}x (it excludes"
+            " dispatch, so a ratio above 1 is each worker getting less CPU: the 2 cores are shared)"
         )
         print(f"  records identical on 1 and 2 workers (figures bit for bit): {same}")
     print(f"load average now: {os.getloadavg()[0]:.2f}")
