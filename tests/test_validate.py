@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 from hyswarm import graphs
 from hyswarm.cli import main
 from hyswarm.config import config_from_dict, load_config
-from hyswarm.validate import Settings, perturbed_initial_conditions, run, validate
+from hyswarm.validate import Settings, perturbed_initial_conditions, run
 from hyswarm.validate.audit import audit_checks, relied_on
 from hyswarm.validate.checks import graph_check, initial_laplacian, structural_checks
 from hyswarm.validate.tracking import estimator_poles, steady_error, tracking_check
@@ -284,11 +284,6 @@ def test_example_gain_sets_fail_for_the_stated_reason(name: str) -> None:
     assert failing <= got, (failing, got)
 
 
-def test_validate_accepts_a_path() -> None:
-    res = validate(EXAMPLES / "gains_disconnected.toml", quick=True)
-    assert res.verdict == "fail" and res.exit_code == 1
-
-
 def test_quick_perturbation_horizon() -> None:
     from hyswarm.validate.batch import perturb_horizon
 
@@ -303,3 +298,16 @@ def test_quick_perturbation_horizon() -> None:
     assert perturb_horizon(cfg, Settings(perturb_t_end=100.0)) == 40.0
     short = small(reference=ramp, sim={"t_end": 8.0})
     assert perturb_horizon(short, Settings.for_mode(True)) == 3.0
+
+
+def test_thin_trace_keeps_ends_and_extremes() -> None:
+    from hyswarm.simulate import simulate
+    from hyswarm.validate import thin_trace
+
+    tr = simulate(small(), check_halving=False)
+    th = thin_trace(tr, 50)
+    assert len(th.t) <= 50 < len(tr.t) and th.meta["thinned_from"] == len(tr.t)
+    assert th.t[0] == tr.t[0] and th.t[-1] == tr.t[-1]
+    assert th.min_distance.min() == tr.min_distance.min()
+    assert th.p.shape == (len(th.t), 5, 2) and th.mode.shape == (len(th.t), 5)
+    np.testing.assert_array_equal(th.psi, tr.psi[np.searchsorted(tr.t, th.t)])

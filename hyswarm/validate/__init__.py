@@ -49,6 +49,7 @@ __all__ = [
     "report_meta",
     "run",
     "steady_error",
+    "thin_trace",
     "validate",
 ]
 
@@ -255,6 +256,33 @@ def validate(config: Config | str | os.PathLike[str], *, quick: bool = False) ->
     return run(cfg, quick=quick).result
 
 
+TRACE_SAVE_SAMPLES = 1500
+"""The trace saved beside ``--json`` keeps at most this many samples (it is for drawing)."""
+
+
+def thin_trace(trace: Any, max_samples: int = TRACE_SAVE_SAMPLES) -> Any:
+    """A copy of ``trace`` with at most ``max_samples`` samples, for the report's figures.
+
+    Evenly spaced samples plus the first, the last and those where the minimum distance
+    and the clearance are smallest; events and meta are kept whole.  The checks are always
+    computed on the full trace; ``meta["thinned_from"]`` records the original length.
+    """
+    import dataclasses
+
+    T = len(trace.t)
+    if T <= max_samples:
+        return trace
+    idx = np.linspace(0, T - 1, max_samples - 2).round().astype(np.intp)
+    extra = [int(np.argmin(trace.min_distance))]
+    if np.any(np.isfinite(trace.clearance)):
+        extra.append(int(np.argmin(trace.clearance)))
+    idx = np.unique(np.concatenate([idx, extra]))
+    arrays = {f.name: getattr(trace, f.name)[idx] for f in dataclasses.fields(trace)
+              if isinstance(getattr(trace, f.name), np.ndarray)}  # fmt: skip
+    meta = dict(trace.meta, thinned_from=T)
+    return dataclasses.replace(trace, **arrays, meta=meta)
+
+
 def _trace_path(json_path: Path) -> Path:
     name = json_path.name
     stem = name[: -len(".json")] if name.endswith(".json") else json_path.stem
@@ -290,7 +318,7 @@ def cli_main(args: Any) -> int:
         jp = Path(args.json)
         if v.trace is not None:
             tp = _trace_path(jp)
-            v.trace.save(tp)
+            thin_trace(v.trace).save(tp)
             res.meta["trace"] = tp.name
         write_json(jp, res.to_dict())
     if args.report or args.markdown:
