@@ -151,6 +151,13 @@ class CampaignResult:
         return Result(tuple(checks), meta)
 
 
+def _drawn(base_raw: dict[str, Any], spec_dict: dict[str, Any], seed: int, i: int) -> dict:
+    from ..config import config_from_dict
+
+    base = config_from_dict(base_raw)
+    return _spec.draw_trial(_spec.parse_spec(spec_dict, base), base, seed, i)[2]
+
+
 def _submit_all(
     client: Any,
     db: CampaignDB,
@@ -205,7 +212,7 @@ def _submit_all(
                     submit(i)
                     continue
                 rec = {
-                    "params": {},
+                    "params": _drawn(base_raw, spec_dict, seed, i),  # replayable all the same
                     "outcome": "inconclusive",
                     "failed": [],
                     "figures": {},
