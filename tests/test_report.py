@@ -67,15 +67,21 @@ def case() -> tuple[Result, object]:
     return Result(tuple(checks), meta), tr
 
 
+@pytest.fixture(scope="module")
+def written(case: tuple, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[Path]]:
+    """One rendering, both formats (rendering the figures is the slow part)."""
+    result, tr = case
+    d = tmp_path_factory.mktemp("report")
+    html, md = d / "r.html", d / "sub dir" / "r.md"
+    return html, md, write_report(result, tr, html=html, markdown=md)
+
+
 def _images(html: str) -> list[bytes]:
     return [base64.b64decode(m) for m in re.findall(r'src="data:image/png;base64,([^"]+)"', html)]
 
 
-def test_html_is_self_contained_escaped_and_ordered(case: tuple, tmp_path: Path) -> None:
-    result, tr = case
-    out = tmp_path / "r.html"
-    write_report(result, tr, html=out)
-    html = out.read_text()
+def test_html_is_self_contained_escaped_and_ordered(written: tuple) -> None:
+    html = written[0].read_text()
     assert "<script" not in html.lower()  # neither ours (none) nor the user's
     assert "onerror=alert" not in html.replace("onerror=alert(1)&gt;", "")  # only escaped forms
     assert html.count("&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt;") >= 3  # title, h1, table
@@ -91,17 +97,15 @@ def test_html_is_self_contained_escaped_and_ordered(case: tuple, tmp_path: Path)
     assert 'id="certificates"' in html and "cert.example" in html
 
 
-def test_markdown_beside_its_images(case: tuple, tmp_path: Path) -> None:
-    result, tr = case
-    md = tmp_path / "sub dir" / "r.md"
-    written = write_report(result, tr, markdown=md)
+def test_markdown_beside_its_images(written: tuple) -> None:
+    md, files = written[1], written[2]
     text = md.read_text()
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
     assert len(links) == len(FIGURES)
     for link in links:
         f = md.parent / link.replace("%20", " ")
         assert f.exists() and f.read_bytes().startswith(b"\x89PNG")
-        assert f in written
+        assert f in files
     assert "<script>" not in text and "&lt;script&gt;" in text
     assert "**Verdict: FAIL**" in text
     # table cells: pipes escaped so the row keeps its 5 columns
