@@ -121,3 +121,26 @@ def test_direct_sdp_never_has_a_positive_margin() -> None:
     chk = S.lambda2_check(lap, 0.5 * l2, method="direct")
     assert chk.status == "inconclusive"
     assert chk.margin is not None and abs(chk.margin) < 1e-8
+
+
+SWEEP = [(name, n) for name in ("path", "cycle", "star", "complete") for n in (9, 16, 31)]
+
+
+@pytest.mark.parametrize(("name", "n"), SWEEP, ids=[f"{a}{b}" for a, b in SWEEP])
+def test_verdicts_never_contradict_dense_eigenvalues_near_the_spectrum(name: str, n: int) -> None:
+    # Shifts within 1e-9..1e-5 (relative) of an eigenvalue are where diagonal pivoting
+    # loses accuracy (cycle16 at lambda2 * (1 - 1e-9) factors with >= 2 negative pivots
+    # although L - tau I has one negative eigenvalue): only the a-posteriori residual
+    # bound keeps such a count from being trusted.  Dropping it makes this test fail.
+    lap = _graph(name, n)
+    lam = np.linalg.eigvalsh(lap.toarray())
+    for j in (1, 2, n - 1):
+        for rel in (-1e-5, -1e-7, -1e-9, 1e-9, 1e-7, 1e-5):
+            t = lam[j] * (1 + rel)
+            c2 = S.certify_lambda2(lap, t)
+            # dense eigvalsh is accurate to ~n * eps * ||L|| << |rel| * lam
+            allowed2 = {"pass", "inconclusive"} if lam[1] > t else {"fail", "inconclusive"}
+            assert c2.status in allowed2, (j, rel, c2.status)
+            cm = S.certify_lambda_max(lap, t)
+            allowedm = {"pass", "inconclusive"} if lam[-1] < t else {"fail", "inconclusive"}
+            assert cm.status in allowedm, (j, rel, cm.status)
