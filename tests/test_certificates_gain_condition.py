@@ -201,3 +201,15 @@ def test_forgetting_factor_makes_the_check_inconclusive() -> None:
     # the derivation of (19) needs gamma = 0; with gamma > 0 nothing is claimed either way
     chk = gain_condition_check(np.zeros((5, 5)), 2.0 * np.eye(5), 0.5, nu=1.0, gamma=0.1)
     assert chk.status == "inconclusive"
+
+
+def test_non_symmetric_delta_is_judged_by_its_symmetric_part() -> None:
+    # Delta = (e1 + e2) e1^T kills e2..e5, but y^T Delta y = y1 (y1 + y2) < 0 at y = (1, -2, 0..):
+    # with M = 0 (Gamma = (1+nu) I, e = 0) that is dPsi/dt + sum v^T(B+B^T)v = -2 y^T Delta y > 0.
+    d = np.zeros((5, 5))
+    d[0, 0] = d[1, 0] = 1.0
+    y = np.array([1.0, -2.0, 0.0, 0.0, 0.0])
+    assert y @ d @ y < 0
+    res = gain_condition(d, 2.0 * np.eye(5), 0.3, nu=1.0)
+    assert res.status == "inconclusive"
+    assert res.margin is not None and res.margin < 0

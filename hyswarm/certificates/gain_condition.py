@@ -153,7 +153,9 @@ def gain_condition(
     :math:`Q_i`, recomputed in numpy (and equals that of the full :math:`Q_i` when
     nothing is removed, which the symbolic helper's ``psi_condition_matrix`` confirms).
     """
-    deltas = _unique_deltas(Delta)
+    # only sym(Delta_i) enters y^T Delta_i y; the kernel reduction must use it too (a
+    # non-symmetric Delta with Delta y = 0 can still have sym(Delta) y != 0)
+    deltas = sym(_unique_deltas(Delta))
     g = sym(Gamma)
     basis = _live_basis(deltas, (1.0 + nu) * np.eye(5) - g) if nu is not None else np.eye(5)
     r = basis.shape[1]
