@@ -6,6 +6,7 @@ import json
 from argparse import Namespace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hyswarm import load_config
@@ -101,3 +102,20 @@ obstacles = [{ kind = "circle", center = [8.0, 8.0], radius = 1.0 }]
     assert chk.status == "pass"
     assert chk.data["d_min"] == 0.1
     assert len(chk.data["points"]) == 5
+
+
+def test_radius_network_gain_check_does_not_trust_the_initial_graph(tmp_path: Path) -> None:
+    # Delta = 0.5 I dominates the cross term for the initial (complete, lambda2 = 6) graph, but
+    # not for a connected graph the radius network may become (path: lambda2 = 0.27 needs
+    # Delta >= M^T M / (4 (1 + nu) lambda2) = 1.05 I): no pass on the initial lambda2 alone.
+    base = GOOD.replace("Gamma = [2.0, 2.0, 2.0, 2.0, 2.0]", "Gamma = [1.0, 1.0, 0.5, 0.5, 0.5]")
+    base = base.replace("Delta = 0.0", "Delta = 0.5")
+    fixed = {c.id: c for c in run_checks(load_config(_write(tmp_path, base, "a.toml")))}
+    assert fixed["gains.psi_decrease"].status == "pass"
+    text = base.replace('topology = "complete"', 'topology = "radius"\nradius = 10.0')
+    checks = {c.id: c for c in run_checks(load_config(_write(tmp_path, text, "b.toml")))}
+    assert checks["spectral.lambda2"].status == "pass"  # initially complete
+    assert checks["gains.psi_decrease"].status == "inconclusive"
+    np.testing.assert_allclose(
+        checks["gains.psi_decrease"].data["lam2_lower"], 2 * (1 - np.cos(np.pi / 6)), rtol=1e-12
+    )

@@ -219,18 +219,24 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
             )
         )
     else:
+        lam2_gain = lam2_lower
+        if config.network.topology == "radius" and lam2_lower > 0:
+            # the radius graph changes as agents move: the initial lambda2 says nothing about
+            # later graphs; every connected graph on n nodes has lambda2 >= that of the path
+            lam2_gain = min(lam2_lower, universal_interval(n)[0])
         checks.append(
             gain_condition_check(
                 g.Delta,
                 g.Gamma,
-                lam2_lower,
+                lam2_gain,
                 nu=float(g.nu),
                 p=config.swarm.p0,
                 L=lap,
                 B=g.B,
                 gamma=est.gamma if kind == "pi" else 0.0,
                 note=(
-                    "lambda2 bound of the initial radius graph; the graph changes as agents move"
+                    "radius network: lambda2 bound 2(1-cos(pi/n)) of every connected graph on "
+                    "n agents (the graph changes as agents move); valid while it stays connected"
                     if config.network.topology == "radius"
                     else ""
                 ),
