@@ -44,7 +44,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -54,16 +53,9 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from . import _io, controller, graphs, moments
-from .avoidance import (
-    ObstacleSet,
-    Selection,
-    Shell,
-    avoidance_acceleration,
-    candidates,
-    consistency,
-    select,
-)
+from .avoidance import ObstacleSet, Selection, Shell, avoidance_acceleration
 from .errors import ConfigError
+from .events import ShellEval, locate_batch, locate_exact, rk4, rk4_scheduled
 from .hybrid import Event, cause_of, chattering
 from .trace import Trace, psi_rise, psi_tolerance, trace_checks
 from .verdict import Result
@@ -71,6 +63,9 @@ from .verdict import Result
 __all__ = ["Trace", "cli_main", "simulate", "trace_checks"]
 
 Array = NDArray[np.float64]
+
+BATCH_MIN_N = 200
+"""``event_location="auto"`` locates switches exactly up to this many agents, in batch above."""
 
 HALVING_SURVIVES = 0.5
 """A rise that keeps at least this fraction with half the step is a genuine rise."""
@@ -108,6 +103,8 @@ class _Model:
         self.lu: Any = None
         self.edges = np.zeros((0, 2), dtype=np.int64)
         self.nfev = 0
+        self.blend: tuple[Any, Any, Any, Any] | None = None
+        """Batch switches inside a step: (agents, theta, new modes, new targets)."""
 
     # state layout: [p (2n), v (2n), estimator (ne*n)]
     def split(self, y: Array) -> tuple[Array, Array, Array]:
@@ -170,6 +167,18 @@ class _Model:
             a += avoidance_acceleration(p, v, self.mode, self.target, self.obstacles,
                                         k_gyro=self.av.k_gyro, k_brake=self.av.k_brake,
                                         active=self.active)  # fmt: skip
+        if self.blend is not None:
+            assert self.av is not None
+            ag, th, nm, nt = self.blend
+            mode = self.mode.copy()
+            target = self.target.copy()
+            mode[ag], target[ag] = nm, nt
+            kw = {"k_gyro": self.av.k_gyro, "k_brake": self.av.k_brake}
+            old = avoidance_acceleration(p, v, self.mode, self.target, self.obstacles,
+                                         active=ag[self.target[ag] >= 0], **kw)  # fmt: skip
+            new = avoidance_acceleration(p, v, mode, target, self.obstacles,
+                                         active=ag[nt >= 0], **kw)  # fmt: skip
+            a[ag] += th[:, None] * (new[ag] - old[ag])
         return a
 
     def rhs(self, t: float, y: Array) -> Array:
@@ -193,117 +202,6 @@ class _Model:
             )
             ds = np.concatenate([xd, xdd], axis=1)
         return np.concatenate([v.ravel(), a.ravel(), ds.ravel()])
-
-
-def _rk4(model: _Model, t: float, y: Array, h: float, k1: Array) -> Array:
-    k2 = model.rhs(t + 0.5 * h, y + 0.5 * h * k1)
-    k3 = model.rhs(t + 0.5 * h, y + 0.5 * h * k2)
-    k4 = model.rhs(t + h, y + h * k3)
-    return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-@dataclass
-class _Shell:
-    """Shell evaluation for the whole swarm (k-d tree over the agents)."""
-
-    model: _Model
-    params: Shell
-
-    def full(self, y: Array, held: NDArray[np.int8] | None = None) -> Selection:
-        m = self.model
-        p, v, _ = m.split(y)
-        av = m.av
-        assert av is not None
-        hm = m.mode if held is None else held
-        sp = self.params
-        c = candidates(p, v, radius=sp.r_out, alpha=sp.alpha_s, obstacles=m.obstacles,
-                       agents_as_obstacles=av.agents_as_obstacles, alpha_held=sp.alpha_out,
-                       held_target=m.target)  # fmt: skip
-        return select(c, m.n, sp, hm, m.target)
-
-    def pairs_for(
-        self, y0: Array, y1: Array, agents: NDArray[np.int64], h: float
-    ) -> NDArray[np.int64]:
-        """Directed (agent, other) pairs that can come within ``r_s`` during the step."""
-        m = self.model
-        av = m.av
-        assert av is not None
-        if not av.agents_as_obstacles:
-            return np.zeros((0, 2), dtype=np.int64)
-        p0, v0, _ = m.split(y0)
-        p1, v1, _ = m.split(y1)
-        disp = np.hypot(*(p1 - p0).T) + h * np.hypot(*(v1 - v0).T)
-        margin = 2.0 * float(np.max(disp)) + 1e-9
-        tree = cKDTree(p1)
-        lists = tree.query_ball_point(p1[agents], self.params.r_out + margin)
-        src = np.repeat(agents, [len(x) for x in lists])
-        dst = np.fromiter((j for x in lists for j in x), dtype=np.int64, count=src.size)
-        keep = dst != src
-        return np.stack([src[keep], dst[keep]], axis=1)
-
-    def subset(self, y: Array, agents: NDArray[np.int64], pairs: NDArray[np.int64]) -> Selection:
-        m = self.model
-        p, v, _ = m.split(y)
-        av = m.av
-        assert av is not None
-        sp = self.params
-        c = candidates(p, v, radius=sp.r_out, alpha=sp.alpha_s, obstacles=m.obstacles,
-                       agents_as_obstacles=av.agents_as_obstacles, agents=agents, pairs=pairs,
-                       alpha_held=sp.alpha_out, held_target=m.target)  # fmt: skip
-        return select(c, m.n, self.params, m.mode, m.target)
-
-
-def _locate(
-    model: _Model, shell: _Shell, t: float, y: Array, h: float, k1: Array, y1: Array,
-    changed: NDArray[np.int64], tol: float,
-) -> tuple[float, Array]:  # fmt: skip
-    """Earliest ``s`` in ``(0, h]`` at which a changed agent's held mode stops matching the state.
-
-    Illinois on ``phi(s) = min_i margin_i(rk4(y, s))`` over the changed agents
-    (bisection after 60 iterations as a safeguard: margins may jump when the
-    nearest in-shell point changes).  Returns the right end of the
-    final bracket (``phi <= 0`` there) and the state at it.
-    """
-    pairs = shell.pairs_for(y, y1, changed, h)
-    tiny = 1e-300
-
-    def phi(yy: Array) -> float:
-        sel = shell.subset(yy, changed, pairs)
-        ok, marg = consistency(sel, model.mode, shell.params)
-        ok, marg = ok[changed], marg[changed]
-        val = np.where(ok, np.maximum(marg, tiny), np.minimum(marg, -tiny))
-        return float(np.min(val))
-
-    a, fa = 0.0, phi(y)
-    b, fb, yb = h, phi(y1), y1
-    if fa <= 0.0:  # inconsistent at the start (cannot happen after a switch): switch now
-        return 0.0, y
-    if fb > 0.0:  # the candidate list missed the change (should not happen): take the step end
-        return h, y1
-    side = 0
-    it = 0
-    while b - a > tol and it < 200:
-        it += 1
-        if it > 60 or not (math.isfinite(fa) and math.isfinite(fb)) or fa == fb:
-            c = 0.5 * (a + b)
-        else:
-            c = b - fb * (b - a) / (fb - fa)
-            # a point within tol/2 of an end steps over by tol/2: closes the bracket when the
-            # secant estimate has converged (smooth guards need ~4-6 evaluations in all)
-            c = min(max(c, a + 0.5 * tol), b - 0.5 * tol)
-        yc = _rk4(model, t, y, c, k1)
-        fc = phi(yc)
-        if fc > 0.0:
-            a, fa = c, fc
-            if side == 1:
-                fb *= 0.5
-            side = 1
-        else:
-            b, fb, yb = c, fc, yc
-            if side == -1:
-                fa *= 0.5
-            side = -1
-    return b, yb
 
 
 def _hermite_pos(p0: Array, v0: Array, p1: Array, v1: Array, h: float, s: Array) -> Array:
@@ -409,7 +307,7 @@ class _Recorder:
 
 def _run(
     config: Any, *, t_end: float, h: float, p0: Array, v0: Array, progress: bool,
-    record_every: float | None, max_events: int, lambda2_max_n: int,
+    record_every: float | None, max_events: int, lambda2_max_n: int, event_location: str,
 ) -> Trace:  # fmt: skip
     wall0 = time.perf_counter()
     n = config.n
@@ -419,7 +317,7 @@ def _run(
     tol = config.sim.event_tol
     y = model.pack(p0, v0, model.initial_estimator(p0, v0))
     model.set_graph(graphs.radius_edges(p0, net.radius) if radius_graph else np.asarray(net.edges))
-    shell = _Shell(model, Shell.from_config(model.av)) if model.av is not None else None
+    shell = ShellEval(model, Shell.from_config(model.av)) if model.av is not None else None
     if shell is not None:
         model.set_hybrid(shell.full(y))
     # Zeno guard: an agent that switches more than chatter_count times within
@@ -430,6 +328,8 @@ def _run(
     hold_until = np.full(n, -np.inf)
     dwell = config.sim.chatter_window / config.sim.chatter_count
     regularised: dict[int, float] = {}
+    batch = event_location == "batch" or (event_location == "auto" and n > BATCH_MIN_N)
+    late_switches = 0
     rec = _Recorder(model, lambda2_max_n=lambda2_max_n)
     rec.record(0.0, y)
     events: list[Event] = []
@@ -447,7 +347,7 @@ def _run(
         while t < t_end * (1 - 1e-14) - 1e-15:
             hs = min(h, t_end - t)
             k1 = model.rhs(t, y)
-            y1 = _rk4(model, t, y, hs, k1)
+            y1 = rk4(model, t, y, hs, k1)
             if not np.all(np.isfinite(y1)):
                 status = "nonfinite"
                 bad = np.flatnonzero(~np.isfinite(model.split(y1)[0]).all(axis=1) |
@@ -463,8 +363,51 @@ def _run(
                 if held_now.any():
                     diff &= ~held_now
                 changed = np.flatnonzero(diff)
-                if changed.size:
-                    s_ev, y_ev = _locate(model, shell, t, y, hs, k1, y1, changed, tol)
+                if changed.size and batch:
+                    br = locate_batch(model, shell, t, y, hs, k1, y1, changed, tol)
+                    y1 = rk4_scheduled(model, t, y, hs, k1, br)
+                    if not np.all(np.isfinite(y1)):
+                        status, message = (
+                            "nonfinite",
+                            f"non-finite state in the step from t = {t:.9g}",
+                        )
+                        break
+                    sw_t = []
+                    for i, a in enumerate(br.agents):
+                        fm, tm = int(model.mode[a]), int(br.mode[i])
+                        if fm != tm:
+                            events.append(
+                                Event(t + float(br.tau[i]), int(a), fm, tm, cause_of(fm, tm))
+                            )
+                            sw_t.append((int(a), t + float(br.tau[i])))
+                    mode_upd = model.mode.copy()
+                    tgt_upd = model.target.copy()
+                    mode_upd[br.agents] = br.mode
+                    tgt_upd[br.agents] = br.target
+                    model.mode, model.target = mode_upd, tgt_upd
+                    sel = shell.full(y1)
+                    diff = sel.mode != model.mode
+                    if held_now.any():
+                        diff &= ~held_now
+                    late = np.flatnonzero(diff)
+                    for a in late:  # a second crossing in the step, or one induced by a neighbour
+                        fm, tm = int(model.mode[a]), int(sel.mode[a])
+                        events.append(Event(t + hs, int(a), fm, tm, cause_of(fm, tm)))
+                        sw_t.append((int(a), t + hs))
+                    late_switches += late.size
+                    if sw_t:
+                        sw = np.array([a for a, _ in sw_t], dtype=np.int64)
+                        te_arr = np.array([tt for _, tt in sw_t])
+                        for a, te in zip(sw, te_arr, strict=True):
+                            oldest = ring[a, ring_pos[a]]
+                            ring[a, ring_pos[a]] = te
+                            ring_pos[a] = (ring_pos[a] + 1) % ring.shape[1]
+                            if te - oldest < config.sim.chatter_window:
+                                hold_until[a] = te + dwell
+                                regularised.setdefault(int(a), float(te))
+                    event_here = False  # the switch instants are inside the step: not sampled
+                elif changed.size:
+                    s_ev, y_ev = locate_exact(model, shell, t, y, hs, k1, y1, changed, tol)
                     if s_ev < hs:
                         y1, hs = y_ev, s_ev
                         sel = shell.full(y1)
@@ -535,6 +478,7 @@ def _run(
     events.sort(key=lambda e: e.t)
     meta = {"status": status, "message": message, "t_end": t_end, "max_step": h, "steps": steps,
             "nfev": model.nfev, "dwell": dwell,
+            "event_location": "batch" if batch else "exact", "late_switches": late_switches,
             "regularised": [{"agent": a, "from_t": tt} for a, tt in sorted(regularised.items())]}  # fmt: skip
     return rec.trace(config, events, time.perf_counter() - wall0, meta)
 
@@ -569,6 +513,7 @@ def simulate(
     check_halving: bool = True,
     max_events: int = 200_000,
     lambda2_max_n: int = 2000,
+    event_location: str = "auto",
 ) -> Trace:
     """Simulate the hybrid closed loop of ``config`` (see the module docstring).
 
@@ -593,6 +538,11 @@ def simulate(
     lambda2_max_n : int
         Largest ``n`` for which λ2 is computed at each graph change; above it
         only connectivity is recorded (``0`` disconnected, ``nan`` connected).
+    event_location : {"auto", "exact", "batch"}
+        How switches are located (:mod:`hyswarm.events`): ``exact`` re-integrates
+        to each switch; ``batch`` locates every switch of a step at once on the
+        dense output (O(n) per step, first-order across a switch); ``auto`` uses
+        ``exact`` for ``n <= BATCH_MIN_N`` and ``batch`` above.
 
     Returns
     -------
@@ -612,10 +562,15 @@ def simulate(
             raise ConfigError(
                 name, f"expected a finite array of shape ({n}, 2), got shape {arr.shape}"
             )
+    if event_location not in ("auto", "exact", "batch"):
+        raise ConfigError(
+            "event_location", f"expected 'auto', 'exact' or 'batch', got {event_location!r}"
+        )
     if record_every is not None and not record_every > 0:
         raise ConfigError("record_every", f"expected a positive interval, got {record_every!r}")
     trace = _run(config, t_end=te, h=h, p0=pp, v0=vv, progress=progress, record_every=record_every,
-                 max_events=max_events, lambda2_max_n=lambda2_max_n)  # fmt: skip
+                 max_events=max_events, lambda2_max_n=lambda2_max_n,
+                 event_location=event_location)  # fmt: skip
     intervals = config.reference.constant_intervals(te)
     _analyse(trace, config, intervals)
     m = trace.meta
@@ -623,7 +578,8 @@ def simulate(
         t1, t2 = m["psi_increase_interval"]
         a, b = m["psi_increase_where"]
         half = _run(config, t_end=min(te, t2 + h), h=0.5 * h, p0=pp, v0=vv, progress=False,
-                    record_every=None, max_events=max_events, lambda2_max_n=lambda2_max_n)  # fmt: skip
+                    record_every=None, max_events=max_events, lambda2_max_n=lambda2_max_n,
+                    event_location=event_location)  # fmt: skip
         rh, _, _ = psi_rise(half.t, half.psi, [(a, min(b, t2))])
         m["psi_increase_half_step"] = max(rh, 0.0)
         ratio = max(rh, 0.0) / m["psi_increase_max"]

@@ -423,3 +423,37 @@ def test_radius_graph_events_are_located():
     t_cross = np.interp(1.5, d, tr.t)
     assert abs(ev[0].t - t_cross) < 1e-6
     assert abs(ev[0].t / 0.01 - round(ev[0].t / 0.01)) > 1e-3
+
+
+def test_fig4_7_script_runs_briefly(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    res = subprocess.run([sys.executable, str(root / "sims" / "fig4_7.py"), "--t-end", "1.0",
+                          "--no-halving", "--out-dir", str(tmp_path)],
+                         capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    for name in ("fig4_trajectory.png", "fig5_xi.png", "fig6_moments.png", "fig7_min_distance.png"):
+        assert (tmp_path / name).stat().st_size > 1000
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["t_final"] == pytest.approx(1.0)
+    assert "final Xi" in res.stdout and "switches" in res.stdout
+
+
+def test_batch_event_location_matches_exact_on_the_shell_entry():
+    """The batch locator (large swarms) finds the same switch time on the step's dense output."""
+    cfg = _shell_entry_cfg()
+    exact = simulate(cfg, check_halving=False, event_location="exact")
+    batch = simulate(cfg, check_halving=False, event_location="batch")
+    assert batch.meta["event_location"] == "batch" and exact.meta["event_location"] == "exact"
+    te = [e for e in exact.events if e.agent == 0]
+    tb = [e for e in batch.events if e.agent == 0]
+    assert [(e.cause, e.to_mode) for e in tb[:2]] == [(e.cause, e.to_mode) for e in te[:2]]
+    # first switch: cubic Hermite dense output error ~ h^4 |p''''| / 384 ~ 1e-10 plus event_tol
+    assert abs(tb[0].t - te[0].t) < 1e-8
+    # after it the batch step has local error O(h^2 |dF|) across each switch (measured 2e-5)
+    np.testing.assert_allclose(batch.p[-1], exact.p[-1], atol=1e-4)
