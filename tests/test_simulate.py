@@ -457,3 +457,44 @@ def test_batch_event_location_matches_exact_on_the_shell_entry():
     assert abs(tb[0].t - te[0].t) < 1e-8
     # after it the batch step has local error O(h^2 |dF|) across each switch (measured 2e-5)
     np.testing.assert_allclose(batch.p[-1], exact.p[-1], atol=1e-4)
+
+
+def _psi_cfg(gamma_diag, nu, seed=21):
+    rng = np.random.default_rng(seed)
+    n = 4
+    raw = _raw(n, rng.uniform(-2, 2, (n, 2)).tolist(), np.zeros((n, 2)).tolist(), t_end=3.0,
+               h=0.02, Gamma=gamma_diag, topology="path")  # fmt: skip
+    w0 = rng.normal(size=(n, 5))
+    raw["estimator"]["w0"] = (w0 - w0.mean(axis=0)).tolist()  # sum w0 = 0: mean estimate exact
+    raw["gains"]["nu"] = nu
+    return config_from_dict(raw)
+
+
+def test_psi_rise_that_survives_halving_is_a_violation_of_19():
+    """Gamma != (1 + nu) I and Delta = 0: the cross term makes Psi grow (counterexample to (19))."""
+    cfg = _psi_cfg((6.0, 6.0, 3.0, 3.0, 3.0), 0.1)
+    tr = simulate(cfg)
+    m = tr.meta
+    assert m["psi_increase_max"] > 1.0
+    assert m["psi_increase_survives_halving"] is True
+    assert m["psi_increase_half_step"] > 0.5 * m["psi_increase_max"]
+    checks = {c.id: c for c in trace_checks(tr, cfg)}
+    assert checks["sim.psi-decrease"].status == "fail"
+    # independent of the integrator: the exact derivative is positive inside the rise
+    t1, t2 = m["psi_increase_interval"]
+    k = int(np.searchsorted(tr.t, 0.5 * (t1 + t2)))
+    L = graphs.laplacian(cfg.network.edges, n=cfg.n).toarray()
+    p, v, x = tr.p[k], tr.v[k], tr.x[k]
+    a = controller.control_law(p, v, x, tr.f_star[k], cfg.gains.B, cfg.gains.Gamma)
+    xd = -L @ x + np.einsum("nkj,nj->nk", moments.dphi(p), v)  # (17), gamma = 0
+    assert controller.psi_dot(p, v, a, x, xd, tr.f_star[k], np.zeros(5), cfg.gains.Gamma,
+                              cfg.gains.nu) > 0  # fmt: skip
+
+
+def test_psi_does_not_rise_when_gamma_is_one_plus_nu():
+    """Gamma = (1 + nu) I cancels the cross term: Psi is non-increasing (MODEL.md's reconstruction)."""
+    cfg = _psi_cfg((1.1,) * 5, 0.1)
+    tr = simulate(cfg)
+    assert tr.meta["psi_increase_max"] <= tr.meta["psi_tolerance"]
+    assert tr.meta["psi_increase_survives_halving"] is None
+    assert {c.id: c.status for c in trace_checks(tr, cfg)}["sim.psi-decrease"] == "pass"
