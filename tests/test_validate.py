@@ -184,6 +184,8 @@ def test_refuted_delta0_fails_only_when_relied_on() -> None:
     relied = small(gains={"Gamma": [1.0, 1.0, 0.5, 0.5, 0.5]})
     cancel = small(gains={"Gamma": 2.0, "nu": 1.0})  # Gamma = (1 + nu) I: no cross term
     assert relied_on(relied, "eq19.delta0")[0] and not relied_on(cancel, "eq19.delta0")[0]
+    ramp14 = small(gains={"Gamma": [1.0, 1.0, 0.5, 0.5, 0.5]}, estimator={"kind": "ramp"})
+    assert not relied_on(ramp14, "eq19.delta0")[0]  # (19) is derived for (17)/(13), not (14)
     assert audit_checks(relied, [_ob("eq19.delta0", "refuted")])[0].status == "fail"
     assert audit_checks(cancel, [_ob("eq19.delta0", "refuted")])[0].status == "pass"
     # an undecided obligation the gain set relies on is inconclusive, never a pass

@@ -50,7 +50,14 @@ __all__ = ["RELEVANCE", "audit_checks", "cached_audit", "relevant_ids", "relied_
 Relevance = Callable[[Config], tuple[bool, str]]
 
 
+def _psi_applies(c: Config) -> bool:
+    """(18)-(19) are derived for (17); with gamma = 0, (13) has the same error dynamics."""
+    return c.estimator.kind in ("pi", "dynamic")
+
+
 def _delta0(c: Config) -> tuple[bool, str]:
+    if not _psi_applies(c):
+        return False, "estimator (14): (19) is derived for (17)/(13)"
     g = c.gains
     zero = [i for i in range(c.n) if not np.any(g.Delta[i])]
     m = (1.0 + g.nu) * np.eye(5) - g.Gamma
@@ -83,9 +90,9 @@ def _sumw(c: Config) -> tuple[bool, str]:
 
 def _eq19(c: Config) -> tuple[bool, str]:
     return (
-        (True, "estimator (17): stability argument (18)-(19)")
-        if _is_pi(c)
-        else (False, f"estimator {c.estimator.kind}: (19) is derived for (17)")
+        (True, f"estimator {c.estimator.kind}: stability argument (18)-(19)")
+        if _psi_applies(c)
+        else (False, "estimator (14): (19) is derived for (17)/(13)")
     )
 
 
