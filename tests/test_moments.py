@@ -113,6 +113,16 @@ def test_round_trip_near_plus_minus_half_pi_and_isotropic():
         assert -math.pi / 2 < th <= math.pi / 2
     mu, th, a1, a2 = m.shape_from_moments(m.moments_from_shape([0, 0], 0.7, 3.0, 3.0))
     assert th == 0.0 and a1 == pytest.approx(3.0) and a2 == pytest.approx(3.0)
+    # an isotropic cloud whose covariance is isotropic only up to rounding (a rotated
+    # square): the raw arctan2 angle is noise, the canonical form says theta = 0
+    c, s = math.cos(0.7), math.sin(0.7)
+    sq = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]]) @ [[c, s], [-s, c]]
+    f = m.swarm_moments(sq + [0.3, -1.1])
+    cov = m.covariance(f)
+    assert cov[0, 1] != 0.0 or cov[0, 0] != cov[1, 1]  # not exactly isotropic in floats
+    _, th, a1, a2 = m.shape_from_moments(f)
+    assert th == 0.0
+    np.testing.assert_allclose([a1, a2], [1.0, 1.0], rtol=1e-13)
 
 
 def printed_11_12(f):
@@ -165,6 +175,10 @@ def test_spanning_rectangle_equation_8_contains_every_agent(mx, my, theta, a1, a
     assert abs(np.mean(rel[:, 0] * rel[:, 1])) < 1e-8 * (1 + a1 + a2)
     corners = m.spanning_rectangle([mx, my], theta, a1, a2, n)
     np.testing.assert_allclose(corners.mean(axis=0), [mx, my], atol=1e-9 * (1 + abs(mx) + abs(my)))
+    # half-sides sqrt(n a1) along the theta axis, sqrt(n a2) across it
+    local = np.abs(m.relative_coordinates(corners, [mx, my], theta))
+    np.testing.assert_allclose(local[:, 0], np.sqrt(n * a1), rtol=1e-9, atol=scale)
+    np.testing.assert_allclose(local[:, 1], np.sqrt(n * a2), rtol=1e-9, atol=scale)
 
 
 def test_shape_errors_name_the_argument():
