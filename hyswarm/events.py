@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import brentq
 from scipy.spatial import cKDTree
 
 from .avoidance import Selection, Shell, candidates, consistency, select
@@ -95,16 +96,50 @@ class ShellEval:
         return select(c, m.n, self.params, m.mode, m.target)
 
 
+def _illinois(
+    f: Any, a: float, fa: float, b: float, fb: float, tol: float, yb: Any
+) -> tuple[float, float, float, Any]:
+    """Illinois (regula falsi with halving) on ``f(s) -> (value, payload)``; ``fa > 0 >= fb``.
+
+    Returns ``(a, b, fb, payload_b)`` with ``b - a <= tol``.  A point within
+    ``tol/2`` of an end steps over by ``tol/2`` (closes the bracket once the
+    secant estimate has converged); bisection after 60 iterations.
+    """
+    side = 0
+    it = 0
+    while b - a > tol and it < 200:
+        it += 1
+        if it > 60 or not (math.isfinite(fa) and math.isfinite(fb)) or fa == fb:
+            c = 0.5 * (a + b)
+        else:
+            c = b - fb * (b - a) / (fb - fa)
+            c = min(max(c, a + 0.5 * tol), b - 0.5 * tol)
+        fc, yc = f(c)
+        if fc > 0.0:
+            a, fa = c, fc
+            if side == 1:
+                fb *= 0.5
+            side = 1
+        else:
+            b, fb, yb = c, fc, yc
+            if side == -1:
+                fa *= 0.5
+            side = -1
+    return a, b, fb, yb
+
+
 def locate_exact(
     model: Any, shell: ShellEval, t: float, y: Array, h: float, k1: Array, y1: Array,
     changed: NDArray[np.int64], tol: float,
 ) -> tuple[float, Array]:  # fmt: skip
     """Earliest ``s`` in ``(0, h]`` at which a changed agent's held mode stops matching the state.
 
-    Illinois on ``phi(s) = min_i margin_i(rk4(y, s))`` over the changed agents
-    (bisection after 60 iterations as a safeguard: margins may jump when the
-    nearest in-shell point changes).  Returns the right end of the
-    final bracket (``phi <= 0`` there) and the state at it.
+    The function is ``phi(s) = min_i margin_i(rk4(y, s))`` over the changed
+    agents.  Its root is first estimated on the step's cubic Hermite dense
+    output (cheap), then bracketed and refined by Illinois on true
+    re-integrations of the step (:func:`rk4` from the step start with step
+    ``s``) to ``tol``; the whole step is the fallback bracket.  Returns the
+    right end of the final bracket (``phi <= 0`` there) and the state at it.
     """
     pairs = shell.pairs_for(y, y1, changed, h)
     tiny = 1e-300
@@ -116,35 +151,44 @@ def locate_exact(
         val = np.where(ok, np.maximum(marg, tiny), np.minimum(marg, -tiny))
         return float(np.min(val))
 
-    a, fa = 0.0, phi(y)
-    b, fb, yb = h, phi(y1), y1
-    if fa <= 0.0:  # inconsistent at the start (cannot happen after a switch): switch now
+    fa = phi(y)
+    fb = phi(y1)
+    if fa <= 0.0:  # inconsistent at the start (a dwell hold expired): switch now
         return 0.0, y
     if fb > 0.0:  # the candidate list missed the change (should not happen): take the step end
         return h, y1
-    side = 0
-    it = 0
-    while b - a > tol and it < 200:
-        it += 1
-        if it > 60 or not (math.isfinite(fa) and math.isfinite(fb)) or fa == fb:
-            c = 0.5 * (a + b)
-        else:
-            c = b - fb * (b - a) / (fb - fa)
-            # a point within tol/2 of an end steps over by tol/2: closes the bracket when the
-            # secant estimate has converged (smooth guards need ~4-6 evaluations in all)
-            c = min(max(c, a + 0.5 * tol), b - 0.5 * tol)
-        yc = rk4(model, t, y, c, k1)
-        fc = phi(yc)
-        if fc > 0.0:
-            a, fa = c, fc
-            if side == 1:
-                fb *= 0.5
-            side = 1
-        else:
-            b, fb, yb = c, fc, yc
-            if side == -1:
-                fa *= 0.5
-            side = -1
+
+    def real(s: float) -> tuple[float, Array]:
+        ys = rk4(model, t, y, s, k1)
+        return phi(ys), ys
+
+    f1 = model.rhs(t + h, y1)
+
+    def dense(s: float) -> tuple[float, None]:
+        return phi(_hermite(y, k1, y1, f1, h, np.asarray(s / h))), None
+
+    r = float(brentq(lambda s: dense(s)[0], 0.0, h, xtol=tol, rtol=4 * np.finfo(float).eps))
+    # bracket the true root around the dense estimate, widening geometrically
+    a, b, yb = 0.0, h, y1
+    delta = max(4.0 * tol, 1e-8 * h)
+    for _ in range(4):
+        lo, hi = max(r - delta, a), min(r + delta, b)
+        if lo > a:
+            f_lo, y_lo = real(lo)
+            if f_lo > 0.0:
+                a, fa = lo, f_lo
+            else:
+                b, fb, yb = lo, f_lo, y_lo
+        if hi < b:
+            f_hi, y_hi = real(hi)
+            if f_hi <= 0.0:
+                b, fb, yb = hi, f_hi, y_hi
+            else:
+                a, fa = hi, f_hi
+        if a >= r - delta and b <= r + delta:
+            break
+        delta *= 16.0
+    _, b, _, yb = _illinois(real, a, fa, b, fb, tol, yb)
     return b, yb
 
 
