@@ -115,3 +115,31 @@ def test_avoidance_modes_with_indefinite_damping_fail() -> None:
     systems, _ = avoidance_mode_systems(b, np.eye(2), k_gyro=1.0, k_brake=0.1, d_min=0.5, r_s=2.0)
     res = common_lyapunov(systems)
     assert res.status == "fail"
+
+
+def _inaccurate(monkeypatch, module) -> None:  # type: ignore[no-untyped-def]
+    """Make ``module.solve`` report 'optimal_inaccurate' (values kept): never a pass."""
+    from dataclasses import replace
+
+    real = module.solve
+
+    def fake(problem, **kw):  # type: ignore[no-untyped-def]
+        return replace(real(problem, **kw), status="optimal_inaccurate")
+
+    monkeypatch.setattr(module, "solve", fake)
+
+
+def test_inaccurate_solver_with_a_good_matrix_is_inconclusive(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from hyswarm.certificates import _sdp
+    from hyswarm.certificates import cqlf as C
+
+    a1 = np.array([[-1.0, 0.3], [0.0, -2.0]])
+    a2 = np.array([[-2.0, 0.0], [0.4, -1.0]])
+    assert common_lyapunov([a1, a2]).status == "pass"
+    _inaccurate(monkeypatch, C)
+    res = common_lyapunov([a1, a2])
+    assert res.margin is not None and res.margin > 1e-3  # the returned P is still fine...
+    assert res.status == "inconclusive"  # ...but the solver said inaccurate
+    info = _sdp.SolveInfo("optimal_inaccurate", 1.0, 0.0)
+    assert _sdp.classify(info, 1.0) == "inconclusive"
+    assert _sdp.classify(_sdp.SolveInfo("optimal", 1.0, 0.0), 1.0) == "pass"

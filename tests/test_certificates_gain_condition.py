@@ -213,3 +213,20 @@ def test_non_symmetric_delta_is_judged_by_its_symmetric_part() -> None:
     res = gain_condition(d, 2.0 * np.eye(5), 0.3, nu=1.0)
     assert res.status == "inconclusive"
     assert res.margin is not None and res.margin < 0
+
+
+def test_inaccurate_solver_is_never_a_pass(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import importlib
+    from dataclasses import replace
+
+    G = importlib.import_module("hyswarm.certificates.gain_condition")
+    lam2 = 0.8
+    dl = 1.5 * M @ M / (2 * 2 * lam2)
+    assert gain_condition(dl, GAMMA, lam2, nu=NU).status == "pass"
+    real = G.solve
+    monkeypatch.setattr(
+        G, "solve", lambda prob, **kw: replace(real(prob, **kw), status="optimal_inaccurate")
+    )
+    res = gain_condition(dl, GAMMA, lam2, nu=NU)
+    assert res.margin is not None and res.margin > 1e-3
+    assert res.status == "inconclusive"

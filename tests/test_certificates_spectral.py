@@ -144,3 +144,12 @@ def test_verdicts_never_contradict_dense_eigenvalues_near_the_spectrum(name: str
             cm = S.certify_lambda_max(lap, t)
             allowedm = {"pass", "inconclusive"} if lam[-1] < t else {"fail", "inconclusive"}
             assert cm.status in allowedm, (j, rel, cm.status)
+
+
+def test_off_diagonal_pivoting_is_not_trusted() -> None:
+    # [[0, 1], [1, 0]] has inertia (1, 0, 1); SuperLU must swap rows (perm_r != perm_c),
+    # after which L D L^T reproduces Pr A Pc = I exactly (residual ~1e-16) with two positive
+    # pivots.  Only the symmetric-permutation test keeps that count from being used.
+    inert = S.ldl_inertia(np.array([[0.0, 1.0], [1.0, 0.0]]))
+    assert not inert.valid
+    assert not S._verified(inert, 1.0)

@@ -259,3 +259,21 @@ def test_moment_waypoint_is_converted_to_shape() -> None:
     doc["reference"]["waypoints"] = [{"t": 0.0, "f": [1.0, 2.0, 5.0, 2.5, 8.0]}]
     cfg = config_from_dict(doc)
     np.testing.assert_allclose(cfg.reference.f_star(0.0), [1.0, 2.0, 5.0, 2.5, 8.0], atol=1e-12)
+
+
+def test_constant_intervals_plateau_between_ramps() -> None:
+    doc = tomllib.loads(BASE)
+    wp = [
+        {"t": 0.0, "mu": [0.0, 0.0], "a1": 2.0, "a2": 1.0, "theta": 0.0},
+        {"t": 2.0, "mu": [1.0, 0.0], "a1": 2.0, "a2": 1.0, "theta": 0.0},
+        {"t": 5.0, "mu": [1.0, 0.0], "a1": 2.0, "a2": 1.0, "theta": 0.0},
+        {"t": 7.0, "mu": [1.0, 3.0], "a1": 2.0, "a2": 1.0, "theta": 0.0},
+    ]
+    doc["reference"]["waypoints"] = wp
+    ref = config_from_dict(doc).reference
+    assert ref.constant_intervals(10.0) == [(2.0, 5.0), (7.0, 10.0)]
+    # f* really is constant on (2, 5) and moves on either side of it
+    ts = np.linspace(2.0, 5.0, 7)
+    np.testing.assert_allclose(ref.f_star(ts), np.broadcast_to(ref.f_star(2.0), (7, 5)), atol=0)
+    assert not np.allclose(ref.f_star(1.9), ref.f_star(2.0))
+    assert not np.allclose(ref.f_star(5.1), ref.f_star(5.0))
