@@ -42,6 +42,8 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..moments import dphi as _dphi
+from ..moments import phi as _phi
 from ..verdict import Check, Status
 from ._sdp import EPS, RECHECK_TOL, SolveInfo, make_check, solve, sym
 
@@ -242,23 +244,6 @@ def minimal_delta(
 
 
 # --------------------------------------------------------------------------- counterexample
-
-
-def _dphi(p: Array) -> Array:
-    x, y = p[:, 0], p[:, 1]
-    out = np.zeros((p.shape[0], 5, 2))
-    out[:, 0, 0] = 1.0
-    out[:, 1, 1] = 1.0
-    out[:, 2, 0] = 2 * x
-    out[:, 3, 0] = y
-    out[:, 3, 1] = x
-    out[:, 4, 1] = 2 * y
-    return out
-
-
-def _phi(p: Array) -> Array:
-    x, y = p[:, 0], p[:, 1]
-    return np.stack([x, y, x * x, x * y, y * y], axis=-1)
 
 
 def _psi(p: Array, v: Array, w: Array, f_star: Array, gamma_m: Array, nu: float) -> float:
