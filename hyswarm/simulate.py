@@ -6,17 +6,30 @@ Integrator
     which agent each avoiding agent reacts to; the distance to it is
     re-evaluated at every stage) and the communication graph are held fixed.
 
-Event location (no sample-and-switch)
+Event location (no sample-and-switch; :mod:`hyswarm.events`)
     After each step every agent's guard is evaluated (shell membership and
     side, :mod:`hyswarm.avoidance`).  If some agent's mode no longer matches
-    the state, the earliest crossing is located by Illinois (safeguarded
-    regula falsi) on re-integrations of the step from its start with shorter
-    steps ``s``, until the bracket is narrower than ``sim.event_tol``; the run
+    the state, ``event_location="exact"`` (default for ``n <= 200``) locates
+    the earliest crossing on re-integrations of the step from its start with
+    shorter steps ``s`` (started from the dense-output root, refined by
+    Illinois until the bracket is narrower than ``sim.event_tol``); the run
     advances to the right end of the bracket (the first state where the guard
     has crossed), applies every switch found there, logs them, and continues.
     The located time is that of the numerical trajectory, so its error is
-    ``event_tol`` plus the integrator's error in the state.  A guard that
-    crosses and returns within one step is not seen (the step bounds that).
+    ``event_tol`` plus the integrator's error in the state.  ``"batch"``
+    (default above 200 agents, where many agents switch in every step) locates
+    all switches of a step at once on its dense output and re-integrates the
+    step once with each switch blended in at its own time (O(n) per step;
+    local error O(h^2) across a switch).  A guard that crosses and returns
+    within one step is not seen (the step bounds that).
+
+Zeno
+    The automaton as printed can be Zeno (an agent sliding along a shell
+    boundary).  ``avoidance.hysteresis_r`` / ``hysteresis_deg`` regularise it
+    in the model; independently, an agent that switches more than
+    ``sim.chatter_count`` times within ``sim.chatter_window`` is held in its
+    mode for ``window / count`` after each switch, so that the run goes on;
+    this is reported (``meta["regularised"]``) and the chattering check fails.
 
 Communication graph
     For ``network.topology = "radius"`` the edges are recomputed with a k-d
