@@ -108,16 +108,14 @@ class RampSolver:
     def __init__(self, L: Any | None = None) -> None:
         self._key: Any = None
         self._lu: Any = None
-        self._last: Any = None
         self.n_factorisations = 0
         if L is not None:
             self._factor(L)
 
     def _factor(self, L: Any) -> None:
-        if L is self._last:  # same object as last call: nothing to check
-            return
+        # no shortcut on object identity: an array changed in place would keep a stale LU
+        # (the key costs ~10% of one solve on a 2000-agent radius graph)
         key = _edge_key(L)
-        self._last = L
         if key == self._key:
             return
         n = key[0][0]

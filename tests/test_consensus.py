@@ -369,3 +369,14 @@ def test_fig1_2_script_runs_and_predictions_match(tmp_path, capsys):
         rtol = 1e-6 if drive == "prescribed" else 2e-2
         assert np.isfinite(float(got)) and float(got) > 0
         np.testing.assert_allclose(float(got), float(pred), rtol=rtol, atol=1e-9)
+
+
+def test_ramp_solver_sees_a_laplacian_changed_in_place():
+    L = graphs.laplacian(graphs.topology_edges("path", 4), n=4).toarray()
+    s = cs.RampSolver()
+    b = np.arange(4.0)
+    s.solve(b, L)
+    L[:] = graphs.laplacian(graphs.topology_edges("complete", 4), n=4).toarray()
+    y = s.solve(b, L)  # same object, new entries: must refactorise
+    assert s.n_factorisations == 2
+    np.testing.assert_allclose((np.eye(4) + L) @ y, b, atol=1e-12)
