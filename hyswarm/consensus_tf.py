@@ -194,11 +194,11 @@ def final_value(h: control.TransferFunction, order: int, *, stab_tol: float = 0.
     den = np.atleast_1d(np.squeeze(np.asarray(h.den[0][0], dtype=np.float64)))
     if not np.any(num != 0):
         return 0.0
-    poles = np.roots(den)
+    rz = int(np.argmax(num[::-1] != 0))  # trailing zero coefficients = zeros at s = 0
+    rq = int(np.argmax(den[::-1] != 0))  # ... = poles at s = 0, counted exactly, not by roots
+    poles = np.roots(den[: den.size - rq])
     if np.any(poles.real >= -stab_tol):
         return float("nan")
-    rz = int(np.argmax(num[::-1] != 0))  # trailing zero coefficients = zeros at s = 0
-    rq = int(np.argmax(den[::-1] != 0))
     excess = rz - rq - int(order)
     if excess > 0:
         return 0.0

@@ -145,6 +145,10 @@ def test_tracking_class_table():
 def test_final_value_refuses_unstable():
     h = control.tf([1.0, 0.0], [1.0, -0.5])  # pole at +0.5
     assert np.isnan(ct.final_value(h, 1))
+    # poles exactly at the origin are counted (as the docstring says), not refused as unstable:
+    # 1/(s(s+1)) is unbounded for a step; s^2/(s(s+1)) = s/(s+1) has ramp value 1
+    assert ct.final_value(control.tf([1.0], [1.0, 1.0, 0.0]), 0) == np.inf
+    assert ct.final_value(control.tf([1.0, 0.0, 0.0], [1.0, 1.0, 0.0]), 1) == 1.0
 
 
 def test_bad_inputs():
