@@ -116,6 +116,18 @@ BAD = [
     ("zero-alpha", edit("estimator", "gamma = 0.0", "alpha = 0.0"), "estimator.alpha"),
     ("B-indefinite", edit("gains", "B = 2.0", "B = [[1.0, 0.0], [0.0, -1.0]]"), "gains.B"),
     ("B-wrong-shape", edit("gains", "B = 2.0", "B = [1.0, 2.0, 3.0]"), "gains.B"),
+    # (19) needs B_i + B_i^T > 0 strictly: semidefinite is bad input, not a pass
+    ("B-semidefinite", edit("gains", "B = 2.0", "B = [[1.0, 0.0], [0.0, 0.0]]"), "gains.B"),
+    (
+        "Gamma-semidefinite",
+        edit("gains", "Gamma = [1.0, 1.0, 1.0, 1.0, 1.0]", "Gamma = [1.0, 1.0, 1.0, 1.0, 0.0]"),
+        "gains.Gamma",
+    ),
+    (
+        "Delta-slightly-negative",
+        edit("gains", "Delta = 0.0", "Delta = [0.0, 0.0, 0.0, 0.0, -1e-6]"),
+        "gains.Delta",
+    ),
     (
         "Gamma-nonsymmetric",
         edit(
@@ -277,3 +289,10 @@ def test_constant_intervals_plateau_between_ramps() -> None:
     np.testing.assert_allclose(ref.f_star(ts), np.broadcast_to(ref.f_star(2.0), (7, 5)), atol=0)
     assert not np.allclose(ref.f_star(1.9), ref.f_star(2.0))
     assert not np.allclose(ref.f_star(5.1), ref.f_star(5.0))
+
+
+def test_B_with_a_skew_part_is_accepted_by_its_symmetric_part() -> None:
+    # B = I + 3J is not symmetric and not positive definite as a matrix "with its lower
+    # triangle", but B + B^T = 2I > 0, which is all law (16) and claim (19) need
+    doc = tomllib.loads(edit("gains", "B = 2.0", "B = [[1.0, 3.0], [-3.0, 1.0]]"))
+    np.testing.assert_array_equal(config_from_dict(doc).gains.B[0], [[1.0, 3.0], [-3.0, 1.0]])
