@@ -277,3 +277,11 @@ def test_bad_topology_and_radius_inputs():
     assert ei.value.field == "p"
     with pytest.raises(ConfigError):
         graphs.lambda2(sp.csr_array((1, 1)))
+
+
+def test_radius_edges_boundary_is_inclusive():
+    # |p_i - p_j| <= radius (docstring and DESIGN.md): distances exactly 1 and 5 (3-4-5) link
+    p = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 4.0]])
+    np.testing.assert_array_equal(graphs.radius_edges(p, 1.0), [[0, 1]])
+    np.testing.assert_array_equal(graphs.radius_edges(p, 5.0), [[0, 1], [0, 2], [1, 2]])
+    assert graphs.radius_edges(p, 1.0 - 1e-12).shape == (0, 2)
