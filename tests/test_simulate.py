@@ -498,3 +498,27 @@ def test_psi_does_not_rise_when_gamma_is_one_plus_nu():
     assert tr.meta["psi_increase_max"] <= tr.meta["psi_tolerance"]
     assert tr.meta["psi_increase_survives_halving"] is None
     assert {c.id: c.status for c in trace_checks(tr, cfg)}["sim.psi-decrease"] == "pass"
+
+
+def test_batch_mode_on_a_large_swarm_keeps_the_log_consistent():
+    """n > 200: switches located in batch; the log still replays to the recorded modes."""
+    rng = np.random.default_rng(4)
+    side = 16
+    g = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)
+    p0 = g + rng.uniform(-0.2, 0.2, size=g.shape) - side / 2
+    v0 = rng.normal(scale=0.3, size=g.shape)
+    f0 = moments.swarm_moments(p0)
+    c = moments.covariance(f0)
+    av = {"r_s": 0.8, "alpha_s_deg": 40.0, "k_gyro": 1.0, "k_brake": 0.5,
+          "agents_as_obstacles": True, "hysteresis_deg": 10.0}  # fmt: skip
+    wp = [{"t": 0.0, "mu": f0[:2].tolist(), "a1": float(c[0, 0]), "a2": float(c[1, 1])}]
+    raw = _raw(side * side, p0.tolist(), v0.tolist(), avoidance=av, topology="radius", radius=1.6,
+               B=0.5, Gamma=(1.0, 1.0, 0.004, 0.004, 0.004), waypoints=wp, t_end=0.3)  # fmt: skip
+    tr = simulate(config_from_dict(raw), check_halving=False)
+    assert tr.meta["event_location"] == "batch"
+    assert tr.meta["status"] == "completed"
+    assert tr.switches > 10
+    np.testing.assert_array_equal(replay_modes(tr.mode[0], tr.events, tr.t), tr.mode)
+    # located inside the steps, not on the grid
+    inner = [e.t for e in tr.events if e.cause != "graph" and e.t > 0.011]
+    assert any(abs(t / 0.01 - round(t / 0.01)) > 1e-3 for t in inner)
