@@ -522,3 +522,22 @@ def test_batch_mode_on_a_large_swarm_keeps_the_log_consistent():
     # located inside the steps, not on the grid
     inner = [e.t for e in tr.events if e.cause != "graph" and e.t > 0.011]
     assert any(abs(t / 0.01 - round(t / 0.01)) > 1e-3 for t in inner)
+
+
+def test_exact_psi_dot_matches_finite_differences_along_a_trace():
+    cfg = _psi_cfg((6.0, 6.0, 3.0, 3.0, 3.0), 0.1)
+    h = 1e-3
+    tr = simulate(cfg, t_end=0.2, max_step=h, check_halving=False)
+    L = graphs.laplacian(cfg.network.edges, n=cfg.n).toarray()
+    for k in (20, 100, 180):
+        p, v, x = tr.p[k], tr.v[k], tr.x[k]
+        a = controller.control_law(p, v, x, tr.f_star[k], cfg.gains.B, cfg.gains.Gamma)
+        xd = -L @ x + np.einsum("nkj,nj->nk", moments.dphi(p), v)
+        exact = controller.psi_dot(p, v, a, x, xd, tr.f_star[k], np.zeros(5), cfg.gains.Gamma,
+                                   cfg.gains.nu)  # fmt: skip
+        fd1 = (tr.psi[k + 1] - tr.psi[k - 1]) / (2 * h)
+        fd2 = (tr.psi[k + 2] - tr.psi[k - 2]) / (4 * h)
+        # Richardson: (4 fd1 - fd2) / 3 has error O(h^4) ~ 1e-12 relative, plus the RK4 state
+        # error (~1e-12) amplified by 1/h and round-off 1e-16 |Psi| / h: 1e-7 relative is ample
+        np.testing.assert_allclose((4 * fd1 - fd2) / 3, exact, rtol=1e-7)
+        assert abs(fd1 - exact) > 10 * abs((4 * fd1 - fd2) / 3 - exact)  # the FD error is real
