@@ -153,3 +153,18 @@ def test_off_diagonal_pivoting_is_not_trusted() -> None:
     inert = S.ldl_inertia(np.array([[0.0, 1.0], [1.0, 0.0]]))
     assert not inert.valid
     assert not S._verified(inert, 1.0)
+
+
+def test_a_too_high_estimate_does_not_fail_a_connected_graph(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # lambda2_check(t=None) certifies "connected with lambda2 > margin"; if the iterative
+    # estimate overshoots (a misconverged Lanczos returning lambda3, say), the refutation of
+    # lambda2 >= estimate must not become a "fail" of a connected graph.
+    lap = _graph("path", 12)
+    l2 = np.linalg.eigvalsh(lap.toarray())[1]
+    monkeypatch.setattr(S, "_lambda2_estimate", lambda a: 3.0 * l2)
+    chk = S.lambda2_check(lap)
+    assert chk.status == "pass"
+    assert chk.margin is not None and 0 < chk.margin < l2  # a certified lower bound
+    assert S.certify_lambda2(lap).status == "fail"  # what the unguarded path said

@@ -71,7 +71,7 @@ A combinatorial bound that needs no arithmetic at all is
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cvxpy as cp
@@ -100,6 +100,8 @@ __all__ = [
 
 Array = NDArray[np.float64]
 UNIT_ROUNDOFF = np.finfo(float).eps / 2
+RETRY_LOWER = 8
+"""``lambda2_check(t=None)``: lower bounds tried (each 16x smaller) when the estimate is refuted."""
 DEFAULT_REL_MARGIN = 1e-6
 """Default gap between the estimated eigenvalue and the bound certified: t = lam2 * (1 - 1e-6)."""
 
@@ -511,6 +513,15 @@ def lambda2_check(
     """
     if method == "structured":
         c = certify_lambda2(L, t, rel_margin=rel_margin)
+        if t is None:
+            # the bound asked about comes from an iterative estimate; if that estimate is
+            # too high the refutation says nothing about connectivity: retry lower bounds
+            for _ in range(RETRY_LOWER):
+                if c.status == "pass" or c.t <= 0:
+                    break
+                c = certify_lambda2(L, c.t / 16.0)
+            if c.status == "fail" and c.t > 0:
+                c = replace(c, status="inconclusive")
         margin = c.t if t is None else (c.estimate or 0.0) - c.t
         status = c.status
         if t is None and c.t <= 0:
