@@ -65,7 +65,7 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from . import _io, controller, graphs, moments
+from . import _io, consensus, controller, graphs, moments
 from .avoidance import ObstacleSet, Selection, Shell, avoidance_acceleration
 from .errors import ConfigError
 from .events import ShellEval, locate_batch, locate_exact, rk4, rk4_scheduled
@@ -200,20 +200,15 @@ class _Model:
         jac = moments.dphi(p)
         x = self.estimates(p, s)
         a = self.accel(t, p, v, x, jac)
-        if self.kind == "pi":
-            ds = -(self.L @ x)
-            if self.gamma:
-                ds -= self.gamma * s
-        elif self.kind == "dynamic":
-            ds = np.einsum("nkj,nj->nk", jac, v) - self.L @ x
-        else:
+        if self.kind == "pi":  # (17)
+            ds = consensus.pi_rhs(s, self.L, x - s, gamma=self.gamma)
+        elif self.kind == "dynamic":  # (13), z = phi(p), z' = Dphi(p) v
+            ds = consensus.dynamic_rhs(x, self.L, np.einsum("nkj,nj->nk", jac, v))
+        else:  # (14), z'' = Dphi(p) a + hessian_terms(v); LU of I + L reused (set_graph)
             xd = s[:, 5:]
             zdd = np.einsum("nkj,nj->nk", jac, a) + moments.hessian_terms(v)
-            al = self.alpha
-            xdd = self.lu.solve(
-                np.ascontiguousarray(-(2 * al) * (self.L @ xd) - al * al * (self.L @ x) + zdd)
-            )
-            ds = np.concatenate([xd, xdd], axis=1)
+            b = consensus.ramp_rhs_b(x, xd, self.L, zdd, alpha=self.alpha)
+            ds = np.concatenate([xd, self.lu.solve(np.ascontiguousarray(b))], axis=1)
         return np.concatenate([v.ravel(), a.ravel(), ds.ravel()])
 
 
