@@ -119,3 +119,26 @@ def test_radius_network_gain_check_does_not_trust_the_initial_graph(tmp_path: Pa
     np.testing.assert_allclose(
         checks["gains.psi_decrease"].data["lam2_lower"], 2 * (1 - np.cos(np.pi / 6)), rtol=1e-12
     )
+
+
+def test_uncertified_lambda2_is_not_read_as_disconnected(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Large-n path (eigenvalue interval instead of the dense spectrum): when the lambda2
+    # certificate is merely inconclusive the estimator modes must not "fail" as disconnected.
+    import dataclasses
+
+    import hyswarm.certificates as C
+
+    real = C.lambda2_check
+
+    def uncertified(lap, **kw):  # type: ignore[no-untyped-def]
+        return dataclasses.replace(real(lap, **kw), status="inconclusive")
+
+    monkeypatch.setattr(C, "DENSE_SPECTRUM_MAX", 3)
+    monkeypatch.setattr(C, "lambda2_check", uncertified)
+    checks = {c.id: c for c in run_checks(load_config(_write(tmp_path, GOOD)))}
+    assert checks["spectral.lambda2"].status == "inconclusive"
+    assert checks["estimator.modes_lyapunov"].status == "pass"
+    lo = checks["estimator.modes_lyapunov"].data["eigenvalues"][0]
+    np.testing.assert_allclose(lo, 2 * (1 - np.cos(np.pi / 6)), rtol=1e-12)

@@ -167,8 +167,15 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
     if n <= DENSE_SPECTRUM_MAX:
         eig = np.linalg.eigvalsh(lap.toarray())
     else:
+        from ..graphs import is_connected
+
         top = certify_lambda_max(lap).t
-        eig = np.array([0.0, lam2_lower, top]) if lam2_lower > 0 else np.array([0.0, 0.0, top])
+        lo = lam2_lower
+        if lo <= 0 and is_connected(lap):
+            # lambda2 not certified, but connectivity is exact: every connected graph on n
+            # nodes has lambda2 >= that of the path (an uncertified bound is not "disconnected")
+            lo = universal_interval(n)[0]
+        eig = np.array([0.0, lo, top]) if lo > 0 else np.array([0.0, 0.0, top])
     checks.extend(
         per_mode_checks(
             kind, eig, alpha=est.alpha, gamma=est.gamma, eps=eps, interval=n > DENSE_SPECTRUM_MAX
