@@ -196,3 +196,17 @@ def test_interval_mode_cover_matches_per_mode_on_the_spectrum() -> None:
     for x in lam[1:]:
         a = mode_matrix("ramp", float(x), alpha=0.7)
         assert np.linalg.eigvalsh(a.T @ p + p @ a)[-1] < 0
+
+
+def test_many_modes_of_a_fixed_graph_are_not_a_switched_system() -> None:
+    # 39 distinct modes (> MAX_MODES) of the ramp estimator (14) on a fixed 40-agent path:
+    # no common P exists over [lambda2, lambda_max] and switching between the two end modes
+    # diverges, but a fixed graph's modes never switch -- each one is Hurwitz, so the error
+    # converges.  This used to be reported as "fail".
+    lam = np.linalg.eigvalsh(laplacian(topology_edges("path", 40), n=40).toarray())
+    lyap = per_mode_checks("ramp", lam, alpha=1.0)[0]
+    assert lyap.status == "pass", lyap.detail
+    assert len(lyap.data["eigenvalues"]) == 39
+    for x in lam[1:]:  # independent check: every mode Hurwitz
+        assert np.max(np.linalg.eigvals(mode_matrix("ramp", float(x), alpha=1.0)).real) < 0
+    assert per_mode_checks("ramp", lam, alpha=-0.5)[0].status == "fail"

@@ -60,7 +60,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..verdict import Check, combine
+from ..verdict import Check, Status, combine
 from ._sdp import EPS, make_check
 from .cqlf import common_lyapunov
 
@@ -194,6 +194,29 @@ def _distinct(values: Array, *, rtol: float = 1e-9) -> Array:
     return v[keep]
 
 
+def _mode_lyapunov_equation(a: Array, eps: float) -> Any:
+    """One mode's Lyapunov certificate without an SDP: :math:`A^TP + PA = -I`, re-checked.
+
+    ``scipy.linalg.solve_continuous_lyapunov``; the verdict is the numpy margin
+    :func:`~.cqlf.lyapunov_margin` of the returned ``P`` (``pass`` if ``>= eps``), ``fail``
+    when ``A`` has an eigenvalue with positive real part.
+    """
+    import scipy.linalg as sla
+
+    from ._sdp import SolveInfo
+    from .cqlf import CQLFResult, lyapunov_margin
+
+    info = SolveInfo("lyapunov_equation", None, 0.0)
+    maxre = float(np.max(np.linalg.eigvals(a).real))
+    if maxre > 0:
+        return CQLFResult("fail", None, None, None, info, reason=f"unstable mode ({maxre:.3g})")
+    p = sla.solve_continuous_lyapunov(a.T, -np.eye(a.shape[0]))
+    margin = lyapunov_margin(p, [a]) if np.all(np.isfinite(p)) else float("-inf")
+    status: Status = "pass" if margin >= eps else "inconclusive"
+    why = "Lyapunov equation solved and re-checked" if status == "pass" else "margin below eps"
+    return CQLFResult(status, p, None, margin, info, reason=why)
+
+
 def per_mode_checks(
     kind: str,
     eigenvalues: Array,
@@ -234,13 +257,30 @@ def per_mode_checks(
         )
         return checks
     if modes.size > max_modes or (interval and modes.size > 1):
-        modes = np.array([modes[0], modes[-1]])
-        covered = "interval [lambda2, lambda_max] by a common P at its ends (affine in kappa)"
-        results = [
-            common_lyapunov(
-                [mode_matrix(kind, float(m), alpha=alpha, gamma=gamma) for m in modes], eps=eps
+        ends = np.array([modes[0], modes[-1]])
+        # the graph is fixed: its modes never switch, so a switching counterexample between
+        # the ends proves nothing here -- a missing common P is only a reason to look closer
+        common = common_lyapunov(
+            [mode_matrix(kind, float(m), alpha=alpha, gamma=gamma) for m in ends],
+            eps=eps,
+            search_counterexample=False,
+            dual=False,
+        )
+        if common.status != "inconclusive" or interval:
+            modes = ends
+            covered = "interval [lambda2, lambda_max] by a common P at its ends (affine in kappa)"
+            if common.status == "inconclusive":
+                covered += "; no common P, and only bounds on the spectrum are known"
+            results = [common]
+        else:
+            covered = (
+                f"{modes.size} distinct mode(s), one Lyapunov equation each "
+                "(no common P over [lambda2, lambda_max]; not needed on a fixed graph)"
             )
-        ]
+            results = [
+                _mode_lyapunov_equation(mode_matrix(kind, float(m), alpha=alpha, gamma=gamma), eps)
+                for m in modes
+            ]
     else:
         covered = f"{modes.size} distinct mode(s), one LMI each"
         results = [
