@@ -350,8 +350,14 @@ def psi_counterexample(
         return None
     cfac = lin / (2 * quad) if quad > 1e-300 else 1.0 / max(lin, 1e-300) * 1e3
     v = cfac * v0
-    pred = -2 * float(np.einsum("ni,nij,nj->", v, h, v)) + 2 * float(np.sum(gi * v))
-    pred -= 2 * (1 + nu) * lam2 * float(mvec @ mvec)
+    terms = (
+        -2 * float(np.einsum("ni,nij,nj->", v, h, v)),
+        2 * float(np.sum(gi * v)),
+        -2 * (1 + nu) * lam2 * float(mvec @ mvec),
+    )
+    pred = sum(terms)
+    if pred <= 1e-9 * sum(abs(x) for x in terms):  # within round-off of zero: no refutation
+        return None
     ph = _phi(p)
     f = ph.mean(axis=0)
     fs = f.copy() if f_star is None else np.asarray(f_star, dtype=float)
