@@ -131,7 +131,9 @@ def test_config_moments_round_trip(cfg) -> None:
     back = moments.moments_from_shape(mu, th, a1, a2)
     # second moments are O(|p|^2) <= 72 here; round-off of the eigen-decomposition ~ 1e-13 * scale
     np.testing.assert_allclose(back, f, rtol=0, atol=1e-11 * (1 + np.abs(f).max()))
-    assert a1 >= a2 >= 0
+    # a2 is a variance: >= 0 up to the cancellation in M2y - mu_y**2 (collinear agents give
+    # a2 = -3.6e-15 at |f| ~ 26; found by the ci profile)
+    assert a1 >= a2 >= -1e-13 * (1 + np.abs(f).max())
 
 
 # --------------------------------------------------------------------------- certificates
