@@ -27,6 +27,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import moments
+from ._fields import Section as _Section
+from ._fields import array as _array
+from ._fields import integer as _integer
+from ._fields import min_eig as _min_eig
+from ._fields import number as _number
+from ._fields import positive as _positive
+from ._fields import read_only as _ro
+from ._fields import shaped as _shaped
+from ._fields import symmetric as _symmetric
 from .errors import ConfigError
 
 __all__ = [
@@ -52,12 +61,6 @@ REALISABILITY_TOL = 1e-9
 """A waypoint given as raw moments is realisable if its covariance's smallest eigenvalue is >= -tol."""
 
 Array = NDArray[np.float64]
-
-
-def _ro(a: Any, dtype: Any = float) -> NDArray[Any]:
-    arr = np.array(a, dtype=dtype, copy=True)
-    arr.setflags(write=False)
-    return arr
 
 
 # ----------------------------------------------------------------------------- dataclasses
@@ -216,107 +219,6 @@ class Config:
     @property
     def n(self) -> int:
         return self.swarm.n
-
-
-# ----------------------------------------------------------------------------- helpers
-
-
-class _Section:
-    """A TOML table with its dotted path; tracks which keys were read to reject unknown ones."""
-
-    def __init__(self, data: Any, path: str) -> None:
-        if not isinstance(data, Mapping):
-            raise ConfigError(path, f"expected a table, got {type(data).__name__} {data!r}")
-        self.data = data
-        self.path = path
-
-    def sub(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def get(self, key: str, default: Any = ..., *, required: bool = False) -> Any:
-        if key in self.data:
-            return self.data[key]
-        if required or default is ...:
-            raise ConfigError(self.sub(key), "missing required key")
-        return default
-
-    def reject_unknown(self, allowed: tuple[str, ...]) -> None:
-        for key in self.data:
-            if key not in allowed:
-                raise ConfigError(
-                    self.sub(str(key)), f"unknown key; expected one of {', '.join(allowed)}"
-                )
-
-
-def _number(value: Any, path: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(path, f"expected a number, got {value!r}")
-    x = float(value)
-    if not math.isfinite(x):
-        raise ConfigError(path, f"expected a finite number, got {value!r}")
-    return x
-
-
-def _positive(value: Any, path: str, *, strict: bool = True) -> float:
-    x = _number(value, path)
-    if (strict and x <= 0) or (not strict and x < 0):
-        raise ConfigError(
-            path, f"expected a {'positive' if strict else 'non-negative'} number, got {value!r}"
-        )
-    return x
-
-
-def _integer(value: Any, path: str, *, minimum: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(path, f"expected an integer, got {value!r}")
-    if minimum is not None and value < minimum:
-        raise ConfigError(path, f"expected an integer >= {minimum}, got {value}")
-    return int(value)
-
-
-def _array(value: Any, path: str) -> Array:
-    """A rectangular, finite float array from nested lists."""
-    if isinstance(value, bool | str) or value is None:
-        raise ConfigError(path, f"expected a number or an array of numbers, got {value!r}")
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (ValueError, TypeError):
-        raise ConfigError(path, f"expected a rectangular array of numbers, got {value!r}") from None
-    if arr.dtype == object:
-        raise ConfigError(path, f"expected a rectangular array of numbers, got {value!r}")
-    _reject_bool_leaves(value, path)
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(path, f"expected finite numbers, got {value!r}")
-    return arr
-
-
-def _reject_bool_leaves(value: Any, path: str) -> None:
-    if isinstance(value, bool):
-        raise ConfigError(path, f"expected numbers, got boolean {value!r}")
-    if isinstance(value, list):
-        for v in value:
-            _reject_bool_leaves(v, path)
-
-
-def _shaped(value: Any, path: str, shape: tuple[int, ...], what: str) -> Array:
-    arr = _array(value, path)
-    if arr.shape != shape:
-        raise ConfigError(path, f"expected {what} of shape {shape}, got shape {arr.shape}")
-    return arr
-
-
-def _symmetric(m: Array, path: str, what: str) -> None:
-    if not np.allclose(m, np.swapaxes(m, -1, -2), rtol=1e-12, atol=1e-12):
-        raise ConfigError(
-            path, f"expected a symmetric {what}, got a non-symmetric matrix {m.tolist()}"
-        )
-
-
-def _min_eig(m: Array) -> float:
-    return float(np.min(np.linalg.eigvalsh(m)))
 
 
 # ----------------------------------------------------------------------------- sections
