@@ -1,10 +1,12 @@
 """Checks, verdicts and proof obligations: the shared result vocabulary.
 
-A *check* is one verified property with a status ``pass | fail | inconclusive``,
-a numeric margin (positive = holds with room, ``None`` when there is no
-meaningful number) and a one-line detail.  A *verdict* combines checks:
-``fail`` if any check fails, ``inconclusive`` if any is inconclusive and none
-fail, ``pass`` otherwise.  Exit codes follow DESIGN.md: pass 0, fail 1,
+A *check* is one verified property with a status
+``pass | fail | inconclusive | info``, a numeric margin (positive = holds with
+room, ``None`` when there is no meaningful number), a one-line detail and the
+*evidence* its status rests on (``exact | interval | floating-point | sampled |
+simulation``).  ``info`` rows do not bear on the verdict and are counted apart.
+A *verdict* combines the other checks: ``fail`` if any check fails,
+``inconclusive`` if any is inconclusive and none fail, ``pass`` otherwise.  Exit codes follow DESIGN.md: pass 0, fail 1,
 inconclusive 3 (bad input, 2, is raised as :class:`~hyswarm.errors.ConfigError`).
 
 A *proof obligation* (``hyswarm prove``) has status
@@ -17,10 +19,15 @@ from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
-Status = Literal["pass", "fail", "inconclusive"]
+Status = Literal["pass", "fail", "inconclusive", "info"]
+Verdict = Literal["pass", "fail", "inconclusive"]
+Evidence = Literal["exact", "interval", "floating-point", "sampled", "simulation"]
 ObligationStatus = Literal["proved", "refuted", "conditional", "unknown"]
 
-STATUSES: tuple[str, ...] = ("pass", "fail", "inconclusive")
+STATUSES: tuple[str, ...] = ("pass", "fail", "inconclusive", "info")
+EVIDENCE: tuple[str, ...] = ("exact", "interval", "floating-point", "sampled", "simulation")
+PROOF_EVIDENCE: tuple[str, ...] = ("exact", "interval")
+"""Evidence under which a pass is a proof (``validate --rigorous`` accepts only these)."""
 OBLIGATION_STATUSES: tuple[str, ...] = ("proved", "refuted", "conditional", "unknown")
 EXIT_CODES: dict[str, int] = {"pass": 0, "fail": 1, "inconclusive": 3}
 EXIT_BAD_INPUT = 2
@@ -40,10 +47,18 @@ class Check:
     margin: float | None
     detail: str
     data: dict[str, Any] = field(default_factory=dict)
+    evidence: Evidence = "floating-point"
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
             raise ValueError(f"Check.status: expected one of {STATUSES}, got {self.status!r}")
+        if self.evidence not in EVIDENCE:
+            raise ValueError(f"Check.evidence: expected one of {EVIDENCE}, got {self.evidence!r}")
+
+    @property
+    def is_proof(self) -> bool:
+        """A pass resting on exact or interval arithmetic."""
+        return self.status == "pass" and self.evidence in PROOF_EVIDENCE
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -52,9 +67,12 @@ class Check:
         return d
 
 
-def combine(statuses: Iterable[str]) -> Status:
-    """Verdict of a set of statuses: fail > inconclusive > pass (an empty set is inconclusive)."""
-    s = list(statuses)
+def combine(statuses: Iterable[str]) -> Verdict:
+    """Verdict of a set of statuses: fail > inconclusive > pass (an empty set is inconclusive).
+
+    ``info`` statuses do not bear on the verdict and are ignored.
+    """
+    s = [x for x in statuses if x != "info"]
     if not s:
         return "inconclusive"
     if "fail" in s:
@@ -72,8 +90,24 @@ class Result:
     meta: dict[str, Any] = field(default_factory=dict)
 
     @property
-    def verdict(self) -> Status:
+    def verdict(self) -> Verdict:
         return combine(c.status for c in self.checks)
+
+    def counts(self) -> dict[str, int]:
+        """How many checks have each status, plus ``proofs``: passes with exact/interval evidence."""
+        out = {s: sum(c.status == s for c in self.checks) for s in STATUSES}
+        out["proofs"] = sum(c.is_proof for c in self.checks)
+        return out
+
+    def summary_line(self) -> str:
+        """``"4 fail, 20 pass (7 proofs), 12 info"``: statuses with a count, info counted apart."""
+        c = self.counts()
+        parts = [f"{c[s]} {s}" for s in ("fail", "inconclusive", "pass") if c[s]]
+        if c["pass"]:
+            parts[-1] += f" ({c['proofs']} proofs)"
+        if c["info"]:
+            parts.append(f"{c['info']} info")
+        return ", ".join(parts) if parts else "no checks"
 
     @property
     def exit_code(self) -> int:

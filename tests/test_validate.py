@@ -187,17 +187,17 @@ def test_refuted_delta0_fails_only_when_relied_on() -> None:
     ramp14 = small(gains={"Gamma": [1.0, 1.0, 0.5, 0.5, 0.5]}, estimator={"kind": "ramp"})
     assert not relied_on(ramp14, "eq19.delta0")[0]  # (19) is derived for (17)/(13), not (14)
     assert audit_checks(relied, [_ob("eq19.delta0", "refuted")])[0].status == "fail"
-    assert audit_checks(cancel, [_ob("eq19.delta0", "refuted")])[0].status == "pass"
+    assert audit_checks(cancel, [_ob("eq19.delta0", "refuted")])[0].status == "info"
     # an undecided obligation the gain set relies on is inconclusive, never a pass
     assert audit_checks(relied, [_ob("eq19.delta0", "unknown")])[0].status == "inconclusive"
     # refuted-but-informational: the ramp claim is judged by the constant-interval Psi check
-    assert audit_checks(relied, [_ob("eq19.ramp", "refuted")])[0].status == "pass"
+    assert audit_checks(relied, [_ob("eq19.ramp", "refuted")])[0].status == "info"
 
 
 def test_gamma_positive_relies_on_refuted_eq19_gamma() -> None:
     cfg = small(estimator={"kind": "pi", "gamma": 0.5})
     assert audit_checks(cfg, [_ob("eq19.gamma", "refuted")])[0].status == "fail"
-    assert audit_checks(small(), [_ob("eq19.gamma", "refuted")])[0].status == "pass"
+    assert audit_checks(small(), [_ob("eq19.gamma", "refuted")])[0].status == "info"
 
 
 # ----------------------------------------------------------------------------- perturbations
@@ -227,7 +227,7 @@ def test_validate_small_passing_scenario_all_pieces() -> None:
     for want in ("gains.B", "graph.initial", "gains.psi_decrease", "sim.psi-decrease",
                  "sim.final-xi", "estimator.tracking", "perturbed.batch", "audit.eq19"):  # fmt: skip
         assert want in ids, want
-    bad = [(c.id, c.detail) for c in v.result.checks if c.status != "pass"]
+    bad = [(c.id, c.detail) for c in v.result.checks if c.status not in ("pass", "info")]
     assert v.result.verdict == "pass", bad
     assert v.result.meta["estimator"]["poles"] and v.trace is not None
     batch = next(c for c in v.result.checks if c.id == "perturbed.batch")
@@ -258,11 +258,15 @@ def test_cli_json_verdict_and_trace(tmp_path: Path) -> None:
     doc = json.loads(out.read_text())
     assert code == 1 and doc["verdict"] == "fail"
     for c in doc["checks"]:
-        assert set(c) >= {"id", "title", "status", "margin", "detail"}
-        assert c["status"] in ("pass", "fail", "inconclusive")
+        assert set(c) >= {"id", "title", "status", "margin", "detail", "evidence"}
+        assert c["status"] in ("pass", "fail", "inconclusive", "info")
+        assert c["evidence"] in ("exact", "interval", "floating-point", "sampled", "simulation")
         assert c["margin"] is None or isinstance(c["margin"], (int, float))
     failing = {c["id"] for c in doc["checks"] if c["status"] == "fail"}
     assert "graph.initial" in failing
+    # info rows (claims not relied on) are counted apart and never decide the verdict
+    info = [c for c in doc["checks"] if c["status"] == "info"]
+    assert info and all(c["id"].startswith("audit.") for c in info)
     assert (tmp_path / doc["meta"]["trace"]).exists()
 
 

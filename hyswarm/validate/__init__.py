@@ -311,7 +311,7 @@ def cli_main(args: Any) -> int:
     for c in res.checks:
         margin = "" if c.margin is None else f" [margin {c.margin:.4g}]"
         print(f"{c.status:<12} {c.id:<{width}}  {c.detail}{margin}")
-    print(f"verdict: {res.verdict}  ({len(res.checks)} checks, {v.timings.get('total', 0):.1f} s)")
+    print(f"verdict: {res.verdict}  ({res.summary_line()}; {v.timings.get('total', 0):.1f} s)")
     from .._io import write_json
 
     if args.json:

@@ -23,10 +23,12 @@ obligation         relied on when                                         refute
                                                                           ``estimator.tracking``
 =================  =====================================================  ======================
 
-``proved`` is a pass; ``conditional`` is a pass whose condition is quoted (the certificate
-or tracking check evaluates it for this gain set); ``unknown`` (budget exhausted) on an
-obligation the gain set relies on is inconclusive.  Obligations not relied on are listed
-as passing with the reason, so the report shows why they do not matter here.
+``proved`` is a pass (evidence ``exact``: a symbolic derivation); ``conditional`` is an
+``info`` row whose condition is quoted (the certificate or tracking check evaluates it for
+this gain set and bears the verdict); ``unknown`` (budget exhausted) on an obligation the
+gain set relies on is inconclusive.  Obligations not relied on, and refuted claims judged by
+another check, are ``info`` rows with the reason, so the report shows why they do not matter
+here without counting them as passes.
 """
 
 from __future__ import annotations
@@ -185,13 +187,15 @@ def audit_checks(config: Config, obligations: list[Obligation]) -> list[Check]:
         data: dict[str, Any] = {"obligation": ob.to_dict(), "relied_on": relied}
         title = f"paper claim {ob.source}: {ob.claim}"
         cid = f"audit.{ob.id}"
+        evidence = "exact"  # audit statuses come from symbolic derivation
         if not relied:
-            status, detail = "pass", f"not relied on ({why}); audit: {ob.status}"
+            status, detail = "info", f"not relied on ({why}); audit: {ob.status}"
         elif ob.status == "proved":
             status, detail = "pass", f"proved ({why})"
         elif ob.status == "conditional":
+            # the condition is judged by another check, which bears the verdict
             target = on_refute.split(":", 1)[1] if ":" in on_refute else "the certificates"
-            status = "pass"
+            status = "info"
             detail = f"holds under: {_first_sentence(ob.condition or '')} — evaluated by {target}"
         elif ob.status == "refuted":
             if on_refute == "fail":
@@ -199,9 +203,9 @@ def audit_checks(config: Config, obligations: list[Obligation]) -> list[Check]:
                 detail = f"refuted and relied on ({why}): {_first_sentence(ob.detail)}"
             else:
                 target = on_refute.split(":", 1)[1] if ":" in on_refute else "other checks"
-                status = "pass"
+                status = "info"
                 detail = (
-                    f"refuted in general, informational here ({why}; judged by {target}): "
+                    f"refuted in general, not deciding here ({why}; judged by {target}): "
                     f"{_first_sentence(ob.detail, 160)}"
                 )
         else:
@@ -210,7 +214,15 @@ def audit_checks(config: Config, obligations: list[Obligation]) -> list[Check]:
                 f"undecided by the audit ({why}): {_first_sentence(ob.detail)}",
             )
         out.append(
-            Check(id=cid, title=title, status=status, margin=None, detail=detail, data=data)  # type: ignore[arg-type]
+            Check(
+                id=cid,
+                title=title,
+                status=status,  # type: ignore[arg-type]
+                margin=None,
+                detail=detail,
+                data=data,
+                evidence=evidence,  # type: ignore[arg-type]
+            )
         )
     return out
 
