@@ -14,6 +14,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from . import __version__
 from .errors import ConfigError, HyswarmError
@@ -28,6 +29,7 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "report": ("hyswarm.report", "cli_main"),
     "campaign": ("hyswarm.campaign", "cli_main"),
     "replay": ("hyswarm.campaign", "replay_main"),
+    "compare": ("hyswarm.compare", "cli_main"),
 }
 
 
@@ -104,7 +106,17 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("trial_id", type=int, help="trial id")
     rp.add_argument("--report", metavar="PATH.html", help="write the trial's report")
     rp.add_argument("--json", metavar="PATH", help="write the replayed trial's checks as JSON")
+    _design_parsers(sub)
     return p
+
+
+def _design_parsers(sub: Any) -> None:
+    """``compare``, ``tune``, ``sweep``: from verdict to design (engineer "design")."""
+    cm = sub.add_parser("compare", help="two scenario files side by side: checks and key diff")
+    cm.add_argument("a", metavar="A.toml", help="reference scenario")
+    cm.add_argument("b", metavar="B.toml", help="candidate scenario (its verdict is the exit code)")
+    cm.add_argument("--json", metavar="PATH", help="write the comparison as JSON")
+    cm.add_argument("--quick", action="store_true", help="validate both with --quick")
 
 
 def _fail(message: str) -> int:
