@@ -84,6 +84,8 @@ def test_every_obligation_reaches_its_expected_status(certificates) -> None:
             assert o["condition"]
         if o["status"] == "refuted":
             assert "counterexample" in o["data"] or "Counterexample" in o["detail"]
+        # a numeric experiment that disagrees with the derivation is a defect, not a status
+        assert o["data"]["discrepancies"] == [], (o["id"], o["data"]["discrepancies"])
 
 
 def test_cli_json_contract(tmp_path, capsys) -> None:

@@ -52,6 +52,13 @@ def cli_main(args: Any) -> int:
         write_json_report(args.json, obligations)
     if getattr(args, "latex", None):
         write_latex_dir(args.latex, obligations)
+    for o in obligations:
+        if o.data.get("discrepancies"):
+            print(
+                f"{o.id}: numeric experiment disagrees with the derivation "
+                f"(status unchanged): {o.data['discrepancies']}",
+                file=sys.stderr,
+            )
     if any(o.status == "unknown" for o in obligations):
         print("some obligations are undecided (status unknown)", file=sys.stderr)
         return EXIT_UNDECIDED

@@ -13,7 +13,7 @@ from typing import Any
 from .._io import atomic_write_text, write_json
 from ..errors import ConfigError
 from ..verdict import Obligation
-from ._spec import Spec
+from ._spec import Spec, discrepancies
 
 __all__ = ["format_table", "obligation_ids", "run_audit", "specs", "write_certificate"]
 
@@ -126,6 +126,7 @@ def run_audit(only: Iterable[str] | None = None, *, budget_s: float = 60.0) -> l
             status, condition, data = "unknown", None, {}
             detail = f"derivation raised {type(exc).__name__}: {exc}"
         data["elapsed_s"] = round(elapsed, 4)
+        data["discrepancies"] = discrepancies(data)
         results.append(
             Obligation(
                 id=spec.id,
@@ -146,6 +147,8 @@ def format_table(obligations: Sequence[Obligation]) -> str:
     for o in obligations:
         note = o.condition if o.status == "conditional" and o.condition else o.detail
         note = note.splitlines()[0] if note else ""
+        if o.data.get("discrepancies"):
+            note = f"DISCREPANCY {o.data['discrepancies']}; {note}"
         if len(note) > 90:
             note = note[:87] + "..."
         rows.append((o.id, o.source, o.status, f"{o.data.get('elapsed_s', 0.0):.2f}", note))

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ._spec import Outcome, Spec, latex, num
+from ._spec import Outcome, Spec, experiment, latex, num
 
 SECTION = "section4"
 
@@ -453,27 +453,62 @@ def _eq17_bias() -> Outcome:
     )
 
 
+def _static_experiment() -> list[dict[str, Any]]:
+    """Numeric evidence for sec4.static (never decides it): a random weighted 7-node graph."""
+    L = _random_laplacian(7, 4)
+    x0 = np.arange(7.0) ** 2
+    lam2 = float(np.linalg.eigvalsh(L)[1])
+    d0 = float(np.linalg.norm(x0 - x0.mean()))
+    scale = float(np.linalg.norm(x0))
+    # a dense eigen-decomposition reproduces exp(-Lt)x0 to ~n eps cond: 1e-9 of |x(0)| is ample
+    ev = []
+    for t in (0.5, 2.0, 50.0):
+        xt = expm_mul(L, x0, t)
+        ev.append(
+            experiment(
+                f"mean conserved at t = {t:g}", float(xt.mean()), float(x0.mean()),
+                scale=scale, scale_name="|x(0)|_2", rtol=1e-9,
+            )
+        )  # fmt: skip
+        ev.append(
+            experiment(
+                f"|delta(t)| <= exp(-lambda2 t)|delta(0)| at t = {t:g}",
+                float(np.linalg.norm(xt - xt.mean())), float(np.exp(-lam2 * t) * d0),
+                scale=scale, scale_name="|x(0)|_2", rtol=1e-9, kind="at_most",
+            )
+        )  # fmt: skip
+    return ev
+
+
 def _static() -> Outcome:
     import sympy as sp
+
+    from .lemmas import laplacian_lemmas
 
     t = sp.Symbol("t", positive=True)
     lam = sp.Symbol("lambda", positive=True)
     xk = sp.Function("x_k")
     sol = sp.dsolve(sp.Eq(xk(t).diff(t), -lam * xk(t)), xk(t), ics={xk(0): sp.Symbol("c")}).rhs
     lim = sp.limit(sol, t, sp.oo)
-    ok = lim == 0
-    L = _random_laplacian(7, 4)
-    x0 = np.arange(7.0) ** 2
-    x50 = expm_mul(L, x0, 50.0)
-    err = float(np.abs(x50 - x0.mean()).max())
-    ok = ok and err < 1e-12
+    lem = laplacian_lemmas()
+    used = [lem[k] for k in ("laplacian.sums", "laplacian.courant_fischer", "laplacian.disagreement")]
+    ok = lim == 0 and all(u.ok for u in used)
+    steps = [f"{u.name}: {u.statement}" for u in used] + [s for u in used for s in u.steps]
     return Outcome(
         "proved" if ok else "unknown",
         "connected graph (lambda_2 > 0), as the paper assumes",
-        f"Per mode of xd = -Lx: x_k(t) = {sol} -> {lim} for lambda_k > 0, while the mode lambda_1 = 0 "
-        "(the mean) is constant, so x(t) -> (1/n) 1 1^T x(0). Random weighted 7-node graph, x(0)_i "
-        f"= i^2: |x(50) - mean x(0)| = {err:.1e}.",
-        {"latex": {"mode": latex(sol)}},
+        "For every n (sympy, symbolic n and symmetric weights): 1^T L = 0 keeps the mean of x "
+        "constant; the disagreement delta = x - mean(x) 1 is orthogonal to 1, deltadot = -L delta, "
+        "and d|delta|^2/dt = -2 delta^T L delta <= -2 lambda_2 |delta|^2 (spectral theorem on the "
+        "orthogonal complement of 1), so |delta(t)| <= exp(-lambda_2 t)|delta(0)| -> 0 and x(t) -> "
+        f"(1/n) 1 1^T x(0). Per mode: x_k(t) = {sol} -> {lim}. Numeric experiments (evidence "
+        "only): a random weighted 7-node graph, x(0)_i = i^2.",
+        {
+            "steps": steps,
+            "lemmas": [u.name for u in used],
+            "evidence": _static_experiment(),
+            "latex": {"mode": latex(sol), **{k: v for u in used for k, v in u.latex.items()}},
+        },
     )
 
 
