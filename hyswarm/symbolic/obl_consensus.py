@@ -491,7 +491,9 @@ def _static() -> Outcome:
     sol = sp.dsolve(sp.Eq(xk(t).diff(t), -lam * xk(t)), xk(t), ics={xk(0): sp.Symbol("c")}).rhs
     lim = sp.limit(sol, t, sp.oo)
     lem = laplacian_lemmas()
-    used = [lem[k] for k in ("laplacian.sums", "laplacian.courant_fischer", "laplacian.disagreement")]
+    used = [
+        lem[k] for k in ("laplacian.sums", "laplacian.courant_fischer", "laplacian.disagreement")
+    ]
     ok = lim == 0 and all(u.ok for u in used)
     steps = [f"{u.name}: {u.statement}" for u in used] + [s for u in used for s in u.steps]
     return Outcome(
