@@ -36,6 +36,7 @@ from ._fields import positive as _positive
 from ._fields import read_only as _ro
 from ._fields import shaped as _shaped
 from ._fields import symmetric as _symmetric
+from .deployment.config import Deployment, parse_deployment
 from .errors import ConfigError
 
 __all__ = [
@@ -215,6 +216,8 @@ class Config:
     """The ``[campaign]`` section as given; validated by :mod:`hyswarm.campaign`."""
     raw: Mapping[str, Any] = field(repr=False)
     """The parsed TOML document (a deep copy), for building variants with :func:`config_from_dict`."""
+    deployment: Deployment | None = None
+    """The optional ``[deployment]`` section (:mod:`hyswarm.deployment`); ``None`` when absent."""
 
     @property
     def n(self) -> int:
@@ -603,6 +606,7 @@ _TOP = (
     "reference",
     "sim",
     "campaign",
+    "deployment",
 )
 
 
@@ -623,6 +627,9 @@ def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> C
     gains = _gains(top.get("gains", required=True), swarm.n)
     reference = _reference(top.get("reference", required=True))
     sim = _sim(top.get("sim", required=True))
+    deployment = (
+        parse_deployment(top.get("deployment"), t_end=sim.t_end) if top.has("deployment") else None
+    )
     campaign = top.get("campaign", None)
     if campaign is not None and not isinstance(campaign, Mapping):
         raise ConfigError("campaign", f"expected a table, got {campaign!r}")
@@ -638,6 +645,7 @@ def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> C
         sim=sim,
         campaign=campaign,
         raw=copy.deepcopy(dict(data)),
+        deployment=deployment,
     )
 
 

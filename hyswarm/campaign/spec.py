@@ -28,6 +28,12 @@ Keys (every one optional; a number fixes a quantity, ``[lo, hi]`` makes it a ran
     falsify_vary = ["B", "Gamma"]  # blocks searched (default: every ranged block)
     shrink = 3                   # failing trials to shrink (0: none)
     shrink_budget = 40           # simulations per shrink
+    control_period = [0.0, 0.05] # [deployment] keys (hyswarm.deployment): each trial gets a
+    actuation_delay = [0.0, 0.02] #   [deployment] section with the drawn values; comm_delay is
+    comm_delay = [0.0, 0.05]     #   drawn as one constant delay per trial; packet_loss < 1;
+    packet_loss = [0.0, 0.3]     #   accel_max > 0 (a finite range; omit it for no limit);
+    accel_max = [2.0, 10.0]      #   position_noise >= 0.  Default: the base config's section.
+    position_noise = [0.0, 0.02]
 
 A trial is a discrete part drawn from ``numpy.random.default_rng([seed, index])``
 (``n``, topology, edge set, grid-cell order, the rotation of ``Gamma``) and a
@@ -67,6 +73,11 @@ __all__ = [
 ]
 
 TOPOLOGIES = ("complete", "path", "cycle", "star", "radius", "erdos_renyi", "tree")
+DEPLOYMENT_KEYS = (
+    "control_period", "actuation_delay", "comm_delay", "packet_loss", "accel_max",
+    "position_noise",
+)  # fmt: skip
+"""``[deployment]`` keys drawable as campaign ranges (:mod:`hyswarm.deployment`)."""
 OBJECTIVES = ("psi", "min_distance", "clearance")
 _KEYS = (
     "n",
@@ -94,8 +105,11 @@ _KEYS = (
     "falsify_vary",
     "shrink",
     "shrink_budget",
+    *DEPLOYMENT_KEYS,
 )
-_SCALAR_BLOCKS = ("Delta", "nu", "gamma", "k_gyro", "k_brake", "radius_margin")
+_SCALAR_BLOCKS = (
+    "Delta", "nu", "gamma", "k_gyro", "k_brake", "radius_margin", *DEPLOYMENT_KEYS,
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -127,6 +141,12 @@ class CampaignSpec:
     falsify_vary: tuple[str, ...] | None
     shrink: int
     shrink_budget: int
+    control_period: tuple[float, float] | None = None
+    actuation_delay: tuple[float, float] | None = None
+    comm_delay: tuple[float, float] | None = None
+    packet_loss: tuple[float, float] | None = None
+    accel_max: tuple[float, float] | None = None
+    position_noise: tuple[float, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
@@ -288,9 +308,29 @@ def parse_spec(section: Mapping[str, Any] | None, base: Config) -> CampaignSpec:
         falsify_vary=_names(d, "falsify_vary", None) if "falsify_vary" in d else None,
         shrink=_int(d, "shrink", 3, 0),
         shrink_budget=_int(d, "shrink_budget", 40, 1),
+        **_deployment_ranges(d, t_end),
     )
     _check_grid(spec, base)  # the largest n must fit in the box
     return spec
+
+
+def _deployment_ranges(d: Mapping[str, Any], t_end: float) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key in ("control_period", "actuation_delay", "comm_delay", "position_noise"):
+        out[key] = _range(d, key, minimum=0.0, strict=False)
+    cp = out["control_period"]
+    if cp is not None and cp[1] > t_end:
+        raise ConfigError(
+            "campaign.control_period", f"expected periods <= t_end = {t_end:g} s, got {list(cp)}"
+        )
+    loss = _range(d, "packet_loss", minimum=0.0, strict=False, maximum=1.0)
+    if loss is not None and loss[1] >= 1.0:
+        raise ConfigError(
+            "campaign.packet_loss", f"expected probabilities in [0, 1), got {d['packet_loss']!r}"
+        )
+    out["packet_loss"] = loss
+    out["accel_max"] = _range(d, "accel_max", minimum=0.0, strict=True)
+    return out
 
 
 def _check_grid(spec: CampaignSpec, base: Config) -> None:
@@ -460,6 +500,9 @@ def decode(spec: CampaignSpec, base: Config, disc: Discrete, u: Any) -> dict[str
         "t_end": spec.t_end,
         "max_step": spec.max_step,
     }
+    dep = {k: scalar(k, None) for k in DEPLOYMENT_KEYS}
+    if any(v is not None for v in dep.values()):
+        params["deployment"] = {k: v for k, v in dep.items() if v is not None}
     return params
 
 
@@ -513,4 +556,8 @@ def build_config(base_raw: Mapping[str, Any], params: Mapping[str, Any]) -> Conf
     sim = dict(raw.get("sim", {}))
     sim.update(t_end=params["t_end"], max_step=params["max_step"])
     raw["sim"] = sim
+    if params.get("deployment"):
+        dep = dict(raw.get("deployment", {}))
+        dep.update(params["deployment"])
+        raw["deployment"] = dep
     return config_from_dict(raw, source=None)

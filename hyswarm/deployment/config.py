@@ -1,0 +1,152 @@
+r"""The optional ``[deployment]`` section: sampled control, delays, loss, saturation, noise.
+
+Absent (or every value at its idealised default) means today's continuous-time model with
+instantaneous lossless messages and unbounded acceleration, bit for bit::
+
+    [deployment]
+    control_period = 0.02      # s; zero-order hold of (16) between samples; 0 = continuous
+    actuation_delay = 0.01     # s; sampling -> applying the acceleration
+    comm_delay = [0.01, 0.05]  # s; a number, or [lo, hi] drawn per message from `seed`
+    packet_loss = 0.1          # probability in [0, 1) that a message is lost (seeded)
+    accel_max = 5.0            # m/s^2; the command is saturated in norm; inf = no limit
+    position_noise = 0.01      # m; standard deviation of each position measurement (seeded)
+    seed = 0                   # the run's seed for message delays, losses and noise
+
+Every key is validated here (:class:`~hyswarm.errors.ConfigError` naming
+``deployment.KEY``), once; inner code trusts a :class:`Deployment`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from .._fields import Section, integer
+from ..errors import ConfigError
+
+__all__ = ["KEYS", "Deployment", "parse_deployment"]
+
+KEYS: tuple[str, ...] = (
+    "control_period",
+    "actuation_delay",
+    "comm_delay",
+    "packet_loss",
+    "accel_max",
+    "position_noise",
+    "seed",
+)
+
+
+@dataclass(frozen=True)
+class Deployment:
+    """A validated ``[deployment]`` section (units: seconds, metres, m/s²)."""
+
+    control_period: float = 0.0
+    """Sample period of every agent's controller and estimator (s); 0 = continuous."""
+    actuation_delay: float = 0.0
+    """Latency from sampling to applying the acceleration (s)."""
+    comm_delay: tuple[float, float] = (0.0, 0.0)
+    """Message delay (s): ``(lo, hi)``; ``lo == hi`` is a constant delay."""
+    packet_loss: float = 0.0
+    """Probability that one message is lost; the receiver keeps the last value received."""
+    accel_max: float = math.inf
+    """Norm bound of the commanded acceleration (m/s²); ``inf`` = no limit."""
+    position_noise: float = 0.0
+    """Standard deviation of each position measurement, per axis (m)."""
+    seed: int = 0
+    """Seed of the message delays, losses and measurement noise of a run."""
+
+    @property
+    def trivial(self) -> bool:
+        """Every value at its idealised default: the simulation is today's, bit for bit."""
+        return (
+            self.control_period == 0.0
+            and self.actuation_delay == 0.0
+            and self.comm_delay == (0.0, 0.0)
+            and self.packet_loss == 0.0
+            and math.isinf(self.accel_max)
+            and self.position_noise == 0.0
+        )
+
+    @property
+    def comm_delay_max(self) -> float:
+        return self.comm_delay[1]
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["comm_delay"] = list(self.comm_delay)
+        d["accel_max"] = "inf" if math.isinf(self.accel_max) else self.accel_max
+        return d
+
+
+def _num(value: Any, path: str, *, allow_inf: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(path, f"expected a number, got {value!r}")
+    x = float(value)
+    if math.isnan(x) or (math.isinf(x) and not (allow_inf and x > 0)):
+        raise ConfigError(path, f"expected a finite number, got {value!r}")
+    return x
+
+
+def _seconds(value: Any, path: str) -> float:
+    x = _num(value, path)
+    if x < 0:
+        raise ConfigError(path, f"expected a non-negative time in seconds, got {value!r}")
+    return x
+
+
+def parse_deployment(data: Any, *, t_end: float | None = None) -> Deployment:
+    """Validate the ``[deployment]`` table ``data`` into a :class:`Deployment`.
+
+    ``t_end`` (``sim.t_end``) bounds ``control_period``: a period longer than the run
+    is rejected.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``deployment.KEY``, the value and what was expected.
+    """
+    sec = Section(data, "deployment")
+    sec.reject_unknown(KEYS)
+    period = _seconds(sec.get("control_period", 0.0), "deployment.control_period")
+    if t_end is not None and period > t_end:
+        raise ConfigError(
+            "deployment.control_period",
+            f"expected a period <= sim.t_end = {t_end:g} s, got {period!r}",
+        )
+    act = _seconds(sec.get("actuation_delay", 0.0), "deployment.actuation_delay")
+    raw = sec.get("comm_delay", 0.0)
+    if isinstance(raw, list):
+        if len(raw) != 2:
+            raise ConfigError(
+                "deployment.comm_delay",
+                f"expected a delay in seconds or a [lo, hi] pair, got {raw!r}",
+            )
+        lo = _seconds(raw[0], "deployment.comm_delay")
+        hi = _seconds(raw[1], "deployment.comm_delay")
+        if lo > hi:
+            raise ConfigError("deployment.comm_delay", f"expected lo <= hi, got {raw!r}")
+        comm = (lo, hi)
+    else:
+        d = _seconds(raw, "deployment.comm_delay")
+        comm = (d, d)
+    loss = _num(sec.get("packet_loss", 0.0), "deployment.packet_loss")
+    if not 0.0 <= loss < 1.0:
+        raise ConfigError(
+            "deployment.packet_loss", f"expected a probability in [0, 1), got {loss!r}"
+        )
+    amax = _num(sec.get("accel_max", math.inf), "deployment.accel_max", allow_inf=True)
+    if amax <= 0:
+        raise ConfigError(
+            "deployment.accel_max",
+            f"expected a positive acceleration bound in m/s^2 (inf = no limit), got {amax!r}",
+        )
+    noise = _num(sec.get("position_noise", 0.0), "deployment.position_noise")
+    if noise < 0:
+        raise ConfigError(
+            "deployment.position_noise",
+            f"expected a non-negative standard deviation in metres, got {noise!r}",
+        )
+    seed = integer(sec.get("seed", 0), "deployment.seed", minimum=0)
+    return Deployment(period, act, comm, loss, amax, noise, seed)
