@@ -106,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("trial_id", type=int, help="trial id")
     rp.add_argument("--report", metavar="PATH.html", help="write the trial's report")
     rp.add_argument("--json", metavar="PATH", help="write the replayed trial's checks as JSON")
+    rp.add_argument("--toml", metavar="OUT.toml", help="write the trial as a scenario file")
     _design_parsers(sub)
     return p
 

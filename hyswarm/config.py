@@ -56,7 +56,9 @@ __all__ = [
     "load_config",
 ]
 
-TOPOLOGIES = ("complete", "path", "cycle", "star", "radius", "explicit")
+TOPOLOGIES = ("complete", "path", "cycle", "star", "radius", "explicit", "tree", "erdos_renyi")
+RANDOM_TOPOLOGIES = ("tree", "erdos_renyi")
+"""Drawn from ``network.seed`` (and ``network.edge_probability``), as campaigns draw them."""
 ESTIMATORS = ("pi", "dynamic", "ramp")
 REALISABILITY_TOL = 1e-9
 """A waypoint given as raw moments is realisable if its covariance's smallest eigenvalue is >= -tol."""
@@ -388,16 +390,35 @@ def _swarm(data: Any, avoidance: Avoidance | None) -> Swarm:
     return Swarm(n, _ro(p0), _ro(v0), kind, seed, min_sep)
 
 
+def _random_edges(sec: _Section, topo: str, n: int) -> NDArray[np.int64]:
+    """``tree`` / ``erdos_renyi`` edges drawn from ``network.seed`` as campaigns draw them."""
+    from .testing import random_graph_edges
+
+    seed = _integer(sec.get("seed", 0), "network.seed", minimum=0)
+    prob = _positive(sec.get("edge_probability", 0.3), "network.edge_probability", strict=False)
+    if prob > 1:
+        raise ConfigError(
+            "network.edge_probability", f"expected a probability in [0, 1], got {prob!r}"
+        )
+    return np.asarray(random_graph_edges(topo, n, np.random.default_rng(seed), prob), np.int64)
+
+
 def _network(data: Any, n: int) -> Network:
     from . import graphs
 
     sec = _Section(data, "network")
-    sec.reject_unknown(("topology", "radius", "edges"))
+    sec.reject_unknown(("topology", "radius", "edges", "seed", "edge_probability"))
     topo = sec.get("topology", required=True)
     if topo not in TOPOLOGIES:
         raise ConfigError(
             "network.topology", f"expected one of {', '.join(TOPOLOGIES)}, got {topo!r}"
         )
+    for opt, topos in (("seed", RANDOM_TOPOLOGIES), ("edge_probability", ("erdos_renyi",))):
+        if sec.has(opt) and topo not in topos:
+            raise ConfigError(
+                f"network.{opt}",
+                f"only used with topology = {' or '.join(map(repr, topos))}, got topology {topo!r}",
+            )
     radius = None
     edges = None
     if topo == "radius":
@@ -433,6 +454,8 @@ def _network(data: Any, n: int) -> Network:
         raise ConfigError(
             "network.edges", f"only used with topology = 'explicit', got topology {topo!r}"
         )
+    elif topo in RANDOM_TOPOLOGIES:
+        edges = _random_edges(sec, topo, n)
     elif topo != "radius":
         edges = np.asarray(graphs.topology_edges(topo, n), dtype=np.int64)
     return Network(topo, radius, None if edges is None else _ro(edges, np.int64))

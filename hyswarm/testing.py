@@ -62,6 +62,7 @@ __all__ = [
     "initial_positions",
     "jittered_grid",
     "orthogonal_from",
+    "random_graph_edges",
     "reference_schedules",
     "spd_from_eigen",
     "spd_matrices",
@@ -91,6 +92,29 @@ def tree_edges(parents: ArrayLike, labels: ArrayLike | None = None) -> NDArray[n
     if sorted(lab.tolist()) != list(range(n)):
         raise ConfigError("labels", f"expected a permutation of 0..{n - 1}, got {lab.tolist()}")
     return canonical_edges(np.stack([lab[par], lab[child]], axis=1))
+
+
+def random_graph_edges(
+    kind: str, n: int, rng: np.random.Generator, edge_probability: float | tuple[float, float]
+) -> NDArray[np.int64]:
+    """Edges of a random connected graph: ``"tree"`` or ``"erdos_renyi"`` (connected by construction).
+
+    ``tree``: node ``k`` hangs from a uniform parent in ``[0, k)``, nodes relabelled by a
+    random permutation.  ``erdos_renyi``: that tree plus each other pair with probability
+    ``edge_probability`` (a ``(lo, hi)`` pair draws it uniformly first).  The draws from
+    ``rng`` come in this order (campaign trials and scenario files share it): parents,
+    permutation, probability (only for a pair), pairs.
+    """
+    parents = (rng.random(n - 1) * np.arange(1, n)).astype(np.int64)  # parent of k in [0, k)
+    e = tree_edges(parents, rng.permutation(n))
+    if kind == "tree":
+        return e
+    if kind != "erdos_renyi":
+        raise ConfigError("topology", f"expected 'tree' or 'erdos_renyi', got {kind!r}")
+    p = rng.uniform(*edge_probability) if isinstance(edge_probability, tuple) else edge_probability
+    iu, ju = np.triu_indices(n, k=1)
+    extra = np.stack([iu, ju], axis=1)[rng.random(iu.size) < p]
+    return canonical_edges(np.concatenate([e, extra]))
 
 
 def canonical_edges(e: ArrayLike) -> NDArray[np.int64]:

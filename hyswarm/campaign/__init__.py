@@ -10,9 +10,11 @@ section (keys: :mod:`hyswarm.campaign.spec`), runs each through the simulator
 Failing trials are shrunk (:mod:`hyswarm.campaign.shrink`); ``--falsify`` adds a
 differential-evolution search for violations (:mod:`hyswarm.campaign.falsify`).
 
-``hyswarm replay DB TRIAL_ID [--report PATH.html] [--json PATH]`` reruns a stored
-trial, checks that every stored figure is reproduced bit for bit, and writes the
-trial's checks (``--json``) and report (``--report``, via :mod:`hyswarm.report`).
+``hyswarm replay DB TRIAL_ID [--report PATH.html] [--json PATH] [--toml PATH]`` reruns a
+stored trial, checks that every stored figure is reproduced bit for bit, and writes the
+trial's checks (``--json``), report (``--report``, via :mod:`hyswarm.report`) and scenario
+file (``--toml``, :mod:`hyswarm.campaign.scenario`: ``hyswarm validate`` accepts it and
+fails the same check).
 
 Exit codes: 0 every trial passed, 1 a trial (or the search) found a violation,
 2 bad input, 3 inconclusive trials and no failure, or a replay that did not
@@ -146,7 +148,12 @@ def replay(db: str | Path, trial_id: int, *, keep_trace: bool = False) -> Replay
 
 
 def replay_main(args: Any) -> int:
-    """``hyswarm replay DB TRIAL_ID``: rerun, compare bit for bit, write --json/--report."""
+    """``hyswarm replay DB TRIAL_ID``: rerun, compare bit for bit, write --json/--report/--toml."""
+    toml_text = None
+    if getattr(args, "toml", None):  # built (trial looked up) before the rerun, written after
+        from .scenario import trial_toml
+
+        toml_text = trial_toml(args.db, args.trial_id)
     rp = replay(args.db, args.trial_id, keep_trace=bool(args.report))
     rec = rp.record
     checks = [Check(**c) for c in rec.get("checks", [])]
@@ -185,6 +192,11 @@ def replay_main(args: Any) -> int:
         from ..report import write_report
 
         write_report(result, rec.get("trace"), html=args.report)
+    if toml_text is not None:
+        from .._io import atomic_write_text
+
+        atomic_write_text(args.toml, toml_text)
+        print(f"scenario written to {args.toml}: hyswarm validate {args.toml}")
     if rec.get("error"):
         print(f"hyswarm: trial error: {rec['error']}", file=sys.stderr)
     if not rp.reproduced:

@@ -405,13 +405,7 @@ def draw_discrete(spec: CampaignSpec, rng: np.random.Generator) -> Discrete:
     order = tuple(int(k) for k in rng.permutation(cells))
     edges = None
     if topology in ("erdos_renyi", "tree"):
-        parents = (rng.random(n - 1) * np.arange(1, n)).astype(np.int64)  # parent of k in [0, k)
-        e = testing.tree_edges(parents, rng.permutation(n))
-        if topology == "erdos_renyi":
-            p = rng.uniform(*spec.edge_probability)
-            iu, ju = np.triu_indices(n, k=1)
-            extra = np.stack([iu, ju], axis=1)[rng.random(iu.size) < p]
-            e = testing.canonical_edges(np.concatenate([e, extra]))
+        e = testing.random_graph_edges(topology, n, rng, spec.edge_probability)
         edges = tuple((int(i), int(j)) for i, j in e)
     q = None
     if spec.Gamma_rotate:
