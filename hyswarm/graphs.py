@@ -36,6 +36,7 @@ __all__ = [
     "is_connected",
     "spectrum",
     "lambda2",
+    "lambda2_lower_bound",
     "lambda_max",
 ]
 
@@ -384,6 +385,61 @@ def _lambda2_sparse(lap: sp.csr_array, *, tol: float) -> float:
     return rq
 
 
+def lambda2_lower_bound(L: Any) -> float:
+    r"""A proved lower bound on :math:`\lambda_2(L)` from the graph alone (0 if disconnected).
+
+    :math:`L \succeq w_{min} L_u` (Loewner order) with :math:`w_{min}` the smallest positive
+    edge weight and :math:`L_u` the unit-weight Laplacian of the same edge set, since the
+    difference is a Laplacian with non-negative weights; and every connected unit-weight
+    graph on ``n`` nodes has :math:`\lambda_2(L_u) \ge 2(1-\cos(\pi/n))` (Fiedler 1973).
+    The product is evaluated in exact rationals against a ball-arithmetic bound on the
+    cosine term (:func:`hyswarm.rigorous.bounds.path_lambda2_lower`) and rounded down.
+    """
+    import math
+
+    from .rigorous.bounds import path_lambda2_lower
+
+    lap = _as_laplacian(L)
+    n = lap.shape[0]
+    if n < 2 or not is_connected(lap):
+        return 0.0
+    off = sp.coo_array(lap)
+    w = -off.data[(off.row != off.col) & (off.data < 0)]
+    from fractions import Fraction
+
+    q = Fraction(float(w.min())) * path_lambda2_lower(n)
+    f = float(q)
+    return f if f <= q else math.nextafter(f, 0.0)
+
+
+def _weak_cut_upper(lap: sp.csr_array, rel: float = 1e-6) -> float | None:
+    r"""Upper bound on :math:`\lambda_2` from a cut through weak edges, or ``None``.
+
+    Edges lighter than ``rel`` times the heaviest are removed; if that disconnects the graph,
+    the indicator :math:`x = \mathbf 1_S - |S|/n` of the largest remaining component gives
+    :math:`\lambda_2 \le x^TLx/x^Tx = w(S, \bar S)\, n / (|S|(n-|S|))`.
+    """
+    coo = sp.coo_array(lap)
+    off = (coo.row != coo.col) & (coo.data < 0)
+    w = -coo.data[off]
+    if w.size == 0:
+        return None
+    keep = w >= rel * float(w.max())
+    if np.all(keep):
+        return None
+    n = lap.shape[0]
+    r, c = coo.row[off][keep], coo.col[off][keep]
+    strong = sp.csr_array((np.ones(r.size), (r, c)), shape=(n, n))
+    ncomp, lab = connected_components(strong, directed=False)
+    if ncomp == 1:
+        return None
+    big = int(np.argmax(np.bincount(lab)))
+    ins = lab == big
+    s_size = int(ins.sum())
+    cut = float(np.sum(w[ins[coo.row[off]] != ins[coo.col[off]]])) / 2.0
+    return cut * n / (s_size * (n - s_size))
+
+
 def lambda2(L: Any, *, method: str = "auto", tol: float = 1e-10) -> float:
     r"""Algebraic connectivity :math:`\lambda_2(L)` (second-smallest eigenvalue).
 
@@ -400,8 +456,13 @@ def lambda2(L: Any, *, method: str = "auto", tol: float = 1e-10) -> float:
     Returns
     -------
     float
-        ``0.0`` exactly when the graph is disconnected (checked combinatorially
-        for the sparse path); ``> 0`` when it is connected.
+        ``0.0`` exactly when the graph is disconnected, decided **combinatorially** on the
+        edges of positive weight (never from the sign of a floating-point eigenvalue).  For a
+        connected graph, the estimate when floating point resolves it; when it does not
+        (below ``8 n u ||L||`` for the dense path, or above the upper bound of a cut through
+        weak edges, :func:`_weak_cut_upper`), the proved lower bound
+        :func:`lambda2_lower_bound` instead — a small honest number, never
+        :math:`\lambda_3`.
     """
     lap = _as_laplacian(L)
     n = lap.shape[0]
@@ -409,14 +470,20 @@ def lambda2(L: Any, *, method: str = "auto", tol: float = 1e-10) -> float:
         raise ConfigError("L", f"lambda2 needs at least 2 nodes, got n={n}")
     if method not in ("auto", "dense", "sparse"):
         raise ConfigError("method", f"expected 'auto', 'dense' or 'sparse', got {method!r}")
-    if method == "dense" or (method == "auto" and n <= DENSE_MAX):
-        ev = np.linalg.eigvalsh(lap.toarray())
-        if not is_connected(lap):
-            return 0.0
-        return float(ev[1])
     if not is_connected(lap):
         return 0.0
-    return _lambda2_sparse(lap, tol=tol)
+    scale = float(abs(lap).sum(axis=1).max())
+    if method == "dense" or (method == "auto" and n <= DENSE_MAX):
+        ev = np.linalg.eigvalsh(lap.toarray())
+        est = float(ev[1])
+        resolution = 8.0 * n * np.finfo(float).eps * scale
+    else:
+        est = _lambda2_sparse(lap, tol=tol)
+        resolution = 1e3 * n * np.finfo(float).eps * scale
+    ub = _weak_cut_upper(lap)
+    if est > resolution and (ub is None or est <= ub * (1.0 + 1e-9)):
+        return est
+    return max(lambda2_lower_bound(lap), est - resolution if ub is None else 0.0)
 
 
 def lambda_max(L: Any, *, method: str = "auto", tol: float = 1e-10) -> float:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
@@ -230,3 +232,107 @@ def test_inaccurate_solver_is_never_a_pass(monkeypatch) -> None:  # type: ignore
     res = gain_condition(dl, GAMMA, lam2, nu=NU)
     assert res.margin is not None and res.margin > 1e-3
     assert res.status == "inconclusive"
+
+
+# --------------------------------------------------------------------------- exact re-check
+
+
+def _cfg(gamma: float | list[float], delta: float | list[float], nu: float, **kw: object):
+    from hyswarm.config import config_from_dict
+
+    data = {
+        "swarm": {"n": 6, "initial": {"kind": "random", "box": [-2.0, 2.0], "seed": 3,
+                                      "min_separation": 0.3}},
+        "network": {"topology": kw.get("topology", "complete"), **(
+            {"radius": 100.0} if kw.get("topology") == "radius" else {})},
+        "estimator": {"kind": "pi", "gamma": 0.0},
+        "gains": {"B": 2.0, "Delta": delta, "Gamma": gamma, "nu": nu},
+        "reference": {"waypoints": [{"t": 0.0, "mu": [0.0, 0.0], "a1": 2.0, "a2": 1.0,
+                                     "theta": 0.0}]},
+        "sim": {"t_end": 1.0, "max_step": 0.01},
+    }  # fmt: skip
+    return config_from_dict(data)
+
+
+def _psi_check(cfg):
+    from hyswarm.certificates import run_checks
+
+    (c,) = [c for c in run_checks(cfg) if c.id == "gains.psi_decrease"]
+    return c
+
+
+@pytest.mark.parametrize("topology", ["complete", "radius"])
+def test_boundary_design_gamma_is_one_plus_nu_passes_with_exact_evidence(topology: str) -> None:
+    # Gamma = (1+nu)I, Delta = 0: M = 0, Q_i = diag(0, cI) is singular PSD -> a proof
+    c = _psi_check(_cfg(2.0, 0.0, 1.0, topology=topology))
+    assert (c.status, c.evidence) == ("pass", "exact" if topology == "complete" else "interval")
+    assert c.is_proof
+    # decimals as written: 1.1 = 1 + 0.1 exactly, although not in binary floating point
+    c = _psi_check(_cfg(1.1, 0.0, 0.1))
+    assert (c.status, c.evidence) == ("pass", "exact")
+
+
+@pytest.mark.parametrize("g", [2.0000000000001, 1.9999999999999, 2.0000001])
+def test_just_beyond_the_boundary_is_not_an_exact_pass(g: float) -> None:
+    # issue 12.5: Q_i's smallest eigenvalue is about -1e-28; the float re-check said pass
+    c = _psi_check(_cfg(g, 0.0, 1.0))
+    assert c.status != "pass"
+    assert c.data["exact"]["status"] == "not_psd"
+
+
+def test_delta_at_the_exact_threshold_and_just_above() -> None:
+    # Delta_mu at exactly M^2 / (4 (1+nu) lambda2) leaves only eps = 0: not a pass of (19);
+    # a little above it passes with exact evidence.  Complete graph n = 6: lambda2 = 6.
+    from hyswarm.certificates.rigorous_checks import psi_exact
+
+    m = 2.0 - 10.0  # Gamma_mu = 10, nu = 1
+    gam = np.diag([10.0, 10.0, 2.0, 2.0, 2.0])
+    thr = Fraction(int(m * m)) / (4 * 2 * 6)  # 64/48 = 4/3
+    d_at = np.diag([float(thr)] * 2 + [0.0] * 3)
+    res = psi_exact(d_at, gam, 1.0, 6, eps_candidates=[1e-6])
+    # float(4/3) rounds below 4/3 as a decimal: below the threshold, refuted
+    assert res.status in ("not_psd", "eps0")
+    assert not res.proved
+    d_above = np.diag([1.3334] * 2 + [0.0] * 3)
+    assert psi_exact(d_above, gam, 1.0, 6, eps_candidates=[1e-6]).proved
+    d_below = np.diag([1.3333] * 2 + [0.0] * 3)
+    assert psi_exact(d_below, gam, 1.0, 6).status == "not_psd"
+
+
+def test_exact_threshold_is_exactly_eps0() -> None:
+    from hyswarm.certificates.rigorous_checks import psi_exact
+
+    # Gamma_mu = 4, nu = 1: M = -2, threshold 4 / (4*2*lambda2) with lambda2 = 1/2 -> 1 exactly
+    gam = np.diag([4.0, 4.0, 2.0, 2.0, 2.0])
+    d = np.diag([1.0, 1.0, 0.0, 0.0, 0.0])
+    assert psi_exact(d, gam, 1.0, Fraction(1, 2), eps_candidates=[1e-3]).status == "eps0"
+    d2 = np.diag([1.0000001, 1.0000001, 0.0, 0.0, 0.0])
+    assert psi_exact(d2, gam, 1.0, Fraction(1, 2), eps_candidates=[1e-9]).proved
+
+
+def test_exact_block_agrees_with_the_float_block() -> None:
+    from hyswarm.certificates.rigorous_checks import psi_matrix_exact
+    from hyswarm.rigorous.exact import matrix
+
+    rng = np.random.default_rng(5)
+    d = rng.normal(size=(5, 5))
+    d = d @ d.T
+    q = psi_matrix_exact(matrix(d), matrix(GAMMA), Fraction(NU), Fraction(0.7), Fraction(0.3))
+    np.testing.assert_allclose(np.array(q, dtype=float), psi_block(d, GAMMA, NU, 0.7, 0.3),
+                               rtol=1e-15, atol=1e-15)  # fmt: skip
+
+
+def test_messages_state_the_exact_threshold_and_a_matrix() -> None:
+    # issue 12.4: the eps -> 0 threshold M^TM/(4(1+nu)lambda2), and the smallest Delta as a
+    # matrix (list of lists in data), not a trace
+    c = _psi_check(_cfg([5.0, 5.0, 2.0, 2.0, 2.0], 0.0, 1.0))
+    assert c.status != "pass"
+    thr = np.array(c.data["delta_threshold"])
+    assert thr.shape == (5, 5)
+    lam = c.data["lam2_lower"]  # the certified bound, just below lambda2 = 6
+    assert 6 * (1 - 1e-5) < lam <= 6
+    np.testing.assert_allclose(thr[0, 0], 9.0 / (4 * 2 * lam), rtol=1e-12)
+    dmin = c.data["min_delta_at_eps_2lam2"]
+    assert isinstance(dmin, list) and len(dmin) == 5 and all(len(r) == 5 for r in dmin)
+    np.testing.assert_allclose(dmin[0][0], 9.0 / (4 * lam), rtol=1e-12)  # M^TM/(2 eps), eps=2lam2
+    assert "M^TM/(4(1+nu)lambda2)" in c.detail and "[" in c.detail

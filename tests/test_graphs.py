@@ -285,3 +285,60 @@ def test_radius_edges_boundary_is_inclusive():
     np.testing.assert_array_equal(graphs.radius_edges(p, 1.0), [[0, 1]])
     np.testing.assert_array_equal(graphs.radius_edges(p, 5.0), [[0, 1], [0, 2], [1, 2]])
     assert graphs.radius_edges(p, 1.0 - 1e-12).shape == (0, 2)
+
+
+# --------------------------------------------------------------------------- issue 12.5
+
+
+def _two_cliques(k: int, w: float) -> object:
+    a = np.ones((2 * k, 2 * k))
+    a[:k, k:] = 0.0
+    a[k:, :k] = 0.0
+    np.fill_diagonal(a, 0.0)
+    a[k - 1, k] = a[k, k - 1] = w
+    return graphs.laplacian(adjacency=a, n=2 * k)
+
+
+@pytest.mark.parametrize(("k", "w"), [(300, 1e-12), (100, 1e-14), (60, 1e-9)])
+def test_lambda2_below_resolution_is_an_honest_lower_bound_never_lambda3(k: int, w: float) -> None:
+    lap = _two_cliques(k, w)
+    lam = graphs.lambda2(lap)
+    # true lambda2 of two K_k joined by one edge of weight w is close to 2w/k (< the cut
+    # bound w * n / (k * k) = 2w/k); lambda3 = k
+    upper = w * 2 * k / (k * k)
+    assert 0 < lam <= upper
+    assert graphs.lambda2_lower_bound(lap) <= lam
+
+
+def test_resolvable_bridge_is_still_estimated() -> None:
+    lap = _two_cliques(100, 1e-3)
+    lam = graphs.lambda2(lap)
+    dense = np.linalg.eigvalsh(lap.toarray())[1]
+    np.testing.assert_allclose(lam, dense, rtol=1e-6)
+
+
+def test_connected_graph_with_tiny_bridge_is_not_reported_disconnected() -> None:
+    from hyswarm.certificates.spectral import lambda2_check
+
+    c = lambda2_check(_two_cliques(100, 1e-14))
+    assert c.status == "pass" and c.evidence == "interval"
+    assert 0 < c.data["t"] <= 2e-16
+    # and a truly disconnected pair is a fail, decided on the edge set
+    c0 = lambda2_check(_two_cliques(100, 0.0))
+    assert c0.status == "fail"
+    assert graphs.lambda2(_two_cliques(100, 0.0)) == 0.0
+
+
+def test_lambda2_lower_bound_on_weighted_graphs() -> None:
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        n = int(rng.integers(2, 12))
+        a = np.triu(rng.uniform(0.01, 3.0, (n, n)) * (rng.random((n, n)) < 0.6), 1)
+        a = a + a.T
+        lap = graphs.laplacian(adjacency=a, n=n)
+        lb = graphs.lambda2_lower_bound(lap)
+        ev = np.linalg.eigvalsh(lap.toarray())
+        if graphs.is_connected(lap):
+            assert 0 < lb <= ev[1] + 1e-12 * ev[-1]
+        else:
+            assert lb == 0.0

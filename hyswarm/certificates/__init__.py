@@ -227,10 +227,17 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
         )
     else:
         lam2_gain = lam2_lower
+        lam2_ev = c2.evidence
         if config.network.topology == "radius" and lam2_lower > 0:
             # the radius graph changes as agents move: the initial lambda2 says nothing about
             # later graphs; every connected graph on n nodes has lambda2 >= that of the path
-            lam2_gain = min(lam2_lower, universal_interval(n)[0])
+            # (a rational bound verified in ball arithmetic, so the chain stays rigorous)
+            from ..rigorous.bounds import path_lambda2_lower
+
+            lam2_gain = float(path_lambda2_lower(n))
+            if float(lam2_gain) > path_lambda2_lower(n):  # float() rounded up: step below
+                lam2_gain = float(np.nextafter(lam2_gain, 0.0))
+            lam2_ev = "interval"
         checks.append(
             gain_condition_check(
                 g.Delta,
@@ -241,6 +248,7 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
                 L=lap,
                 B=g.B,
                 gamma=est.gamma if kind == "pi" else 0.0,
+                lam2_evidence=lam2_ev,
                 note=(
                     "radius network: lambda2 bound 2(1-cos(pi/n)) of every connected graph on "
                     "n agents (the graph changes as agents move); valid while it stays connected"

@@ -35,7 +35,7 @@ and every other monotone norm at once; the smallest scalar :math:`\Delta = \delt
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cvxpy as cp
@@ -389,6 +389,28 @@ def psi_counterexample(
     return None
 
 
+def _matrix_text(m: Any, digits: int = 4) -> str:
+    a = np.asarray(m, dtype=float)
+    return "[" + "; ".join(" ".join(f"{x:.{digits}g}" for x in row) for row in a) + "]"
+
+
+def delta_threshold(Gamma: ArrayLike, lam2: float, nu: float) -> Array:
+    r"""The exact (ε → 0) threshold :math:`M^TM/(4(1+
+    u)\lambda_2)`, :math:`M = (1+
+    u)I - \Gamma`.
+
+        :math:`Q_i(
+    u, \epsilon) \succeq 0` for some ε ≥ 0 iff :math:`\Delta_i \succeq` this
+        matrix (Schur complement at ε = 0, the weakest form); a strict margin above it leaves
+        room for some ε > 0.  The paper's ε = 2λ2 form :math:`M^TM/(2\epsilon)` is larger by
+        the factor :math:`(1+
+    u)`.
+    """
+    g = sym(Gamma)
+    m = (1.0 + nu) * np.eye(5) - g
+    return np.asarray(m.T @ m / (4.0 * (1.0 + nu) * lam2), dtype=float)
+
+
 def gain_condition_check(
     Delta: ArrayLike,
     Gamma: ArrayLike,
@@ -401,14 +423,22 @@ def gain_condition_check(
     gamma: float = 0.0,
     note: str = "",
     id: str = "gains.psi_decrease",
+    lam2_evidence: str = "floating-point",
 ) -> Check:
     r"""Check that (19) holds for the configured gains with some :math:`\epsilon > 0`.
 
-    ``pass``: the LMI holds at the configured :math:`\nu` (re-checked margin reported);
+    ``pass``: :math:`Q_i(\nu,\epsilon) \succeq 0` at the configured :math:`\nu` for some
+    ε > 0, **decided by exact rational LDL^T** (:func:`.rigorous_checks.psi_exact`) on the
+    configuration's numbers; the floating-point LMI only proposes ε.  Evidence: ``exact``
+    when ``lam2_lower`` is itself a proved bound (``lam2_evidence``), else that of the bound.
+    A floating-point pass that the exact re-check contradicts is ``inconclusive``.
     ``fail``: :func:`psi_counterexample` found a violating state (needs ``p``, ``L``, ``B``);
     ``inconclusive`` otherwise, or when :math:`\gamma \ne 0` (the derivation needs
-    :math:`\gamma = 0`).  ``data`` carries the free-:math:`\nu` search and the smallest Δ.
+    :math:`\gamma = 0`).  ``data`` carries the free-:math:`\nu` search, the exact threshold
+    :math:`M^TM/(4(1+\nu)\lambda_2)` and the smallest Δ at ε = 2λ2, as matrices.
     """
+    from .rigorous_checks import psi_exact, weakest
+
     title = "Psi-decrease (19): cross terms of dPsi/dt dominated (LMI in nu, eps)"
     if lam2_lower <= 0:
         return make_check(
@@ -420,23 +450,36 @@ def gain_condition_check(
         )
     res = gain_condition(Delta, Gamma, lam2_lower, nu=nu)
     free = gain_condition(Delta, Gamma, lam2_lower, nu=None)
-    eps_paper = 2.0 * lam2_lower
-    dmin, _, dinfo = minimal_delta(Gamma, lam2_lower, nu=nu, eps=eps_paper)
+    thr = delta_threshold(Gamma, lam2_lower, nu)
+    # closed form at eps = 2 lambda2: M^TM / (2c), c = 2(1+nu)lambda2 - 2 nu lambda2 = 2 lambda2
+    dmin = np.asarray(thr * (1.0 + nu), dtype=float)
     dmin_free, nu_best, _ = minimal_delta(Gamma, lam2_lower, nu=None, eps=EPS)
+    ex = psi_exact(Delta, Gamma, nu, lam2_lower, eps_candidates=[res.eps])
     data: dict[str, Any] = {
         "lam2_lower": lam2_lower,
+        "lam2_evidence": lam2_evidence,
         "nu": nu,
         "eps_found": res.eps,
         "solver": res.info,
+        "float_margin": res.margin,
+        "exact": {
+            "status": ex.status,
+            "eps": None if ex.eps is None else str(ex.eps),
+            "lam2": str(ex.lam2),
+            "distinct_deltas": len(ex.deltas),
+        },
         "free_nu": {"status": free.status, "nu": free.nu, "eps": free.eps, "margin": free.margin},
+        "delta_threshold": thr,
+        "delta_threshold_note": "Delta_i >= M^TM/(4(1+nu)lambda2): the eps -> 0 (weakest) form",
         "min_delta_at_eps_2lam2": dmin,
-        "min_delta_lambda_max": None if dmin is None else float(np.linalg.eigvalsh(dmin)[-1]),
-        "min_delta_trace": None if dmin is None else float(np.trace(dmin)),
+        "min_delta_lambda_max": float(np.linalg.eigvalsh(dmin)[-1]),
+        "min_delta_trace": float(np.trace(dmin)),
         "min_delta_free_nu_trace": None if dmin_free is None else float(np.trace(dmin_free)),
         "nu_for_min_delta": nu_best,
     }
     if note:
         data["note"] = note
+    thr_txt = f"exact threshold Delta_i >= M^TM/(4(1+nu)lambda2) = {_matrix_text(thr)}"
     if gamma != 0.0:
         return make_check(
             id,
@@ -446,15 +489,30 @@ def gain_condition_check(
             f"estimator gamma={gamma} != 0: the derivation of (19) needs gamma = 0",
             **data,
         )
-    if res.status == "pass":
-        return make_check(
-            id,
-            title,
-            "pass",
-            res.margin,
-            f"Q_i >= {res.margin:.3g} I at nu={nu:g}, eps={res.eps:.3g} (lambda2 >= {lam2_lower:.4g})",
-            **data,
+    if ex.status == "psd":
+        assert ex.eps is not None
+        ev = weakest(["exact", lam2_evidence])
+        margin = res.margin if res.margin is not None and res.margin > 0 else 0.0
+        return replace(
+            make_check(
+                id,
+                title,
+                "pass",
+                margin,
+                f"Q_i >= 0 proved by exact rational LDL^T at nu={nu:g}, eps={float(ex.eps):.3g} "
+                f"(lambda2 >= {lam2_lower:.4g}, {lam2_evidence}); floating-point margin "
+                f"{res.margin if res.margin is None else f'{res.margin:.3g}'}",
+                **data,
+            ),
+            evidence=ev,  # type: ignore[arg-type]
         )
+    why_exact = {
+        "eps0": "the exact re-check finds Q_i >= 0 only at eps = 0 (dPsi/dt <= 0, not (19))",
+        "not_psd": "the exact re-check finds Q_i not PSD even at eps = 0",
+        "not_symmetric": "Gamma is not exactly symmetric, the derivation does not apply",
+    }[ex.status]
+    if ex.witness is not None:
+        data["exact"]["witness"] = [str(x) for x in ex.witness]
     cex = None
     if p is not None and L is not None and B is not None:
         cex = psi_counterexample(p, L, B=B, Delta=Delta, Gamma=Gamma, nu=nu)
@@ -467,15 +525,21 @@ def gain_condition_check(
             -cex["recomputed_excess"],
             f"(19) violated for every eps > 0: at a constructed state dPsi/dt + sum v^T(B+B^T)v = "
             f"{cex['recomputed_excess']:.3g} > 0 (finite-difference recomputation); "
-            f"smallest Delta (trace) at eps=2*lambda2: {data['min_delta_trace']}",
+            f"{thr_txt}; smallest Delta at eps = 2 lambda2 (the paper's form): "
+            f"{_matrix_text(dmin)}",
             **data,
         )
+    float_word = (
+        f"floating-point re-check margin {res.margin:.3g} is round-off, not a proof; "
+        if res.status == "pass"
+        else f"LMI not satisfied at nu={nu:g} (best margin {res.margin}); "
+    )
     return make_check(
         id,
         title,
         "inconclusive",
         res.margin,
-        f"LMI not satisfied at nu={nu:g} (best margin {res.margin}); sufficient condition only, "
-        f"no violating state found; free-nu search: {free.status}",
+        f"{why_exact}; {float_word}sufficient condition only, no violating state found; "
+        f"{thr_txt}; free-nu search: {free.status}",
         **data,
     )

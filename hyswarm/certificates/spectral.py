@@ -493,6 +493,51 @@ def certify_lambda_max(
     )
 
 
+# --------------------------------------------------------------------------- exact inertia
+
+EXACT_INERTIA_MAX = 60
+"""Up to this many nodes an integer-weighted Laplacian's bound is re-proved in exact rationals."""
+
+
+def integer_laplacian(L: Any) -> list[list[int]] | None:
+    """``L`` as a dense list of Python ints when every entry is an integer, else ``None``."""
+    a = _dense(L)
+    if not np.all(np.isfinite(a)) or not np.all(a == np.round(a)) or np.max(np.abs(a)) > 2**52:
+        return None
+    return [[int(x) for x in row] for row in a]
+
+
+def exact_lambda2_bound(L: Any, t: float) -> tuple[Any, bool] | None:
+    r"""Prove :math:`\lambda_2(L) > \tau` exactly for a rational :math:`\tau \le t`.
+
+    ``tau`` is a simple rational at most ``t`` (denominator <= 10^6); the proof is the exact
+    inertia of :math:`L - \tau I`: one negative eigenvalue and no zero one (module
+    docstring).  Returns ``(tau, proved)``, or ``None`` when ``L`` is not integer-valued or
+    too large for exact arithmetic (``EXACT_INERTIA_MAX``).
+    """
+    from ..rigorous.exact import inertia, rational_below
+
+    n = _dense(L).shape[0] if not sp.issparse(L) else L.shape[0]
+    if n > EXACT_INERTIA_MAX or t <= 0:
+        return None
+    li = integer_laplacian(L)
+    if li is None:
+        return None
+    tau = rational_below(t)
+    if tau <= 0:
+        return None
+    a = [[li[i][j] - (tau if i == j else 0) for j in range(n)] for i in range(n)]
+    neg, zero, _ = inertia(a)
+    return tau, bool(neg == 1 and zero == 0)
+
+
+def _float_below(q: Any) -> float:
+    import math
+
+    f = float(q)
+    return f if f <= q else math.nextafter(f, -math.inf)
+
+
 # --------------------------------------------------------------------------- checks
 
 
@@ -522,9 +567,33 @@ def lambda2_check(
                 c = certify_lambda2(L, c.t / 16.0)
             if c.status == "fail" and c.t > 0:
                 c = replace(c, status="inconclusive")
+        evidence = "floating-point"
+        exact_note = ""
+        if c.status == "pass" and c.t > 0:
+            ex = exact_lambda2_bound(L, c.t)
+            if ex is not None and ex[1]:
+                c = replace(c, t=_float_below(ex[0]))
+                evidence = "exact"
+                exact_note = f"; proved exactly: inertia of L - ({ex[0]}) I is (1, 0, n-1)"
+        comb = 0.0
+        if t is None and c.status != "pass":
+            from ..graphs import lambda2_lower_bound
+
+            comb = lambda2_lower_bound(sp.csr_array(_as_sparse(L)))
+        if comb > 0:
+            # connected (decided on the edge set) but lambda2 is below what floating point
+            # resolves: the combinatorial bound w_min * 2(1 - cos(pi/n)) is still a proof
+            c = replace(c, status="pass", t=comb)
+            evidence = "interval"
+            exact_note = (
+                f"; below floating-point resolution: connected (edge set) and lambda2 >= "
+                f"{comb:.3e} = w_min * 2(1 - cos(pi/n)) (Fiedler; ball arithmetic)"
+            )
         margin = c.t if t is None else (c.estimate or 0.0) - c.t
         status = c.status
-        if t is None and c.t <= 0:
+        if comb > 0:
+            detail = f"lambda2 >= {c.t:.6g} proved{exact_note}"
+        elif t is None and c.t <= 0:
             status = "fail"  # the graph is disconnected: nothing positive to certify
             detail = "graph is disconnected (lambda2 = 0)"
         else:
@@ -533,8 +602,11 @@ def lambda2_check(
                 f"lambda2 >= {c.t:.6g} {word[c.status]} by LDL^T inertia of L - {c.shift:.6g} I "
                 f"(residual bound {c.inertia.residual_bound:.2e} <= margin {c.rounding_margin:.1e}: "
                 f"{c.inertia.residual_bound <= c.rounding_margin}); estimate {c.estimate:.6g}"
+                f"{exact_note}"
             )
-        return make_check(
+        if status == "fail":
+            evidence = "exact"  # disconnected: decided combinatorially on the edge set
+        chk = make_check(
             id,
             "algebraic connectivity lambda2(L) >= t (structured path)",
             status,
@@ -547,6 +619,7 @@ def lambda2_check(
             residual_bound=c.inertia.residual_bound,
             seconds=c.seconds,
         )
+        return replace(chk, evidence=evidence)  # type: ignore[arg-type]
     if method not in ("subspace", "direct"):
         raise ValueError(f"method: expected 'structured', 'subspace' or 'direct', got {method!r}")
     res = lambda2_sdp_subspace(L) if method == "subspace" else lambda2_sdp_direct(L)

@@ -65,7 +65,13 @@ def _delta0(c: Config) -> tuple[bool, str]:
     m = (1.0 + g.nu) * np.eye(5) - g.Gamma
     if not zero:
         return False, "every Delta_i != 0"
-    if np.allclose(m, 0.0, atol=1e-12):
+    from ..rigorous.exact import decimal_fraction, matrix
+
+    # exact, on the decimals the config wrote: Gamma = 2.0000000000001 with nu = 1 is NOT
+    # (1+nu)I, however close (issue 12.5); Gamma = 1.1 with nu = 0.1 is
+    one = 1 + decimal_fraction(g.nu)
+    gq = matrix(np.asarray(g.Gamma, dtype=float), decimal=True)
+    if all(gq[i][j] == (one if i == j else 0) for i in range(5) for j in range(5)):
         return False, "Gamma = (1+nu)I: the cross term vanishes, Delta = 0 is not needed"
     return True, (
         f"Delta_i = 0 for {len(zero)} agent(s) and Gamma != (1+nu)I "
