@@ -201,6 +201,13 @@ class Sim:
     event_tol: float
     chatter_window: float
     chatter_count: int
+    target_center_tol: float = 0.1
+    """``sim.target_center_tol``: final centre error allowed by ``sim.target-reached``, metres."""
+    target_axes_rtol: float = 0.05
+    """``sim.target_axes_rtol``: final a1, a2 errors allowed, relative to the target's a1, a2."""
+    target_theta_tol: float = 0.05
+    """``sim.target_theta_tol``: final orientation error allowed, radians (mod π; judged only
+    when the target's a1 and a2 differ by more than the axes tolerance)."""
 
 
 @dataclass(frozen=True)
@@ -603,7 +610,8 @@ def _reference(data: Any) -> Reference:
 
 def _sim(data: Any) -> Sim:
     sec = _Section(data, "sim")
-    sec.reject_unknown(("t_end", "max_step", "event_tol", "chatter_window", "chatter_count"))
+    sec.reject_unknown(("t_end", "max_step", "event_tol", "chatter_window", "chatter_count",
+                        "target_center_tol", "target_axes_rtol", "target_theta_tol"))  # fmt: skip
     t_end = _positive(sec.get("t_end", required=True), "sim.t_end")
     max_step = _positive(sec.get("max_step", 0.01), "sim.max_step")
     if max_step > t_end:
@@ -615,7 +623,13 @@ def _sim(data: Any) -> Sim:
         )
     window = _positive(sec.get("chatter_window", 0.1), "sim.chatter_window")
     count = _integer(sec.get("chatter_count", 10), "sim.chatter_count", minimum=2)
-    return Sim(t_end, max_step, event_tol, window, count)
+    tol_mu = _positive(sec.get("target_center_tol", 0.1), "sim.target_center_tol")
+    tol_ax = _positive(sec.get("target_axes_rtol", 0.05), "sim.target_axes_rtol")
+    tol_th = _positive(sec.get("target_theta_tol", 0.05), "sim.target_theta_tol")
+    for key, val, hi in (("target_axes_rtol", tol_ax, 1.0), ("target_theta_tol", tol_th, math.pi / 2)):
+        if val >= hi:
+            raise ConfigError(f"sim.{key}", f"expected a value below {hi:g}, got {val!r}")
+    return Sim(t_end, max_step, event_tol, window, count, tol_mu, tol_ax, tol_th)
 
 
 _TOP = (

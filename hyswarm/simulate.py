@@ -70,6 +70,7 @@ from .avoidance import ObstacleSet, Selection, Shell, avoidance_acceleration
 from .errors import ConfigError
 from .events import ShellEval, locate_batch, locate_exact, rk4, rk4_scheduled
 from .hybrid import Event, cause_of, chattering
+from .safety import assess_trace
 from .trace import Trace, psi_rise, psi_tolerance, trace_checks
 from .verdict import Result
 
@@ -507,6 +508,7 @@ def _analyse(trace: Trace, config: Any, intervals: list[tuple[float, float]]) ->
                                  count=config.sim.chatter_count)  # fmt: skip
     safety = config.avoidance.safety_radius if config.avoidance is not None else 0.0
     m["collisions"] = int(np.sum(trace.min_distance <= safety))
+    m["safety"] = assess_trace(trace, config)  # distances between samples (hyswarm.safety)
 
 
 def simulate(

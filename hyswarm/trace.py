@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _io
+from . import _io, safety
 from .hybrid import Event, chattering, events_from_array, events_to_array, mode_events
 from .verdict import Check
 
@@ -94,6 +94,13 @@ class Trace:
         """The DESIGN.md summary: ``Xi`` (final), ``min_distance``, ``switches``,
         ``psi_increase_max``, ``wall_s`` and the trouble fields."""
         m = self.meta
+        sa = m.get("safety") if isinstance(m.get("safety"), dict) else None
+        between = {}
+        if sa is not None:  # minima over every step's interpolant (hyswarm.safety)
+            between = {"min_distance": sa["pair"]["distance"], "min_distance_t": sa["pair"]["t"],
+                       "min_clearance": sa["obstacle"]["distance"],
+                       "min_clearance_t": sa["obstacle"]["t"],
+                       "min_distance_sampled": sa["pair"]["sampled"]}  # fmt: skip
         return {
             "config": self.config_name,
             "status": m.get("status", "completed"),
@@ -117,6 +124,7 @@ class Trace:
             "wall_s": self.wall_s,
             "steps": m.get("steps"),
             "max_step": m.get("max_step"),
+            **between,
         }
 
     # ------------------------------------------------------------------ save / load
@@ -197,6 +205,14 @@ def psi_tolerance(t: Array, psi: Array, interval: tuple[float, float] | None) ->
     return PSI_RTOL * max(scale, 1.0)
 
 
+def _safety_data(trace: Trace, config: Any) -> dict[str, Any]:
+    """:func:`hyswarm.safety.assess` of the run (from ``meta["safety"]`` when the simulator stored it)."""
+    cached = trace.meta.get("safety")
+    if isinstance(cached, dict) and cached.get("samples") == int(trace.t.size):
+        return cached
+    return safety.assess_trace(trace, config)
+
+
 def trace_checks(
     trace: Trace, config: Any, *, xi_tol: float | None = None, settle_time: float = 5.0
 ) -> list[Check]:
@@ -241,19 +257,7 @@ def trace_checks(
                          f"halving the step gave {half}: neither a clean RK4 shrink nor a "
                          "reproduced rise (or halving was not run)",
                          {"interval": interval, "rise": rise}))  # fmt: skip
-    av = config.avoidance
-    safety = av.safety_radius if av is not None else 0.0
-    md = s["min_distance"]
-    out.append(Check("sim.collision", "no inter-agent collision",
-                     "pass" if md > safety else "fail", md - safety,
-                     f"min pairwise distance {md:.6g} vs safety radius {safety:g}"))  # fmt: skip
-    mc = s["min_clearance"]
-    if math.isinf(mc):
-        out.append(Check("sim.clearance", "no obstacle collision", "pass", None, "no obstacles"))
-    else:
-        out.append(Check("sim.clearance", "no obstacle collision",
-                         "pass" if mc > safety else "fail", mc - safety,
-                         f"min obstacle clearance {mc:.6g} vs safety radius {safety:g}"))  # fmt: skip
+    out += safety.safety_checks(_safety_data(trace, config))
     ch = chattering(trace.events, window=config.sim.chatter_window, count=config.sim.chatter_count)
     out.append(Check("sim.chattering", "no Zeno-like chattering", "fail" if ch else "pass",
                      None, f"{len(ch)} agent(s) switch more than {config.sim.chatter_count} times "

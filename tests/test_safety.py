@@ -1,0 +1,242 @@
+"""Tests of hyswarm.safety: distances between samples, on each step's cubic Hermite interpolant."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.integrate
+
+from hyswarm import safety
+from hyswarm.avoidance import ObstacleSet
+from hyswarm.config import Obstacle, config_from_dict
+from hyswarm.simulate import simulate
+from hyswarm.trace import trace_checks
+
+
+def _lines(t, p0, v):
+    """Samples of agents moving on straight lines (Hermite reproduces them exactly)."""
+    t = np.asarray(t, dtype=float)
+    p = p0[None] + t[:, None, None] * v[None]
+    return t, p, np.broadcast_to(v, p.shape).copy()
+
+
+# --------------------------------------------------------------------------- building blocks
+def test_hermite_coefficients_interpolate_positions_and_velocities():
+    rng = np.random.default_rng(0)
+    p0, v0, p1, v1 = rng.normal(size=(4, 7, 2))
+    h = rng.uniform(0.01, 2.0, size=7)
+    P = safety.hermite_coefficients(p0, v0, p1, v1, h)
+    np.testing.assert_allclose(P.sum(axis=1), p1, atol=1e-12)  # s = 1
+    np.testing.assert_allclose(P[:, 0], p0)
+    dp1 = P[:, 1] + 2 * P[:, 2] + 3 * P[:, 3]
+    np.testing.assert_allclose(P[:, 1] / h[:, None], v0, atol=1e-12)
+    np.testing.assert_allclose(dp1 / h[:, None], v1, atol=1e-12)
+
+
+def test_unit_minimum_matches_a_dense_search():
+    rng = np.random.default_rng(1)
+    P = rng.normal(size=(300, 4, 2))
+    P[:20, 3] = 0.0  # quadratic curves: lower effective degree
+    P[20:40, 2:] = 0.0  # straight lines
+    g = safety._squared_norm(P)
+    gmin, smin = safety.unit_minimum(g)
+    s = np.linspace(0.0, 1.0, 20001)
+    dense = safety._eval(g, np.broadcast_to(s, (300, s.size)))
+    # never below the true minimum (every value is one the polynomial takes) ...
+    np.testing.assert_allclose(safety._eval(g, smin[:, None])[:, 0], gmin, rtol=1e-12, atol=1e-12)
+    assert np.all(gmin <= dense.min(axis=1) + 1e-12)
+    # ... and at least as good as a 2e4-point grid: the grid's error is O(1/20000^2)
+    assert np.all(gmin >= dense.min(axis=1) - 1e-6 * (1 + np.abs(g).sum(axis=1)))
+
+
+def test_swept_ball_holds_the_interpolant():
+    rng = np.random.default_rng(2)
+    t = np.cumsum(rng.uniform(0.05, 0.3, size=30))
+    p = rng.normal(size=(30, 5, 2))
+    v = 5 * rng.normal(size=(30, 5, 2))
+    k, h, c, r = safety.swept_balls(t, p, v)
+    s = np.linspace(0, 1, 101)
+    for q in range(k.size):
+        P = safety.hermite_coefficients(p[k[q]], v[k[q]], p[k[q] + 1], v[k[q] + 1], h[q])
+        pts = safety._curve(P, np.broadcast_to(s, (5, s.size)))
+        assert np.all(np.linalg.norm(pts - c[q][:, None], axis=-1) <= r[q][:, None] + 1e-12)
+
+
+# --------------------------------------------------------------------------- between samples
+def test_pair_passing_inside_one_step_is_found_with_its_time():
+    # head-on at 10 m/s each, lateral offset 0.04 m; samples 0.15 s apart miss it
+    t, p, v = _lines([0.0, 0.15, 0.3], np.array([[-1.0, 0.02], [1.0, -0.02]]),
+                     np.array([[10.0, 0.0], [-10.0, 0.0]]))  # fmt: skip
+    a = safety.pair_minimum(t, p, v, threshold=0.05)
+    assert a.sampled > 0.9
+    assert a.distance == pytest.approx(0.04, abs=1e-12)
+    assert a.t == pytest.approx(0.1, abs=1e-12)
+    assert a.step == (0.0, 0.15)
+    assert a.contacts == 1 and a.first_contact_t == pytest.approx(0.1)
+    # just beyond the boundary: a threshold below the true minimum counts no contact
+    assert safety.pair_minimum(t, p, v, threshold=0.0399).contacts == 0
+
+
+@pytest.mark.parametrize("kind", ["circle", "polygon"])
+def test_obstacle_crossed_inside_one_step_is_found(kind):
+    if kind == "circle":
+        ob = Obstacle("circle", center=np.array([0.0, 0.0]), radius=0.1)
+    else:  # a thin CCW square, 0.2 m wide
+        ob = Obstacle("polygon", vertices=np.array([[-0.1, -0.1], [0.1, -0.1], [0.1, 0.1],
+                                                    [-0.1, 0.1]]))  # fmt: skip
+    obs = ObstacleSet([ob])
+    t, p, v = _lines([0.0, 0.15, 0.3], np.array([[-1.0, 0.0], [-1.0, 0.5]]),
+                     np.array([[10.0, 0.0], [10.0, 0.0]]))  # fmt: skip
+    a = safety.obstacle_minimum(t, p, v, obs, threshold=0.05)
+    assert a.sampled > 0.3  # the samples see the agent 0.4 m from the obstacle at best
+    assert a.distance == pytest.approx(-0.1, abs=1e-9)  # the centre is 0.1 m inside
+    assert a.who == (0, 0)
+    assert 0.0 < a.t < 0.15
+    assert a.contacts == 1  # agent 1 passes 0.4 m from the obstacle: no contact
+    assert 0.08 < a.first_contact_t < 0.1
+
+
+def test_polygon_clearance_of_a_passing_curve_is_exact():
+    sq = np.array([[-0.1, 0.05], [0.1, 0.05], [0.1, 0.3], [-0.1, 0.3]])
+    obs = ObstacleSet([Obstacle("polygon", vertices=sq)])
+    t, p, v = _lines([0.0, 0.15, 0.3], np.array([[-1.0, 0.02]]), np.array([[10.0, 0.0]]))
+    a = safety.obstacle_minimum(t, p, v, obs, threshold=0.0)
+    assert a.distance == pytest.approx(0.03, abs=1e-12)
+    assert 0.09 - 1e-12 <= a.t <= 0.11 + 1e-12
+
+
+def test_shell_entered_and_left_within_a_step_is_reported():
+    obs = ObstacleSet([Obstacle("circle", center=np.array([0.0, 0.3]), radius=0.05)])
+    t, p, v = _lines([0.0, 0.15, 0.3], np.array([[-1.0, 0.0]]), np.array([[10.0, 0.0]]))
+    target = np.full((3, 1), -1, dtype=np.int64)
+    kw = {"r_s": 0.5, "alpha_s": np.radians(60.0), "agents_as_obstacles": False}
+    m = safety.shell_misses(t, p, v, target, obs, **kw)
+    assert m.count == 1 and m.first[0]["target"] == "obstacle 0"
+    assert 0.0 < m.first[0]["t"] < 0.15
+    # a logged switch inside that step: seen, not a miss
+    seen = safety.shell_misses(t, p, v, target, obs, switch_times={0: np.array([0.05])}, **kw)
+    assert seen.count == 0
+    # just beyond: a shell too narrow to contain the obstacle at any point of the pass
+    narrow = safety.shell_misses(t, p, v, target, obs, **{**kw, "alpha_s": np.radians(5.0)})
+    assert narrow.count == 0
+
+
+def test_sweep_notes_name_what_the_step_is_coarse_for():
+    obs = ObstacleSet([Obstacle("circle", center=np.array([0.0, 3.0]), radius=0.1)])
+    t, _, v = _lines([0.0, 0.15], np.array([[0.0, 0.0]]), np.array([[10.0, 0.0]]))
+    sweep, notes = safety.sweep_notes(t, v, safety_radius=0.05, r_s=20.0, obstacles=obs)
+    assert sweep == pytest.approx(1.5)
+    assert any("safety radius" in n for n in notes) and any("obstacle 0" in n for n in notes)
+    assert not any("r_s" in n for n in notes)  # 1.5 m is small against r_s = 20 m
+
+
+# --------------------------------------------------------------------------- a whole scenario
+def _fast_pass_config(h: float):
+    """Agents 0 and 1 pass 0.04 m apart, agent 2 crosses a 0.1 m obstacle, inside one step."""
+    return config_from_dict({
+        "name": "fast-pass",
+        "swarm": {"n": 3, "initial": {"kind": "explicit",
+                                      "positions": [[-1.0, 0.02], [1.0, -0.02], [-1.0, 3.0]],
+                                      "velocities": [[10.0, 0.0], [-10.0, 0.0], [10.0, 0.0]]}},
+        "network": {"topology": "complete"},
+        "estimator": {"kind": "pi", "gamma": 0.0},
+        "gains": {"B": 2.0, "Delta": 0.0, "Gamma": [0.01] * 5, "nu": 1.0},
+        "avoidance": {"r_s": 0.02, "alpha_s_deg": 30.0, "k_gyro": 1.0, "k_brake": 1.0,
+                      "agents_as_obstacles": False, "safety_radius": 0.05,
+                      "obstacles": [{"kind": "circle", "center": [0.0, 3.0], "radius": 0.1}]},
+        "reference": {"waypoints": [{"t": 0.0, "mu": [0.0, 1.0], "a1": 1.0, "a2": 1.0,
+                                     "theta": 0.0}]},
+        "sim": {"t_end": 0.3, "max_step": h},
+    })  # fmt: skip
+
+
+def _phi(p):
+    x, y = p[:, 0], p[:, 1]
+    return np.stack([x, y, x * x, x * y, y * y], axis=1)
+
+
+def _dop853_minima(cfg, t_end):
+    """Law (16) + estimator (17) on the complete graph, integrated by scipy's DOP853.
+
+    Written here from the equations, independently of hyswarm's integrator; no avoidance
+    force (the agents reach the safety radius before any enters its 0.02 m shell).
+    """
+    n = cfg.n
+    L = n * np.eye(n) - np.ones((n, n))
+    B = 2.0
+    G = 0.01
+    fs = cfg.reference.f_star(0.0)
+
+    def rhs(_t, y):
+        p = y[: 2 * n].reshape(n, 2)
+        v = y[2 * n : 4 * n].reshape(n, 2)
+        w = y[4 * n :].reshape(n, 5)
+        x = w + _phi(p)
+        e = G * (x - fs)  # Gamma (x - f*)
+        grad = np.stack([e[:, 0] + 2 * p[:, 0] * e[:, 2] + p[:, 1] * e[:, 3],
+                         e[:, 1] + p[:, 0] * e[:, 3] + 2 * p[:, 1] * e[:, 4]], axis=1)  # fmt: skip
+        return np.concatenate([v.ravel(), (-B * v - grad).ravel(), (-L @ x).ravel()])
+
+    y0 = np.concatenate([np.asarray(cfg.swarm.p0).ravel(), np.asarray(cfg.swarm.v0).ravel(),
+                         np.zeros(5 * n)])  # fmt: skip
+    sol = scipy.integrate.solve_ivp(rhs, (0.0, t_end), y0, method="DOP853", rtol=1e-11,
+                                    atol=1e-12, dense_output=True)  # fmt: skip
+    assert sol.success
+    tt = np.linspace(0.0, t_end, 30001)
+    p = sol.sol(tt)[: 2 * n].reshape(n, 2, -1)
+    d01 = np.linalg.norm(p[0] - p[1], axis=0)
+    c2 = np.linalg.norm(p[2] - np.array([[0.0], [3.0]]), axis=0) - 0.1
+    return tt, d01, c2
+
+
+def test_contact_inside_a_step_fails_and_agrees_with_dop853_and_a_fine_step():
+    coarse = _fast_pass_config(0.15)
+    tt, d01, c2 = _dop853_minima(coarse, 0.3)
+    # the independent integration: both contacts happen, near t = 0.11 s
+    assert d01.min() < 0.05 and c2.min() < 0.05
+    t_pair, t_obst = tt[np.argmin(d01)], tt[np.argmin(c2)]
+    assert 0.0 < t_pair < 0.15 and 0.0 < t_obst < 0.15
+    # hyswarm at a fine step sees both at the samples
+    fine = simulate(_fast_pass_config(1e-4), check_halving=False)
+    assert fine.min_distance.min() < 0.05 and fine.clearance.min() < 0.05
+    # hyswarm at the coarse step: the samples miss both (main's verdict was "pass") ...
+    tr = simulate(coarse, check_halving=False)
+    assert tr.min_distance.min() > 0.5 and tr.clearance.min() > 0.15
+    checks = {c.id: c for c in trace_checks(tr, coarse)}
+    # ... the interpolant does not: fail, with the contact time inside the first step
+    col, clr = checks["sim.collision"], checks["sim.clearance"]
+    assert col.status == "fail" and clr.status == "fail"
+    assert col.evidence == "simulation"
+    assert col.data["step"] == [0.0, 0.15] and clr.data["step"] == [0.0, 0.15]
+    assert col.data["t"] == pytest.approx(t_pair, abs=0.01)
+    assert col.margin == pytest.approx(d01.min() - 0.05, abs=0.01)
+    assert 0.0 < clr.data["first_contact_t"] < 0.15
+    assert "max speed × h" in col.detail and "safety radius" in col.detail
+    s = tr.summary()
+    assert s["min_distance"] == pytest.approx(col.data["distance"])
+    assert s["min_distance_t"] == pytest.approx(col.data["t"])
+    assert s["min_distance_sampled"] > 0.5
+
+
+def test_a_pass_at_a_safe_distance_is_not_a_contact():
+    # the same scenario with the obstacle moved away and the agents 0.2 m apart: pass
+    cfg = _fast_pass_config(0.15)
+    raw = cfg.raw
+    raw["swarm"]["initial"]["positions"] = [[-1.0, 0.1], [1.0, -0.1], [-1.0, 3.5]]
+    ok = config_from_dict(raw)
+    tr = simulate(ok, check_halving=False)
+    checks = {c.id: c for c in trace_checks(tr, ok)}
+    assert checks["sim.collision"].status == "pass"
+    assert checks["sim.clearance"].status == "pass"
+    assert checks["sim.collision"].data["distance"] == pytest.approx(0.2, abs=0.02)
+
+
+def test_sparse_recording_cannot_pass():
+    cfg = _fast_pass_config(0.01)
+    raw = cfg.raw
+    raw["swarm"]["initial"]["positions"] = [[-1.0, 0.5], [1.0, -0.5], [-1.0, 3.5]]
+    ok = config_from_dict(raw)
+    tr = simulate(ok, check_halving=False, record_every=0.1)
+    checks = {c.id: c for c in trace_checks(tr, ok)}
+    assert checks["sim.collision"].status == "inconclusive"
+    assert "not recorded at every step" in checks["sim.collision"].detail
