@@ -1,22 +1,35 @@
 """hyswarm: verify decentralized swarm controllers before they fly.
 
-Public names: :func:`load_config`, :func:`simulate`, and the modules
+Public names: :func:`load_config`, :func:`simulate`, :func:`simulate_batch`, and the modules
 ``hyswarm.moments``, ``hyswarm.graphs``, ``hyswarm.testing``.
-Heavy submodules are imported lazily so that ``import hyswarm`` stays fast.
+
+Nothing heavy is imported here: ``hyswarm --help`` must not pay for numpy, scipy, cvxpy,
+matplotlib or dask.  ``simulate`` and ``simulate_batch`` are resolved on first use by the
+module ``__getattr__`` below (PEP 562).
 """
 
 from __future__ import annotations
 
+import sys
+import types
 from typing import TYPE_CHECKING, Any
 
 from .errors import ConfigError, HyswarmError, SolverError
 
 __version__ = "0.1.0"
 
-__all__ = ["ConfigError", "HyswarmError", "SolverError", "__version__", "load_config", "simulate"]
+__all__ = [
+    "ConfigError",
+    "HyswarmError",
+    "SolverError",
+    "__version__",
+    "load_config",
+    "simulate",
+]
 
 if TYPE_CHECKING:  # pragma: no cover
     from .config import Config
+    from .simulate import simulate
 
 
 def load_config(path: Any) -> Config:
@@ -26,9 +39,32 @@ def load_config(path: Any) -> Config:
     return _load(path)
 
 
-# ``hyswarm.simulate`` is both a submodule and the public function of DESIGN.md.  Importing the
-# submodule sets the package attribute to the module, so import it here, once, and bind the name
-# to the function afterwards (``from hyswarm.simulate import Trace`` still finds the module).
-from . import simulate as _simulate_module  # noqa: E402
+class _Package(types.ModuleType):
+    """The package's module type: binding the submodule ``simulate`` keeps the function."""
 
-simulate = _simulate_module.simulate
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name == "simulate" and isinstance(value, types.ModuleType):
+            # the import system binds a loaded submodule to its parent's attribute; the public
+            # name is the function of DESIGN.md (the module stays in sys.modules)
+            super().__setattr__("simulate", value.simulate)
+            if hasattr(value, "simulate_batch"):
+                super().__setattr__("simulate_batch", value.simulate_batch)
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
+
+
+def __getattr__(name: str) -> Any:
+    # ``hyswarm.simulate`` is both a submodule and the public function of DESIGN.md.  Importing
+    # the submodule binds the package attribute to the module, so rebind it to the function
+    # once the module is loaded (``from hyswarm.simulate import Trace`` still finds the module,
+    # which lives in sys.modules).
+    if name in ("simulate", "simulate_batch"):
+        import importlib
+
+        importlib.import_module(".simulate", __name__)  # binds the names through _Package
+        if name in globals():
+            return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -7,6 +7,7 @@ the field, the offending value and what was expected.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -14,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _schema
 from .errors import ConfigError
 
 Array = NDArray[np.float64]
@@ -41,13 +43,30 @@ class Section:
         return key in self.data
 
     def get(self, key: str, default: Any = ..., *, required: bool = False) -> Any:
+        """The value at ``key``; if absent, ``default``, else the schema's default.
+
+        A key declared :data:`~hyswarm._schema.REQUIRED` in :mod:`hyswarm._schema` (or not
+        declared, with no ``default``) is a ``missing required key`` error.
+        """
         if key in self.data:
             return self.data[key]
+        if default is ... and not required:
+            k = _schema.lookup(self.sub(key))
+            if k is not None and k.default is not _schema.REQUIRED:
+                return copy.deepcopy(k.default)
         if required or default is ...:
             raise ConfigError(self.sub(key), "missing required key")
         return default
 
-    def reject_unknown(self, allowed: tuple[str, ...]) -> None:
+    def reject_unknown(
+        self, allowed: tuple[str, ...] | None = None, *, variant: str | None = None
+    ) -> None:
+        """Reject keys not in ``allowed`` (default: the keys :mod:`hyswarm._schema` declares
+        for this table and ``variant``).  Accepted keys are registered for the drift test
+        that keeps ``docs/scenario-reference.md`` complete."""
+        if allowed is None:
+            allowed = _schema.declared(self.path, variant)
+        _schema.register(self.path, allowed)
         for key in self.data:
             if key not in allowed:
                 raise ConfigError(
@@ -61,7 +80,17 @@ def number(value: Any, path: str) -> float:
     x = float(value)
     if not math.isfinite(x):
         raise ConfigError(path, f"expected a finite number, got {value!r}")
+    check_limit(abs(x), path)
     return x
+
+
+def check_limit(magnitude: float, path: str) -> None:
+    """Reject a value whose largest magnitude exceeds the field's limit in :mod:`hyswarm._schema`."""
+    lim = _schema.limit(path)
+    if lim is not None and magnitude > lim[0]:
+        raise ConfigError(
+            path, f"expected magnitude <= {lim[0]:g} ({lim[1]}), got a value of {magnitude:.6g}"
+        )
 
 
 def positive(value: Any, path: str, *, strict: bool = True) -> float:
@@ -78,6 +107,7 @@ def integer(value: Any, path: str, *, minimum: int | None = None) -> int:
         raise ConfigError(path, f"expected an integer, got {value!r}")
     if minimum is not None and value < minimum:
         raise ConfigError(path, f"expected an integer >= {minimum}, got {value}")
+    check_limit(abs(value), path)
     return int(value)
 
 
@@ -94,6 +124,8 @@ def array(value: Any, path: str) -> Array:
     reject_bool_leaves(value, path)
     if not np.all(np.isfinite(arr)):
         raise ConfigError(path, f"expected finite numbers, got {value!r}")
+    if arr.size:
+        check_limit(float(np.max(np.abs(arr))), path)
     return arr
 
 

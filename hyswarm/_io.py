@@ -74,3 +74,56 @@ def _sanitize(obj: Any) -> Any:
 
 def write_json(path: str | os.PathLike[str], obj: Any) -> None:
     atomic_write_text(path, to_json(obj) + "\n")
+
+
+def check_output_path(
+    path: str | os.PathLike[str],
+    option: str,
+    *,
+    inputs: tuple[str | os.PathLike[str], ...] = (),
+    directory: bool = False,
+) -> None:
+    """Check, before any work, that ``path`` can be written; raise a ConfigError naming ``option``.
+
+    A file output must not be an existing directory, must not be one of ``inputs``, and the
+    nearest existing folder on its way must accept a new file (probed by creating and removing
+    a temporary file, since permission bits lie for root and for ``/proc``).  A directory
+    output (``directory=True``) must not be an existing file.  ``-`` (standard output) passes.
+    Nothing is left behind: missing parent folders are created only when the output is written.
+    """
+    from .errors import ConfigError
+
+    if str(path) == "-":
+        return
+    p = Path(path)
+    shown = repr(str(p))
+    if directory:
+        if p.exists() and not p.is_dir():
+            raise ConfigError(option, f"{shown} exists and is not a directory")
+        probe = p
+    else:
+        if p.is_dir():
+            raise ConfigError(option, f"{shown} is a directory; expected a file name")
+        for inp in inputs:
+            try:
+                same = p.exists() and Path(inp).exists() and os.path.samefile(p, inp)
+            except OSError:
+                same = False
+            if same or p.resolve() == Path(inp).resolve():
+                raise ConfigError(option, f"{shown} would overwrite the input {str(inp)!r}")
+        probe = p.parent
+    # the nearest existing ancestor must be a directory we can create files in
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ConfigError(option, f"cannot write {shown}: {str(probe)!r} is not a directory")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".hyswarm-probe-", dir=probe)
+    except OSError as exc:
+        raise ConfigError(
+            option, f"cannot write {shown}: {str(probe)!r} is not writable ({exc.strerror})"
+        ) from None
+    os.close(fd)
+    os.unlink(tmp)

@@ -3,22 +3,35 @@
 Every subcommand follows the exit-code convention of DESIGN.md:
 ``0`` pass/success, ``1`` verification failed, ``2`` bad input (one line on
 stderr naming the field, no traceback, nothing half-written), ``3``
-inconclusive.  Each subcommand is implemented by a ``cli_main(args) -> int``
-function in the module that owns the concept; this file only parses arguments
-and turns errors into exit codes.
+inconclusive.  An unexpected internal error is never ``1`` (a CI reads ``1`` as
+"these gains are unsafe"): it is ``3``, with one ``hyswarm: internal error:``
+line on stderr naming a log file that holds the traceback (see
+:func:`crash_log_dir`).  Output paths are checked before any work starts
+(:data:`OUTPUT_OPTIONS`).  Each subcommand is implemented by a
+``cli_main(args) -> int`` function in the module that owns the concept; this
+file only parses arguments and turns errors into exit codes.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import time
+import traceback
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from . import __version__
+from ._io import check_output_path
 from .errors import ConfigError, HyswarmError
-from .verdict import EXIT_BAD_INPUT
+
+# the exit codes of DESIGN.md (hyswarm.verdict.EXIT_CODES maps verdicts onto 0, 1, 3; importing
+# it here would load numpy before ``--help``)
+EXIT_BAD_INPUT = 2
+EXIT_INCONCLUSIVE = 3
 
 # subcommand -> (module, function)
 _COMMANDS: dict[str, tuple[str, str]] = {
@@ -31,6 +44,24 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("hyswarm.campaign", "replay_main"),
     "compare": ("hyswarm.compare", "cli_main"),
 }
+
+# argparse destination -> (option as the user wrote it, "file" | "dir"): every option that names
+# an output.  main() checks each one that is set before the subcommand starts.  A new subcommand
+# that writes must use one of these destinations or add its own here.
+OUTPUT_OPTIONS: dict[str, tuple[str, str]] = {
+    "json": ("--json", "file"),
+    "report": ("--report", "file"),
+    "markdown": ("--markdown", "file"),
+    "html": ("--html", "file"),
+    "out": ("--out", "file"),
+    "toml": ("--toml", "file"),
+    "latex": ("--latex", "dir"),
+    "certificates": ("--certificates", "dir"),
+}
+# subcommand-specific outputs (``db`` is an input of ``replay``, an output of ``campaign``)
+_COMMAND_OUTPUTS: dict[str, dict[str, tuple[str, str]]] = {"campaign": {"db": ("--db", "file")}}
+# destinations that name input files, which no output may overwrite
+_INPUTS = ("config", "result", "db", "configs", "a", "b", "file", "certificate")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -125,7 +156,95 @@ def _fail(message: str) -> int:
     return EXIT_BAD_INPUT
 
 
+def check_outputs(args: argparse.Namespace) -> None:
+    """Raise a ConfigError naming the option if any output of ``args`` cannot be written.
+
+    Checked: a writable folder, not an existing directory, not one of the input files, and no
+    two outputs on the same path.  ``hyswarm report RESULT`` without ``--html``/``--markdown``
+    writes RESULT with ``.html``, so that default is checked too.
+    """
+    inputs: list[str] = []
+    for dest in _INPUTS:
+        if dest == "db" and args.command == "campaign":
+            continue
+        v = getattr(args, dest, None)
+        if isinstance(v, str):
+            inputs.append(v)
+        elif isinstance(v, list):
+            inputs.extend(x for x in v if isinstance(x, str))
+    options = {**OUTPUT_OPTIONS, **_COMMAND_OUTPUTS.get(args.command, {})}
+    outputs: list[tuple[str, str, str]] = []
+    for dest, (option, kind) in options.items():
+        v = getattr(args, dest, None)
+        if isinstance(v, str) and v:
+            outputs.append((option, v, kind))
+    if args.command == "report" and not getattr(args, "html", None) and not getattr(
+        args, "markdown", None
+    ):
+        outputs.append(("--html", str(Path(args.result).with_suffix(".html")), "file"))
+    seen: dict[str, str] = {}
+    for option, path, kind in outputs:
+        check_output_path(path, option, inputs=tuple(inputs), directory=kind == "dir")
+        if path == "-":
+            continue
+        key = os.path.abspath(path)
+        if key in seen:
+            raise ConfigError(option, f"{path!r} is also the output of {seen[key]}")
+        seen[key] = option
+
+
+def crash_log_dir() -> Path:
+    """Where internal-error logs go: ``$XDG_CACHE_HOME/hyswarm`` (default ``~/.cache/hyswarm``)."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "hyswarm"
+
+
+def _write_crash_log(argv: Sequence[str] | None, exc: BaseException) -> str:
+    """Write the traceback to a new log file; return its path (or say why there is none)."""
+    import platform
+    import tempfile
+
+    stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
+    body = (
+        f"hyswarm {__version__} internal error at {stamp}Z\n"
+        f"command: hyswarm {' '.join(sys.argv[1:] if argv is None else argv)}\n"
+        f"python {platform.python_version()} on {platform.platform()}\n\n"
+        + "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    )
+    name = f"error-{stamp}-{os.getpid()}.log"
+    for folder in (crash_log_dir(), Path(tempfile.gettempdir())):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            path = folder / name
+            path.write_text(body, encoding="utf-8")
+            return str(path)
+        except OSError:
+            continue
+    return "no log file (cache and temporary folders not writable)"  # pragma: no cover
+
+
+def _internal_error(argv: Sequence[str] | None, exc: BaseException) -> int:
+    log = _write_crash_log(argv, exc)
+    what = (str(exc).strip().splitlines() or [""])[0][:200]
+    print(
+        f"hyswarm: internal error: {type(exc).__name__}: {what} (a bug, not a verdict: exit 3; "
+        f"traceback in {log})",
+        file=sys.stderr,
+    )
+    return EXIT_INCONCLUSIVE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("hyswarm: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # an unexpected error is never exit 1 ("the gains are unsafe")
+        return _internal_error(argv, exc)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
@@ -135,20 +254,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"--trials: expected a positive integer, got {args.trials}")
     module, func = _COMMANDS[args.command]
     try:
-        handler = getattr(importlib.import_module(module), func)
-    except (ImportError, AttributeError) as exc:  # pragma: no cover - a packaging defect
-        print(f"hyswarm: internal error: {args.command} is unavailable ({exc})", file=sys.stderr)
-        return 70
-    try:
+        check_outputs(args)
+        handler: Any = getattr(importlib.import_module(module), func)
         return int(handler(args))
     except ConfigError as exc:
         return _fail(str(exc))
-    except KeyboardInterrupt:
-        print("hyswarm: interrupted", file=sys.stderr)
-        return 130
     except HyswarmError as exc:
         print(f"hyswarm: {exc}", file=sys.stderr)
-        return 3
+        return EXIT_INCONCLUSIVE
 
 
 if __name__ == "__main__":  # pragma: no cover

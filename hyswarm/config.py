@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import moments
+from . import _schema, moments
 from ._fields import Section as _Section
 from ._fields import array as _array
 from ._fields import integer as _integer
@@ -60,6 +60,10 @@ TOPOLOGIES = ("complete", "path", "cycle", "star", "radius", "explicit", "tree",
 RANDOM_TOPOLOGIES = ("tree", "erdos_renyi")
 """Drawn from ``network.seed`` (and ``network.edge_probability``), as campaigns draw them."""
 ESTIMATORS = ("pi", "dynamic", "ramp")
+INITIAL_KINDS = ("random", "explicit")
+OBSTACLE_KINDS = ("circle", "polygon")
+MAX_STEPS = _schema.MAX_STEPS
+"""Largest ``sim.t_end / sim.max_step`` (a documented budget: see :data:`hyswarm._schema.MAX_STEPS`)."""
 REALISABILITY_TOL = 1e-9
 """A waypoint given as raw moments is realisable if its covariance's smallest eigenvalue is >= -tol."""
 
@@ -244,12 +248,12 @@ def _obstacles(value: Any, path: str) -> tuple[Obstacle, ...]:
         sec = _Section(item, f"{path}[{k}]")
         kind = sec.get("kind", required=True)
         if kind == "circle":
-            sec.reject_unknown(("kind", "center", "radius"))
+            sec.reject_unknown(variant="circle")
             c = _shaped(sec.get("center", required=True), sec.sub("center"), (2,), "a point")
             r = _positive(sec.get("radius", required=True), sec.sub("radius"))
             out.append(Obstacle("circle", center=_ro(c), radius=r))
         elif kind == "polygon":
-            sec.reject_unknown(("kind", "vertices"))
+            sec.reject_unknown(variant="polygon")
             vp = sec.sub("vertices")
             v = _array(sec.get("vertices", required=True), vp)
             if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3:
@@ -273,35 +277,23 @@ def _obstacles(value: Any, path: str) -> tuple[Obstacle, ...]:
 
 def _avoidance(data: Any) -> Avoidance:
     sec = _Section(data, "avoidance")
-    sec.reject_unknown(
-        (
-            "r_s",
-            "alpha_s_deg",
-            "k_gyro",
-            "k_brake",
-            "agents_as_obstacles",
-            "safety_radius",
-            "obstacles",
-            "hysteresis_r",
-            "hysteresis_deg",
-        )
-    )
+    sec.reject_unknown()
     r_s = _positive(sec.get("r_s", required=True), "avoidance.r_s")
     deg = _positive(sec.get("alpha_s_deg", required=True), "avoidance.alpha_s_deg")
     if deg > 180:
         raise ConfigError(
             "avoidance.alpha_s_deg", f"expected a half-angle in (0, 180] degrees, got {deg!r}"
         )
-    k_gyro = _positive(sec.get("k_gyro", 1.0), "avoidance.k_gyro", strict=False)
-    k_brake = _positive(sec.get("k_brake", 1.0), "avoidance.k_brake")
-    aao = sec.get("agents_as_obstacles", True)
+    k_gyro = _positive(sec.get("k_gyro"), "avoidance.k_gyro", strict=False)
+    k_brake = _positive(sec.get("k_brake"), "avoidance.k_brake")
+    aao = sec.get("agents_as_obstacles")
     if not isinstance(aao, bool):
         raise ConfigError("avoidance.agents_as_obstacles", f"expected true or false, got {aao!r}")
-    safety = _positive(sec.get("safety_radius", 0.0), "avoidance.safety_radius", strict=False)
-    obstacles = _obstacles(sec.get("obstacles", []), "avoidance.obstacles")
+    safety = _positive(sec.get("safety_radius"), "avoidance.safety_radius", strict=False)
+    obstacles = _obstacles(sec.get("obstacles"), "avoidance.obstacles")
     # hysteresis bands of the hybrid automaton (simulator's Zeno regularisation; 0 = as printed)
-    hr = _positive(sec.get("hysteresis_r", 0.0), "avoidance.hysteresis_r", strict=False)
-    hdeg = _positive(sec.get("hysteresis_deg", 0.0), "avoidance.hysteresis_deg", strict=False)
+    hr = _positive(sec.get("hysteresis_r"), "avoidance.hysteresis_r", strict=False)
+    hdeg = _positive(sec.get("hysteresis_deg"), "avoidance.hysteresis_deg", strict=False)
     if deg + hdeg > 180:
         raise ConfigError(
             "avoidance.hysteresis_deg",
@@ -341,25 +333,23 @@ def _place_random(
 
 def _swarm(data: Any, avoidance: Avoidance | None) -> Swarm:
     sec = _Section(data, "swarm")
-    sec.reject_unknown(("n", "initial"))
+    sec.reject_unknown()
     n = _integer(sec.get("n", required=True), "swarm.n", minimum=2)
-    ini = _Section(sec.get("initial", {"kind": "random"}), "swarm.initial")
-    kind = ini.get("kind", "random")
+    ini = _Section(sec.get("initial"), "swarm.initial")
+    kind = ini.get("kind")
     obstacles = avoidance.obstacles if avoidance else ()
     seed: int | None = None
     if kind == "random":
-        ini.reject_unknown(("kind", "box", "seed", "min_separation"))
-        box = _shaped(ini.get("box", [-5.0, 5.0]), "swarm.initial.box", (2,), "a [low, high] pair")
+        ini.reject_unknown(variant="random")
+        box = _shaped(ini.get("box"), "swarm.initial.box", (2,), "a [low, high] pair")
         if not box[0] < box[1]:
             raise ConfigError("swarm.initial.box", f"expected low < high, got {box.tolist()}")
-        seed = _integer(ini.get("seed", 0), "swarm.initial.seed", minimum=0)
-        min_sep = _positive(
-            ini.get("min_separation", 0.0), "swarm.initial.min_separation", strict=False
-        )
+        seed = _integer(ini.get("seed"), "swarm.initial.seed", minimum=0)
+        min_sep = _positive(ini.get("min_separation"), "swarm.initial.min_separation", strict=False)
         p0 = _place_random(n, box, seed, min_sep, obstacles)
         v0 = np.zeros((n, 2))
     elif kind == "explicit":
-        ini.reject_unknown(("kind", "positions", "velocities", "min_separation"))
+        ini.reject_unknown(variant="explicit")
         p0 = _shaped(
             ini.get("positions", required=True), "swarm.initial.positions", (n, 2), "n positions"
         )
@@ -368,11 +358,11 @@ def _swarm(data: Any, avoidance: Avoidance | None) -> Swarm:
             if ini.has("velocities")
             else np.zeros((n, 2))
         )
-        min_sep = _positive(
-            ini.get("min_separation", 0.0), "swarm.initial.min_separation", strict=False
-        )
+        min_sep = _positive(ini.get("min_separation"), "swarm.initial.min_separation", strict=False)
     else:
-        raise ConfigError("swarm.initial.kind", f"expected 'random' or 'explicit', got {kind!r}")
+        raise ConfigError(
+            "swarm.initial.kind", f"expected one of {', '.join(INITIAL_KINDS)}, got {kind!r}"
+        )
     # overlapping agents and agents inside obstacles are bad input
     from scipy.spatial import cKDTree
 
@@ -414,7 +404,7 @@ def _network(data: Any, n: int) -> Network:
     from . import graphs
 
     sec = _Section(data, "network")
-    sec.reject_unknown(("topology", "radius", "edges", "seed", "edge_probability"))
+    sec.reject_unknown(variant="*")  # radius/edges with another topology: the clearer errors below
     topo = sec.get("topology", required=True)
     if topo not in TOPOLOGIES:
         raise ConfigError(
@@ -470,14 +460,14 @@ def _network(data: Any, n: int) -> Network:
 
 def _estimator(data: Any, n: int) -> Estimator:
     sec = _Section(data, "estimator")
-    sec.reject_unknown(("kind", "gamma", "alpha", "w0"))
-    kind = sec.get("kind", "pi")
+    sec.reject_unknown()
+    kind = sec.get("kind")
     if kind not in ESTIMATORS:
         raise ConfigError(
             "estimator.kind", f"expected one of {', '.join(ESTIMATORS)}, got {kind!r}"
         )
-    gamma = _positive(sec.get("gamma", 0.0), "estimator.gamma", strict=False)
-    alpha = _positive(sec.get("alpha", 1.0), "estimator.alpha")
+    gamma = _positive(sec.get("gamma"), "estimator.gamma", strict=False)
+    alpha = _positive(sec.get("alpha"), "estimator.alpha")
     if sec.has("gamma") and kind != "pi" and gamma != 0.0:
         raise ConfigError(
             "estimator.gamma",
@@ -491,7 +481,7 @@ def _estimator(data: Any, n: int) -> Estimator:
 
 def _gains(data: Any, n: int) -> Gains:
     sec = _Section(data, "gains")
-    sec.reject_unknown(("B", "Delta", "Gamma", "nu"))
+    sec.reject_unknown()
     # B: scalar, 2x2, n scalars, or n 2x2 matrices
     b = _array(sec.get("B", required=True), "gains.B")
     if b.shape == ():
@@ -516,7 +506,7 @@ def _gains(data: Any, n: int) -> Gains:
             f"expected B_i + B_i^T positive definite, got eigenvalue {eig[a]:.6g} for agent {a}",
         )
     # Delta: scalar, 5 diagonal entries, 5x5, or n 5x5
-    d = _array(sec.get("Delta", 0.0), "gains.Delta")
+    d = _array(sec.get("Delta"), "gains.Delta")
     if d.shape == ():
         D = np.broadcast_to(d * np.eye(5), (n, 5, 5))
     elif d.shape == (5,):
@@ -556,13 +546,13 @@ def _gains(data: Any, n: int) -> Gains:
             "gains.Gamma",
             f"expected a symmetric positive-definite 5x5 matrix, got eigenvalue {gmin:.6g}",
         )
-    nu = _positive(sec.get("nu", 1.0), "gains.nu")
+    nu = _positive(sec.get("nu"), "gains.nu")
     return Gains(_ro(B), _ro(D), _ro(G), nu)
 
 
 def _reference(data: Any) -> Reference:
     sec = _Section(data, "reference")
-    sec.reject_unknown(("waypoints",))
+    sec.reject_unknown()
     wps = sec.get("waypoints", required=True)
     if not isinstance(wps, list) or not wps:
         raise ConfigError(
@@ -579,7 +569,7 @@ def _reference(data: Any) -> Reference:
             )
         last_t = t
         if w.has("f"):
-            w.reject_unknown(("t", "f"))
+            w.reject_unknown(variant="moments")
             f = _shaped(w.get("f"), w.sub("f"), (5,), "a moment vector [mu_x, mu_y, M2x, Mxy, M2y]")
             margin = float(moments.realisability_margin(f))
             if margin < -REALISABILITY_TOL:
@@ -596,11 +586,11 @@ def _reference(data: Any) -> Reference:
                 )
             )
         else:
-            w.reject_unknown(("t", "mu", "a1", "a2", "theta"))
+            w.reject_unknown(variant="shape")
             mu = _shaped(w.get("mu", required=True), w.sub("mu"), (2,), "a point")
             a1 = _positive(w.get("a1", required=True), w.sub("a1"), strict=False)
             a2 = _positive(w.get("a2", required=True), w.sub("a2"), strict=False)
-            th = _number(w.get("theta", 0.0), w.sub("theta"))
+            th = _number(w.get("theta"), w.sub("theta"))
             f = moments.moments_from_shape(mu, th, a1, a2)
             out.append(Waypoint(t, _ro(mu), a1, a2, th, _ro(f)))
     t_arr = np.array([w.t for w in out])
@@ -610,57 +600,54 @@ def _reference(data: Any) -> Reference:
 
 def _sim(data: Any) -> Sim:
     sec = _Section(data, "sim")
-    sec.reject_unknown(("t_end", "max_step", "event_tol", "chatter_window", "chatter_count",
-                        "target_center_tol", "target_axes_rtol", "target_theta_tol"))  # fmt: skip
+    sec.reject_unknown()
     t_end = _positive(sec.get("t_end", required=True), "sim.t_end")
-    max_step = _positive(sec.get("max_step", 0.01), "sim.max_step")
+    max_step = _positive(sec.get("max_step"), "sim.max_step")
     if max_step > t_end:
         raise ConfigError("sim.max_step", f"expected max_step <= t_end = {t_end}, got {max_step}")
-    event_tol = _positive(sec.get("event_tol", 1e-9), "sim.event_tol")
+    check_step_budget(t_end, max_step, "sim.t_end")
+    event_tol = _positive(sec.get("event_tol"), "sim.event_tol")
     if event_tol >= max_step:
         raise ConfigError(
             "sim.event_tol", f"expected event_tol < max_step = {max_step}, got {event_tol}"
         )
-    window = _positive(sec.get("chatter_window", 0.1), "sim.chatter_window")
-    count = _integer(sec.get("chatter_count", 10), "sim.chatter_count", minimum=2)
-    tol_mu = _positive(sec.get("target_center_tol", 0.1), "sim.target_center_tol")
-    tol_ax = _positive(sec.get("target_axes_rtol", 0.05), "sim.target_axes_rtol")
-    tol_th = _positive(sec.get("target_theta_tol", 0.05), "sim.target_theta_tol")
+    window = _positive(sec.get("chatter_window"), "sim.chatter_window")
+    count = _integer(sec.get("chatter_count"), "sim.chatter_count", minimum=2)
+    tol_mu = _positive(sec.get("target_center_tol"), "sim.target_center_tol")
+    tol_ax = _positive(sec.get("target_axes_rtol"), "sim.target_axes_rtol")
+    tol_th = _positive(sec.get("target_theta_tol"), "sim.target_theta_tol")
     for key, val, hi in (("target_axes_rtol", tol_ax, 1.0), ("target_theta_tol", tol_th, math.pi / 2)):
         if val >= hi:
             raise ConfigError(f"sim.{key}", f"expected a value below {hi:g}, got {val!r}")
     return Sim(t_end, max_step, event_tol, window, count, tol_mu, tol_ax, tol_th)
 
 
-_TOP = (
-    "name",
-    "description",
-    "swarm",
-    "network",
-    "estimator",
-    "gains",
-    "avoidance",
-    "reference",
-    "sim",
-    "campaign",
-    "deployment",
-)
+def check_step_budget(t_end: float, max_step: float, field: str = "sim.t_end") -> None:
+    """Refuse a run of more than :data:`MAX_STEPS` steps of ``max_step`` (``t_end = 1e308``
+    would otherwise run forever); ``field`` names the key (or option) to blame."""
+    steps = t_end / max_step
+    if not steps <= MAX_STEPS:
+        raise ConfigError(
+            field,
+            f"t_end = {t_end:g} s at max_step = {max_step:g} s is {steps:.3g} steps, more than "
+            f"the budget of {MAX_STEPS:.0e} steps; shorten t_end or lengthen max_step",
+        )
 
 
 def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> Config:
     """Validate a parsed TOML document (a mapping) into a :class:`Config`."""
     top = _Section(data, "")
-    top.reject_unknown(_TOP)
+    top.reject_unknown()
     name = top.get("name", Path(source).stem if source else "scenario")
     if not isinstance(name, str):
         raise ConfigError("name", f"expected a string, got {name!r}")
-    desc = top.get("description", "")
+    desc = top.get("description")
     if not isinstance(desc, str):
         raise ConfigError("description", f"expected a string, got {desc!r}")
     avoidance = _avoidance(top.get("avoidance")) if top.has("avoidance") else None
     swarm = _swarm(top.get("swarm", required=True), avoidance)
     network = _network(top.get("network", required=True), swarm.n)
-    estimator = _estimator(top.get("estimator", {}), swarm.n)
+    estimator = _estimator(top.get("estimator"), swarm.n)
     gains = _gains(top.get("gains", required=True), swarm.n)
     reference = _reference(top.get("reference", required=True))
     sim = _sim(top.get("sim", required=True))

@@ -67,6 +67,7 @@ from scipy.spatial import cKDTree
 
 from . import _io, consensus, controller, graphs, moments
 from .avoidance import ObstacleSet, Selection, Shell, avoidance_acceleration
+from .config import check_step_budget
 from .errors import ConfigError
 from .events import ShellEval, locate_batch, locate_exact, rk4, rk4_scheduled
 from .hybrid import Event, cause_of, chattering
@@ -565,6 +566,7 @@ def simulate(
         raise ConfigError("t_end", f"expected a positive finite end time, got {t_end!r}")
     if not (math.isfinite(h) and h > 0):
         raise ConfigError("max_step", f"expected a positive finite step, got {max_step!r}")
+    check_step_budget(te, h, "sim.t_end" if t_end is None else "t_end")
     pp = np.array(config.swarm.p0 if p0 is None else p0, dtype=float)
     vv = np.array(config.swarm.v0 if v0 is None else v0, dtype=float)
     for name, arr in (("p0", pp), ("v0", vv)):
@@ -610,6 +612,8 @@ def cli_main(args: Any) -> int:
     t_end = getattr(args, "t_end", None)
     if t_end is not None and not (math.isfinite(t_end) and t_end > 0):
         raise ConfigError("--t-end", f"expected a positive end time, got {t_end!r}")
+    if t_end is not None:
+        check_step_budget(t_end, config.sim.max_step, "--t-end")
     trace = simulate(config, t_end=t_end, progress=not getattr(args, "no_progress", False))
     checks = trace_checks(trace, config)
     result = Result(tuple(checks))

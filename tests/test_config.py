@@ -197,6 +197,45 @@ BAD = [
     ("unknown-top-level", BASE + "\n[extras]\nx = 1\n", "extras"),
 ]
 
+# Out-of-range values (limits in hyswarm/_schema.py, each just beyond its bound).  Each of these
+# loaded on the old main and then crashed with a traceback and exit 1 (read by CI as "unsafe").
+_G5 = "Gamma = [1.0, 1.0, 1.0, 1.0, 1.0]"
+RANGE_BAD = [
+    ("nu-1e300", edit("gains", "nu = 1.0", "nu = 1e300"), "gains.nu"),
+    ("nu-just-over", edit("gains", "nu = 1.0", "nu = 1.000001e6"), "gains.nu"),
+    ("B-1e308", edit("gains", "B = 2.0", "B = 1e308"), "gains.B"),
+    ("B-matrix-entry", edit("gains", "B = 2.0", "B = [[2.0, 2e6], [-2e6, 2.0]]"), "gains.B"),
+    ("Gamma-1e308", edit("gains", _G5, "Gamma = 1e308"), "gains.Gamma"),
+    ("Gamma-just-over", edit("gains", _G5, "Gamma = [1.0, 1.0, 1.0000001e6, 1, 1]"), "gains.Gamma"),
+    ("Delta-1e308", edit("gains", "Delta = 0.0", "Delta = 1e308"), "gains.Delta"),
+    ("gamma-huge", edit("estimator", "gamma = 0.0", "gamma = 1e7"), "estimator.gamma"),
+    (
+        "box-1e308",
+        edit(
+            "swarm",
+            'initial = { kind = "explicit", positions = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]] }',
+            'initial = { kind = "random", box = [-1e308, 1e308] }',
+        ),
+        "swarm.initial.box",
+    ),
+    (
+        "position-just-over",
+        edit("swarm", "[[0.0, 0.0]", "[[1.000001e6, 0.0]"),
+        "swarm.initial.positions",
+    ),
+    ("mu-1e308", edit("reference", "mu = [0.0, 0.0]", "mu = [1e308, 0.0]"), "reference.waypoints[0].mu"),
+    ("theta-1e308", edit("reference", "theta = 0.0", "theta = 1e308"), "reference.waypoints[0].theta"),
+    ("a1-huge", edit("reference", "a1 = 1.0", "a1 = 1e13"), "reference.waypoints[0].a1"),
+    ("k-brake-huge", BASE + AVOID.replace("alpha_s_deg = 60.0", "alpha_s_deg = 60.0\nk_brake = 1e9"), "avoidance.k_brake"),
+    ("r-s-huge", BASE + AVOID.replace("r_s = 2.0", "r_s = 1e7"), "avoidance.r_s"),
+    ("obstacle-far", BASE + AVOID.replace("[5.0, 5.0]", "[5e6, 5.0]"), "avoidance.obstacles[0].center"),
+    ("n-huge", edit("swarm", "n = 4", "n = 10000000"), "swarm.n"),
+    # the step budget: t_end / max_step <= 10^7 (t_end = 1e308 ran forever)
+    ("t-end-1e308", edit("sim", "t_end = 1.0", "t_end = 1e308"), "sim.t_end"),
+    ("steps-over-budget", edit("sim", "t_end = 1.0", "t_end = 100000.01"), "sim.t_end"),
+]
+BAD += RANGE_BAD
+
 
 @pytest.mark.parametrize(("text", "field"), [pytest.param(t, f, id=i) for i, t, f in BAD])
 def test_bad_config_names_the_field(tmp_path: Path, text: str, field: str) -> None:
@@ -296,3 +335,33 @@ def test_B_with_a_skew_part_is_accepted_by_its_symmetric_part() -> None:
     # triangle", but B + B^T = 2I > 0, which is all law (16) and claim (19) need
     doc = tomllib.loads(edit("gains", "B = 2.0", "B = [[1.0, 3.0], [-3.0, 1.0]]"))
     np.testing.assert_array_equal(config_from_dict(doc).gains.B[0], [[1.0, 3.0], [-3.0, 1.0]])
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("nu = 1.0", "nu = 1e6"),
+        ("B = 2.0", "B = 1e6"),
+        (_G5, "Gamma = 1e6"),
+        ("Delta = 0.0", "Delta = 1e6"),
+        ("[[0.0, 0.0]", "[[1e6, 0.0]"),
+        ("mu = [0.0, 0.0]", "mu = [-1e6, 1e6]"),
+        ("theta = 0.0", "theta = -1e6"),
+        ("t_end = 1.0", "t_end = 100000.0"),  # exactly 10^7 steps of 0.01 s
+    ],
+    ids=lambda s: s,
+)
+def test_values_at_the_limit_are_accepted(old: str, new: str) -> None:
+    # the boundary itself is valid input: only values beyond it are refused
+    assert old in BASE
+    cfg = config_from_dict(tomllib.loads(BASE.replace(old, new, 1)))
+    assert cfg.n == 4
+
+
+def test_step_budget_names_the_option() -> None:
+    from hyswarm.config import MAX_STEPS, check_step_budget
+
+    check_step_budget(MAX_STEPS * 0.01, 0.01)
+    with pytest.raises(ConfigError) as info:
+        check_step_budget(MAX_STEPS * 0.01 * (1 + 1e-9), 0.01, "--t-end")
+    assert info.value.field == "--t-end" and "budget" in str(info.value)
