@@ -33,7 +33,7 @@ EXPECTED = {
     "eq19.delta_free": "conditional",
     "eq19.delta0": "refuted", "eq19.gamma": "refuted", "eq19.ramp": "refuted",
     "eq19.sumw": "refuted", "eq22.skew": "proved", "eq22.brake": "proved", "eq23": "conditional",
-    "eq24": "conditional", "eq22.clf": "refuted", "hybrid.switching": "conditional",
+    "eq24": "conditional", "eq22.clf": "conditional", "hybrid.switching": "conditional",
 }  # fmt: skip
 
 

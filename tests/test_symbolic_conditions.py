@@ -101,3 +101,64 @@ def test_condition_implies_claim_19_on_random_graphs_and_gains(graph, Gamma, nu,
         pd = numeric.psi_dot_complex_step(p, v, w, L, **kw)
         bound = numeric.claimed_bound(v, e, B=B, nu=nu, eps=eps)
         assert pd <= bound + 1e-9 * max(1.0, abs(pd), abs(bound))
+
+
+# ------------------------------------------------------------------ exact threshold (issue 12.4)
+
+
+def _exact_q_form(gdiag, nu, lam2, eps, delta_scale):
+    """z^T Q z at the Schur minimiser e = M y / c, in exact rationals (diagonal Gamma)."""
+    from fractions import Fraction as F
+
+    nu, lam2, eps = F(nu), F(lam2), F(eps)
+    m = [(1 + nu) - F(g) for g in gdiag]  # M diagonal
+    c = 2 * (1 + nu) * lam2 - nu * eps
+    k = max(range(5), key=lambda i: abs(m[i]))  # y = e_k, the largest |M_kk|
+    delta_kk = F(delta_scale) * m[k] ** 2 / (4 * (1 + nu) * lam2)
+    y, e = 1, m[k] / c
+    return 2 * delta_kk * y * y - 2 * e * m[k] * y + c * e * e
+
+
+@pytest.mark.parametrize("eps", ["1e-9", "0.01", "1", "7.9"])
+def test_just_below_the_weakest_threshold_fails_for_every_eps(eps) -> None:
+    from fractions import Fraction as F
+
+    gdiag, nu, lam2 = [1, 2, "1/2", 3, "6/5"], "1/2", 4
+    # Delta = (1 - 1e-6) M^T M / (4 (1+nu) lam2): the minimiser makes z^T Q z < 0 exactly
+    assert _exact_q_form(gdiag, nu, lam2, F(eps), F(1) - F(1, 10**6)) < 0
+    # and the numeric margin agrees (scale: the largest entry of Q)
+    from hyswarm.symbolic.conditions import delta_threshold
+
+    G = np.diag([float(F(g)) for g in gdiag])
+    D = (1 - 1e-6) * delta_threshold(G, 0.5, 4.0)
+    scale = np.abs(psi_condition_matrix(D, G, 0.5, 4.0, float(F(eps)))).max()
+    assert psi_condition_margin(D, G, 0.5, 4.0, float(F(eps))) < -1e-12 * scale
+
+
+def test_weakest_threshold_holds_as_eps_goes_to_zero_and_is_one_plus_nu_below_eps_2lambda2():
+    from fractions import Fraction as F
+
+    from hyswarm.symbolic.conditions import delta_threshold
+
+    gdiag, nu, lam2 = [1, 2, "1/2", 3, "6/5"], "1/2", 4
+    # at the threshold itself the minimiser value is 0 for eps = 0 (the boundary), > 0 above it
+    assert _exact_q_form(gdiag, nu, lam2, 0, 1) == 0
+    assert _exact_q_form(gdiag, nu, lam2, 0, F(1) + F(1, 10**6)) > 0
+    G, n_, l2 = _gamma(3), 0.8, 1.7
+    weak, at_2l2 = delta_threshold(G, n_, l2), delta_lower_bound(G, n_, 2 * l2)
+    np.testing.assert_allclose(at_2l2, (1 + n_) * weak, rtol=1e-12)
+    np.testing.assert_allclose(delta_threshold(G, n_, l2, 2 * l2), at_2l2, rtol=1e-12)
+    # the eps = 2 lambda2 form is strictly more than needed: 1/(1+nu) of it passes at small eps
+    scale = np.abs(psi_condition_matrix(weak, G, n_, l2, 1e-9)).max()
+    assert psi_condition_margin(weak * (1 + 1e-6), G, n_, l2, 1e-9) >= -1e-12 * scale
+    assert psi_condition_margin(weak * (1 + 1e-6), G, n_, l2, 2 * l2) < 0
+    with pytest.raises(ValueError, match="eps"):
+        delta_threshold(G, n_, l2, 2 * (1 + n_) * l2 / n_)
+
+
+def test_condition_text_states_the_exact_threshold() -> None:
+    from hyswarm.symbolic.obl_lyapunov import CONDITION, SWITCHED_CONDITION
+
+    assert "M^T M/(4(1+nu) lambda2)" in CONDITION and "eps -> 0" in CONDITION
+    for needle in ("Gamma > 0", "smallest algebraic connectivity over the graphs visited"):
+        assert needle in SWITCHED_CONDITION and needle not in CONDITION

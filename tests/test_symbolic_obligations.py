@@ -18,7 +18,7 @@ from hyswarm.symbolic.conditions import delta_lower_bound, psi_condition_margin
 
 J2 = np.array([[0.0, -1.0], [1.0, 0.0]])
 REFUTED = ["eq11", "eq12", "eq14.input", "eq17.bias", "eq19", "eq19.delta0", "eq19.gamma",
-           "eq19.ramp", "eq19.sumw", "eq22.clf"]  # fmt: skip
+           "eq19.ramp", "eq19.sumw"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -321,8 +321,10 @@ def test_eq19_sumw_counterexample(refuted) -> None:
         assert pd > bound19(v, e, np.eye(2), 1.0, eps)
 
 
-def test_eq22_clf_counterexample(refuted) -> None:
-    ce = refuted["eq22.clf"].data["counterexample"]
+def test_eq22_clf_strict_sense_fails_at_rest_away_from_the_target() -> None:
+    # eq22.clf is conditional (Barbalat, tests/test_symbolic_hybrid.py); its strict-CLF example
+    (o,) = run_audit(["eq22.clf"])
+    ce = o.data["strict_clf_counterexample"]
     p, v, w = _state(ce)
     kw = dict(B=np.eye(2), Delta=0.0, Gamma=np.eye(5), nu=1.0, fstar=np.array(ce["fstar"]))
     assert abs(psi_dot_ctrl(p, v, w, _edge(), **kw)) < 1e-12

@@ -12,11 +12,17 @@ import time
 from typing import Any
 
 from .audit import format_table, obligation_ids, run_audit, write_certificate
-from .conditions import delta_lower_bound, psi_condition_margin, psi_condition_matrix
+from .conditions import (
+    delta_lower_bound,
+    delta_threshold,
+    psi_condition_margin,
+    psi_condition_matrix,
+)
 
 __all__ = [
     "cli_main",
     "delta_lower_bound",
+    "delta_threshold",
     "format_table",
     "obligation_ids",
     "psi_condition_margin",

@@ -8,7 +8,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["delta_lower_bound", "psi_condition_margin", "psi_condition_matrix"]
+__all__ = [
+    "delta_lower_bound",
+    "delta_threshold",
+    "psi_condition_margin",
+    "psi_condition_matrix",
+]
 
 
 def _as_square(a: ArrayLike, name: str, k: int) -> NDArray[np.float64]:
@@ -45,8 +50,12 @@ def psi_condition_matrix(
 
     so :math:`Q_i \succeq 0` for every agent is sufficient (not necessary: :math:`y_i` only
     ranges over the column space of :math:`D\phi(p_i)`) for (19).  With
-    :math:`\epsilon = 2\lambda_2` the Schur complement gives
-    :math:`\Delta_i \succeq M^T M / (2\epsilon)`.
+    :math:`c = 2(1+\nu)\lambda_2 - \nu\epsilon > 0` the Schur complement gives exactly
+    :math:`\Delta_i \succeq M^T M / (2c)` (:func:`delta_threshold`); the threshold grows with
+    :math:`\epsilon`, so it is weakest as :math:`\epsilon \to 0`:
+    :math:`\Delta_i \succeq M^T M / (4(1+\nu)\lambda_2)`.  The form
+    :math:`M^T M/(2\epsilon)` is the case :math:`\epsilon = 2\lambda_2`, stricter by the
+    factor :math:`1+\nu`.
 
     Parameters
     ----------
@@ -93,3 +102,29 @@ def delta_lower_bound(Gamma: ArrayLike, nu: float, eps: float) -> NDArray[np.flo
     G = _as_square(Gamma, "Gamma", 5)
     M = (1.0 + nu) * np.eye(5) - G
     return (M.T @ M) / (2.0 * eps)
+
+
+def delta_threshold(
+    Gamma: ArrayLike, nu: float, lam2: float, eps: float = 0.0
+) -> NDArray[np.float64]:
+    r"""The exact threshold of :func:`psi_condition_matrix` on :math:`\Delta_i`.
+
+    For :math:`c = 2(1+\nu)\lambda_2 - \nu\epsilon > 0`, :math:`Q_i \succeq 0` iff
+    :math:`\Delta_i \succeq M^T M / (2c)`, :math:`M = (1+\nu)I - \Gamma` (Schur complement,
+    derived in obligation ``eq19.condition``).  ``eps = 0`` (the default) is the limit
+    :math:`\epsilon \to 0`, the weakest form :math:`M^T M / (4(1+\nu)\lambda_2)`: at that
+    threshold :math:`\dot\Psi \le -\sum_i v_i^T(B_i + B_i^T)v_i`; (19) with some
+    :math:`\epsilon > 0` needs :math:`\Delta_i` above it in the directions where
+    :math:`M^T M \ne 0`.
+
+    Raises
+    ------
+    ValueError
+        If :math:`c \le 0` (then no :math:`\Delta_i` satisfies the condition unless M = 0).
+    """
+    G = _as_square(Gamma, "Gamma", 5)
+    c = 2.0 * (1.0 + nu) * lam2 - nu * eps
+    if not c > 0:
+        raise ValueError(f"eps: need 2(1+nu) lambda2 - nu eps > 0, got {c!r}")
+    M = (1.0 + nu) * np.eye(5) - G
+    return (M.T @ M) / (2.0 * c)

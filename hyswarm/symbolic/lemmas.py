@@ -317,3 +317,48 @@ def schur_threshold() -> Lemma:
         ),
         {"schur": r"Q=T^T\operatorname{diag}(2\Delta-M^TM/c,\ cI)\,T"},
     )
+
+
+def separable_double_sum(summand: Any, j: Any, k: Any, lo: Any, hi: Any) -> Any:
+    """``sum_{j=lo}^{hi} sum_{k=lo}^{hi} summand`` for a polynomial summand, term by term:
+    a term ``c f(j) g(k)`` sums to ``c (sum_j f(j)) (sum_k g(k))`` and a factor free of the
+    index to (hi - lo + 1) times itself.  The sums are returned with the index ``j`` (dummies)."""
+    import sympy as sp
+
+    count = hi - lo + 1
+    total = sp.Integer(0)
+    for term in sp.Add.make_args(sp.expand(summand)):
+        fj, gk, const = sp.Integer(1), sp.Integer(1), sp.Integer(1)
+        for fac in sp.Mul.make_args(term):
+            free = fac.free_symbols
+            if j in free and k in free:
+                raise ValueError(f"not separable: {fac}")
+            if j in free:
+                fj *= fac
+            elif k in free:
+                gk *= fac
+            else:
+                const *= fac
+        sj = sp.Sum(fj, (j, lo, hi)) if fj != 1 else count
+        sk = sp.Sum(gk.subs(k, j), (j, lo, hi)) if gk != 1 else count
+        total += const * sj * sk
+    return total
+
+
+def complete_graph_form() -> Lemma:
+    r"""``(1/2) sum_{j,k <= m} (x_j - x_k)^2 = m sum x_j^2 - (sum x_j)^2`` for symbolic m
+    (the quadratic form of the complete graph K_m; used by ``eq8``)."""
+    import sympy as sp
+
+    m = sp.Symbol("m", integer=True, positive=True)
+    j, k = sp.symbols("j k", integer=True, positive=True)
+    x = sp.Function("x", real=True)
+    lhs = sp.Rational(1, 2) * separable_double_sum((x(j) - x(k)) ** 2, j, k, 1, m)
+    Q, S = sp.Sum(x(j) ** 2, (j, 1, m)), sp.Sum(x(j), (j, 1, m))
+    res = sp.expand(lhs - (m * Q - S**2))
+    return Lemma(
+        "laplacian.complete_graph",
+        "(1/2) sum_{j,k=1}^m (x_j - x_k)^2 = m sum_j x_j^2 - (sum_j x_j)^2 (symbolic m)",
+        res == 0,
+        (f"separable double sum: (1/2) sum_jk (x_j - x_k)^2 = {lhs}", f"minus m Q - S^2: {res}"),
+    )

@@ -56,8 +56,22 @@ def _rk4(f: Any, y0: np.ndarray, t_end: float, dt: float) -> np.ndarray:
     return y
 
 
+def _spectral_experiment(n: int, seed: int, sv: complex, H_mode: Any, *, skip_mean: bool) -> Any:
+    """max |H(L) - sum_k H_mode(lambda_k) P_k| on a random weighted graph at one complex s,
+    relative to max |H(L)| (evidence only: the identity is decided mode by mode in sympy)."""
+    L = _random_laplacian(n, seed)
+    lam_k, V = np.linalg.eigh(L)
+    first = 1 if skip_mean else 0
+    spec = sum(
+        H_mode(sv, lk) * np.outer(V[:, k], V[:, k]) for k, lk in enumerate(lam_k) if k >= first
+    )
+    return L, spec
+
+
 def _eq13_tf() -> Outcome:
     import sympy as sp
+
+    from .lemmas import laplacian_lemmas, spectral_inverse
 
     S = _syms()
     s, lam = S["s"], S["lam"]
@@ -66,21 +80,37 @@ def _eq13_tf() -> Outcome:
     sol = sp.solve(sp.Eq(s * X - x0, -lam * X + s * Z - z0), X)[0]
     free = sp.simplify(sol - s / (s + lam) * Z)
     H = sp.simplify(sol.subs(x0, z0) / Z)
-    ok = sp.simplify(H - s / (s + lam)) == 0
-    L = _random_laplacian(5, 13)
-    lam_k, V = np.linalg.eigh(L)
+    inv = spectral_inverse(s, lam)
+    sums = laplacian_lemmas()["laplacian.sums"]
+    ok = sp.simplify(H - s / (s + lam)) == 0 and inv.ok and sums.ok
     sv = 0.7 + 0.3j
+    L, Hs = _spectral_experiment(5, 13, sv, lambda z, lk: z / (z + lk), skip_mean=False)
     Hm = sv * np.linalg.inv(sv * np.eye(5) + L)
-    Hs = sum(sv / (sv + lk) * np.outer(V[:, k], V[:, k]) for k, lk in enumerate(lam_k))
     err = float(np.abs(Hm - Hs).max())
-    ok = ok and err < 1e-12
+    scale = float(np.abs(Hm).max())
+    evidence = [
+        experiment(
+            "random weighted 5-node graph at s = 0.7+0.3i: s(sI+L)^-1 = spectral sum", err, 0.0,
+            scale=scale, scale_name="max |H_xz(s)| entry", rtol=1e-10,
+        )
+    ]  # fmt: skip
     return Outcome(
         "proved" if ok else "unknown",
         None,
         "Per mode, (13) transforms to sX - x0 = -lambda X + sZ - z0, so X = s/(s+lambda) Z + "
-        f"(x0 - z0)/(s+lambda): H_xz = s(sI+L)^-1 for x(0) = z(0) (free response {free}). "
-        f"Spectral form checked on a random weighted 5-node graph at s = 0.7+0.3i: {err:.1e}.",
-        {"free_response": str(free), "recheck_max_abs_error": err, "latex": {"H_xz": latex(H)}},
+        f"(x0 - z0)/(s+lambda) (free response {free}). For a symmetric L = sum_k lambda_k P_k "
+        "(every n; projector algebra in sympy with a symbolic number of modes), (sI + L)^-1 = "
+        "sum_k P_k/(s + lambda_k), hence H_xz = s(sI+L)^-1 = sum_k s/(s+lambda_k) P_k for x(0) = "
+        "z(0), symbolically in s and lambda; the mode lambda_1 = 0 (P_1 = 11^T/n since L1 = 0) "
+        f"passes the mean. Evidence: a random weighted 5-node graph at s = 0.7+0.3i ({err:.1e}).",
+        {
+            "free_response": str(free),
+            "steps": [*inv.steps, sums.statement],
+            "lemmas": [inv.name, sums.name],
+            "recheck_max_abs_error": err,
+            "evidence": evidence,
+            "latex": {"H_xz": latex(H)},
+        },
     )
 
 
@@ -149,34 +179,50 @@ def _ramp_mode() -> tuple[Any, Any]:
 def _hez_spectral() -> Outcome:
     import sympy as sp
 
+    from .lemmas import laplacian_lemmas, spectral_inverse
+
     S = _syms()
+    s, lam, alpha = S["s"], S["lam"], S["alpha"]
     H, printed = _ramp_mode()
+    G = s**2 / (s + alpha) ** 2
+    inv = spectral_inverse(G, lam)  # (G I + L)^-1 = sum_k P_k/(G + lambda_k)
+    per_mode = sp.simplify(G / (G + lam) - printed)  # H_xz = G (GI + L)^-1, mode by mode
     res = sp.simplify(H - printed)
-    at0 = sp.simplify(H.subs(S["lam"], 0))
-    ok = res == 0 and at0 == 1
-    n, alpha, sv = 6, 0.8, 0.4 + 1.1j
-    L = _random_laplacian(n, 14)
-    G = sv**2 / (sv + alpha) ** 2
-    Hxz = G * np.linalg.inv(G * np.eye(n) + L)
-    Hez = Hxz - np.ones((n, n)) / n
-    lam_k, V = np.linalg.eigh(L)
-    spec = sum(
-        sv**2
-        / ((1 + lk) * sv**2 + 2 * alpha * lk * sv + alpha**2 * lk)
-        * np.outer(V[:, k], V[:, k])
-        for k, lk in enumerate(lam_k)
-        if k > 0
-    )
+    at0 = sp.simplify((G / (G + lam)).subs(lam, 0))
+    sums = laplacian_lemmas()["laplacian.sums"]
+    ok = res == 0 and per_mode == 0 and at0 == 1 and inv.ok and sums.ok
+    n, a_num, sv = 6, 0.8, 0.4 + 1.1j
+    Gv = sv**2 / (sv + a_num) ** 2
+
+    def mode(z: complex, lk: float) -> complex:
+        return z**2 / ((1 + lk) * z**2 + 2 * a_num * lk * z + a_num**2 * lk)
+
+    L, spec = _spectral_experiment(n, 14, sv, mode, skip_mean=True)
+    Hez = Gv * np.linalg.inv(Gv * np.eye(n) + L) - np.ones((n, n)) / n
     err = float(np.abs(Hez - spec).max())
-    ok = ok and err < 1e-12
+    evidence = [
+        experiment(
+            "random weighted 6-node graph, alpha = 0.8, s = 0.4+1.1i: H_xz - 11^T/n = spectral sum",
+            err, 0.0, scale=float(np.abs(Hez).max()) + 1.0 / n,
+            scale_name="max |H_ez(s)| entry + 1/n", rtol=1e-10,
+        )
+    ]  # fmt: skip
     return Outcome(
         "proved" if ok else "unknown",
         None,
-        "Per mode G/(G + lambda) with G = s^2/(s+alpha)^2 simplifies to s^2/((1+lambda)s^2 + "
-        f"2 alpha lambda s + alpha^2 lambda) (residual {res}); the mode lambda_1 = 0 gives {at0}, "
-        "which the subtracted (1/n)11^T = P_1 cancels. Random weighted 6-node graph, alpha = 0.8, "
-        f"s = 0.4+1.1i: matrix H_xz - 11^T/n equals the spectral sum to {err:.1e}.",
-        {"recheck_max_abs_error": err, "latex": {"H_ez_mode": latex(printed)}},
+        "For a symmetric L = sum_k lambda_k P_k (every n; sympy projector algebra with a symbolic "
+        "number of modes), (G I + L)^-1 = sum_k P_k/(G + lambda_k), so H_xz = G(GI + L)^-1 = "
+        "sum_k G/(G + lambda_k) P_k. With G = s^2/(s+alpha)^2, G/(G+lambda) - s^2/((1+lambda)s^2 + "
+        f"2 alpha lambda s + alpha^2 lambda) = {per_mode} (sympy, symbolic s, lambda, alpha; model "
+        f"residual {res}); the mode lambda_1 = 0 gives {at0}, and P_1 = 11^T/n (L1 = 0), which the "
+        f"subtracted (1/n)11^T cancels. Evidence: a random weighted 6-node graph ({err:.1e}).",
+        {
+            "steps": [*inv.steps, f"G/(G+lambda) - printed = {per_mode}", sums.statement],
+            "lemmas": [inv.name, sums.name],
+            "recheck_max_abs_error": err,
+            "evidence": evidence,
+            "latex": {"H_ez_mode": latex(printed)},
+        },
     )
 
 

@@ -15,8 +15,13 @@ from typing import Any
 import numpy as np
 
 from . import numeric as nm
-from ._spec import Outcome, Spec, latex
-from .conditions import delta_lower_bound, psi_condition_margin
+from ._spec import Outcome, Spec, experiment, latex
+from .conditions import (
+    delta_lower_bound,
+    delta_threshold,
+    psi_condition_margin,
+    psi_condition_matrix,
+)
 from .obl_decrease import eq19_counterexample
 
 SECTION = "section5"
@@ -195,99 +200,181 @@ def _inside_outside_samples(
 
 CONDITION_LATEX = (
     r"\begin{bmatrix}2\Delta_i & -M^T\\ -M & (2(1+\nu)\lambda_2-\nu\epsilon)I_5\end{bmatrix}"
-    r"\succeq0,\quad M=(1+\nu)I-\Gamma,\quad \gamma=0,\ \dot f^*=0,\ \textstyle\sum_iw_i(0)=0"
+    r"\succeq0\iff\Delta_i\succeq\frac{M^TM}{2(2(1+\nu)\lambda_2-\nu\epsilon)},\quad"
+    r"M=(1+\nu)I-\Gamma,\quad\text{weakest }(\epsilon\to0):\ \Delta_i\succeq"
+    r"\frac{M^TM}{4(1+\nu)\lambda_2},\quad \gamma=0,\ \dot f^*=0,\ \textstyle\sum_iw_i(0)=0"
 )
 CONDITION = (
     "Q_i = [[2 Delta_i, -M^T], [-M, (2(1+nu) lambda2 - nu eps) I5]] >= 0 for every agent i, "
-    "M = (1+nu)I - Gamma (with eps = 2 lambda2: Delta_i >= M^T M / (2 eps)); gamma = 0; "
-    "f* constant; sum_i w_i(0) = 0"
+    "M = (1+nu)I - Gamma, i.e. (Schur, c = 2(1+nu) lambda2 - nu eps > 0) Delta_i >= M^T M/(2c); "
+    "weakest as eps -> 0: Delta_i >= M^T M/(4(1+nu) lambda2) (the eps = 2 lambda2 form "
+    "M^T M/(2 eps) = M^T M/(4 lambda2) is stricter by 1+nu); gamma = 0; f* constant; "
+    "sum_i w_i(0) = 0; lambda2 > 0"
+)
+SWITCHED_CONDITION = (
+    CONDITION.replace(
+        "lambda2 > 0", "lambda2 > 0 the smallest algebraic connectivity over the graphs visited"
+    )
+    + "; Gamma > 0 (so that Psi bounds the state, eq18.radial)"
 )
 
 
-def _eq19_condition() -> Outcome:
+def _threshold_derivation() -> dict[str, Any]:
+    """Exact threshold of the (19) condition: Schur complement, its dependence on eps, its limit."""
+    import sympy as sp
+
+    from .lemmas import schur_threshold
+
+    nu, lam2, eps = (sp.Symbol(s_, positive=True) for s_ in ("nu", "lambda_2", "epsilon"))
+    c = 2 * (1 + nu) * lam2 - nu * eps
+    factor = 1 / (2 * c)  # Delta_i >= factor * M^T M
+    grows = sp.simplify(sp.diff(factor, eps) - nu / (2 * c**2)) == 0  # > 0: increasing in eps
+    weakest = sp.limit(factor, eps, 0, "+")
+    at_2lam2 = sp.simplify(factor.subs(eps, 2 * lam2))
+    ratio = sp.simplify(at_2lam2 / weakest)
+    eps_max = sp.solve(sp.Eq(c, 0), eps)[0]
+    schur = schur_threshold()
+    ok = (
+        schur.ok
+        and grows
+        and sp.simplify(weakest - 1 / (4 * (1 + nu) * lam2)) == 0
+        and sp.simplify(at_2lam2 - 1 / (2 * (2 * lam2))) == 0
+        and sp.simplify(ratio - (1 + nu)) == 0
+    )
+    return {
+        "ok": bool(ok),
+        "lemma": schur,
+        "steps": [
+            *schur.steps,
+            f"c = 2(1+nu) lambda2 - nu eps > 0 iff eps < {eps_max}",
+            f"threshold factor 1/(2c); d/d eps = nu/(2c^2) > 0: {grows} (weakest as eps -> 0)",
+            f"eps -> 0+: 1/(2c) -> {weakest}; eps = 2 lambda2: {at_2lam2} = 1/(2 eps); ratio {ratio}",
+        ],
+        "latex": {"weakest": latex(weakest), "eps_2lambda2": latex(at_2lam2)},
+    }
+
+
+def _per_agent_identity() -> tuple[bool, Any]:
+    """Per-agent summand of Psidot + W + sum z^T Q z (gamma = 0, f* constant, sum e = 0).
+
+    By eq19.psidot, Psidot = sum_i [-v^T(B+B^T)v - 2 y^T Delta y + 2 e^T M y] - 2(1+nu) e^T(L(x)I)e;
+    the per-agent remainder must be 2(1+nu) lambda2 |e_i|^2, for generic agent symbols (so for
+    every n: the sum over agents is linear)."""
     import sympy as sp
 
     from .models import sym_matrix
 
-    # Abstract per-agent vectors: y_i = Dphi(p_i) v_i and e_i (eq19.psidot expresses Psidot in
-    # them); gamma = 0, f* constant and sum e = 0 (e_1 = -e_0) remove the other terms.
-    nu, eps, a = (
-        sp.Symbol("nu", positive=True),
-        sp.Symbol("epsilon", positive=True),
-        sp.Symbol("a", positive=True),
-    )
-    lam2 = 2 * a  # the one-edge graph with weight a
-    v = [sp.Matrix(sp.symbols(f"vx{i} vy{i}", real=True)) for i in range(2)]
-    y = [sp.Matrix(sp.symbols(f"y{i}_0:5", real=True)) for i in range(2)]
-    e0 = sp.Matrix(sp.symbols("e0_0:5", real=True))
-    e = [e0, -e0]
-    B = [sym_matrix(f"B{i}", 2) for i in range(2)]
-    Dl = [sym_matrix(f"Delta{i}", 5, symmetric=True) for i in range(2)]
+    nu, eps, lam2 = (sp.Symbol(s_, positive=True) for s_ in ("nu", "epsilon", "lambda_2"))
+    v = sp.Matrix(sp.symbols("v_x v_y", real=True))
+    y = sp.Matrix(sp.symbols("y_0:5", real=True))
+    e = sp.Matrix(sp.symbols("e_0:5", real=True))
+    B = sym_matrix("B", 2)
+    Dl = sym_matrix("Delta", 5, symmetric=True)
     M = (1 + nu) * sp.eye(5) - sym_matrix("Gamma", 5, symmetric=True)
-    Le = [a * (e[0] - e[1]), a * (e[1] - e[0])]
-    psidot = sum(
-        (-v[i].T * (B[i] + B[i].T) * v[i] - 2 * y[i].T * Dl[i] * y[i] + 2 * e[i].T * M * y[i]
-         - 2 * (1 + nu) * e[i].T * Le[i])[0]
-        for i in range(2)
-    )  # fmt: skip
-    W = sum((v[i].T * (B[i] + B[i].T) * v[i])[0] + nu * eps * (e[i].T * e[i])[0] for i in range(2))
-    quad = sp.Integer(0)
-    for i in range(2):
-        z = y[i].col_join(e[i])
-        Q = sp.BlockMatrix(
-            [[2 * Dl[i], -M.T], [-M, (2 * (1 + nu) * lam2 - nu * eps) * sp.eye(5)]]
-        ).as_explicit()
-        quad += (z.T * Q * z)[0]
-    lap_gap = sum((e[i].T * Le[i])[0] for i in range(2)) - lam2 * sum(
-        (e[i].T * e[i])[0] for i in range(2)
-    )
-    identity = sp.expand(psidot + W + quad + 2 * (1 + nu) * lap_gap)
-    lap_gap0 = sp.expand(lap_gap)
-    ok = identity == 0 and lap_gap0 == 0
-    # Courant-Fischer on larger graphs: e^T L e >= lambda2 |e|^2 when sum e = 0
+    agent = (-v.T * (B + B.T) * v - 2 * y.T * Dl * y + 2 * e.T * M * y)[0]
+    W = (v.T * (B + B.T) * v)[0] + nu * eps * (e.T * e)[0]
+    z = y.col_join(e)
+    Q = sp.BlockMatrix([[2 * Dl, -M.T], [-M, (2 * (1 + nu) * lam2 - nu * eps) * sp.eye(5)]])
+    quad = (z.T * Q.as_explicit() * z)[0]
+    rem = sp.expand(agent + W + quad - 2 * (1 + nu) * lam2 * (e.T * e)[0])
+    return rem == 0, rem
+
+
+def _cf_experiment() -> list[dict[str, Any]]:
+    """Courant-Fischer on 20 random 8-node graphs (evidence; the step is the symbolic lemma)."""
     rng = np.random.default_rng(20)
-    cf = np.inf
+    worst, scale = np.inf, 1.0
     for _ in range(20):
         n = 8
         Wt = np.triu(rng.uniform(size=(n, n)) * (rng.uniform(size=(n, n)) < 0.6), 1)
         Wt = Wt + Wt.T + np.diag(np.ones(n - 1), 1) + np.diag(np.ones(n - 1), -1)
         Lr = np.diag(Wt.sum(1)) - Wt
-        l2 = np.linalg.eigvalsh(Lr)[1]
+        lam = np.linalg.eigvalsh(Lr)
         en = rng.normal(size=(n, 5))
         en -= en.mean(axis=0)
-        cf = min(cf, float(np.sum(en * (Lr @ en)) - l2 * np.sum(en * en)))
-    # inside / outside
+        gap = float(np.sum(en * (Lr @ en)) - lam[1] * np.sum(en * en))
+        if gap < worst:
+            worst, scale = gap, float(lam[-1] * np.sum(en * en))
+    return [
+        experiment(
+            "e^T(L(x)I)e - lambda2|e|^2 >= 0, sum e = 0, 20 random 8-node graphs", worst, 0.0,
+            scale=scale, scale_name="lambda_max |e|^2", rtol=1e-12, kind="at_least",
+        )
+    ]  # fmt: skip
+
+
+def _eq19_condition() -> Outcome:
+    from .lemmas import laplacian_lemmas
+
+    agent_ok, rem = _per_agent_identity()
+    cf = laplacian_lemmas()["laplacian.courant_fischer"]
+    thr = _threshold_derivation()
+    ok = agent_ok and cf.ok and thr["ok"]
+    # evidence: inside / outside at eps = 2 lambda2 and at the weakest threshold, the eq19 state
     nu_n, lam2_n = 0.5, 4.0
     G = np.diag([1.0, 2.0, 0.5, 3.0, 1.2])
     eps_n = 2 * lam2_n
     Din = delta_lower_bound(G, nu_n, eps_n) + 1e-6 * np.eye(5)
     margin_in = psi_condition_margin(Din, G, nu_n, lam2_n, eps_n)
+    D_weak = delta_threshold(G, nu_n, lam2_n)
+    qscale = float(np.abs(psi_condition_matrix(D_weak, G, nu_n, lam2_n, 0.0)).max())
+    margin_weak = psi_condition_margin(D_weak, G, nu_n, lam2_n, 0.0)
+    margin_below = psi_condition_margin((1 - 1e-3) * D_weak, G, nu_n, lam2_n, 0.0)
     margin_out = psi_condition_margin(np.zeros((5, 5)), G, nu_n, lam2_n, eps_n)
     gap_in, _ = _inside_outside_samples(Din, seed=1, n_samples=80)
     ce = eq19_counterexample()
-    ok = ok and cf >= -1e-9 and margin_in >= 0 and gap_in <= 1e-12 and margin_out < 0
-    ok = ok and ce["psi_dot"] > ce["bound_eps0"]
+    evidence = [
+        *_cf_experiment(),
+        experiment("inside: margin of Q at Delta = M^TM/(2eps) + 1e-6 I, eps = 2 lambda2",
+                   margin_in, 0.0, scale=qscale, scale_name="max |Q| entry", rtol=1e-12,
+                   kind="at_least"),
+        experiment("weakest threshold M^TM/(4(1+nu)lambda2), eps -> 0: margin of Q >= 0",
+                   margin_weak, 0.0, scale=qscale, scale_name="max |Q| entry", rtol=1e-12,
+                   kind="at_least"),
+        experiment("just below it ((1 - 1e-3) M^TM/(4(1+nu)lambda2)): margin of Q < 0",
+                   margin_below, 0.0, scale=qscale, scale_name="max |Q| entry", rtol=-1e-9,
+                   kind="at_most"),
+        experiment("inside: max (Psidot - bound)/scale over 80 random states", gap_in, 0.0,
+                   scale=1.0, scale_name="max(1, |Psidot|, |bound|) per state", rtol=1e-12,
+                   kind="at_most"),
+        experiment("outside: Delta = 0 gives a negative margin", margin_out, 0.0,
+                   scale=qscale, scale_name="max |Q| entry", rtol=-1e-9, kind="at_most"),
+        experiment("outside: eq19 counterexample violates the bound", ce["psi_dot"], ce["bound_eps0"],
+                   scale=max(1.0, abs(ce["bound_eps0"])), scale_name="max(1, |bound|)",
+                   rtol=-1e-9, kind="at_least"),
+    ]  # fmt: skip
     return Outcome(
         "conditional" if ok else "unknown",
         CONDITION,
-        "With gamma = 0, constant f* and sum e = 0 the derived Psidot gives the identity "
-        "Psidot + W = -sum_i z_i^T Q_i z_i - 2(1+nu)(e^T L e - lambda2 |e|^2), z_i = (Dphi_i v_i, e_i) "
-        f"(sympy, generic gains, 2 agents, y_i and e_i free: remainder {identity}); e^T L e >= lambda2|e|^2 for "
-        f"sum e = 0 (Courant-Fischer; min gap on 20 random 8-node graphs {cf:.2e}), hence Q_i >= 0 "
-        "suffices (not necessary: y_i only spans range Dphi(p_i)). Inside: n = 4 complete, nu = 0.5, "
-        f"Gamma = diag(1,2,.5,3,1.2), Delta = M^TM/(2eps) + 1e-6 I (margin {margin_in:.1e}): max "
-        f"(Psidot - bound)/scale over 80 random states = {gap_in:.2e} <= 0. Outside: Delta = 0 "
-        f"(margin {margin_out:.2f}) and the eq19 counterexample violates it. For a radius graph "
-        "the identity holds at each instant with L(t), so lambda2 must be the smallest over the "
-        "graphs visited; a disconnection (lambda2 = 0) voids it (the e-block becomes -nu eps I).",
+        "With gamma = 0, constant f* and sum e = 0, eq19.psidot gives Psidot = sum_i[-v^T(B+B^T)v "
+        "- 2y^T Delta y + 2e^T M y] - 2(1+nu) e^T(L(x)I)e; per agent (generic symbols, so for every "
+        f"n) Psidot_i + W_i + z_i^T Q_i z_i = 2(1+nu) lambda2 |e_i|^2 (sympy remainder {rem}), "
+        "z_i = (Dphi_i v_i, e_i), hence Psidot + W = -sum_i z_i^T Q_i z_i - 2(1+nu)(e^T(L(x)I)e - "
+        "lambda2|e|^2) <= -sum_i z_i^T Q_i z_i by Courant-Fischer on each of the 5 columns of e "
+        "(orthogonal to 1 since sum e = 0; lemma for symbolic n), so Q_i >= 0 suffices (not "
+        "necessary: y_i only spans range Dphi(p_i)). Exact threshold (Schur complement in sympy, "
+        "any dimension): Q_i >= 0 iff Delta_i >= M^T M/(2(2(1+nu)lambda2 - nu eps)), increasing in "
+        "eps, so weakest as eps -> 0: Delta_i >= M^T M/(4(1+nu)lambda2); eps = 2 lambda2 gives "
+        "M^T M/(2 eps), stricter by 1+nu; the minimiser e = M y/c shows that any Delta_i below it "
+        "in one direction makes Q_i indefinite. For a radius graph the identity holds at each "
+        "instant with L(t), so lambda2 must be the smallest over the graphs visited; a "
+        "disconnection (lambda2 = 0) voids it (the e-block becomes -nu eps I). Numeric experiments "
+        f"(evidence only): margin inside {margin_in:.1e}, at the weakest threshold "
+        f"{margin_weak:.1e}, 0.1% below it {margin_below:.1e}, Delta = 0 {margin_out:.2f}.",
         {
-            "condition_latex": r"\begin{bmatrix}2\Delta_i & -M^T\\ -M & (2(1+\nu)\lambda_2-\nu\epsilon)I\end{bmatrix}\succeq0,\ M=(1+\nu)I-\Gamma",
+            "steps": [f"per-agent identity remainder: {rem}", cf.statement, *thr["steps"]],
+            "lemmas": [cf.name, thr["lemma"].name],
+            "threshold": "Delta_i >= M^T M / (2(2(1+nu) lambda2 - nu eps)); eps -> 0: M^T M / (4(1+nu) lambda2)",
+            "condition_latex": CONDITION_LATEX,
+            "evidence": evidence,
             "inside": {"nu": nu_n, "lambda2": lam2_n, "eps": eps_n, "Gamma_diag": [1.0, 2.0, 0.5, 3.0, 1.2],
                        "Delta": Din, "margin": margin_in, "max_scaled_gap": gap_in},
-            "outside": {"Delta": 0.0, "margin": margin_out},
+            "outside": {"Delta": 0.0, "margin": margin_out, "below_weakest_margin": margin_below},
             "latex": {
-                "condition": r"\begin{bmatrix}2\Delta_i & -M^T\\ -M & (2(1+\nu)\lambda_2-\nu\epsilon)I\end{bmatrix}\succeq0",
-                "schur": r"\epsilon=2\lambda_2:\ \Delta_i\succeq\frac{M^TM}{2\epsilon}",
+                "condition": CONDITION_LATEX,
+                "schur": r"\Delta_i\succeq\frac{M^TM}{2(2(1+\nu)\lambda_2-\nu\epsilon)}\ "
+                r"\xrightarrow{\epsilon\to0}\ \frac{M^TM}{4(1+\nu)\lambda_2}",
+                **thr["latex"],
             },
         },
     )  # fmt: skip

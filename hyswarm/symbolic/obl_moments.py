@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ._spec import Outcome, Spec, latex
+from ._spec import Outcome, Spec, experiment, latex
 
 SECTION = "section3"
 
@@ -102,9 +102,15 @@ def _eq9() -> Outcome:
         "Mxy": m["mux"] * m["muy"] + (a1 - a2) * 0.5 * s2,
     }
     err = max(abs(pred[k] - m[k]) for k in pred)
-    ok = ok and err < 1e-12 * max(1.0, abs(m["M2x"]))
+    scale = max(abs(m[k]) for k in ("M2x", "Mxy", "M2y"))
+    evidence = [
+        experiment(
+            "random 11-point cloud matches (9)", err, 0.0,
+            scale=scale, scale_name="max |second moment| of the cloud", rtol=1e-10,
+        )
+    ]  # fmt: skip
     return Outcome(
-        "proved" if ok else "refuted",
+        "proved" if ok else "unknown",
         None,
         "Substituting p = mu + R(theta) r with E[x_rel] = E[y_rel] = 0, E[x_rel y_rel] = 0 (4) and "
         "E[x_rel^2] = a1, E[y_rel^2] = a2 (7) into (3) reproduces (9): every residual simplifies "
@@ -117,6 +123,7 @@ def _eq9() -> Outcome:
             ],
             "residuals": {k: str(v) for k, v in residuals.items()},
             "recheck_max_abs_error": err,
+            "evidence": evidence,
             "latex": {k: latex(v) for k, v in printed.items()},
         },
     )
@@ -170,41 +177,68 @@ def _eq6() -> Outcome:
     )
 
 
-def _eq8() -> Outcome:
-    import sympy as sp
-
-    ok = True
-    for n in range(2, 7):
-        x = sp.symbols(f"x0:{n}", real=True)
-        na1 = sum(xi**2 for xi in x)  # n * a1 (7)
-        ok &= sp.expand(na1 - x[0] ** 2 - sum(xi**2 for xi in x[1:])) == 0
-        # sharper: with sum x = 0, n(n-1)a1 - n x0^2 = sum_{1<=j<k}(x_j - x_k)^2
-        x0 = -sum(x[1:])
-        lhs = (n - 1) * (x0**2 + sum(xi**2 for xi in x[1:])) - n * x0**2
-        sos = sum((x[j] - x[k]) ** 2 for j in range(1, n) for k in range(j + 1, n))
-        ok &= sp.expand(lhs - sos) == 0
+def _eq8_experiment() -> tuple[float, float, list[dict[str, Any]]]:
+    """Random centred clouds (n = 2, 5, 20) and the tight configuration: evidence for eq8."""
     rng = np.random.default_rng(8)
     worst = 0.0
     for n in (2, 5, 20):
         r = rng.normal(size=(200, n))
         r -= r.mean(axis=1, keepdims=True)
         a1 = (r**2).mean(axis=1)
-        worst = max(worst, float(np.max(np.abs(r).max(axis=1) / np.sqrt(n * a1))))
+        worst = max(worst, float(np.max(np.abs(r).max(axis=1) / np.sqrt((n - 1) * a1))))
     n = 6
     tight = np.array([1.0] + [-1.0 / (n - 1)] * (n - 1))
     ratio = float(np.abs(tight).max() / math.sqrt((n - 1) * (tight**2).mean()))
-    ok = ok and worst <= 1.0 and abs(ratio - 1.0) < 1e-12
+    ev = [
+        experiment("random clouds: max |x_i|/sqrt((n-1) a1) <= 1", worst, 1.0,
+                   scale=1.0, scale_name="the bound (ratio 1)", rtol=1e-12, kind="at_most"),
+        experiment("one point at 1, n-1 at -1/(n-1) attains sqrt((n-1) a1)", ratio, 1.0,
+                   scale=1.0, scale_name="the bound (ratio 1)", rtol=1e-12),
+    ]  # fmt: skip
+    return worst, ratio, ev
+
+
+def _eq8() -> Outcome:
+    import sympy as sp
+
+    from .lemmas import complete_graph_form
+
+    n = sp.Symbol("n", integer=True, positive=True)
+    Q, S, xn = sp.symbols("Q S x_n", real=True)
+    j = sp.Symbol("j", integer=True, positive=True)
+    x = sp.Function("x", real=True)
+    # relabel so that the agent is i = n; Q = sum_{j<n} x_j^2, S = sum_{j<n} x_j
+    # (a) n a1 - x_n^2 = sum_{j<n} x_j^2 >= 0
+    rest = x(j) ** 2
+    ok_a = bool(rest.is_nonnegative)
+    # (b) sum_j x_j = 0 => x_n = -S;  n(n-1) a1 - n x_n^2 = (n-1)(Q + S^2) - n S^2 = (n-1)Q - S^2
+    lhs = sp.expand((n - 1) * (Q + xn**2) - n * xn**2).subs(xn, -S)
+    ok_b = sp.expand(lhs - ((n - 1) * Q - S**2)) == 0
+    # (c) (n-1)Q - S^2 = (1/2) sum_{j,k<n} (x_j - x_k)^2 >= 0 (complete graph on the other n-1)
+    cg = complete_graph_form()
+    ok_c = cg.ok and bool((sp.Rational(1, 2) * (x(j) - x(n)) ** 2).is_nonnegative)
+    ok = ok_a and ok_b and ok_c
+    worst, ratio, evidence = _eq8_experiment()
     return Outcome(
         "proved" if ok else "unknown",
         None,
-        "n a1 = sum_j (x_j^rel)^2 >= (x_i^rel)^2, so |x_i^rel| <= sqrt(n a1) (same for y): the "
-        "spanning rectangle holds (identities checked by sympy for n = 2..6). Not tight: since "
-        "sum_j x_j^rel = 0, n(n-1)a1 - n x_i^2 = sum_{j<k, j,k != i}(x_j - x_k)^2 >= 0 gives "
-        "|x_i^rel| <= sqrt((n-1)a1), attained by one point at 1 and n-1 at -1/(n-1); random "
-        f"clouds reach at most {worst:.3f} of sqrt(n a1).",
+        "For every n (sympy, symbolic n): n a1 = sum_j (x_j^rel)^2 = (x_i^rel)^2 + sum_{j != i} "
+        "(x_j^rel)^2 >= (x_i^rel)^2, so |x_i^rel| <= sqrt(n a1) (same for y): the spanning "
+        "rectangle holds. Not tight: since sum_j x_j^rel = 0, n(n-1)a1 - n x_i^2 = (n-1)Q - S^2 "
+        "= (1/2) sum_{j,k != i}(x_j - x_k)^2 >= 0 (Q, S: sum of squares and sum of the other n-1, "
+        "the complete-graph quadratic form) gives |x_i^rel| <= sqrt((n-1)a1), attained by one point "
+        f"at 1 and n-1 at -1/(n-1). Evidence: random clouds reach {worst:.3f} of sqrt((n-1) a1); "
+        f"the tight configuration {ratio:.12f}.",
         {
             "sharper_bound": "|x_i^rel| <= sqrt((n-1) a1)",
+            "steps": [
+                f"(a) n a1 - x_i^2 = sum_(j != i) x_j^2, summand >= 0: {ok_a}",
+                f"(b) with x_i = -S: n(n-1)a1 - n x_i^2 = {lhs}: {ok_b}",
+                f"(c) {cg.statement}: {cg.ok}",
+            ],
+            "lemmas": [cg.name],
             "recheck_max_ratio": worst,
+            "evidence": evidence,
             "latex": {"bound": r"|x_i^{rel}| \le \sqrt{(n-1)a_1} \le \sqrt{n a_1}"},
         },
     )
