@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _io, safety
+from . import _io, safety, target
 from .hybrid import Event, chattering, events_from_array, events_to_array, mode_events
 from .verdict import Check
 
@@ -34,8 +34,8 @@ __all__ = ["PSI_RTOL", "XI_TOL", "Trace", "psi_rise", "trace_checks"]
 Array = NDArray[np.float64]
 
 XI_TOL = 0.05
-"""Default final-Ξ tolerance of ``sim.final-xi`` (``Ξ <= 0.05``: the Γ-weighted moment error
-norm is below 0.22); callers with other scales pass ``xi_tol``."""
+"""Final-Ξ reference value of the ``sim.final-xi`` info row (it no longer decides: the target
+is judged in shape space by ``sim.target-reached``, :mod:`hyswarm.target`)."""
 
 PSI_RTOL = 1e-9
 """A rise of Ψ below ``PSI_RTOL * max(Ψ on the interval, 1)`` is round-off, not a rise."""
@@ -226,8 +226,13 @@ def trace_checks(
     * ``sim.chattering``: no agent switches more than ``sim.chatter_count`` times within ``sim.chatter_window``.
     * ``sim.finite``: the state stayed finite (else inconclusive: the run stopped).
     * ``sim.connectivity``: λ2 of the communication graph > 0 at every recorded sample.
-    * ``sim.final-xi``: final Ξ <= ``xi_tol`` (inconclusive when the run ends
-      less than ``settle_time`` after the reference stops moving).
+    * ``sim.collision``, ``sim.clearance``, ``sim.shell-guards``: between samples
+      (:func:`hyswarm.safety.safety_checks`).
+    * ``sim.target-reached``: the final formation in shape space, centre in metres, axes
+      relative, θ in radians (:func:`hyswarm.target.target_check`; inconclusive when the
+      run ends less than ``settle_time`` after the reference stops moving).
+    * ``sim.final-xi`` (info): final Ξ against ``xi_tol``; ``sim.moment-conditioning``
+      (info): the audit finding that raw moments are ill-conditioned away from the origin.
     """
     s = trace.summary()
     m = trace.meta
@@ -280,15 +285,13 @@ def trace_checks(
         out.append(Check("sim.connectivity", "communication graph connected", "pass", lm,
                          f"lambda2 >= {lm:.6g}" if lm is not None else
                          "connected at every recorded sample (lambda2 not computed)"))  # fmt: skip
-    last_move = config.reference.waypoints[-1].t
+    out.append(target.target_check(trace.t, trace.f, config, settle_time=settle_time))
     xi_end = s["Xi"]
-    if s["t_final"] - last_move < settle_time or not math.isfinite(xi_end):
-        out.append(Check("sim.final-xi", "final target reached", "inconclusive",
-                         None if not math.isfinite(xi_end) else xi_tol - xi_end,
-                         f"run ends at t = {s['t_final']:.6g}, less than {settle_time:g} s after "
-                         f"the reference settles (t = {last_move:g}); Xi = {xi_end:.6g}"))  # fmt: skip
-    else:
-        out.append(Check("sim.final-xi", "final target reached",
-                         "pass" if xi_end <= xi_tol else "fail", xi_tol - xi_end,
-                         f"final Xi = {xi_end:.6g} vs tolerance {xi_tol:g}"))  # fmt: skip
+    out.append(Check("sim.final-xi", "final Xi (informational)", "info",
+                     xi_tol - xi_end if math.isfinite(xi_end) else None,
+                     f"final Xi = {xi_end:.6g} (tolerance {xi_tol:g} no longer decides: Xi is on "
+                     "raw moments and scales with Gamma; the target is judged in shape space "
+                     "by sim.target-reached)", {}, "simulation"))  # fmt: skip
+    if trace.f.size:
+        out.append(target.moment_conditioning_check(trace.f[-1], config, xi_tol=xi_tol))
     return out

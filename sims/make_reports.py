@@ -19,7 +19,8 @@ from types import SimpleNamespace
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = {  # paths relative to the repository root (the script runs from there)
     "paper_fig4_7": Path("sims/paper_fig4_7.toml"),
-    "paper_fig4_7_pass": Path("sims/paper_fig4_7_pass.toml"),
+    "paper_fig4_7_certified": Path("sims/paper_fig4_7_certified.toml"),
+    "formation_pass": Path("sims/formation_pass.toml"),
     "paper_fig1_2": Path("sims/paper_fig1_2.toml"),
 }
 

@@ -225,7 +225,7 @@ def test_validate_small_passing_scenario_all_pieces() -> None:
     v = run(cfg, settings=Settings.for_mode(True, perturbations=2, workers=1))
     ids = {c.id for c in v.result.checks}
     for want in ("gains.B", "graph.initial", "gains.psi_decrease", "sim.psi-decrease",
-                 "sim.final-xi", "estimator.tracking", "perturbed.batch", "audit.eq19"):  # fmt: skip
+                 "sim.target-reached", "estimator.tracking", "perturbed.batch", "audit.eq19"):  # fmt: skip
         assert want in ids, want
     bad = [(c.id, c.detail) for c in v.result.checks if c.status not in ("pass", "info")]
     assert v.result.verdict == "pass", bad
@@ -266,7 +266,10 @@ def test_cli_json_verdict_and_trace(tmp_path: Path) -> None:
     assert "graph.initial" in failing
     # info rows (claims not relied on) are counted apart and never decide the verdict
     info = [c for c in doc["checks"] if c["status"] == "info"]
-    assert info and all(c["id"].startswith("audit.") for c in info)
+    assert info and all(
+        c["id"].startswith("audit.") or c["id"] in ("sim.final-xi", "sim.moment-conditioning")
+        for c in info
+    )
     assert (tmp_path / doc["meta"]["trace"]).exists()
 
 

@@ -152,7 +152,7 @@ RELEVANCE: dict[str, tuple[Relevance, str]] = {
     "eq23": (_eq19, "info:gains.psi_decrease"),
     "eq24": (_avoid, "info:gains.psi_decrease"),
     "hybrid.switching": (_avoid, "fail"),
-    "eq22.clf": (_avoid, "info:sim.final-xi (convergence is shown by simulation only)"),
+    "eq22.clf": (_avoid, "info:sim.target-reached (convergence is shown by simulation only)"),
 }
 """Obligation id -> (relevance test, what a refutation means for a gain set relying on it)."""
 

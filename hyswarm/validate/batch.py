@@ -92,7 +92,8 @@ def _one_perturbed(args: tuple[Config, int, Settings]) -> dict[str, Any]:
     )
     checks = trace_checks(tr, config)
     if horizon < config.sim.t_end:  # a shortened run says nothing about the final target
-        checks = [c for c in checks if c.id != "sim.final-xi"]
+        checks = [c for c in checks if c.id not in ("sim.final-xi", "sim.target-reached")]
+    checks = [c for c in checks if c.status != "info"]  # info rows never decide
     summ = tr.summary()
     return {
         "k": k,
