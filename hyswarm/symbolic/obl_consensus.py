@@ -342,14 +342,47 @@ def _eq14_hurwitz() -> Outcome:
     )
 
 
-def _eq14_steady() -> Outcome:
+def parabola_sources() -> dict[str, Any]:
+    """Which references give (14) a three-pole input in the non-mean modes (sympy).
+
+    The t^2 part of z_i = phi(p_i(t)) leaves the error L^+ zdd / alpha^2 only through its
+    components orthogonal to 1 (P_k 1 = 0 for k > 1, laplacian.sums).  Rigid translation
+    p_i = r_i + mu0 + c t gives the same zdd_i for every agent (the mean mode: no error); a
+    uniform expansion p_i = mu + (1 + beta t) r_i (axis lengths sqrt(a1), sqrt(a2) growing
+    linearly) gives zdd_i = 2 beta^2 [0, 0, x_i^2, x_i y_i, y_i^2] in relative coordinates,
+    which differs between agents: a parabola error c_k/(alpha^2 lambda_k) per mode.
+    """
     import sympy as sp
 
-    S = _syms()
-    _, H = _ramp_mode()
-    fv = _final_values(H, 3)
-    pred3 = S["c"] / (S["alpha"] ** 2 * S["lam"])
-    ok = fv[0] == 0 and fv[1] == 0 and sp.simplify(fv[2] - pred3) == 0
+    from .models import phi_sym
+
+    t, beta = sp.symbols("t beta", real=True)
+    rx, ry, m0x, m0y, cx, cy = sp.symbols("r_x r_y mu0_x mu0_y c_x c_y", real=True)
+    r = sp.Matrix([rx, ry])
+    trans = sp.expand(phi_sym(r + sp.Matrix([m0x + cx * t, m0y + cy * t])).diff(t, 2))
+    expand = sp.expand(phi_sym(sp.Matrix([m0x, m0y]) + (1 + beta * t) * r).diff(t, 2))
+    trans_agent_free = not (trans.free_symbols & {rx, ry})
+    expand_agent_dep = bool(expand.free_symbols & {rx, ry})
+    expected_expand = 2 * beta**2 * sp.Matrix([0, 0, rx**2, rx * ry, ry**2])
+    ok = (
+        trans_agent_free
+        and expand_agent_dep
+        and sp.expand(expand - expected_expand) == sp.zeros(5, 1)
+    )
+    return {
+        "ok": bool(ok),
+        "translation_zdd": [str(v) for v in trans],
+        "expansion_zdd": [str(v) for v in expand],
+        "steps": [
+            f"rigid translation: zdd_i = {list(trans)}, the same for every agent (mean mode): no "
+            "parabola error",
+            f"uniform expansion (1 + beta t) r_i: zdd_i = {list(expand)}, different per agent: "
+            "error L^+ zdd / alpha^2",
+        ],
+    }
+
+
+def _hez_steady_experiment() -> list[dict[str, Any]]:
     lam, alpha = 1.5, 0.7
     # one mode, input z = t^2/2 (three poles): (1+lam) edd + 2 alpha lam ed + alpha^2 lam e = zdd = 1
 
@@ -368,26 +401,55 @@ def _eq14_steady() -> Outcome:
 
     yT = _rk4(net, np.concatenate([np.zeros(n), [0.3, 0.0, 0.0]]), 10.0, 0.01)
     drift = float(yT[:n].mean())
-    ok = ok and abs(e3 - 1 / (alpha**2 * lam)) < 1e-6 and abs(drift - 1.0) < 1e-9
+    pred = 1 / (alpha**2 * lam)
+    return [
+        experiment("RK4: z = t^2/2 on a mode (lambda = 1.5, alpha = 0.7) leaves 1/(alpha^2 lambda)",
+                   e3, pred, scale=pred, scale_name="1/(alpha^2 lambda)", rtol=1e-6),
+        experiment("RK4: path n = 3, mean rate mismatch 0.3 gives mean error 0.1 t at t = 10",
+                   drift, 1.0, scale=1.0, scale_name="the predicted 1.0", rtol=1e-9),
+    ]  # fmt: skip
+
+
+def _eq14_steady() -> Outcome:
+    import sympy as sp
+
+    from .lemmas import laplacian_lemmas
+
+    S = _syms()
+    _, H = _ramp_mode()
+    fv = _final_values(H, 3)
+    pred3 = S["c"] / (S["alpha"] ** 2 * S["lam"])
+    par = parabola_sources()
+    sums = laplacian_lemmas()["laplacian.sums"]
+    ok = fv[0] == 0 and fv[1] == 0 and sp.simplify(fv[2] - pred3) == 0 and par["ok"] and sums.ok
+    evidence = _hez_steady_experiment()
     return Outcome(
         "conditional" if ok else "unknown",
-        "Z(s) has at most two poles at s = 0 (others in Re s < 0), and sum_i x_i(0) = sum_i z_i(0), "
-        "sum_i xd_i(0) = sum_i zd_i(0)",
+        "Z(s) has at most two poles at s = 0 in the non-mean modes (others in Re s < 0), and "
+        "sum_i x_i(0) = sum_i z_i(0), sum_i xd_i(0) = sum_i zd_i(0)",
         "Final value theorem on each mode k > 1: c/s -> "
         f"{fv[0]}, c/s^2 -> {fv[1]}, c/s^3 -> {fv[2]} (not 0 for three poles). The mean mode of "
-        "(I+L)xdd = ... gives sum(xdd - zdd) = 0, so a mismatch in the initial mean rate makes "
-        f"the error grow linearly. Re-check (RK4): z = t^2/2 on a mode with lambda = 1.5, alpha = 0.7 "
-        f"leaves e = {e3:.6f} (1/(alpha^2 lambda) = {1 / (alpha**2 * lam):.6f}); path n=3 with "
-        f"sum xd(0) - sum zd(0) = 0.3: mean error {drift:.6f} at t = 10 (= 0.1 t).",
+        "(I+L)xdd = ... gives 1^T xdd = 1^T zdd (1^T L = 0, every n), so a mismatch in the initial "
+        "mean rate makes the error grow linearly. Which references are three-pole inputs in the "
+        "non-mean modes (sympy): a rigidly translating swarm (ramping centre, a1, a2, theta fixed) "
+        "has the same zdd_i for every agent, so its t^2 term sits in the mean mode and the error "
+        "goes to 0; a uniformly expanding swarm (sqrt(a1), sqrt(a2) growing linearly) has zdd_i = "
+        "2 beta^2 [0, 0, x_i^2, x_i y_i, y_i^2] (relative coordinates), different per agent, and "
+        "keeps the error L^+ zdd/alpha^2. Evidence (RK4) beside it.",
         {
             "final_values": [str(v) for v in fv],
+            "steps": par["steps"],
+            "parabola_sources": {k: par[k] for k in ("translation_zdd", "expansion_zdd")},
+            "lemmas": [sums.name],
+            "evidence": evidence,
             "counterexample": {
-                "three_poles": {"lambda": lam, "alpha": alpha, "e_inf": e3},
-                "mean_rate_mismatch": {"n": n, "xd0": [0.3, 0, 0], "mean_error_t10": drift},
+                "three_poles": {"lambda": 1.5, "alpha": 0.7, "e_inf": evidence[0]["measured"]},
+                "mean_rate_mismatch": {"n": 3, "xd0": [0.3, 0, 0],
+                                       "mean_error_t10": evidence[1]["measured"]},
             },
             "latex": {"three_pole_error": latex(fv[2])},
         },
-    )
+    )  # fmt: skip
 
 
 def _eq17_form() -> Outcome:
