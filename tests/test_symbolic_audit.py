@@ -41,7 +41,7 @@ EXPECTED = {
 def certificates(tmp_path_factory) -> dict:
     """Run the four proofs/ scripts (in parallel) and read back their certificates."""
     out = tmp_path_factory.mktemp("certs")
-    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}
     t0 = time.perf_counter()
     procs = {
         name: subprocess.Popen(
@@ -54,6 +54,12 @@ def certificates(tmp_path_factory) -> dict:
         )  # fmt: skip
         for name in SCRIPTS
     }
+    # the whole audit once more, with two BLAS threads (different rounding in eigh, matmul)
+    procs["blas2"] = subprocess.Popen(
+        [sys.executable, "-m", "hyswarm.cli", "prove", "--json", str(out / "blas2.json")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**env, "OPENBLAS_NUM_THREADS": "2"}, cwd=out,
+    )  # fmt: skip
     runs = {name: (p.wait(timeout=300), *p.communicate()) for name, p in procs.items()}
     return {"out": out, "runs": runs, "wall": time.perf_counter() - t0}
 
@@ -86,6 +92,21 @@ def test_every_obligation_reaches_its_expected_status(certificates) -> None:
             assert "counterexample" in o["data"] or "Counterexample" in o["detail"]
         # a numeric experiment that disagrees with the derivation is a defect, not a status
         assert o["data"]["discrepancies"] == [], (o["id"], o["data"]["discrepancies"])
+
+
+def test_statuses_do_not_depend_on_the_blas_thread_count(certificates) -> None:
+    rc, stdout, stderr = certificates["runs"]["blas2"]
+    assert rc == 0, stderr
+    one = {}
+    for name in SCRIPTS:
+        for o in json.loads((certificates["out"] / f"{name}.json").read_text())["obligations"]:
+            one[o["id"]] = (o["status"], o["data"]["discrepancies"])
+    two = {
+        o["id"]: (o["status"], o["data"]["discrepancies"])
+        for o in json.loads((certificates["out"] / "blas2.json").read_text())["obligations"]
+    }
+    assert one == two
+    assert "unknown" not in stdout.split("wall time")[0]
 
 
 def test_cli_json_contract(tmp_path, capsys) -> None:
