@@ -626,6 +626,11 @@ def cli_main(args: Any) -> int:
         print(f"  [{c.status}] {c.id}: {c.detail}")
     print(f"verdict: {result.verdict}")
     if getattr(args, "out", None):
+        from .report import trace_report_meta
+
+        # `hyswarm report TRACE.npz` shows these checks and the gain set
+        trace.meta["checks"] = [c.to_dict() for c in checks]
+        trace.meta["report"] = trace_report_meta(config)
         trace.save(args.out)
     if getattr(args, "json", None):
         _io.write_json(args.json, {**s, **result.to_dict()})

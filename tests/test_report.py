@@ -52,7 +52,7 @@ RAW = {
     },
     "sim": {"t_end": 1.5, "max_step": 0.01},
 }
-FIGURES = {"xi", "psi", "moments", "distance", "paths", "spectrum", "poles", "margins"}
+FIGURES = {"xi", "psi", "shape", "distance", "paths", "spectrum", "poles", "margins"}
 
 
 @pytest.fixture(scope="module")
@@ -91,8 +91,10 @@ def test_html_is_self_contained_escaped_and_ordered(written: tuple) -> None:
     assert {m for m in re.findall(r'<figure id="fig-([a-z]+)"', html)} == FIGURES
     assert len(imgs) == len(FIGURES)
     assert all(b.startswith(b"\x89PNG\r\n\x1a\n") and len(b) > 2000 for b in imgs)
-    # verdict first, then the check table, then the figures
-    assert html.index('id="verdict"') < html.index('id="checks"') < html.index("<figure")
+    # verdict, advice box, gain set, check table, figures: in that order
+    order = ['id="verdict"', 'id="summary"', 'id="advice"', 'id="gains"', 'id="checks"', "<figure"]
+    pos = [html.index(k) for k in order]
+    assert pos == sorted(pos)
     assert ">FAIL<" in html  # the evil check fails, so the verdict is fail
     assert 'id="certificates"' in html and "cert.example" in html
 
@@ -108,9 +110,11 @@ def test_markdown_beside_its_images(written: tuple) -> None:
         assert f in files
     assert "<script>" not in text and "&lt;script&gt;" in text
     assert "**Verdict: FAIL**" in text
-    # table cells: pipes escaped so the row keeps its 5 columns
-    row = next(line for line in text.splitlines() if "user.evil" in line)
-    assert len(re.findall(r"(?<!\\)\|", row)) == 6
+    # table cells: pipes escaped so the row keeps its 6 columns
+    row = next(line for line in text.splitlines() if line.startswith("| ") and "user.evil" in line)
+    assert len(re.findall(r"(?<!\\)\|", row)) == 7
+    assert text.index("## What failed and what to change") < text.index("## Gain set under test")
+    assert text.index("## Gain set under test") < text.index("## Checks")
 
 
 def test_md_escape_keeps_table_cells_intact() -> None:
@@ -154,3 +158,138 @@ def test_mode_intervals() -> None:
     mode[6:, 2] = 1
     assert mode_intervals(t, mode) == [(2.0, 3.0, 2), (6.0, 7.0, 1)]
     assert mode_intervals(t, np.zeros((8, 3))) == []
+
+
+def _statuses_in_table(html: str, table: str = "checks") -> list[str]:
+    body = html[html.index(f'<table id="{table}">') :]
+    body = body[: body.index("</table>")]
+    return re.findall(r'<tr class="r-[a-z]+" data-status="([a-z]+)"', body)
+
+
+def test_failures_come_first(written: tuple, case: tuple) -> None:
+    """The evil check fails but is appended after passing ones: the table must lift it."""
+    result, _ = case
+    assert [c.status for c in result.checks].index("fail") > [
+        c.status for c in result.checks
+    ].index("pass")
+    st = _statuses_in_table(written[0].read_text())
+    assert st.index("fail") < st.index("pass")
+    order = {"fail": 0, "inconclusive": 1, "pass": 2, "info": 3}
+    assert [order[s] for s in st] == sorted(order[s] for s in st)
+    assert len(st) == len(result.checks)
+
+
+def test_summary_evidence_advice_and_gains(written: tuple, case: tuple) -> None:
+    result, _ = case
+    html = written[0].read_text()
+    summary = re.search(r'<p class="summary" id="summary">([^<]*)</p>', html)
+    assert summary is not None and summary.group(1) == result.summary_line()
+    # evidence column: every row shows its check's evidence
+    rows = re.findall(r'data-status="[a-z]+"><td class="s-[a-z]+">[a-z]+</td>'
+                      r'<td class="evidence">([a-z-]+)</td><td><code>([^<]+)</code>', html)  # fmt: skip
+    ev = {c.id: c.evidence for c in result.checks}
+    assert len(rows) >= len(result.checks) and all(ev[i] == e for e, i in rows if i in ev)
+    # one advice entry per check that did not pass, failures first
+    box = html[html.index('id="advice"') : html.index("</section>")]
+    listed = re.findall(r'<li data-check="([^"]+)">', box)
+    bad = [c for c in result.checks if c.status in ("fail", "inconclusive")]
+    assert sorted(listed) == sorted(html_escape(c.id) for c in bad)
+    assert "change: " in box
+    gains = html[html.index('id="gains"') :]
+    gains = gains[: gains.index("</table>")]
+    for key, value in (("gains.B", "2"), ("gains.Gamma", "2"), ("sim.max_step", "0.01"),
+                       ("avoidance.k_brake", "0.5"), ("estimator.kind", "'pi', gamma = 0")):  # fmt: skip
+        assert re.search(rf"<code>{re.escape(key)}</code></td><td>[^<]*</td><td><code>"
+                         rf"{re.escape(html_escape(value))}</code>", gains), key  # fmt: skip
+
+
+def html_escape(s: str) -> str:
+    import html as _h
+
+    return _h.escape(s, quote=True)
+
+
+def test_passing_report_says_nothing_to_change(tmp_path: Path) -> None:
+    ok = Result((Check("a", "fine", "pass", 1.0, "ok", {}, "exact"),))
+    write_report(ok, None, html=tmp_path / "ok.html")
+    html = (tmp_path / "ok.html").read_text()
+    assert "Nothing: every check passed." in html and "<li data-check" not in html
+    assert "1 pass (1 proofs)" in html
+
+
+def test_report_of_a_simulate_trace_shows_its_checks(tmp_path: Path) -> None:
+    """`hyswarm simulate --out` stores its checks; `hyswarm report TRACE.npz` shows them."""
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        'name = "tiny"\n[swarm]\nn = 3\ninitial = { kind = "explicit", positions = '
+        "[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]] }\n"
+        '[network]\ntopology = "complete"\n[estimator]\nkind = "pi"\n'
+        "[gains]\nB = 2.0\nDelta = 0.0\nGamma = 2.0\nnu = 1.0\n"
+        "[reference]\nwaypoints = [{ t = 0.0, mu = [0.5, 0.5], a1 = 0.2, a2 = 0.2, theta = 0.0 }]\n"
+        "[sim]\nt_end = 1.0\nmax_step = 0.01\n"
+    )
+    out = tmp_path / "t.npz"
+    assert main(["simulate", str(toml), "--out", str(out), "--no-progress"]) in (0, 1, 3)
+    assert main(["report", str(out), "--html", str(tmp_path / "t.html")]) == 0
+    html = (tmp_path / "t.html").read_text()
+    assert "NO VERDICT" not in html
+    st = _statuses_in_table(html)
+    assert len(st) == 7  # the seven checks of trace_checks
+    for cid in ("sim.psi-decrease", "sim.collision", "sim.finite", "sim.final-xi"):
+        assert f"<code>{cid}</code>" in html
+    assert 'id="gains"' in html and "<code>gains.Gamma</code>" in html
+
+
+def test_requirements_read_from_check_data() -> None:
+    from hyswarm.report.figures import requirements
+
+    checks = [
+        {"id": "sim.collision", "status": "fail", "data": {"t_min": 3.5, "pairs": [[0, 1]]}},
+        {"id": "sim.clearance", "status": "fail", "data": {"collision_times": [1.0, 2.0]}},
+        {"id": "sim.psi-decrease", "status": "fail", "data": {"interval": [2.0, 2.5], "rise": 0.4}},
+        {"id": "sim.target", "status": "fail",
+         "data": {"tolerances": {"centre_m": 0.1, "axes_rel": 0.05, "theta_rad": 0.2}}},
+    ]  # fmt: skip
+    r = requirements(checks, {"safety_radius": 0.05})
+    assert r == {"safety_radius": 0.05, "collision_times": [3.5], "clearance_times": [1.0, 2.0],
+                 "psi_interval": (2.0, 2.5), "psi_rise": 0.4, "centre_tol": 0.1,
+                 "axes_rtol": 0.05, "theta_tol": 0.2}  # fmt: skip
+    # a passing Psi check draws no failing interval; missing or odd keys draw nothing
+    checks[2]["status"] = "pass"
+    odd = [{"id": "sim.collision", "data": {"t_min": "soon"}}, {"id": "sim.target", "data": 3}]
+    assert "psi_interval" not in requirements(checks, {})
+    assert requirements(odd, {}) == {}
+
+
+def test_margins_split_by_unit_and_keep_zero() -> None:
+    from hyswarm.report.figures import fig_margins, margin_groups, margin_unit
+
+    checks = [
+        {"id": "gains.Delta", "status": "pass", "margin": 0.0},
+        {"id": "sim.collision", "status": "fail", "margin": -0.02},
+        {"id": "deploy.sample_period", "status": "pass", "margin": 0.004},
+        {"id": "sim.final-xi", "status": "pass", "margin": None},
+        {"id": "avoidance.gains", "status": "pass", "margin": 0.75},  # mixed units: not drawn
+    ]
+    g = margin_groups(checks)
+    assert {u: [c["id"] for c in rows] for u, rows in g.items()} == {
+        "m": ["sim.collision"], "s": ["deploy.sample_period"], "eig": ["gains.Delta"]
+    }  # fmt: skip
+    assert margin_unit({"id": "x", "data": {"margin_unit": "s"}}) == "s"
+    assert margin_unit({"id": "avoidance.gains"}) is None
+    fig = fig_margins(checks)
+    assert fig is not None and fig[2].startswith(b"\x89PNG")
+    assert fig_margins([checks[-1]]) is None
+
+
+def test_figures_survive_odd_check_data(case: tuple) -> None:
+    from hyswarm.report.figures import render_all
+
+    _, tr = case
+    odd = [
+        {"id": "sim.psi-decrease", "status": "fail", "margin": "x", "data": {"interval": [1]}},
+        {"id": "sim.collision", "status": "fail", "margin": None, "data": {"times": [None, "a"]}},
+        {"id": "sim.target", "status": "fail", "data": {"tol": {"theta": "wide"}}},
+    ]
+    figs = render_all(trace=tr, checks=odd, meta={"obstacles": [], "safety_radius": None})
+    assert {f[0] for f in figs} == {"psi", "distance", "shape", "xi", "paths"}

@@ -147,7 +147,7 @@ def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> No
         sid = dt.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
         for dom in ("Runtime.enable", "Log.enable", "Page.enable"):
             dt.call(dom, sid)
-        dt.call("Emulation.setDeviceMetricsOverride", sid, width=1100, height=900,
+        dt.call("Emulation.setDeviceMetricsOverride", sid, width=1280, height=900,
                 deviceScaleFactor=1, mobile=False)  # fmt: skip
         dt.call("Page.navigate", sid, url=report.as_uri())
         dt.wait_event("Page.loadEventFired")
@@ -156,7 +156,16 @@ def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> No
             "loaded: Array.from(document.images).filter(i => i.complete && i.naturalWidth > 0)"
             ".length, verdict: document.getElementById('verdict').textContent, "
             "scripts: document.scripts.length, "
-            "title: document.title, rows: document.querySelectorAll('#checks tbody tr').length})"
+            "title: document.title, rows: document.querySelectorAll('#checks tbody tr').length, "
+            "statuses: Array.from(document.querySelectorAll('#checks tbody tr'))"
+            ".map(r => r.dataset.status), "
+            "advice: document.querySelectorAll('#advice li').length, "
+            "body: document.querySelector('h1').getBoundingClientRect().width, "
+            "widths: Array.from(document.images).map(i => i.getBoundingClientRect().width), "
+            "natural: Array.from(document.images).map(i => i.naturalWidth), "
+            "external: Array.from(document.querySelectorAll('[src],[href]'))"
+            ".map(e => e.getAttribute('src') || e.getAttribute('href'))"
+            ".filter(u => !u.startsWith('data:')).length})"
         )
         res = dt.call("Runtime.evaluate", sid, expression=probe, returnByValue=True)
         info = json.loads(res["result"]["value"])
@@ -181,4 +190,16 @@ def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> No
     assert info["verdict"] == "FAIL" and info["scripts"] == 0
     assert "<script>" in info["title"]  # the escaped name renders as text
     assert info["rows"] >= 10
+    # the first failing check is shown before the first passing one, and every failure
+    # before every pass
+    st = info["statuses"]
+    assert "fail" in st and "pass" in st and st.index("fail") < st.index("pass")
+    assert max(i for i, s in enumerate(st) if s == "fail") < min(
+        i for i, s in enumerate(st) if s == "pass"
+    )
+    assert info["advice"] == sum(s in ("fail", "inconclusive") for s in st)
+    # full-width figures: each image spans the text column (h1 width) and is not upscaled much
+    assert all(w >= 0.98 * info["body"] for w in info["widths"]), info["widths"]
+    assert all(n >= 0.9 * info["body"] for n in info["natural"]), info["natural"]
+    assert info["external"] == 0
     assert png.startswith(b"\x89PNG") and len(png) > 50_000

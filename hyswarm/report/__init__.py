@@ -17,15 +17,35 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .._io import atomic_write_bytes, atomic_write_text
 from ..errors import ConfigError
+from ..verdict import EVIDENCE, STATUSES, Check, Result, combine
 from . import figures as _figures
+from .advice import AdviceContext, advise_all
+from .gainset import format_value, gain_set
 from .html import render_html
 from .markdown import render_markdown
 
-__all__ = ["cli_main", "load_result", "write_report", "report_content"]
+__all__ = [
+    "cli_main",
+    "gain_rows",
+    "gain_set",
+    "load_result",
+    "report_content",
+    "sort_checks",
+    "summary_line",
+    "trace_report_meta",
+    "write_report",
+]
 
-_DETAIL_SKIP = ("graph", "estimator", "obstacles", "constant_intervals", "notes", "trace")
+_DETAIL_SKIP = (
+    "graph", "estimator", "obstacles", "constant_intervals", "notes", "trace", "gain_set",
+)  # fmt: skip
+
+STATUS_ORDER: dict[str, int] = {"fail": 0, "inconclusive": 1, "pass": 2, "info": 3}
+"""Order of the check table: what needs action first."""
 
 
 def _as_dict(result: Any) -> dict[str, Any]:
@@ -44,15 +64,108 @@ def _as_dict(result: Any) -> dict[str, Any]:
     return d
 
 
+def sort_checks(checks: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Checks by status (fail, inconclusive, pass, info), keeping their order within a status."""
+    return sorted(checks, key=lambda c: STATUS_ORDER.get(str(c.get("status")), 4))
+
+
+def summary_line(checks: list[dict[str, Any]]) -> str:
+    """:meth:`hyswarm.verdict.Result.summary_line` of checks given as dicts."""
+    rows = []
+    for c in checks:
+        st = str(c.get("status"))
+        ev = str(c.get("evidence") or "floating-point")
+        rows.append(Check(str(c.get("id", "")), "", st if st in STATUSES else "inconclusive",  # type: ignore[arg-type]
+                          None, "", {}, ev if ev in EVIDENCE else "floating-point"))  # type: ignore[arg-type]  # fmt: skip
+    return Result(tuple(rows)).summary_line()
+
+
+def _agents(a: Any) -> str:
+    if a == "all":
+        return "all agents"
+    idx = list(a)
+    return (
+        ("agent " if len(idx) == 1 else "agents ")
+        + ", ".join(str(i) for i in idx[:12])
+        + (" ..." if len(idx) > 12 else "")
+    )
+
+
+def gain_rows(gs: Mapping[str, Any]) -> list[tuple[str, str, str]]:
+    """The gain set as ``(config key, meaning, value)`` rows, values as the TOML writes them."""
+    if not gs:
+        return []
+    rows: list[tuple[str, str, str]] = []
+    for key, meaning in (
+        ("B", "velocity damping B_i of law (16) [1/s]"),
+        ("Delta", "second damping Δ_i of law (16), 5×5 on the moments"),
+    ):
+        groups = gs.get(key) or []
+        val = "; ".join(
+            (f"{_agents(g['agents'])}: " if len(groups) > 1 else "") + format_value(g["value"])
+            for g in groups
+        )
+        rows.append((f"gains.{key}", meaning, val))
+    rows.append(
+        ("gains.Gamma", "weight Γ of the potential Ξ (15), 5×5", format_value(gs.get("Gamma")))
+    )
+    rows.append(
+        ("gains.nu", "weight ν of the estimation error in Ψ (18)", format_value(gs.get("nu")))
+    )
+    est = gs.get("estimator") or {}
+    kind = est.get("kind")
+    extra = {"pi": f", gamma = {format_value(est.get('gamma'))}",
+             "ramp": f", alpha = {format_value(est.get('alpha'))}"}.get(str(kind), "")  # fmt: skip
+    rows.append(("estimator.kind", "moment estimator: pi (17), dynamic (13), ramp (14)",
+                 f"{kind!r}{extra}"))  # fmt: skip
+    av = gs.get("avoidance")
+    if av:
+        for k, meaning in (
+            ("r_s", "detection shell radius [m]"),
+            ("alpha_s_deg", "detection shell half-angle [deg]"),
+            ("k_gyro", "gyroscopic gain k_g (20)"),
+            ("k_brake", "braking gain k_b (20)"),
+            ("agents_as_obstacles", "agents avoid each other"),
+            ("safety_radius", "a distance below this is a collision [m]"),
+            ("hysteresis_r", "shell leave band (fraction of r_s)"),
+            ("hysteresis_deg", "shell side/leave band [deg]"),
+        ):
+            rows.append((f"avoidance.{k}", meaning, format_value(av.get(k))))
+    else:
+        rows.append(("avoidance", "obstacle and collision avoidance", "none (no [avoidance])"))
+    rows.append(("sim.max_step", "integrator step (RK4) [s]", format_value(gs.get("max_step"))))
+    rows.append(("sim.t_end", "simulated time [s]", format_value(gs.get("t_end"))))
+    for k, v in (gs.get("deployment") or {}).items():
+        rows.append((f"deployment.{k}", "deployment model", format_value(v)))
+    return rows
+
+
+def _positions(trace: Any) -> Any:
+    """Positions the advice's step bounds use: the trace's, else none."""
+    if trace is None:
+        return None
+    return np.asarray(trace.p, dtype=float)
+
+
 def report_content(result: Any, trace: Any | None) -> dict[str, Any]:
     """Everything a report shows, independent of the output format.
 
-    Returns a dict with ``title, verdict, checks, certificates, facts, notes, details,
-    figures`` (the figures as ``(name, caption, png)``).
+    Returns a dict with ``title, verdict, summary, advice, gains, checks, certificates,
+    facts, notes, details, figures`` (the figures as ``(name, caption, png)``; the checks
+    sorted failures first).  A bare trace (``result`` None) shows the checks stored in it
+    by ``hyswarm simulate`` (``trace.meta["checks"]``).
     """
     d = _as_dict(result)
+    if result is None and trace is not None:
+        tm = getattr(trace, "meta", None) or {}
+        stored = tm.get("checks")
+        if isinstance(stored, list) and stored:
+            d["checks"] = [dict(c) for c in stored if isinstance(c, Mapping)]
+            d["verdict"] = combine(str(c.get("status")) for c in d["checks"])
+        if isinstance(tm.get("report"), Mapping):
+            d["meta"] = dict(tm["report"])
     meta: dict[str, Any] = d.get("meta") or {}
-    checks: list[dict[str, Any]] = list(d.get("checks") or [])
+    checks: list[dict[str, Any]] = sort_checks(list(d.get("checks") or []))
     title = str(meta.get("name") or getattr(trace, "config_name", None) or "scenario")
     cert_ids = set(meta.get("certificate_ids") or [])
     certificates = [
@@ -75,18 +188,31 @@ def report_content(result: Any, trace: Any | None) -> dict[str, Any]:
     if trace is not None:
         try:
             s = trace.summary()
-            for k in ("Xi", "min_distance", "min_clearance", "switches", "psi_increase_max"):
+            for k, label in (
+                ("Xi", "final Ξ [m²/s²]"),
+                ("min_distance", "min agent distance [m]"),
+                ("min_clearance", "min obstacle clearance [m]"),
+                ("switches", "mode switches"),
+                ("psi_increase_max", "largest Ψ rise, f* constant [m²/s²]"),
+            ):
                 if k in s and s[k] is not None:
                     v = s[k]
-                    facts.append((f"trace {k}", f"{v:.4g}" if isinstance(v, float) else v))
+                    facts.append((label, f"{v:.4g}" if isinstance(v, float) else v))
         except Exception as exc:  # a trace without a usable summary still gets its figures
             facts.append(("trace summary", f"unavailable ({type(exc).__name__})"))
     notes = [str(n) for n in meta.get("notes") or []]
     details = {k: v for k, v in meta.items() if k not in _DETAIL_SKIP}
+    gs = meta.get("gain_set") or {}
+    ctx = AdviceContext(gains=gs, positions=_positions(trace),
+                        checks={str(c.get("id")): c for c in checks})  # fmt: skip
+    advice = advise_all(checks, ctx)
     figs = _figures.render_all(trace=trace, checks=checks, meta=meta)
     return {
         "title": title,
         "verdict": d.get("verdict"),
+        "summary": summary_line(checks) if checks else "",
+        "advice": advice,
+        "gains": gain_rows(gs),
         "checks": checks,
         "certificates": certificates,
         "facts": facts,
@@ -94,6 +220,22 @@ def report_content(result: Any, trace: Any | None) -> dict[str, Any]:
         "details": details,
         "figures": figs,
     }
+
+
+def trace_report_meta(config: Any) -> dict[str, Any]:
+    """What a report of a bare trace needs from its config (gain set, obstacles, graph...).
+
+    ``hyswarm simulate --out`` stores it in the trace (``meta["report"]``) with the
+    simulation's checks (``meta["checks"]``), so ``hyswarm report TRACE.npz`` shows both.
+    """
+    from ..validate import Settings, report_meta
+    from ..validate.checks import initial_laplacian
+
+    meta = report_meta(config, Settings(), initial_laplacian(config))
+    for k in ("mode", "settings"):
+        meta.pop(k, None)
+    meta["gain_set"] = gain_set(config)
+    return meta
 
 
 def write_report(
@@ -115,6 +257,9 @@ def write_report(
         page = render_html(
             title=content["title"],
             verdict=content["verdict"],
+            summary=content["summary"],
+            advice=content["advice"],
+            gains=content["gains"],
             checks=content["checks"],
             figures=content["figures"],
             certificates=content["certificates"],
@@ -135,6 +280,9 @@ def write_report(
         text = render_markdown(
             title=content["title"],
             verdict=content["verdict"],
+            summary=content["summary"],
+            advice=content["advice"],
+            gains=content["gains"],
             checks=content["checks"],
             images=images,
             certificates=content["certificates"],

@@ -14,13 +14,14 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from .advice import Advice
 from .figures import Figure
 
 __all__ = ["render_html", "fmt_margin"]
 
 _CSS = """
-body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:2em auto;max-width:1050px;
-color:#222;padding:0 1em}
+body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:1.5em auto;max-width:1240px;
+color:#222;padding:0 1.2em}
 h1{font-size:1.5em;margin-bottom:.2em} h2{font-size:1.2em;border-bottom:1px solid #ddd;
 padding-bottom:.2em;margin-top:1.6em}
 .verdict{display:inline-block;font-size:1.6em;font-weight:700;padding:.25em .8em;
@@ -31,10 +32,17 @@ table{border-collapse:collapse;width:100%;font-size:.88em} th,td{border:1px soli
 padding:.3em .5em;vertical-align:top;text-align:left} th{background:#f5f5f5}
 td.num{text-align:right;font-family:ui-monospace,monospace;white-space:nowrap}
 .s-pass{color:#2e7d32;font-weight:600} .s-fail{color:#c62828;font-weight:700}
-.s-inconclusive{color:#ef6c00;font-weight:600}
-figure{margin:1em 0} figure img{max-width:100%;height:auto;border:1px solid #eee}
+.s-inconclusive{color:#ef6c00;font-weight:600} .s-info{color:#777}
+tr.r-fail{background:#fff3f3} tr.r-inconclusive{background:#fff8ee} tr.r-info{color:#666}
+.evidence{font-size:.85em;white-space:nowrap}
+.todo{border:2px solid #c62828;border-radius:.4em;padding:.4em 1em .8em 1em;margin:1em 0;
+background:#fffafa} .todo.ok{border-color:#2e7d32;background:#f7fff7}
+.todo h2{border:none;margin-top:.5em} .todo ol{padding-left:1.4em;margin:.3em 0}
+.todo li{margin:.5em 0} .todo .change{display:block;margin-top:.2em;font-family:ui-monospace,
+monospace;font-size:.88em;background:#f3f3f3;padding:.2em .4em;border-radius:.2em}
+figure{margin:1em 0} figure img{width:100%;height:auto;border:1px solid #eee}
 figcaption{font-size:.85em;color:#555} code,pre{font-family:ui-monospace,monospace;font-size:.85em}
-pre{background:#f7f7f7;padding:.6em;overflow-x:auto} .summary{margin:.6em 0 1em 0}
+pre{background:#f7f7f7;padding:.6em;overflow-x:auto} .summary{margin:.6em 0 1em 0;font-size:1.05em}
 """
 
 _CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
@@ -59,8 +67,9 @@ def _check_rows(checks: Sequence[Mapping[str, Any]]) -> str:
     for c in checks:
         st = str(c.get("status", ""))
         rows.append(
-            "<tr>"
+            f'<tr class="r-{_e(st)}" data-status="{_e(st)}">'
             f'<td class="s-{_e(st)}">{_e(st)}</td>'
+            f'<td class="evidence">{_e(c.get("evidence") or "—")}</td>'
             f"<td><code>{_e(c.get('id', ''))}</code></td>"
             f"<td>{_e(c.get('title', ''))}</td>"
             f'<td class="num">{_e(fmt_margin(c.get("margin")))}</td>'
@@ -68,6 +77,35 @@ def _check_rows(checks: Sequence[Mapping[str, Any]]) -> str:
             "</tr>"
         )
     return "\n".join(rows)
+
+
+_CHECK_HEAD = (
+    "<thead><tr><th>status</th><th>evidence</th><th>id</th><th>check</th><th>margin</th>"
+    "<th>detail</th></tr></thead>"
+)
+
+
+def _advice_box(verdict: str | None, advice: Sequence[Advice]) -> str:
+    if not advice:
+        if verdict == "pass":
+            return (
+                '<section class="todo ok" id="advice"><h2>What failed and what to change</h2>'
+                "<p>Nothing: every check passed.</p></section>"
+            )
+        return ""
+    items = []
+    for a in advice:
+        items.append(
+            f'<li data-check="{_e(a.check_id)}"><span class="s-{_e(a.status)}">{_e(a.status)}</span> '
+            f"<code>{_e(a.check_id)}</code>: {_e(a.problem)}"
+            f'<span class="change">change: {_e(a.change)}</span></li>'
+        )
+    return (
+        '<section class="todo" id="advice"><h2>What failed and what to change</h2>'
+        "<p>One entry per check that did not pass. The changes are derived from the check's "
+        "data; validate the new gain set again.</p>"
+        f"<ol>{''.join(items)}</ol></section>"
+    )
 
 
 def _figure(fig: Figure) -> str:
@@ -85,6 +123,9 @@ def render_html(
     verdict: str | None,
     checks: Sequence[Mapping[str, Any]],
     figures: Sequence[Figure],
+    summary: str = "",
+    advice: Sequence[Advice] = (),
+    gains: Sequence[tuple[str, str, str]] = (),
     certificates: Sequence[Mapping[str, Any]] = (),
     facts: Sequence[tuple[str, Any]] = (),
     notes: Sequence[str] = (),
@@ -99,9 +140,16 @@ def render_html(
     verdict : str or None
         ``pass | fail | inconclusive``, or ``None`` for a trace-only report.
     checks : sequence of mapping
-        Checks as in the JSON output (``id, title, status, margin, detail``).
+        Checks as in the JSON output (``id, title, status, margin, detail, evidence``), in
+        the order shown (the caller sorts them failures first).
     figures : sequence of Figure
         ``(name, caption, png)`` triples, embedded as base64.
+    summary : str, keyword-only
+        The summary line (``4 fail, 20 pass (7 proofs), 12 info``).
+    advice : sequence of Advice, keyword-only
+        The "What failed and what to change" entries (:mod:`hyswarm.report.advice`).
+    gains : sequence of (key, meaning, value), keyword-only
+        The gain set under test.
     certificates : sequence of mapping, keyword-only
         The certificate checks, listed again with their margins.
     facts : sequence of (label, value), keyword-only
@@ -112,11 +160,7 @@ def render_html(
         Extra machine-readable data shown as escaped JSON at the end.
     """
     vclass = f"v-{verdict}" if verdict in ("pass", "fail", "inconclusive") else "v-none"
-    vtext = verdict.upper() if verdict else "NO VERDICT (trace only)"
-    counts: dict[str, int] = {}
-    for c in checks:
-        counts[str(c.get("status"))] = counts.get(str(c.get("status")), 0) + 1
-    count_text = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+    vtext = verdict.upper() if verdict else "NO VERDICT (trace only, no checks stored)"
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -126,20 +170,33 @@ def render_html(
         f"<style>{_CSS}</style></head><body>",
         f"<h1>hyswarm stability report: {_e(title)}</h1>",
         f'<div class="verdict {vclass}" id="verdict">{_e(vtext)}</div>',
-        f'<p class="summary">{_e(count_text)}</p>' if count_text else "",
+        f'<p class="summary" id="summary">{_e(summary)}</p>' if summary else "",
+        _advice_box(verdict, advice),
     ]
-    if facts:
-        parts.append("<table><tbody>")
-        parts += [f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in facts]
-        parts.append("</tbody></table>")
+    if gains:
+        parts += [
+            "<h2>Gain set under test</h2>",
+            '<table id="gains"><thead><tr><th>key</th><th>meaning</th><th>value</th></tr>'
+            "</thead><tbody>",
+            *[f"<tr><td><code>{_e(k)}</code></td><td>{_e(m)}</td><td><code>{_e(v)}</code></td></tr>"
+              for k, m, v in gains],
+            "</tbody></table>",
+        ]  # fmt: skip
     if checks:
         parts += [
             "<h2>Checks</h2>",
-            '<table id="checks"><thead><tr><th>status</th><th>id</th><th>check</th>'
-            "<th>margin</th><th>detail</th></tr></thead><tbody>",
+            "<p>Failures first, then inconclusive, pass and info rows (info rows do not bear on "
+            "the verdict). Evidence: what a status rests on (exact or interval arithmetic is a "
+            "proof; floating-point, sampled and simulation are not).</p>",
+            f'<table id="checks">{_CHECK_HEAD}<tbody>',
             _check_rows(checks),
             "</tbody></table>",
         ]
+    if facts:
+        parts.append("<h2>Scenario</h2>")
+        parts.append('<table id="facts"><tbody>')
+        parts += [f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in facts]
+        parts.append("</tbody></table>")
     if figures:
         parts.append("<h2>Figures</h2>")
         parts += [_figure(f) for f in figures]
@@ -148,8 +205,7 @@ def render_html(
             "<h2>Certificates and their margins</h2>",
             "<p>Each certificate is re-checked with numpy (eigenvalues of the returned "
             "matrices) independently of the solver status; the margin is that re-check.</p>",
-            '<table id="certificates"><thead><tr><th>status</th><th>id</th><th>check</th>'
-            "<th>margin</th><th>detail</th></tr></thead><tbody>",
+            f'<table id="certificates">{_CHECK_HEAD}<tbody>',
             _check_rows(certificates),
             "</tbody></table>",
         ]

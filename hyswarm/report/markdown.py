@@ -11,6 +11,7 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from .advice import Advice
 from .html import fmt_margin
 
 __all__ = ["render_markdown", "md_escape"]
@@ -25,12 +26,13 @@ def md_escape(x: Any) -> str:
 
 
 def _table(checks: Sequence[Mapping[str, Any]]) -> list[str]:
-    out = ["| status | id | check | margin | detail |", "|---|---|---|---:|---|"]
+    out = ["| status | evidence | id | check | margin | detail |", "|---|---|---|---|---:|---|"]
     for c in checks:
         st = str(c.get("status", ""))
-        mark = {"pass": "✅", "fail": "❌", "inconclusive": "⚠️"}.get(st, "")
+        mark = {"pass": "✅", "fail": "❌", "inconclusive": "⚠️", "info": "ℹ️"}.get(st, "")
         out.append(
-            f"| {mark} {md_escape(st)} | {md_escape(c.get('id', ''))} | "
+            f"| {mark} {md_escape(st)} | {md_escape(c.get('evidence') or '—')} | "
+            f"{md_escape(c.get('id', ''))} | "
             f"{md_escape(c.get('title', ''))} | {md_escape(fmt_margin(c.get('margin')))} | "
             f"{md_escape(c.get('detail', ''))} |"
         )
@@ -43,6 +45,9 @@ def render_markdown(
     verdict: str | None,
     checks: Sequence[Mapping[str, Any]],
     images: Sequence[tuple[str, str]],
+    summary: str = "",
+    advice: Sequence[Advice] = (),
+    gains: Sequence[tuple[str, str, str]] = (),
     certificates: Sequence[Mapping[str, Any]] = (),
     facts: Sequence[tuple[str, Any]] = (),
     notes: Sequence[str] = (),
@@ -53,14 +58,32 @@ def render_markdown(
     ``images`` are ``(relative_path, caption)`` pairs; the caller writes the files.
     The other arguments are as in :func:`hyswarm.report.html.render_html`.
     """
-    vtext = verdict.upper() if verdict else "NO VERDICT (trace only)"
+    vtext = verdict.upper() if verdict else "NO VERDICT (trace only, no checks stored)"
     lines = [f"# hyswarm stability report: {md_escape(title)}", "", f"**Verdict: {vtext}**", ""]
-    if facts:
-        lines += ["| | |", "|---|---|"]
-        lines += [f"| {md_escape(k)} | {md_escape(v)} |" for k, v in facts]
+    if summary:
+        lines += [md_escape(summary), ""]
+    if advice:
+        lines += ["## What failed and what to change", ""]
+        for k, a in enumerate(advice, 1):
+            lines += [
+                f"{k}. **{md_escape(a.status)}** `{a.check_id.replace('`', '')}`: "
+                f"{md_escape(a.problem)}  ",
+                f"   change: `{a.change.replace('`', '')}`",
+            ]
+        lines.append("")
+    elif verdict == "pass":
+        lines += ["## What failed and what to change", "", "Nothing: every check passed.", ""]
+    if gains:
+        lines += ["## Gain set under test", "", "| key | meaning | value |", "|---|---|---|"]
+        lines += [f"| {md_escape(k)} | {md_escape(m)} | {md_escape(v)} |" for k, m, v in gains]
         lines.append("")
     if checks:
-        lines += ["## Checks", "", *_table(checks), ""]
+        lines += ["## Checks", "", "Failures first, then inconclusive, pass and info rows.", "",
+                  *_table(checks), ""]  # fmt: skip
+    if facts:
+        lines += ["## Scenario", "", "| | |", "|---|---|"]
+        lines += [f"| {md_escape(k)} | {md_escape(v)} |" for k, v in facts]
+        lines.append("")
     if images:
         lines += ["## Figures", ""]
         for path, cap in images:

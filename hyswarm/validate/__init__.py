@@ -35,6 +35,7 @@ import numpy as np
 from .. import __version__, graphs
 from ..config import Config, load_config
 from ..errors import ConfigError
+from ..report.gainset import gain_set
 from ..verdict import Check, Result
 from .audit import audit_checks, cached_audit, relevant_ids
 from .batch import perturbation_check, perturbed_initial_conditions
@@ -190,6 +191,7 @@ def report_meta(config: Config, settings: Settings, L0: Any) -> dict[str, Any]:
             list(iv) for iv in config.reference.constant_intervals(config.sim.t_end)
         ],
         "notes": notes,
+        "gain_set": gain_set(config),
     }
 
 
