@@ -233,10 +233,14 @@ def test_report_of_a_simulate_trace_shows_its_checks(tmp_path: Path) -> None:
     assert main(["report", str(out), "--html", str(tmp_path / "t.html")]) == 0
     html = (tmp_path / "t.html").read_text()
     assert "NO VERDICT" not in html
-    st = _statuses_in_table(html)
-    assert len(st) == 7  # the seven checks of trace_checks
-    for cid in ("sim.psi-decrease", "sim.collision", "sim.finite", "sim.final-xi"):
-        assert f"<code>{cid}</code>" in html
+    from hyswarm.config import load_config
+    from hyswarm.trace import Trace
+
+    expect = trace_checks(Trace.load(out), load_config(toml))  # what simulate computed
+    table = html[html.index('<table id="checks">') :]
+    ids = re.findall(r'<td class="evidence">[a-z-]+</td><td><code>([^<]+)</code>', table)
+    assert sorted(ids) == sorted(c.id for c in expect) and len(ids) >= 7
+    assert _statuses_in_table(html).count("pass") == sum(c.status == "pass" for c in expect)
     assert 'id="gains"' in html and "<code>gains.Gamma</code>" in html
 
 
@@ -244,18 +248,24 @@ def test_requirements_read_from_check_data() -> None:
     from hyswarm.report.figures import requirements
 
     checks = [
-        {"id": "sim.collision", "status": "fail", "data": {"t_min": 3.5, "pairs": [[0, 1]]}},
+        {"id": "sim.collision", "status": "fail",
+         "data": {"distance": 0.01, "t": 3.5, "first_contact_t": 3.4, "who": [0, 1]}},
         {"id": "sim.clearance", "status": "fail", "data": {"collision_times": [1.0, 2.0]}},
         {"id": "sim.psi-decrease", "status": "fail", "data": {"interval": [2.0, 2.5], "rise": 0.4}},
         {"id": "sim.target", "status": "fail",
          "data": {"tolerances": {"centre_m": 0.1, "axes_rel": 0.05, "theta_rad": 0.2}}},
     ]  # fmt: skip
     r = requirements(checks, {"safety_radius": 0.05})
-    assert r == {"safety_radius": 0.05, "collision_times": [3.5], "clearance_times": [1.0, 2.0],
+    assert r == {"safety_radius": 0.05, "collision_times": [3.4, 3.5], "collision_min": (3.5, 0.01),
+                 "clearance_times": [1.0, 2.0],
                  "psi_interval": (2.0, 2.5), "psi_rise": 0.4, "centre_tol": 0.1,
                  "axes_rtol": 0.05, "theta_tol": 0.2}  # fmt: skip
-    # a passing Psi check draws no failing interval; missing or odd keys draw nothing
+    # a passing Psi check draws no failing interval, a passing collision check no collision
+    # time (its "t" is the closest approach); missing or odd keys draw nothing
     checks[2]["status"] = "pass"
+    checks[0]["status"] = "pass"
+    assert "collision_times" not in requirements(checks, {})
+    assert requirements(checks, {})["collision_min"] == (3.5, 0.01)
     odd = [{"id": "sim.collision", "data": {"t_min": "soon"}}, {"id": "sim.target", "data": 3}]
     assert "psi_interval" not in requirements(checks, {})
     assert requirements(odd, {}) == {}

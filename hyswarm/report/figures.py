@@ -198,7 +198,8 @@ def requirements(checks: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -
     """What the figures draw, read from the checks' data and the report meta.
 
     Keys (each present only when the data give it): ``safety_radius`` [m],
-    ``collision_times`` [s] (agent pairs), ``clearance_times`` [s] (obstacles),
+    ``collision_times`` [s] (agent pairs) and ``clearance_times`` [s] (obstacles) of a
+    failing check, ``collision_min`` / ``clearance_min`` ``(t, distance)`` between samples,
     ``psi_interval`` ``(t1, t2)`` [s] and ``psi_rise``, ``xi_tol``, ``centre_tol`` [m],
     ``axes_rtol`` (relative), ``theta_tol`` [rad].
     """
@@ -209,16 +210,23 @@ def requirements(checks: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -
         sr = _num(gs["avoidance"].get("safety_radius"))
     if sr is not None:
         out["safety_radius"] = sr
-    for cid, key in (("sim.collision", "collision_times"), ("sim.clearance", "clearance_times")):
+    for cid, key in (("sim.collision", "collision"), ("sim.clearance", "clearance")):
         c = _check(checks, cid)
         if c is None:
             continue
+        data = c.get("data") if isinstance(c.get("data"), Mapping) else {}
+        assert isinstance(data, Mapping)
+        d, tm = _num(data.get("distance")), _num(data.get("t"))
+        if d is not None and tm is not None:
+            out[f"{key}_min"] = (tm, d)  # the minimum between samples (hyswarm.safety)
+        if c.get("status") != "fail":
+            continue  # a time of closest approach is not a collision
         ts: list[float] = []
-        for k, v in _flat(c.get("data") or {}):
+        for k, v in _flat(data):
             if _TIME_KEY.search(k.lower()):
                 ts += _times(v)
         if ts:
-            out[key] = sorted(set(ts))
+            out[f"{key}_times"] = sorted(set(ts))
     psi = _check(checks, "sim.psi-decrease")
     if psi is not None and psi.get("status") in ("fail", "inconclusive"):
         iv = (psi.get("data") or {}).get("interval")
@@ -376,6 +384,8 @@ def fig_distance(
     safety_radius: float | None = None,
     collision_times: Sequence[float] = (),
     clearance_times: Sequence[float] = (),
+    collision_min: tuple[float | None, float | None] = (None, None),
+    clearance_min: tuple[float | None, float | None] = (None, None),
     max_points: int = MAX_POINTS,
 ) -> Figure:
     """Minimum inter-agent distance and obstacle clearance against the safety radius.
@@ -412,6 +422,10 @@ def fig_distance(
             j = int(np.argmin(np.where(np.isfinite(cl), cl, np.inf)))
             ax.plot(t[j], cl[j], "v", color="C3", ms=8,
                     label=f"closest obstacle {cl[j]:.3g} m at t = {t[j]:.4g} s")  # fmt: skip
+        for mk, (tm, dm) in zip(("C0", "C3"), (collision_min, clearance_min), strict=True):
+            if tm is not None and dm is not None:
+                ax.plot(tm, dm, "o", mfc="none", mec=mk, mew=1.6, ms=9,
+                        label=f"between samples: {dm:.3g} m at t = {tm:.4g} s")  # fmt: skip
         _mark_times(ax, list(collision_times), "collision (sim.collision)")
         _mark_times(ax, list(clearance_times), "obstacle contact (sim.clearance)", "#8d6e63")
         if k == 0:
@@ -573,6 +587,7 @@ MARGIN_UNITS: dict[str, str] = {
     "lambda": "Laplacian eigenvalue margin (λ2 and its bounds) [1/s]",
     "cov": "covariance eigenvalue of f* [m²]",
     "rel": "relative tracking margin (fraction of a1 + a2)",
+    "slack": "target slack: 1 − error/tolerance, worst shape component (dimensionless)",
     "eig": "matrix eigenvalue margin (gain and LMI conditions)",
 }
 """The units the margin charts are split by (one chart per unit)."""
@@ -605,6 +620,8 @@ def margin_unit(check: Mapping[str, Any]) -> str | None:
         return "cov"
     if cid.startswith("estimator.tracking"):
         return "rel"
+    if cid.startswith("sim.target"):
+        return "slack"
     if cid.startswith(("gains.", "estimator.modes", "avoidance.cqlf", "estimator.mean")):
         return "eig"
     return None
@@ -706,7 +723,9 @@ def render_all(
                             psi_interval=req.get("psi_interval"), psi_rise=req.get("psi_rise")))  # fmt: skip
         figs.append(fig_distance(trace, safety_radius=req.get("safety_radius"),
                                  collision_times=req.get("collision_times", ()),
-                                 clearance_times=req.get("clearance_times", ())))  # fmt: skip
+                                 clearance_times=req.get("clearance_times", ()),
+                                 collision_min=req.get("collision_min", (None, None)),
+                                 clearance_min=req.get("clearance_min", (None, None))))  # fmt: skip
         figs.append(fig_shape(trace, centre_tol=req.get("centre_tol"),
                               axes_rtol=req.get("axes_rtol"), theta_tol=req.get("theta_tol")))  # fmt: skip
         xi_tol = req.get("xi_tol")
