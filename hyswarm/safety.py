@@ -105,6 +105,8 @@ as unevaluated, never as a contact or a clearance."""
 
 _BLOCK = 200_000
 """Swept balls per k-d tree (blocks of steps)."""
+_SHELL_BLOCK = 20_000
+"""Screened (agent, step, target) couples per block of the shell-guard search (memory bound)."""
 
 
 @dataclass(frozen=True)
@@ -497,6 +499,40 @@ def _obstacle_minimum(
 
 
 # --------------------------------------------------------------------------- shell guards
+def _inside_shell(p: Array, v: Array, s0: IntArray, hh: Array, ag: IntArray, tg: IntArray,
+                  frac: Array, obstacles: ObstacleSet, r_s: float, alpha_s: float) -> NDArray[np.bool_]:  # fmt: skip
+    """Whether agent ``ag`` is in the nominal shell of target ``tg`` at fractions ``frac`` of each step."""
+    n = p.shape[1]
+    m = s0.size
+    s = np.broadcast_to(frac[None, :], (m, frac.size))
+    P = hermite_coefficients(p[s0, ag], v[s0, ag], p[s0 + 1, ag], v[s0 + 1, ag], hh)
+    pts = _curve(P, s).reshape(-1, 2)
+    vel = _curve_velocity(P, s, hh).reshape(-1, 2)
+    rep = np.repeat(np.arange(m), frac.size)
+    g = np.full(m * frac.size, np.inf)
+    is_ob = tg[rep] >= n
+    if is_ob.any():
+        for ob_k in range(obstacles.k):
+            sel = np.flatnonzero(tg[rep] == n + ob_k)
+            if sel.size == 0:
+                continue
+            one = ObstacleSet((obstacles.obstacles[ob_k],))
+            c = candidates(pts[sel], vel[sel], radius=r_s, alpha=alpha_s, obstacles=one,
+                           agents_as_obstacles=False)  # fmt: skip
+            g[sel[c.src]] = shell_guard(c.d, c.gap, c.speed, r_s, alpha_s)
+    if (~is_ob).any():
+        sel = np.flatnonzero(~is_ob)
+        r = rep[sel]
+        Q = hermite_coefficients(p[s0[r], tg[r]], v[s0[r], tg[r]], p[s0[r] + 1, tg[r]],
+                                 v[s0[r] + 1, tg[r]], hh[r])  # fmt: skip
+        q = _curve(Q, s.reshape(-1)[sel][:, None])[:, 0]
+        rel = q - pts[sel]
+        beta = approach_angle(vel[sel], rel)
+        speed = np.hypot(vel[sel, 0], vel[sel, 1])
+        g[sel] = shell_guard(np.hypot(rel[:, 0], rel[:, 1]), np.abs(beta), speed, r_s, alpha_s)
+    return (g < 0).reshape(m, frac.size)
+
+
 def shell_misses(
     t: Array,
     p: Array,
@@ -550,35 +586,12 @@ def shell_misses(
         return ShellMiss(0)
     s0 = steps[kk]
     hh = h[kk]
-    s = np.broadcast_to((np.arange(1, SHELL_SAMPLES + 1) / (SHELL_SAMPLES + 1))[None, :],
-                        (kk.size, SHELL_SAMPLES))  # fmt: skip
-    P = hermite_coefficients(p[s0, ag], v[s0, ag], p[s0 + 1, ag], v[s0 + 1, ag], hh)
-    pts = _curve(P, s).reshape(-1, 2)
-    vel = _curve_velocity(P, s, hh).reshape(-1, 2)
+    frac = np.arange(1, SHELL_SAMPLES + 1) / (SHELL_SAMPLES + 1)
+    inside = np.concatenate([
+        _inside_shell(p, v, s0[c:c + _SHELL_BLOCK], hh[c:c + _SHELL_BLOCK], ag[c:c + _SHELL_BLOCK],
+                      tg[c:c + _SHELL_BLOCK], frac, obstacles, r_s, alpha_s)
+        for c in range(0, kk.size, _SHELL_BLOCK)])  # fmt: skip
     m = kk.size
-    rep = np.repeat(np.arange(m), SHELL_SAMPLES)
-    g = np.full(m * SHELL_SAMPLES, np.inf)
-    is_ob = tg[rep] >= n
-    if is_ob.any():
-        for ob_k in range(obstacles.k):
-            sel = np.flatnonzero(tg[rep] == n + ob_k)
-            if sel.size == 0:
-                continue
-            one = ObstacleSet((obstacles.obstacles[ob_k],))
-            c = candidates(pts[sel], vel[sel], radius=r_s, alpha=alpha_s, obstacles=one,
-                           agents_as_obstacles=False)  # fmt: skip
-            g[sel[c.src]] = shell_guard(c.d, c.gap, c.speed, r_s, alpha_s)
-    if (~is_ob).any():
-        sel = np.flatnonzero(~is_ob)
-        r = rep[sel]
-        Q = hermite_coefficients(p[s0[r], tg[r]], v[s0[r], tg[r]], p[s0[r] + 1, tg[r]],
-                                 v[s0[r] + 1, tg[r]], hh[r])  # fmt: skip
-        q = _curve(Q, s.reshape(-1)[sel][:, None])[:, 0]
-        rel = q - pts[sel]
-        beta = approach_angle(vel[sel], rel)
-        speed = np.hypot(vel[sel, 0], vel[sel, 1])
-        g[sel] = shell_guard(np.hypot(rel[:, 0], rel[:, 1]), np.abs(beta), speed, r_s, alpha_s)
-    inside = (g < 0).reshape(m, SHELL_SAMPLES)
     hit = np.flatnonzero(inside.any(axis=1))
     if switch_times and hit.size:
         seen = np.zeros(hit.size, dtype=bool)
@@ -593,7 +606,7 @@ def shell_misses(
         jq = int(np.argmax(inside[c_]))
         who = f"obstacle {int(tg[c_]) - n}" if tg[c_] >= n else f"agent {int(tg[c_])}"
         first.append({"agent": int(ag[c_]), "target": who,
-                      "t": float(t[s0[c_]] + s[c_, jq] * hh[c_]),
+                      "t": float(t[s0[c_]] + frac[jq] * hh[c_]),
                       "step": [float(t[s0[c_]]), float(t[s0[c_] + 1])]})  # fmt: skip
     return ShellMiss(int(hit.size), first, int(m))
 

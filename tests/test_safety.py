@@ -197,7 +197,7 @@ def test_contact_inside_a_step_fails_and_agrees_with_dop853_and_a_fine_step():
     t_pair, t_obst = tt[np.argmin(d01)], tt[np.argmin(c2)]
     assert 0.0 < t_pair < 0.15 and 0.0 < t_obst < 0.15
     # hyswarm at a fine step sees both at the samples
-    fine = simulate(_fast_pass_config(1e-4), check_halving=False)
+    fine = simulate(_fast_pass_config(1e-4), check_halving=False, t_end=0.15)
     assert fine.min_distance.min() < 0.05 and fine.clearance.min() < 0.05
     # hyswarm at the coarse step: the samples miss both (main's verdict was "pass") ...
     tr = simulate(coarse, check_halving=False)
@@ -240,3 +240,53 @@ def test_sparse_recording_cannot_pass():
     checks = {c.id: c for c in trace_checks(tr, ok)}
     assert checks["sim.collision"].status == "inconclusive"
     assert "not recorded at every step" in checks["sim.collision"].detail
+
+
+# --------------------------------------------------------------------------- against brute force
+def _random_run(seed, T=25, n=12):
+    rng = np.random.default_rng(seed)
+    t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.02, 0.2, size=T - 1))])
+    v = np.cumsum(rng.normal(scale=2.0, size=(T, n, 2)), axis=0)
+    p = rng.uniform(-3, 3, size=(n, 2))[None] + np.cumsum(
+        np.concatenate([np.zeros((1, n, 2)), 0.5 * (v[1:] + v[:-1]) * np.diff(t)[:, None, None]]),
+        axis=0)  # fmt: skip
+    return t, p + rng.normal(scale=0.05, size=p.shape), v
+
+
+def _dense(t, p, v, q=400):
+    s = np.linspace(0.0, 1.0, q + 1)
+    k, h, _, _ = safety.swept_balls(t, p, v)
+    P = safety.hermite_coefficients(p[k], v[k], p[k + 1], v[k + 1], h[:, None])  # (K, n, 4, 2)
+    K, n = P.shape[:2]
+    pts = safety._curve(P.reshape(K * n, 4, 2), np.broadcast_to(s, (K * n, s.size)))
+    return pts.reshape(K, n, s.size, 2), h
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_pair_minimum_agrees_with_a_dense_all_pairs_search(seed):
+    t, p, v = _random_run(seed)
+    pts, h = _dense(t, p, v)
+    d = np.linalg.norm(pts[:, :, None] - pts[:, None, :], axis=-1)
+    n = p.shape[1]
+    d[:, np.arange(n), np.arange(n)] = np.inf
+    brute = float(d.min())
+    a = safety.pair_minimum(t, p, v, threshold=0.0)
+    # never above the dense search (exact minimum), never below it by more than the grid error
+    speed = np.linalg.norm(pts[:, :, 1:] - pts[:, :, :-1], axis=-1).max()
+    assert a.distance <= brute + 1e-12
+    assert a.distance >= brute - 2 * speed
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_obstacle_minimum_agrees_with_a_dense_search(seed):
+    t, p, v = _random_run(seed)
+    pts, _ = _dense(t, p, v)
+    obs = ObstacleSet([
+        Obstacle("circle", center=np.array([0.5, -0.5]), radius=0.7),
+        Obstacle("polygon", vertices=np.array([[1.0, 1.0], [2.5, 1.2], [2.0, 2.5], [0.8, 2.0]])),
+    ])  # fmt: skip
+    brute = float(obs.clearance(pts.reshape(-1, 2)).min())
+    a = safety.obstacle_minimum(t, p, v, obs, threshold=0.0)
+    speed = np.linalg.norm(pts[:, :, 1:] - pts[:, :, :-1], axis=-1).max()
+    assert a.distance <= brute + 1e-12
+    assert a.distance >= brute - speed
