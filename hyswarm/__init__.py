@@ -25,11 +25,12 @@ __all__ = [
     "__version__",
     "load_config",
     "simulate",
+    "simulate_batch",
 ]
 
 if TYPE_CHECKING:  # pragma: no cover
     from .config import Config
-    from .simulate import simulate
+    from .simulate import simulate, simulate_batch
 
 
 def load_config(path: Any) -> Config:

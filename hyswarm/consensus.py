@@ -14,8 +14,8 @@ passed on every call so the graph may change between calls) and the input
 * PI estimator (17)           :math:`\dot w_i = -\gamma w_i + \sum_{j\in N_i}(x_j - x_i)`,
   :math:`x_i = w_i + \phi(p_i)`.
 
-:func:`run_estimator` integrates any of them against a prescribed input with a
-fixed-step classical RK4 (the graph may be a callable of time).
+:func:`run_estimator` integrates any of them against a prescribed input with the
+package's fixed-step RK4 (:func:`hyswarm.solver.rk4_step`; the graph may be a callable of time).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from .errors import ConfigError
+from .solver import rk4_step
 
 Array = NDArray[np.float64]
 Signal = Callable[[float], Array]
@@ -53,7 +54,10 @@ KINDS = ("static", "dynamic", "ramp", "ramp_jacobi", "pi")
 
 
 def _lap(L: Any) -> Any:
-    return L if sp.issparse(L) else np.asarray(L, dtype=np.float64)
+    """``L`` as something with ``@``: sparse, an array, or a coupling operator (``__matmul__``)."""
+    if sp.issparse(L) or (hasattr(L, "__matmul__") and not isinstance(L, (np.ndarray, list))):
+        return L
+    return np.asarray(L, dtype=np.float64)
 
 
 def static_rhs(x: Array, L: Any) -> Array:
@@ -71,19 +75,19 @@ def pi_estimate(w: Array, z: Array) -> Array:
     return w + z
 
 
-def pi_rhs(w: Array, L: Any, z: Array, *, gamma: float = 0.0) -> Array:
+def pi_rhs(w: Array, L: Any, z: Array, *, gamma: float | Array = 0.0) -> Array:
     r"""PI estimator with forgetting factor (17).
 
     :math:`\dot w = -\gamma w - L x`, :math:`x = w + z`, ``z = phi(p)``.  In
     ``x`` this is :math:`\dot x = -\gamma w - Lx + \dot z` (the paper's line
-    after (17)).  ``gamma >= 0``; ``w(0)`` arbitrary.
+    after (17)).  ``gamma >= 0`` (a scalar, or per agent ``(n, 1)``); ``w(0)`` arbitrary.
     """
-    if not gamma >= 0:
+    if not np.all(np.asarray(gamma) >= 0):
         raise ConfigError("estimator.gamma", f"expected gamma >= 0, got {gamma!r}")
     return -gamma * w - (_lap(L) @ (w + z))
 
 
-def ramp_rhs_b(x: Array, xdot: Array, L: Any, zddot: Array, *, alpha: float) -> Array:
+def ramp_rhs_b(x: Array, xdot: Array, L: Any, zddot: Array, *, alpha: float | Array) -> Array:
     r"""Right-hand side ``b`` of (14): :math:`b = -2\alpha L\dot x - \alpha^2 L x + \ddot z`."""
     lap = _lap(L)
     return -(lap @ (2.0 * alpha * xdot + alpha * alpha * x)) + zddot
@@ -128,6 +132,14 @@ class RampSolver:
         """Solve ``(I+L) y = rhs`` for ``rhs`` of shape (n,) or (n, k)."""
         self._factor(L)
         return np.asarray(self._lu.solve(np.asarray(rhs, dtype=np.float64)))
+
+    def solve_factored(self, rhs: Array) -> Array:
+        """Solve ``(I+L) y = rhs`` with the current factorisation (no comparison of ``L``).
+
+        For callers that own the graph and build one solver per graph (the simulator's
+        :class:`hyswarm.model.Graph`); :meth:`solve` re-checks ``L`` on every call.
+        """
+        return np.asarray(self._lu.solve(np.ascontiguousarray(rhs, dtype=np.float64)))
 
     def accel(self, x: Array, xdot: Array, L: Any, zddot: Array, *, alpha: float) -> Array:
         r""":math:`\ddot x` of (14), solved exactly (to rounding)."""
@@ -316,11 +328,7 @@ def run_estimator(
     ts, ys = [0.0], [y.copy()]
     t = 0.0
     for k in range(steps):
-        k1 = rhs(t, y)
-        k2 = rhs(t + dt / 2, y + dt / 2 * k1)
-        k3 = rhs(t + dt / 2, y + dt / 2 * k2)
-        k4 = rhs(t + dt, y + dt * k3)
-        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        y = rk4_step(rhs, t, y, dt)
         t = (k + 1) * dt
         if (k + 1) % record_every == 0 or k + 1 == steps:
             ts.append(t)

@@ -63,7 +63,8 @@ def control_law(
         Reference moments.
     B : array_like, shape (n, 2, 2)
         Per-agent damping (need not be symmetric).
-    Gamma : array_like, shape (5, 5)
+    Gamma : array_like, shape (5, 5) or (n, 5, 5)
+        One Γ for all agents, or each agent's (a batch of runs with their own gains).
     Delta : array_like, shape (n, 5, 5), optional
         Per-agent second damping; ``None`` (or all zeros) drops the term, as the
         paper does in its simulations.
@@ -75,7 +76,9 @@ def control_law(
     J = moments.dphi(p) if jac is None else jac
     err = np.asarray(x, dtype=float) - np.asarray(f_star, dtype=float)
     a = -np.einsum("nij,nj->ni", np.asarray(B, dtype=float), v)
-    a -= np.einsum("nki,nk->ni", J, err @ np.asarray(Gamma, dtype=float).T)
+    G = np.asarray(Gamma, dtype=float)
+    ge = err @ G.T if G.ndim == 2 else np.einsum("nkl,nl->nk", G, err)
+    a -= np.einsum("nki,nk->ni", J, ge)
     if Delta is not None:
         Jv = np.einsum("nkj,nj->nk", J, v)
         a -= np.einsum("nki,nk->ni", J, np.einsum("nkl,nl->nk", np.asarray(Delta), Jv))

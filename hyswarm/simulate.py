@@ -1,17 +1,42 @@
 r"""Hybrid simulation of the swarm: law (16), estimator (13)/(14)/(17), avoidance (21).
 
-Integrator
+Entry points
+    ``simulate(config, *, settings=None, p0=None, v0=None, **overrides) -> Trace``
+    and ``simulate_batch(configs, *, p0=None, v0=None, settings=None, **overrides)
+    -> list[Trace]``: K runs of equal shape (perturbed starts, campaign trials
+    with the same ``n``) integrated as one state (:class:`hyswarm.model.ClosedLoop`
+    with K blocks), each run with its own time, step and events.  ``settings``
+    is a frozen :class:`Settings`; keyword overrides replace its fields
+    (``simulate(config, max_step=0.005)`` works as before).
+
+Integrator (:mod:`hyswarm.solver`)
     Classical fixed-step RK4 with step ``h = sim.max_step``, vectorised over
-    agents.  Within a step the modes, the avoidance *targets* (which obstacle or
-    which agent each avoiding agent reacts to; the distance to it is
-    re-evaluated at every stage) and the communication graph are held fixed.
+    agents and runs.  Within a step the modes, the avoidance *targets* (which
+    obstacle or which agent each avoiding agent reacts to; the distance to it
+    is re-evaluated at every stage) and the communication graph are held fixed
+    (:class:`hyswarm.model.Hybrid`).
+
+Stiffness, predicted (:meth:`hyswarm.model.ClosedLoop.fastest_linear_rate`)
+    Before integrating, the fastest linear mode is bounded (consensus
+    ``γ + λmax(L)`` with ``λmax(L) <= 2 d_max``, ramp gain ``α``, damping
+    ``|B_i|``) and RK4's real stability limit gives the largest stable step
+    ``h_s = 2.785 / rate``.  ``stiffness="auto"`` (default) integrates with
+    ``min(max_step, 0.9 h_s)`` and records both in ``Trace.run`` (and the
+    ``sim.step`` info check of the report); ``"refuse"`` raises a
+    :class:`~hyswarm.errors.ConfigError` naming the largest stable
+    ``sim.max_step``.  For a radius graph the bound is that of the initial graph.
+
+Budget
+    A run of more than :data:`hyswarm.config.MAX_STEPS` steps (``t_end / max_step``,
+    with the step actually used after the stiffness prediction) is refused with a
+    ConfigError naming ``sim.t_end`` (``t_end`` for an override).
 
 Event location (no sample-and-switch; :mod:`hyswarm.events`)
     After each step every agent's guard is evaluated (shell membership and
     side, :mod:`hyswarm.avoidance`).  If some agent's mode no longer matches
     the state, ``event_location="exact"`` (default for ``n <= 200``) locates
-    the earliest crossing on re-integrations of the step from its start with
-    shorter steps ``s`` (started from the dense-output root, refined by
+    the earliest crossing of its run on re-integrations of the step from its
+    start with shorter steps (started from the dense-output root, refined by
     Illinois until the bracket is narrower than ``sim.event_tol``); the run
     advances to the right end of the bracket (the first state where the guard
     has crossed), applies every switch found there, logs them, and continues.
@@ -29,27 +54,36 @@ Zeno
     in the model; independently, an agent that switches more than
     ``sim.chatter_count`` times within ``sim.chatter_window`` is held in its
     mode for ``window / count`` after each switch, so that the run goes on;
-    this is reported (``meta["regularised"]``) and the chattering check fails.
+    this is reported (``Trace.run.regularised``) and the chattering check
+    fails.  The event budget (``max_events``, default
+    :data:`EVENTS_PER_AGENT` per agent) counts mode switches only: a link of
+    the radius graph changing state is not a Zeno symptom.
 
 Communication graph
-    For ``network.topology = "radius"`` the edges are recomputed with a k-d
-    tree at the end of every step.  Each link change is logged as a ``"graph"``
-    event whose time is located on the step's cubic Hermite interpolant of the
-    positions (root of ``|p_i - p_j| - radius``, bisection to ``event_tol``);
-    the estimator uses the new Laplacian from the end of that step (a link
-    change acts at most one step late: the estimator sees it with an O(h) delay).
+    For ``network.topology = "radius"`` the edges are maintained at the end of
+    every step (:class:`_RadiusTracker`: a Verlet list of candidate pairs within
+    ``radius + skin``, rebuilt only when an agent has moved more than half the
+    skin; changes detected by comparing the per-pair link masks, without set
+    differences).  The Laplacian and its factorisation are rebuilt only when a
+    link changes; λ2 is recomputed only for runs whose graph changed.  Each
+    link change is logged as a ``"graph"`` event whose time is located on the
+    step's cubic Hermite interpolant of the positions (root of
+    ``|p_i - p_j| - radius``, Illinois to ``event_tol``), up to
+    ``max_graph_events`` per run (all changes are counted in
+    ``Trace.run.graph_changes``); the estimator uses the new Laplacian from the
+    end of that step (a link change acts at most one step late).
 
 Estimators, with ``x_i`` the estimate of agent ``i``:
     ``pi`` (17) ``ẇ = -γw - Lx``, ``x = w + φ(p)``, ``w(0) = estimator.w0``;
     ``dynamic`` (13) ``ẋ = -Lx + Dφ(p)v``, ``x(0) = φ(p0)``;
     ``ramp`` (14) ``(I+L)ẍ = -2αLẋ - α²Lx + z̈`` with
     ``z̈ = Dφ(p)a + hessian_terms(v)`` (``a`` the control acceleration, computed
-    first: no algebraic loop); the sparse LU of ``I + L`` is reused while the
-    graph is unchanged; ``x(0) = φ(p0)``, ``ẋ(0) = Dφ(p0)v0``.
+    first: no algebraic loop); the sparse LU of ``I + L`` is built once per
+    graph; ``x(0) = φ(p0)``, ``ẋ(0) = Dφ(p0)v0``.
 
 Trouble is recorded, never raised: a non-finite state stops the run
-(status ``"nonfinite"``), as does exhausting ``max_events``
-(``"event-budget"``, a Zeno guard).
+(``RunStatus.NONFINITE``), as does exhausting ``max_events``
+(``RunStatus.EVENT_BUDGET``, a Zeno guard).
 """
 
 from __future__ import annotations
@@ -57,27 +91,35 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
-from . import _io, consensus, controller, graphs, moments
-from .avoidance import ObstacleSet, Selection, Shell, avoidance_acceleration
+from . import _io, _kernels, controller, graphs, moments
 from .config import check_step_budget
 from .errors import ConfigError
-from .events import ShellEval, locate_batch, locate_exact, rk4, rk4_scheduled
+from .events import locate_batch, locate_exact, scheduled_step
 from .hybrid import Event, cause_of, chattering
+from .model import ClosedLoop, FixedGraph, Hybrid
 from .safety import assess_trace
-from .trace import Trace, psi_rise, psi_tolerance, trace_checks
+from .solver import hermite, illinois, rk4_stable_step, rk4_step
+from .trace import PsiAnalysis, RunInfo, RunStatus, Trace, psi_rise, psi_tolerance, trace_checks
 from .verdict import Result
 
-__all__ = ["Trace", "cli_main", "simulate", "trace_checks"]
+__all__ = [
+    "Settings",
+    "Trace",
+    "cli_main",
+    "simulate",
+    "simulate_batch",
+    "trace_checks",
+]
 
 Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 BATCH_MIN_N = 200
 """``event_location="auto"`` locates switches exactly up to this many agents, in batch above."""
@@ -87,454 +129,24 @@ HALVING_SURVIVES = 0.5
 HALVING_SHRINKS = 0.25
 """A rise that shrinks below this fraction with half the step is integration error (RK4: ~1/16)."""
 
+EVENTS_PER_AGENT = 2000
+"""Default mode-switch budget per agent (``max_events = EVENTS_PER_AGENT * n`` per run)."""
 
-class _Model:
-    """Right-hand side of the closed loop with the held hybrid data (modes, targets, graph)."""
+STABLE_FRACTION = 0.9
+"""``stiffness="auto"`` integrates with this fraction of the largest stable step."""
 
-    def __init__(self, config: Any) -> None:
-        self.cfg = config
-        n = config.n
-        self.n = n
-        g = config.gains
-        self.B = np.ascontiguousarray(g.B)
-        self.Gamma = np.asarray(g.Gamma)
-        self.Delta = None if not np.any(g.Delta) else np.ascontiguousarray(g.Delta)
-        est = config.estimator
-        self.kind = est.kind
-        self.gamma = est.gamma
-        self.alpha = est.alpha
-        self.ne = 10 if est.kind == "ramp" else 5
-        self.av = config.avoidance
-        self.obstacles = ObstacleSet(self.av.obstacles if self.av is not None else ())
-        self.mode = np.zeros(n, dtype=np.int8)
-        self.target = np.full(n, -1, dtype=np.int64)
-        self.active = np.zeros(0, dtype=np.int64)
-        self.ref = config.reference
-        self._ref_t = np.array([w.t for w in config.reference.waypoints])
-        self._ref_shape = np.array(
-            [[w.mu[0], w.mu[1], w.a1, w.a2, w.theta] for w in config.reference.waypoints]
-        )
-        self.L: sp.csr_array = sp.csr_array((n, n))
-        self.lu: Any = None
-        self.edges = np.zeros((0, 2), dtype=np.int64)
-        self.nfev = 0
-        self.blend: tuple[Any, Any, Any, Any] | None = None
-        """Batch switches inside a step: (agents, theta, new modes, new targets)."""
-
-    # state layout: [p (2n), v (2n), estimator (ne*n)]
-    def split(self, y: Array) -> tuple[Array, Array, Array]:
-        n = self.n
-        return (
-            y[: 2 * n].reshape(n, 2),
-            y[2 * n : 4 * n].reshape(n, 2),
-            y[4 * n :].reshape(n, self.ne),
-        )
-
-    def pack(self, p: Array, v: Array, s: Array) -> Array:
-        return np.concatenate([p.ravel(), v.ravel(), s.ravel()])
-
-    def set_graph(self, edges: NDArray[np.int64]) -> None:
-        self.edges = edges
-        self.L = graphs.laplacian(edges, n=self.n) if edges.size else sp.csr_array((self.n, self.n))
-        if self.kind == "ramp":
-            self.lu = spla.splu(sp.csc_array(sp.eye_array(self.n) + self.L))
-
-    def set_hybrid(self, sel: Selection) -> None:
-        self.mode = sel.mode.copy()
-        self.target = sel.target.copy()
-        self.active = np.flatnonzero(self.target >= 0)
-
-    def estimates(self, p: Array, s: Array) -> Array:
-        if self.kind == "pi":
-            return s + moments.phi(p)
-        return s[:, :5]
-
-    def initial_estimator(self, p0: Array, v0: Array) -> Array:
-        if self.kind == "pi":
-            return np.array(self.cfg.estimator.w0, dtype=float)
-        if self.kind == "dynamic":
-            return moments.phi(p0)
-        xd = np.einsum("nkj,nj->nk", moments.dphi(p0), v0)
-        return np.concatenate([moments.phi(p0), xd], axis=1)
-
-    def f_star(self, t: float) -> Array:
-        """Scalar-time f*(t): the config's piecewise-linear shape schedule mapped by (9)."""
-        tk = self._ref_t
-        if t <= tk[0]:
-            s = self._ref_shape[0]
-        elif t >= tk[-1]:
-            s = self._ref_shape[-1]
-        else:
-            j = int(np.searchsorted(tk, t, side="right")) - 1
-            w = (t - tk[j]) / (tk[j + 1] - tk[j])
-            s = (1.0 - w) * self._ref_shape[j] + w * self._ref_shape[j + 1]
-        mx, my, a1, a2, th = (float(u) for u in s)
-        c2 = math.cos(2.0 * th)
-        d = a1 - a2
-        return np.array([mx, my, 0.5 * (2 * mx * mx + a1 + a2 + d * c2), mx * my +
-                         d * math.sin(th) * math.cos(th), 0.5 * (2 * my * my + a1 + a2 - d * c2)])  # fmt: skip
-
-    def accel(self, t: float, p: Array, v: Array, x: Array, jac: Array) -> Array:
-        fs = self.f_star(t)
-        a = controller.control_law(p, v, x, fs, self.B, self.Gamma, self.Delta, jac=jac)
-        if self.active.size:
-            assert self.av is not None
-            a += avoidance_acceleration(p, v, self.mode, self.target, self.obstacles,
-                                        k_gyro=self.av.k_gyro, k_brake=self.av.k_brake,
-                                        active=self.active)  # fmt: skip
-        if self.blend is not None:
-            assert self.av is not None
-            ag, th, nm, nt = self.blend
-            mode = self.mode.copy()
-            target = self.target.copy()
-            mode[ag], target[ag] = nm, nt
-            kw = {"k_gyro": self.av.k_gyro, "k_brake": self.av.k_brake}
-            old = avoidance_acceleration(p, v, self.mode, self.target, self.obstacles,
-                                         active=ag[self.target[ag] >= 0], **kw)  # fmt: skip
-            new = avoidance_acceleration(p, v, mode, target, self.obstacles,
-                                         active=ag[nt >= 0], **kw)  # fmt: skip
-            a[ag] += th[:, None] * (new[ag] - old[ag])
-        return a
-
-    def rhs(self, t: float, y: Array) -> Array:
-        self.nfev += 1
-        p, v, s = self.split(y)
-        jac = moments.dphi(p)
-        x = self.estimates(p, s)
-        a = self.accel(t, p, v, x, jac)
-        if self.kind == "pi":  # (17)
-            ds = consensus.pi_rhs(s, self.L, x - s, gamma=self.gamma)
-        elif self.kind == "dynamic":  # (13), z = phi(p), z' = Dphi(p) v
-            ds = consensus.dynamic_rhs(x, self.L, np.einsum("nkj,nj->nk", jac, v))
-        else:  # (14), z'' = Dphi(p) a + hessian_terms(v); LU of I + L reused (set_graph)
-            xd = s[:, 5:]
-            zdd = np.einsum("nkj,nj->nk", jac, a) + moments.hessian_terms(v)
-            b = consensus.ramp_rhs_b(x, xd, self.L, zdd, alpha=self.alpha)
-            ds = np.concatenate([xd, self.lu.solve(np.ascontiguousarray(b))], axis=1)
-        return np.concatenate([v.ravel(), a.ravel(), ds.ravel()])
+SKIN = 0.25
+"""Verlet skin of the radius graph, as a fraction of the radius."""
 
 
-def _hermite_pos(p0: Array, v0: Array, p1: Array, v1: Array, h: float, s: Array) -> Array:
-    """Cubic Hermite interpolant of positions at fractions ``s`` (per row) of a step."""
-    s = s[:, None]
-    h00 = 2 * s**3 - 3 * s**2 + 1
-    h10 = s**3 - 2 * s**2 + s
-    h01 = -2 * s**3 + 3 * s**2
-    h11 = s**3 - s**2
-    return h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
-
-
-def _graph_change_times(
-    model: _Model,
-    y0: Array,
-    y1: Array,
-    h: float,
-    pairs: NDArray[np.int64],
-    radius: float,
-    tol: float,
-) -> Array:
-    """Times (fractions of ``h``) where ``|p_i - p_j| = radius`` on the step's Hermite interpolant."""
-    p0, v0, _ = model.split(y0)
-    p1, v1, _ = model.split(y1)
-    i, j = pairs[:, 0], pairs[:, 1]
-    args = (p0[i] - p0[j], v0[i] - v0[j], p1[i] - p1[j], v1[i] - v1[j])
-    g0 = np.hypot(*args[0].T) - radius
-    lo = np.zeros(len(pairs))
-    hi = np.ones(len(pairs))
-    for _ in range(max(1, int(math.ceil(math.log2(max(h / tol, 2.0)))))):
-        mid = 0.5 * (lo + hi)
-        gm = np.hypot(*_hermite_pos(*args, h, mid).T) - radius
-        same = np.sign(gm) == np.sign(g0)
-        lo = np.where(same, mid, lo)
-        hi = np.where(same, hi, mid)
-    return hi
-
-
-def _edge_keys(e: NDArray[np.int64], n: int) -> NDArray[np.int64]:
-    return e[:, 0] * n + e[:, 1]
-
-
-class _Recorder:
-    def __init__(self, model: _Model, *, lambda2_max_n: int) -> None:
-        self.m = model
-        self.rows: dict[str, list[Any]] = {k: [] for k in ("t", "p", "v", "x", "mode", "target",
-                                                            "min_distance", "clearance", "lambda2")}  # fmt: skip
-        self.lambda2_max_n = lambda2_max_n
-        self._l2_key: int | None = None
-        self._l2 = math.nan
-        self.graph_version = 0
-
-    def lambda2(self) -> float:
-        if self._l2_key != self.graph_version:
-            L = self.m.L
-            if self.m.n > self.lambda2_max_n:
-                self._l2 = math.nan if graphs.is_connected(L) else 0.0
-            else:
-                self._l2 = graphs.lambda2(L)
-            self._l2_key = self.graph_version
-        return self._l2
-
-    def record(self, t: float, y: Array) -> None:
-        m = self.m
-        p, v, s = m.split(y)
-        r = self.rows
-        if r["t"] and r["t"][-1] == t:  # a switch at the start of a step: replace the sample
-            for col in r.values():
-                col.pop()
-        r["t"].append(t)
-        r["p"].append(p.copy())
-        r["v"].append(v.copy())
-        r["x"].append(m.estimates(p, s).copy())
-        r["mode"].append(m.mode.copy())
-        r["target"].append(m.target.copy())
-        d, _ = cKDTree(p).query(p, k=2)
-        r["min_distance"].append(float(np.min(d[:, 1])))
-        r["clearance"].append(
-            float(np.min(m.obstacles.clearance(p))) if m.obstacles.k else math.inf
-        )
-        r["lambda2"].append(self.lambda2())
-
-    def trace(self, config: Any, events: list[Event], wall: float, meta: dict[str, Any]) -> Trace:
-        r = self.rows
-        t = np.array(r["t"], dtype=float)
-        p = np.array(r["p"], dtype=float)
-        v = np.array(r["v"], dtype=float)
-        x = np.array(r["x"], dtype=float)
-        fs = config.reference.f_star(t)
-        G = config.gains.Gamma
-        with np.errstate(all="ignore"):  # a run that blew up records huge (finite) values
-            f = moments.swarm_moments(p)
-            xi = controller.xi(f, fs, G)
-            V = controller.V_function(v, f, fs, G)
-            U = controller.U_function(x, f)
-            psi = V + (1.0 + config.gains.nu) * U
-        return Trace(t=t, p=p, v=v, x=x, f=f, f_star=np.asarray(fs), mode=np.array(r["mode"], dtype=np.int8),
-                     target=np.array(r["target"], dtype=np.int64), xi=xi, V=V, U=U, psi=psi,
-                     min_distance=np.array(r["min_distance"]), clearance=np.array(r["clearance"]),
-                     lambda2=np.array(r["lambda2"]), events=events, config_name=config.name,
-                     wall_s=wall, meta=meta)  # fmt: skip
-
-
-def _run(
-    config: Any, *, t_end: float, h: float, p0: Array, v0: Array, progress: bool,
-    record_every: float | None, max_events: int, lambda2_max_n: int, event_location: str,
-) -> Trace:  # fmt: skip
-    wall0 = time.perf_counter()
-    n = config.n
-    model = _Model(config)
-    net = config.network
-    radius_graph = net.topology == "radius"
-    tol = config.sim.event_tol
-    y = model.pack(p0, v0, model.initial_estimator(p0, v0))
-    model.set_graph(graphs.radius_edges(p0, net.radius) if radius_graph else np.asarray(net.edges))
-    shell = ShellEval(model, Shell.from_config(model.av)) if model.av is not None else None
-    if shell is not None:
-        model.set_hybrid(shell.full(y))
-    # Zeno guard: an agent that switches more than chatter_count times within
-    # chatter_window is held in its mode for dwell = window / count after each
-    # switch (reported in meta["regularised"]; the chattering check fails).
-    ring = np.full((n, config.sim.chatter_count), -np.inf)
-    ring_pos = np.zeros(n, dtype=np.int64)
-    hold_until = np.full(n, -np.inf)
-    dwell = config.sim.chatter_window / config.sim.chatter_count
-    regularised: dict[int, float] = {}
-    batch = event_location == "batch" or (event_location == "auto" and n > BATCH_MIN_N)
-    late_switches = 0
-    rec = _Recorder(model, lambda2_max_n=lambda2_max_n)
-    rec.record(0.0, y)
-    events: list[Event] = []
-    status, message = "completed", ""
-    t = 0.0
-    steps = 0
-    last_rec = 0.0
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=t_end, unit="s", file=sys.stderr, disable=not sys.stderr.isatty(),
-                   bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")  # fmt: skip
-    with np.errstate(all="ignore"):
-        while t < t_end * (1 - 1e-14) - 1e-15:
-            hs = min(h, t_end - t)
-            k1 = model.rhs(t, y)
-            y1 = rk4(model, t, y, hs, k1)
-            if not np.all(np.isfinite(y1)):
-                status = "nonfinite"
-                bad = np.flatnonzero(~np.isfinite(model.split(y1)[0]).all(axis=1) |
-                                     ~np.isfinite(model.split(y1)[1]).all(axis=1))  # fmt: skip
-                message = (f"non-finite state in the step from t = {t:.9g} (h = {hs:.3g}); "
-                           f"agents {bad[:10].tolist()}")  # fmt: skip
-                break
-            event_here = False
-            if shell is not None:
-                sel = shell.full(y1)
-                diff = sel.mode != model.mode
-                held_now = hold_until > t
-                if held_now.any():
-                    diff &= ~held_now
-                changed = np.flatnonzero(diff)
-                if changed.size and batch:
-                    br = locate_batch(model, shell, t, y, hs, k1, y1, changed, tol)
-                    y1 = rk4_scheduled(model, t, y, hs, k1, br)
-                    if not np.all(np.isfinite(y1)):
-                        status, message = (
-                            "nonfinite",
-                            f"non-finite state in the step from t = {t:.9g}",
-                        )
-                        break
-                    sw_t = []
-                    for i, a in enumerate(br.agents):
-                        fm, tm = int(model.mode[a]), int(br.mode[i])
-                        if fm != tm:
-                            events.append(
-                                Event(t + float(br.tau[i]), int(a), fm, tm, cause_of(fm, tm))
-                            )
-                            sw_t.append((int(a), t + float(br.tau[i])))
-                    mode_upd = model.mode.copy()
-                    tgt_upd = model.target.copy()
-                    mode_upd[br.agents] = br.mode
-                    tgt_upd[br.agents] = br.target
-                    model.mode, model.target = mode_upd, tgt_upd
-                    sel = shell.full(y1)
-                    diff = sel.mode != model.mode
-                    if held_now.any():
-                        diff &= ~held_now
-                    late = np.flatnonzero(diff)
-                    for a in late:  # a second crossing in the step, or one induced by a neighbour
-                        fm, tm = int(model.mode[a]), int(sel.mode[a])
-                        events.append(Event(t + hs, int(a), fm, tm, cause_of(fm, tm)))
-                        sw_t.append((int(a), t + hs))
-                    late_switches += late.size
-                    if sw_t:
-                        sw = np.array([a for a, _ in sw_t], dtype=np.int64)
-                        te_arr = np.array([tt for _, tt in sw_t])
-                        for a, te in zip(sw, te_arr, strict=True):
-                            oldest = ring[a, ring_pos[a]]
-                            ring[a, ring_pos[a]] = te
-                            ring_pos[a] = (ring_pos[a] + 1) % ring.shape[1]
-                            if te - oldest < config.sim.chatter_window:
-                                hold_until[a] = te + dwell
-                                regularised.setdefault(int(a), float(te))
-                    event_here = False  # the switch instants are inside the step: not sampled
-                elif changed.size:
-                    s_ev, y_ev = locate_exact(model, shell, t, y, hs, k1, y1, changed, tol)
-                    if s_ev < hs:
-                        y1, hs = y_ev, s_ev
-                        sel = shell.full(y1)
-                    diff = sel.mode != model.mode
-                    if held_now.any():
-                        diff &= ~held_now
-                    sw = np.flatnonzero(diff)
-                    te = t + hs
-                    for a in sw:
-                        fm, tm = int(model.mode[a]), int(sel.mode[a])
-                        events.append(Event(te, int(a), fm, tm, cause_of(fm, tm)))
-                    if sw.size:
-                        oldest = ring[sw, ring_pos[sw]]
-                        ring[sw, ring_pos[sw]] = te
-                        ring_pos[sw] = (ring_pos[sw] + 1) % ring.shape[1]
-                        zeno = sw[te - oldest < config.sim.chatter_window]
-                        hold_until[zeno] = te + dwell
-                        for a in zeno:
-                            regularised.setdefault(int(a), te)
-                    event_here = sw.size > 0
-                if held_now.any():  # keep held agents' modes and targets
-                    keep = np.flatnonzero(held_now)
-                    sel.mode[keep] = model.mode[keep]
-                    sel.target[keep] = model.target[keep]
-                model.set_hybrid(sel)
-            t_new = t + hs
-            if radius_graph:
-                p1 = model.split(y1)[0]
-                e_new = graphs.radius_edges(p1, net.radius)
-                if not np.array_equal(e_new, model.edges):
-                    k_old = _edge_keys(model.edges, n)
-                    k_new = _edge_keys(e_new, n)
-                    added = np.setdiff1d(k_new, k_old)
-                    removed = np.setdiff1d(k_old, k_new)
-                    ch = np.concatenate([added, removed])
-                    pr = np.stack([ch // n, ch % n], axis=1)
-                    frac = (
-                        _graph_change_times(model, y, y1, hs, pr, net.radius, tol)
-                        if hs > 0
-                        else np.zeros(len(pr))
-                    )
-                    for kk in range(len(pr)):
-                        on = kk < added.size
-                        events.append(Event(t + frac[kk] * hs, int(pr[kk, 0]), 0 if on else 1,
-                                            1 if on else 0, "graph", int(pr[kk, 1])))  # fmt: skip
-                    model.set_graph(e_new)
-                    rec.graph_version += 1
-            t, y = t_new, y1
-            steps += 1
-            if bar is not None:
-                bar.update(hs)
-            if (
-                record_every is None
-                or event_here
-                or t - last_rec >= record_every - 1e-12
-                or t >= t_end * (1 - 1e-14)
-            ):
-                rec.record(t, y)
-                last_rec = t
-            if len(events) > max_events:
-                status = "event-budget"
-                message = f"more than max_events = {max_events} events by t = {t:.9g} (Zeno-like?)"
-                break
-    if bar is not None:
-        bar.close()
-    if rec.rows["t"][-1] != t:
-        rec.record(t, y)
-    events.sort(key=lambda e: e.t)
-    meta = {"status": status, "message": message, "t_end": t_end, "max_step": h, "steps": steps,
-            "nfev": model.nfev, "dwell": dwell,
-            "event_location": "batch" if batch else "exact", "late_switches": late_switches,
-            "regularised": [{"agent": a, "from_t": tt} for a, tt in sorted(regularised.items())]}  # fmt: skip
-    return rec.trace(config, events, time.perf_counter() - wall0, meta)
-
-
-def _analyse(trace: Trace, config: Any, intervals: list[tuple[float, float]]) -> None:
-    raw, pair, where = psi_rise(trace.t, trace.psi, intervals)
-    tol = psi_tolerance(trace.t, trace.psi, where)
-    m = trace.meta
-    m["constant_intervals"] = [list(iv) for iv in intervals]
-    m["psi_increase_raw"] = raw
-    m["psi_increase_max"] = max(raw, 0.0)
-    m["psi_increase_interval"] = list(pair) if pair is not None and raw > 0 else None
-    m["psi_increase_where"] = list(where) if where is not None else None
-    m["psi_tolerance"] = tol
-    m["psi_increase_half_step"] = None
-    m["psi_increase_survives_halving"] = None
-    m["chattering"] = chattering(trace.events, window=config.sim.chatter_window,
-                                 count=config.sim.chatter_count)  # fmt: skip
-    safety = config.avoidance.safety_radius if config.avoidance is not None else 0.0
-    m["collisions"] = int(np.sum(trace.min_distance <= safety))
-    m["safety"] = assess_trace(trace, config)  # distances between samples (hyswarm.safety)
-
-
-def simulate(
-    config: Any,
-    *,
-    t_end: float | None = None,
-    max_step: float | None = None,
-    p0: Any = None,
-    v0: Any = None,
-    progress: bool = False,
-    record_every: float | None = None,
-    check_halving: bool = True,
-    max_events: int = 200_000,
-    lambda2_max_n: int = 2000,
-    event_location: str = "auto",
-) -> Trace:
-    """Simulate the hybrid closed loop of ``config`` (see the module docstring).
+@dataclass(frozen=True)
+class Settings:
+    """Keyword-only settings of :func:`simulate` and :func:`simulate_batch`.
 
     Parameters
     ----------
-    config : hyswarm.config.Config
     t_end, max_step : float, optional
         Override ``sim.t_end`` / ``sim.max_step``.
-    p0, v0 : array_like (n, 2), optional
-        Override the initial positions / velocities.
     progress : bool
         tqdm progress bar on stderr (shown only when stderr is a terminal).
     record_every : float, optional
@@ -543,65 +155,622 @@ def simulate(
     check_halving : bool
         When Ψ rises above round-off on a constant-``f*`` interval, re-run up to
         the end of the rise with half the step and classify the rise
-        (``psi_increase_survives_halving``).
-    max_events : int
-        Stop (status ``"event-budget"``) after this many events.
+        (``Trace.analysis.survives_halving``).
+    max_events : int, optional
+        Stop (``RunStatus.EVENT_BUDGET``) after this many mode switches in one
+        run; default ``EVENTS_PER_AGENT * n``.
+    max_graph_events : int, optional
+        Radius-graph link changes logged individually per run (all are counted);
+        default ``EVENTS_PER_AGENT * n``.
     lambda2_max_n : int
         Largest ``n`` for which λ2 is computed at each graph change; above it
         only connectivity is recorded (``0`` disconnected, ``nan`` connected).
     event_location : {"auto", "exact", "batch"}
-        How switches are located (:mod:`hyswarm.events`): ``exact`` re-integrates
-        to each switch; ``batch`` locates every switch of a step at once on the
-        dense output (O(n) per step, first-order across a switch); ``auto`` uses
-        ``exact`` for ``n <= BATCH_MIN_N`` and ``batch`` above.
+        How switches are located (:mod:`hyswarm.events`).
+    stiffness : {"auto", "refuse"}
+        A requested step above the predicted stable step is reduced (``auto``)
+        or refused with a ConfigError naming the largest stable ``sim.max_step``.
+    """
+
+    t_end: float | None = None
+    max_step: float | None = None
+    progress: bool = False
+    record_every: float | None = None
+    check_halving: bool = True
+    max_events: int | None = None
+    max_graph_events: int | None = None
+    lambda2_max_n: int = 2000
+    event_location: str = "auto"
+    stiffness: str = "auto"
+
+    def checked(self) -> Settings:
+        """``self`` after validating every field (ConfigError naming it)."""
+        for name in ("t_end", "max_step"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(name, f"expected a positive finite value, got {v!r}")
+        if self.record_every is not None and not self.record_every > 0:
+            raise ConfigError("record_every", f"expected a positive interval, got {self.record_every!r}")
+        if self.event_location not in ("auto", "exact", "batch"):
+            raise ConfigError("event_location", "expected 'auto', 'exact' or 'batch', got "
+                              f"{self.event_location!r}")  # fmt: skip
+        if self.stiffness not in ("auto", "refuse"):
+            raise ConfigError("stiffness", f"expected 'auto' or 'refuse', got {self.stiffness!r}")
+        for name in ("max_events", "max_graph_events"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, int) and v >= 0):
+                raise ConfigError(name, f"expected a non-negative integer, got {v!r}")
+        return self
+
+
+def _settings(settings: Settings | None, overrides: dict[str, Any]) -> Settings:
+    base = Settings() if settings is None else settings
+    known = {f.name for f in fields(Settings)}
+    bad = sorted(set(overrides) - known)
+    if bad:
+        raise TypeError(f"simulate() got unexpected keyword argument(s) {bad}; settings are "
+                        f"{sorted(known)}")  # fmt: skip
+    return replace(base, **overrides).checked()
+
+
+# --------------------------------------------------------------------------------- radius graph
+
+
+class _RadiusTracker:
+    """Verlet list of within-run pairs closer than ``radius (1 + SKIN)`` (module docstring)."""
+
+    def __init__(self, model: ClosedLoop, p: Array) -> None:
+        assert not isinstance(model.provider, FixedGraph)
+        self.model = model
+        self.r = model.provider.radius
+        self.skin = SKIN * self.r
+        self._build(p)
+
+    def _build(self, p: Array) -> None:
+        m = self.model
+        self.cand = _kernels.radius_pairs(p, self.r + self.skin, m.n, m.K)
+        self.p_build = p.copy()
+        self.on = self._link(p)
+        self.rebuilds = getattr(self, "rebuilds", -1) + 1
+
+    def _link(self, p: Array) -> NDArray[np.bool_]:
+        i, j = self.cand[:, 0], self.cand[:, 1]
+        r = p[j] - p[i]
+        return np.asarray(np.hypot(r[:, 0], r[:, 1]) <= self.r)
+
+    def edges(self) -> IntArray:
+        return self.cand[self.on]
+
+    def step(self, p0: Array, p1: Array) -> tuple[IntArray, NDArray[np.bool_]]:
+        """Pairs whose link changed between ``p0`` (current edges) and ``p1``; the new state."""
+        d = p1 - self.p_build
+        moved = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d)))) if d.size else 0.0
+        if moved > 0.5 * self.skin:  # rebuild at p0 (edges there are the current ones), then step
+            self._build(p0)
+            d = p1 - p0
+            moved = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d)))) if d.size else 0.0
+            if moved > 0.5 * self.skin:  # one step moved farther than the skin: build at p1
+                old = self.edges()
+                self._build(p1)
+                k_old = old[:, 0] * self.model.N + old[:, 1]
+                k_new = self.edges()[:, 0] * self.model.N + self.edges()[:, 1]
+                both = np.union1d(k_old, k_new)
+                was = np.isin(both, k_old)
+                now = np.isin(both, k_new)
+                ch = both[was != now]
+                pr = np.stack([ch // self.model.N, ch % self.model.N], axis=1)
+                return pr, now[was != now]
+        new = self._link(p1)
+        ch = np.flatnonzero(new != self.on)
+        self.on = new
+        return self.cand[ch], new[ch]
+
+
+def _link_times(y0: Array, y1: Array, k0: Array, k1: Array, h: Array, pairs: IntArray,
+                radius: float, tol: float) -> Array:  # fmt: skip
+    """Offsets in the step where ``|p_i - p_j| = radius`` on the step's Hermite interpolant."""
+    i, j = pairs[:, 0], pairs[:, 1]
+    hp = h[i]
+    args = (y0[i, 0:2] - y0[j, 0:2], k0[i, 0:2] - k0[j, 0:2], y1[i, 0:2] - y1[j, 0:2],
+            k1[i, 0:2] - k1[j, 0:2])  # fmt: skip
+    g0 = np.hypot(*args[0].T) - radius
+    sg = np.where(g0 > 0, 1.0, -1.0)
+
+    def g(s: Array) -> tuple[Array, tuple[Array, ...]]:
+        r = hermite(*args, hp, s / np.where(hp > 0, hp, 1.0))
+        return sg * (np.hypot(r[:, 0], r[:, 1]) - radius), ()
+
+    fa = np.maximum(np.abs(g0), 1e-300)
+    fb = np.minimum(g(hp)[0], -1e-300)
+    _, b, _, _ = illinois(g, np.zeros(len(pairs)), hp.copy(), fa, fb, tol)
+    return b
+
+
+# --------------------------------------------------------------------------------- the driver
+
+
+@dataclass
+class _Zeno:
+    """Dwell regularisation: an agent switching more than ``count`` times in ``window`` is held."""
+
+    ring: Array
+    pos: IntArray
+    hold_until: Array
+    window: float
+    dwell: float
+    regularised: dict[int, float]
+
+    @classmethod
+    def new(cls, N: int, window: float, count: int) -> _Zeno:
+        return cls(np.full((N, count), -np.inf), np.zeros(N, np.int64), np.full(N, -np.inf),
+                   window, window / count, {})  # fmt: skip
+
+    def switched(self, agents: IntArray, times: Array) -> None:
+        for a, te in zip(agents.tolist(), times.tolist(), strict=True):
+            oldest = self.ring[a, self.pos[a]]
+            self.ring[a, self.pos[a]] = te
+            self.pos[a] = (self.pos[a] + 1) % self.ring.shape[1]
+            if te - oldest < self.window:
+                self.hold_until[a] = te + self.dwell
+                self.regularised.setdefault(a, te)
+
+
+class _Recorder:
+    """Samples of every run: the batch state at a step, and which runs recorded there."""
+
+    def __init__(self, K: int) -> None:
+        self.t: list[Array] = []
+        self.y: list[Array] = []
+        self.mode: list[NDArray[np.int8]] = []
+        self.target: list[IntArray] = []
+        self.mask: list[NDArray[np.bool_]] = []
+        self.l2: list[Array] = []
+        self.K = K
+
+    def record(self, t: Array, y: Array, hyb: Hybrid, mask: NDArray[np.bool_], l2: Array) -> None:
+        self.t.append(t.copy())
+        self.y.append(y.copy())
+        self.mode.append(hyb.mode.copy())
+        self.target.append(hyb.target.copy())
+        self.mask.append(mask.copy())
+        self.l2.append(l2.copy())
+
+
+def _lambda2_block(L: Any, rows: slice, max_n: int) -> float:
+    blk = L[rows][:, rows]
+    n = blk.shape[0]
+    if n < 2:
+        return math.nan
+    if n > max_n:
+        return math.nan if graphs.is_connected(blk) else 0.0
+    return graphs.lambda2(blk)
+
+
+def _stop_nonfinite(y1: Array, y: Array, t: Array, hs: Array, live: NDArray[np.bool_],
+                    done: NDArray[np.bool_], status: list[RunStatus], message: list[str],
+                    n: int) -> Array:  # fmt: skip
+    """Stop the runs whose new state is not finite (in place: ``y1`` rows back to ``y``)."""
+    K = live.size
+    fin = np.isfinite(y1).reshape(K, -1).all(axis=1)
+    for k in np.flatnonzero(live & ~fin).tolist():
+        rows = slice(k * n, (k + 1) * n)
+        ag = np.flatnonzero(~np.isfinite(y1[rows, 0:4]).all(axis=1))
+        status[k] = RunStatus.NONFINITE
+        message[k] = (f"non-finite state in the step from t = {t[k]:.9g} (h = {hs[k]:.3g}); "
+                      f"agents {ag[:10].tolist()}")  # fmt: skip
+        y1.reshape(K, n, -1)[k] = y.reshape(K, n, -1)[k]
+        hs[k] = 0.0
+        live[k] = False
+        done[k] = True
+    return y1
+
+
+def _integrate(
+    model: ClosedLoop, configs: Sequence[Any], y0: Array, *, t_end: Array, h: Array,
+    settings: Settings,
+) -> tuple[_Recorder, list[list[Event]], list[RunInfo]]:  # fmt: skip
+    K, n, N = model.K, model.n, model.N
+    run = model.run_of
+    sim = configs[0].sim
+    tol = sim.event_tol
+    hyb = model.initial_hybrid(y0)
+    y = y0
+    radius = None if isinstance(model.provider, FixedGraph) else model.provider.radius
+    tracker = _RadiusTracker(model, y[:, 0:2]) if radius is not None else None
+    zeno = _Zeno.new(N, sim.chatter_window, sim.chatter_count)
+    batch = settings.event_location == "batch" or (
+        settings.event_location == "auto" and n > BATCH_MIN_N
+    )
+    max_events = EVENTS_PER_AGENT * n if settings.max_events is None else settings.max_events
+    max_graph = EVENTS_PER_AGENT * n if settings.max_graph_events is None else settings.max_graph_events
+    events: list[list[Event]] = [[] for _ in range(K)]
+    n_mode = np.zeros(K, np.int64)
+    n_graph = np.zeros(K, np.int64)
+    n_graph_logged = np.zeros(K, np.int64)
+    late_switches = np.zeros(K, np.int64)
+    status = [RunStatus.COMPLETED] * K
+    message = [""] * K
+    run_version = np.zeros(K, np.int64)
+    l2_version = np.full(K, -1, np.int64)
+    l2 = np.full(K, math.nan)
+    rec = _Recorder(K)
+
+    def lambda2_now() -> Array:
+        stale = np.flatnonzero(l2_version != run_version)
+        for k in stale:
+            l2[k] = _lambda2_block(hyb.graph.L, slice(k * n, (k + 1) * n), settings.lambda2_max_n)
+            l2_version[k] = run_version[k]
+        return l2
+
+    t = np.zeros(K)
+    done = t_end <= 0
+    rec.record(t, y, hyb, np.ones(K, bool), lambda2_now())
+    last_rec = np.zeros(K)
+    steps = np.zeros(K, np.int64)
+    nfev = 0
+    bar = None
+    if settings.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=float(np.max(t_end)), unit="s", file=sys.stderr,
+                   disable=not sys.stderr.isatty(),
+                   bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")  # fmt: skip
+    rhs = model.stage_rhs
+    shell = model.shell
+    finish = t_end * (1 - 1e-14) - 1e-15
+    with np.errstate(all="ignore"):
+        while not done.all():
+            live = ~done
+            hs = np.where(live, np.minimum(h, t_end - t), 0.0)
+            k1 = model.rhs(t, y, hyb)
+            y1 = rk4_step(rhs, t, y, hs, k1=k1, stages=(hyb,) * 4, rows=run)
+            nfev += 4
+
+            y1 = _stop_nonfinite(y1, y, t, hs, live, done, status, message, n)
+            event_here = np.zeros(K, bool)
+            if shell is not None and live.any():
+                live_agent = live[run]
+                sel = model.guards(y1, hyb)
+                held_now = zeno.hold_until > t[run]
+                diff = (sel.mode != hyb.mode) & ~held_now & live_agent
+                changed = np.flatnonzero(diff)
+                if changed.size and batch:
+                    br = locate_batch(model, hyb, t, y, hs, k1, y1, changed, tol)
+                    y1 = _stop_nonfinite(scheduled_step(model, hyb, t, y, hs, k1, br), y, t, hs, live,
+                                         done, status, message, n)  # fmt: skip
+                    nfev += 5
+                    sw = br.mode != hyb.mode[br.agents]
+                    ag, tau = br.agents[sw], br.tau[sw]
+                    te = t[run[ag]] + tau
+                    for a, tm, tt in zip(ag.tolist(), br.mode[sw].tolist(), te.tolist(), strict=True):
+                        fm = int(hyb.mode[a])
+                        events[a // n].append(Event(tt, a % n, fm, tm, cause_of(fm, tm)))
+                    mode_upd = hyb.mode.copy()
+                    tgt_upd = hyb.target.copy()
+                    mode_upd[br.agents] = br.mode
+                    tgt_upd[br.agents] = br.target
+                    hyb = hyb.with_selection(mode_upd, tgt_upd)
+                    sel = model.guards(y1, hyb)
+                    late = np.flatnonzero((sel.mode != hyb.mode) & ~held_now & live[run])
+                    for a in late.tolist():  # a second crossing, or one induced by a neighbour
+                        fm, tm = int(hyb.mode[a]), int(sel.mode[a])
+                        events[a // n].append(Event(float(t[a // n] + hs[a // n]), a % n, fm, tm,
+                                                    cause_of(fm, tm)))  # fmt: skip
+                    np.add.at(late_switches, run[late], 1)
+                    np.add.at(n_mode, run[ag], 1)
+                    np.add.at(n_mode, run[late], 1)
+                    zeno.switched(np.concatenate([ag, late]),
+                                  np.concatenate([te, t[run[late]] + hs[run[late]]]))  # fmt: skip
+                elif changed.size:
+                    s_ev, y_ev = locate_exact(model, hyb, t, y, hs, k1, y1, changed, tol)
+                    nfev += 1
+                    moved = s_ev < hs
+                    if moved.any():
+                        y1, hs = y_ev, np.where(moved, s_ev, hs)
+                        sel = model.guards(y1, hyb)
+                    sw = np.flatnonzero((sel.mode != hyb.mode) & ~held_now & live_agent)
+                    te = t[run[sw]] + hs[run[sw]]
+                    for a, tt in zip(sw.tolist(), te.tolist(), strict=True):
+                        fm, tm = int(hyb.mode[a]), int(sel.mode[a])
+                        events[a // n].append(Event(tt, a % n, fm, tm, cause_of(fm, tm)))
+                    np.add.at(n_mode, run[sw], 1)
+                    zeno.switched(sw, te)
+                    event_here[run[sw]] = True
+                keep = np.flatnonzero(held_now | ~live[run])  # held agents keep modes and targets
+                mode_new, tgt_new = sel.mode.copy(), sel.target.copy()
+                mode_new[keep] = hyb.mode[keep]
+                tgt_new[keep] = hyb.target[keep]
+                hyb = hyb.with_selection(mode_new, tgt_new)
+            if tracker is not None and live.any():
+                assert radius is not None
+                pr, on = tracker.step(y[:, 0:2], y1[:, 0:2])
+                if pr.size:
+                    k_end = model.rhs(t + hs, y1, hyb)
+                    nfev += 1
+                    frac = _link_times(y, y1, k1, k_end, hs[run], pr, radius, tol)
+                    pr_run = run[pr[:, 0]]
+                    np.add.at(n_graph, pr_run, 1)
+                    for k in np.unique(pr_run).tolist():
+                        sel_k = np.flatnonzero(pr_run == k)
+                        room = max(0, max_graph - int(n_graph_logged[k]))
+                        sel_k = sel_k[:room]
+                        n_graph_logged[k] += sel_k.size
+                        base = k * n
+                        for q in sel_k.tolist():
+                            o = bool(on[q])
+                            events[k].append(Event(float(t[k] + frac[q]), int(pr[q, 0]) - base,
+                                                   0 if o else 1, 1 if o else 0, "graph",
+                                                   int(pr[q, 1]) - base))  # fmt: skip
+                    hyb = model.regraph(hyb, tracker.edges())
+                    run_version[np.unique(pr_run)] += 1
+            t = t + hs
+            steps += live
+            if bar is not None:
+                bar.update(float(np.min(np.where(live, hs, np.inf))) if live.any() else 0.0)
+            over = live & (n_mode > max_events)
+            for k in np.flatnonzero(over):
+                status[k] = RunStatus.EVENT_BUDGET
+                message[k] = (f"more than max_events = {max_events} mode switches by "
+                              f"t = {t[k]:.9g} (Zeno-like?)")  # fmt: skip
+            ended = live & ((t >= finish) | over)
+            if settings.record_every is None:
+                rmask = live.copy()
+            else:
+                rmask = live & (event_here | (t - last_rec >= settings.record_every - 1e-12) | ended)
+            y = y1
+            done |= ended
+            if rmask.any():
+                rec.record(t, y, hyb, rmask, lambda2_now())
+                last_rec = np.where(rmask, t, last_rec)
+    if bar is not None:
+        bar.close()
+    # the final state of every run is recorded
+    last_t = np.full(K, -np.inf)
+    for k in range(K):
+        for j in range(len(rec.t) - 1, -1, -1):
+            if rec.mask[j][k]:
+                last_t[k] = rec.t[j][k]
+                break
+    final = last_t != t
+    if final.any():
+        rec.record(t, y, hyb, final, lambda2_now())
+    infos = [
+        RunInfo(status=status[k], message=message[k], t_end=float(t_end[k]), max_step=float(h[k]),
+                steps=int(steps[k]), nfev=nfev, dwell=zeno.dwell,
+                event_location="batch" if batch else "exact", late_switches=int(late_switches[k]),
+                regularised=tuple((a % n, tt) for a, tt in sorted(zeno.regularised.items())
+                                  if a // n == k),
+                graph_changes=int(n_graph[k]), graph_events_logged=int(n_graph_logged[k]))
+        for k in range(K)
+    ]  # fmt: skip
+    return rec, events, infos
+
+
+def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: list[list[Event]],
+            infos: list[RunInfo], wall: float) -> list[Trace]:  # fmt: skip
+    K, n = model.K, model.n
+    T = np.stack(rec.t)  # (S, K)
+    Y = np.stack(rec.y)  # (S, N, w)
+    M = np.stack(rec.mask)  # (S, K)
+    modes = np.stack(rec.mode)
+    tgts = np.stack(rec.target)
+    L2 = np.stack(rec.l2)
+    out = []
+    obstacles = model.obstacles
+    for k in range(K):
+        idx = np.flatnonzero(M[:, k])
+        tk = T[idx, k]
+        keep = np.ones(idx.size, bool)
+        keep[:-1] = tk[1:] != tk[:-1]  # a switch at the start of a step replaces the sample
+        idx = idx[keep]
+        tk = T[idx, k]
+        rows = slice(k * n, (k + 1) * n)
+        Yk = Y[idx, rows]
+        p, v = Yk[..., 0:2], Yk[..., 2:4]
+        if model.kind.value == "pi":
+            x = Yk[..., 4:9] + moments.phi(p)
+        else:
+            x = Yk[..., 4:9]
+        cfg = configs[k]
+        fs = np.asarray(cfg.reference.f_star(tk))
+        G = cfg.gains.Gamma
+        with np.errstate(all="ignore"):  # a run that blew up records huge (finite) values
+            f = moments.swarm_moments(p)
+            xi = controller.xi(f, fs, G)
+            V = controller.V_function(v, f, fs, G)
+            U = controller.U_function(x, f)
+            psi = controller.psi(v, x, f, fs, G, cfg.gains.nu)
+            md = _kernels.min_distance_runs(p.reshape(-1, 2), n, idx.size)
+            clear = (obstacles.clearance(p.reshape(-1, 2)).reshape(idx.size, n).min(axis=1)
+                     if obstacles.k else np.full(idx.size, math.inf))  # fmt: skip
+        tg = tgts[idx, rows].copy()
+        ag = (tg >= 0) & (tg < model.N)
+        tg[ag] -= k * n
+        ob = tg >= model.N
+        tg[ob] = tg[ob] - model.N + n
+        evs = tuple(sorted(events[k], key=lambda e: e.t))
+        out.append(Trace(t=tk, p=np.ascontiguousarray(p), v=np.ascontiguousarray(v),
+                         x=np.ascontiguousarray(x), f=f, f_star=fs, mode=modes[idx, rows],
+                         target=tg, xi=xi, V=V, U=U, psi=psi, min_distance=md, clearance=clear,
+                         lambda2=L2[idx, k], events=evs, config_name=cfg.name, wall_s=wall / K,
+                         run=infos[k]))  # fmt: skip
+    return out
+
+
+def _analysis(trace: Trace, config: Any, intervals: list[tuple[float, float]]) -> PsiAnalysis:
+    raw, pair, where = psi_rise(trace.t, trace.psi, intervals)
+    safety = config.avoidance.safety_radius if config.avoidance is not None else 0.0
+    return PsiAnalysis(
+        constant_intervals=tuple(intervals),
+        increase_raw=raw,
+        increase_max=max(raw, 0.0),
+        interval=pair if pair is not None and raw > 0 else None,
+        where=where,
+        tolerance=psi_tolerance(trace.t, trace.psi, where),
+        chattering=tuple(chattering(trace.events, window=config.sim.chatter_window,
+                                    count=config.sim.chatter_count)),
+        collisions=int(np.sum(trace.min_distance <= safety)),
+    )  # fmt: skip
+
+
+def _initial(configs: Sequence[Any], p0: Any, v0: Any) -> tuple[Array, Array]:
+    n, K = configs[0].n, len(configs)
+    out = []
+    for name, given, attr in (("p0", p0, "p0"), ("v0", v0, "v0")):
+        if given is None:
+            arr = np.stack([np.asarray(getattr(c.swarm, attr), dtype=float) for c in configs])
+        else:
+            arr = np.array(given, dtype=float)
+            if K == 1 and arr.ndim == 2:
+                arr = arr[None]
+        if arr.shape != (K, n, 2) or not np.all(np.isfinite(arr)):
+            shape = arr.shape[1:] if K == 1 and arr.ndim == 3 else arr.shape
+            want = f"({n}, 2)" if K == 1 else f"({K}, {n}, 2)"
+            raise ConfigError(name, f"expected a finite array of shape {want}, got shape {shape}")
+        out.append(arr.reshape(K * n, 2))
+    return out[0], out[1]
+
+
+def _step_for(model: ClosedLoop, y0: Array, requested: float, settings: Settings) -> tuple[float, float, float]:
+    """``(step, largest stable step, rate)`` from the stiffness prediction (module docstring)."""
+    hyb = model.initial_hybrid(y0)
+    rate = model.fastest_linear_rate(hyb)
+    stable = rk4_stable_step(rate)
+    if requested <= stable:
+        return requested, stable, rate
+    if settings.stiffness == "refuse":
+        raise ConfigError("sim.max_step", f"max_step = {requested:g} s exceeds RK4's stability limit "
+                          f"on the fastest linear mode (rate <= {rate:.6g} 1/s: consensus gamma + "
+                          f"2 d_max, damping |B|); the largest stable max_step is {stable:.6g} s")  # fmt: skip
+    return STABLE_FRACTION * stable, stable, rate
+
+
+def _run_batch(configs: Sequence[Any], p0: Array, v0: Array, t_end: Array, settings: Settings,
+               requested: float, field: str = "sim.t_end") -> list[Trace]:  # fmt: skip
+    wall0 = time.perf_counter()
+    model = ClosedLoop.from_configs(configs)
+    y0 = model.initial_state(p0, v0)
+    h, stable, rate = _step_for(model, y0, requested, settings)
+    check_step_budget(float(np.max(t_end)), h, field)
+    rec, events, infos = _integrate(model, configs, y0, t_end=t_end, h=np.full(model.K, h),
+                                    settings=settings)  # fmt: skip
+    infos = [replace(i, requested_step=requested, stable_step=stable, stiffness_rate=rate)
+             for i in infos]  # fmt: skip
+    return _traces(model, configs, rec, events, infos, time.perf_counter() - wall0)
+
+
+def simulate_batch(
+    configs: Any,
+    *,
+    p0: Any = None,
+    v0: Any = None,
+    settings: Settings | None = None,
+    **overrides: Any,
+) -> list[Trace]:
+    """Simulate K runs of equal shape as one state (see the module docstring).
+
+    Parameters
+    ----------
+    configs : Config or sequence of Config
+        One config (then ``p0``/``v0`` give the K starts, ``(K, n, 2)``) or K
+        configs of equal shape (same ``n``, estimator kind, avoidance, network kind).
+    p0, v0 : array_like (K, n, 2), optional
+        Initial positions / velocities of every run (default: each config's).
+    settings : Settings, optional; ``**overrides`` replace its fields.
+
+    Returns
+    -------
+    list of Trace, one per run, each as :func:`simulate` would return it
+    (``wall_s`` is the batch's wall time divided by K).
+    """
+    s = _settings(settings, overrides)
+    if hasattr(configs, "swarm"):
+        K = 1 if p0 is None else int(np.shape(p0)[0])
+        if p0 is None and v0 is not None:
+            K = int(np.shape(v0)[0])
+        cfgs = [configs] * K
+    else:
+        cfgs = list(configs)
+    if not cfgs:
+        return []
+    for c in cfgs[1:]:
+        if c.sim != cfgs[0].sim and (s.max_step is None or s.t_end is None):
+            raise ConfigError("sim", "runs of a batch must share the [sim] section (or pass "
+                              "t_end= and max_step=)")  # fmt: skip
+    P0, V0 = _initial(cfgs, p0, v0)
+    te = float(cfgs[0].sim.t_end if s.t_end is None else s.t_end)
+    h = float(cfgs[0].sim.max_step if s.max_step is None else s.max_step)
+    K = len(cfgs)
+    check_step_budget(te, h, "sim.t_end" if s.t_end is None else "t_end")
+    traces = _run_batch(cfgs, P0, V0, np.full(K, te), s, h)
+    traces = [replace(tr, analysis=_analysis(tr, c, c.reference.constant_intervals(te)))
+              for tr, c in zip(traces, cfgs, strict=True)]  # fmt: skip
+    # distances between samples (hyswarm.safety)
+    traces = [replace(tr, safety=assess_trace(tr, c)) for tr, c in zip(traces, cfgs, strict=True)]
+    if s.check_halving:
+        traces = _halving(traces, cfgs, P0.reshape(K, -1, 2), V0.reshape(K, -1, 2), s)
+    return traces
+
+
+def _halving(traces: list[Trace], cfgs: Sequence[Any], P0: Array, V0: Array,
+             s: Settings) -> list[Trace]:  # fmt: skip
+    """Re-run every run whose Ψ rises above round-off with half the step (one sub-batch)."""
+    todo = [k for k, tr in enumerate(traces)
+            if tr.analysis.increase_max > tr.analysis.tolerance
+            and tr.run.status is RunStatus.COMPLETED]  # fmt: skip
+    if not todo:
+        return traces
+    h = traces[todo[0]].run.max_step
+    ends = np.array([min(traces[k].run.t_end, traces[k].analysis.interval[1] + h)  # type: ignore[index]
+                     for k in todo])  # fmt: skip
+    sub = replace(s, record_every=None, progress=False, stiffness="auto")
+    halves = _run_batch([cfgs[k] for k in todo], P0[todo].reshape(-1, 2), V0[todo].reshape(-1, 2),
+                        ends, sub, 0.5 * h)  # fmt: skip
+    out = list(traces)
+    for k, half in zip(todo, halves, strict=True):
+        an = traces[k].analysis
+        assert an.interval is not None and an.where is not None
+        t2 = an.interval[1]
+        a, b = an.where
+        rh, _, _ = psi_rise(half.t, half.psi, [(a, min(b, t2))])
+        ratio = max(rh, 0.0) / an.increase_max
+        surv = True if ratio >= HALVING_SURVIVES else (False if ratio <= HALVING_SHRINKS else None)
+        out[k] = replace(traces[k], wall_s=traces[k].wall_s + half.wall_s,
+                         analysis=replace(an, half_step=max(rh, 0.0), ratio=ratio,
+                                          survives_halving=surv))  # fmt: skip
+    return out
+
+
+def simulate(
+    config: Any,
+    *,
+    settings: Settings | None = None,
+    p0: Any = None,
+    v0: Any = None,
+    **overrides: Any,
+) -> Trace:
+    """Simulate the hybrid closed loop of ``config`` (see the module docstring).
+
+    Parameters
+    ----------
+    config : hyswarm.config.Config
+    settings : Settings, optional
+        Frozen settings; keyword ``overrides`` (``t_end=``, ``max_step=``,
+        ``record_every=``, ``check_halving=``, ``max_events=``,
+        ``event_location=``, ``stiffness=``, ...) replace its fields.
+    p0, v0 : array_like (n, 2), optional
+        Override the initial positions / velocities.
 
     Returns
     -------
     Trace
     """
-    n = config.n
-    te = float(config.sim.t_end if t_end is None else t_end)
-    h = float(config.sim.max_step if max_step is None else max_step)
-    if not (math.isfinite(te) and te > 0):
-        raise ConfigError("t_end", f"expected a positive finite end time, got {t_end!r}")
-    if not (math.isfinite(h) and h > 0):
-        raise ConfigError("max_step", f"expected a positive finite step, got {max_step!r}")
-    check_step_budget(te, h, "sim.t_end" if t_end is None else "t_end")
-    pp = np.array(config.swarm.p0 if p0 is None else p0, dtype=float)
-    vv = np.array(config.swarm.v0 if v0 is None else v0, dtype=float)
-    for name, arr in (("p0", pp), ("v0", vv)):
-        if arr.shape != (n, 2) or not np.all(np.isfinite(arr)):
-            raise ConfigError(
-                name, f"expected a finite array of shape ({n}, 2), got shape {arr.shape}"
-            )
-    if event_location not in ("auto", "exact", "batch"):
-        raise ConfigError(
-            "event_location", f"expected 'auto', 'exact' or 'batch', got {event_location!r}"
-        )
-    if record_every is not None and not record_every > 0:
-        raise ConfigError("record_every", f"expected a positive interval, got {record_every!r}")
-    trace = _run(config, t_end=te, h=h, p0=pp, v0=vv, progress=progress, record_every=record_every,
-                 max_events=max_events, lambda2_max_n=lambda2_max_n,
-                 event_location=event_location)  # fmt: skip
-    intervals = config.reference.constant_intervals(te)
-    _analyse(trace, config, intervals)
-    m = trace.meta
-    if check_halving and m["psi_increase_max"] > m["psi_tolerance"] and m["status"] == "completed":
-        t1, t2 = m["psi_increase_interval"]
-        a, b = m["psi_increase_where"]
-        half = _run(config, t_end=min(te, t2 + h), h=0.5 * h, p0=pp, v0=vv, progress=False,
-                    record_every=None, max_events=max_events, lambda2_max_n=lambda2_max_n,
-                    event_location=event_location)  # fmt: skip
-        rh, _, _ = psi_rise(half.t, half.psi, [(a, min(b, t2))])
-        m["psi_increase_half_step"] = max(rh, 0.0)
-        ratio = max(rh, 0.0) / m["psi_increase_max"]
-        m["psi_increase_ratio"] = ratio
-        if ratio >= HALVING_SURVIVES:
-            m["psi_increase_survives_halving"] = True
-        elif ratio <= HALVING_SHRINKS:
-            m["psi_increase_survives_halving"] = False
-        trace.wall_s += half.wall_s
-    return trace
+    if p0 is not None:
+        p0 = np.asarray(p0, dtype=float)[None] if np.ndim(p0) == 2 else np.asarray(p0, dtype=float)
+    if v0 is not None:
+        v0 = np.asarray(v0, dtype=float)[None] if np.ndim(v0) == 2 else np.asarray(v0, dtype=float)
+    s = _settings(settings, overrides)
+    return simulate_batch([config], p0=p0, v0=v0, settings=s)[0]
 
 
 def cli_main(args: Any) -> int:

@@ -16,8 +16,11 @@ error shrinks ~16x, a genuine rise does not (see ``simulate``).
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,7 +32,7 @@ from . import _io, safety, target
 from .hybrid import Event, chattering, events_from_array, events_to_array, mode_events
 from .verdict import Check
 
-__all__ = ["PSI_RTOL", "XI_TOL", "Trace", "psi_rise", "trace_checks"]
+__all__ = ["PSI_RTOL", "XI_TOL", "PsiAnalysis", "RunInfo", "RunStatus", "Trace", "psi_rise", "trace_checks"]
 
 Array = NDArray[np.float64]
 
@@ -46,7 +49,124 @@ _ARRAYS = (
 )  # fmt: skip
 
 
-@dataclass
+class RunStatus(enum.StrEnum):
+    """How a run ended (diffrax's ``RESULTS``): trouble is recorded, never raised."""
+
+    COMPLETED = "completed"
+    NONFINITE = "nonfinite"
+    """The state became non-finite; the run stopped at the last finite state."""
+    EVENT_BUDGET = "event-budget"
+    """More mode switches than ``max_events`` (a Zeno guard that scales with ``n``)."""
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """Facts of the integration: status, the step used and why, counters, regularisation.
+
+    ``max_step`` is the step actually used; ``requested_step`` the one asked for
+    (``sim.max_step`` or the override); ``stable_step`` the largest step the
+    stiffness prediction allows (RK4 on the fastest linear mode, ``inf`` when
+    unbounded) and ``stiffness_rate`` that mode's rate bound (1/s).
+    ``regularised`` lists ``(agent, from_t)`` of the agents held by the Zeno
+    dwell; ``graph_changes`` counts radius-graph link changes (all of them),
+    ``graph_events_logged`` those written to the event log.
+    """
+
+    status: RunStatus = RunStatus.COMPLETED
+    message: str = ""
+    t_end: float = 0.0
+    max_step: float = 0.0
+    requested_step: float = 0.0
+    stable_step: float = math.inf
+    stiffness_rate: float = 0.0
+    steps: int = 0
+    nfev: int = 0
+    dwell: float = 0.0
+    event_location: str = "exact"
+    late_switches: int = 0
+    regularised: tuple[tuple[int, float], ...] = ()
+    graph_changes: int = 0
+    graph_events_logged: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["status"] = self.status.value
+        d["regularised"] = [{"agent": a, "from_t": t} for a, t in self.regularised]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> RunInfo:
+        kw = {k: d[k] for k in (f.name for f in dataclasses.fields(cls)) if k in d}
+        kw["status"] = RunStatus(d.get("status", "completed"))
+        kw["regularised"] = tuple((int(r["agent"]), float(r["from_t"])) for r in d.get("regularised", []))
+        return cls(**kw)
+
+
+@dataclass(frozen=True)
+class PsiAnalysis:
+    """The Ψ-rise analysis of a trace (claims (19), (23)-(24)); see :func:`psi_rise`.
+
+    ``increase_raw`` is the largest rise over samples of one constant-``f*``
+    interval (negative when Ψ strictly decreases), ``increase_max`` its positive
+    part, ``interval`` the pair ``(t1, t2)`` of the rise and ``where`` its
+    constant interval, ``tolerance`` the round-off floor (:data:`PSI_RTOL` times
+    the scale of Ψ there).  When the rise is above the floor and halving ran:
+    ``half_step`` the rise with half the step, ``ratio`` their ratio and
+    ``survives_halving`` True (genuine), False (integration error) or None
+    (neither, or not run).  ``chattering`` and ``collisions`` are the trouble
+    counts of the run.
+    """
+
+    constant_intervals: tuple[tuple[float, float], ...] = ()
+    increase_raw: float = 0.0
+    increase_max: float = 0.0
+    interval: tuple[float, float] | None = None
+    where: tuple[float, float] | None = None
+    tolerance: float = PSI_RTOL
+    half_step: float | None = None
+    survives_halving: bool | None = None
+    ratio: float | None = None
+    chattering: tuple[dict[str, Any], ...] = ()
+    collisions: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {
+            "constant_intervals": [list(iv) for iv in self.constant_intervals],
+            "psi_increase_raw": self.increase_raw,
+            "psi_increase_max": self.increase_max,
+            "psi_increase_interval": list(self.interval) if self.interval is not None else None,
+            "psi_increase_where": list(self.where) if self.where is not None else None,
+            "psi_tolerance": self.tolerance,
+            "psi_increase_half_step": self.half_step,
+            "psi_increase_survives_halving": self.survives_halving,
+            "chattering": [dict(c) for c in self.chattering],
+            "collisions": self.collisions,
+        }
+        if self.ratio is not None:
+            d["psi_increase_ratio"] = self.ratio
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> PsiAnalysis:
+        def pair(x: Any) -> tuple[float, float] | None:
+            return (float(x[0]), float(x[1])) if x is not None else None
+
+        return cls(
+            constant_intervals=tuple((float(a), float(b)) for a, b in d.get("constant_intervals", [])),
+            increase_raw=float(d.get("psi_increase_raw", 0.0)),
+            increase_max=float(d.get("psi_increase_max", 0.0)),
+            interval=pair(d.get("psi_increase_interval")),
+            where=pair(d.get("psi_increase_where")),
+            tolerance=float(d.get("psi_tolerance", PSI_RTOL)),
+            half_step=d.get("psi_increase_half_step"),
+            survives_halving=d.get("psi_increase_survives_halving"),
+            ratio=d.get("psi_increase_ratio"),
+            chattering=tuple(d.get("chattering", [])),
+            collisions=int(d.get("collisions", 0)),
+        )
+
+
+@dataclass(frozen=True)
 class Trace:
     """A recorded hybrid simulation (see the module docstring).
 
@@ -57,6 +177,8 @@ class Trace:
     (min pairwise agent distance), ``clearance`` (min signed agent-obstacle
     distance, ``inf`` without obstacles), ``lambda2`` (of the communication
     graph; ``0`` when disconnected, ``nan`` when not computed for large ``n``).
+    ``run`` (:class:`RunInfo`) and ``analysis`` (:class:`PsiAnalysis`) are the
+    typed facts; ``meta`` is the same as a JSON-ready dict (read-only view).
     """
 
     t: Array
@@ -74,13 +196,15 @@ class Trace:
     min_distance: Array
     clearance: Array
     lambda2: Array
-    events: list[Event] = field(default_factory=list)
+    events: tuple[Event, ...] = ()
     config_name: str = ""
     wall_s: float = 0.0
-    meta: dict[str, Any] = field(default_factory=dict)
-    """Run facts: ``status`` (completed | nonfinite | event-budget), ``message``,
-    ``t_end`` requested, ``max_step``, ``steps``, the Ψ-rise analysis
-    (``psi_increase_*``) and ``constant_intervals``."""
+    run: RunInfo = field(default_factory=RunInfo)
+    analysis: PsiAnalysis = field(default_factory=PsiAnalysis)
+    thinned_from: int | None = None
+    """Original sample count when the arrays were thinned for a report."""
+    safety: Mapping[str, Any] | None = None
+    """:func:`hyswarm.safety.assess_trace` of the run (distances between samples), when computed."""
 
     @property
     def n(self) -> int:
@@ -90,11 +214,25 @@ class Trace:
     def switches(self) -> int:
         return len(mode_events(self.events))
 
+    @property
+    def status(self) -> RunStatus:
+        return self.run.status
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        """``run`` and ``analysis`` as one JSON-ready dict (the pre-typed ``meta`` keys)."""
+        d = {**self.run.to_dict(), **self.analysis.to_dict()}
+        if self.safety is not None:
+            d["safety"] = dict(self.safety)
+        if self.thinned_from is not None:
+            d["thinned_from"] = self.thinned_from
+        return d
+
     def summary(self) -> dict[str, Any]:
         """The DESIGN.md summary: ``Xi`` (final), ``min_distance``, ``switches``,
         ``psi_increase_max``, ``wall_s`` and the trouble fields."""
-        m = self.meta
-        sa = m.get("safety") if isinstance(m.get("safety"), dict) else None
+        r, a = self.run, self.analysis
+        sa = self.safety
         between = {}
         if sa is not None:  # minima over every step's interpolant (hyswarm.safety)
             between = {"min_distance": sa["pair"]["distance"], "min_distance_t": sa["pair"]["t"],
@@ -103,27 +241,27 @@ class Trace:
                        "min_distance_sampled": sa["pair"]["sampled"]}  # fmt: skip
         return {
             "config": self.config_name,
-            "status": m.get("status", "completed"),
-            "message": m.get("message", ""),
+            "status": r.status.value,
+            "message": r.message,
             "t_final": float(self.t[-1]) if self.t.size else 0.0,
             "Xi": float(self.xi[-1]) if self.xi.size else math.nan,
             "min_distance": float(np.min(self.min_distance)) if self.t.size else math.nan,
             "min_clearance": float(np.min(self.clearance)) if self.t.size else math.inf,
             "switches": self.switches,
             "graph_events": len(self.events) - self.switches,
-            "psi_increase_max": m.get("psi_increase_max", 0.0),
-            "psi_increase_interval": m.get("psi_increase_interval"),
-            "psi_increase_half_step": m.get("psi_increase_half_step"),
-            "psi_increase_survives_halving": m.get("psi_increase_survives_halving"),
-            "collisions": int(m.get("collisions", 0)),
-            "chattering": m.get("chattering", []),
-            "nonfinite": m.get("status") == "nonfinite",
+            "psi_increase_max": a.increase_max,
+            "psi_increase_interval": list(a.interval) if a.interval is not None else None,
+            "psi_increase_half_step": a.half_step,
+            "psi_increase_survives_halving": a.survives_halving,
+            "collisions": a.collisions,
+            "chattering": [dict(c) for c in a.chattering],
+            "nonfinite": r.status is RunStatus.NONFINITE,
             "lambda2_min": float(np.nanmin(self.lambda2))
             if np.any(np.isfinite(self.lambda2))
             else None,
             "wall_s": self.wall_s,
-            "steps": m.get("steps"),
-            "max_step": m.get("max_step"),
+            "steps": r.steps,
+            "max_step": r.max_step,
             **between,
         }
 
@@ -134,7 +272,10 @@ class Trace:
 
         buf = io.BytesIO()
         arrays = {k: getattr(self, k) for k in _ARRAYS}
-        header = {"config_name": self.config_name, "wall_s": self.wall_s, "meta": self.meta}
+        header = {"config_name": self.config_name, "wall_s": self.wall_s,
+                  "run": self.run.to_dict(), "analysis": self.analysis.to_dict(),
+                  "thinned_from": self.thinned_from,
+                  "safety": dict(self.safety) if self.safety is not None else None}  # fmt: skip
         np.savez_compressed(
             buf,
             events=events_to_array(self.events),
@@ -157,12 +298,16 @@ class Trace:
             raise ConfigError(
                 "trace", f"cannot read a hyswarm trace from {str(path)!r}: {exc}"
             ) from None
+        old = header.get("meta", {})  # traces written before the typed header
         return cls(
             **arrays,
-            events=events,
+            events=tuple(events),
             config_name=header["config_name"],
             wall_s=header["wall_s"],
-            meta=header["meta"],
+            run=RunInfo.from_dict(header.get("run", old)),
+            analysis=PsiAnalysis.from_dict(header.get("analysis", old)),
+            thinned_from=header.get("thinned_from", old.get("thinned_from")),
+            safety=header.get("safety", old.get("safety")),
         )
 
 
@@ -205,10 +350,10 @@ def psi_tolerance(t: Array, psi: Array, interval: tuple[float, float] | None) ->
     return PSI_RTOL * max(scale, 1.0)
 
 
-def _safety_data(trace: Trace, config: Any) -> dict[str, Any]:
-    """:func:`hyswarm.safety.assess` of the run (from ``meta["safety"]`` when the simulator stored it)."""
-    cached = trace.meta.get("safety")
-    if isinstance(cached, dict) and cached.get("samples") == int(trace.t.size):
+def _safety_data(trace: Trace, config: Any) -> Mapping[str, Any]:
+    """:func:`hyswarm.safety.assess` of the run (``trace.safety`` when the simulator stored it)."""
+    cached = trace.safety
+    if isinstance(cached, Mapping) and cached.get("samples") == int(trace.t.size):
         return cached
     return safety.assess_trace(trace, config)
 
@@ -235,15 +380,15 @@ def trace_checks(
       (info): the audit finding that raw moments are ill-conditioned away from the origin.
     """
     s = trace.summary()
-    m = trace.meta
+    an = trace.analysis
     xi_tol = XI_TOL if xi_tol is None else xi_tol
     out: list[Check] = []
-    rise = float(m.get("psi_increase_max", 0.0))
-    raw = float(m.get("psi_increase_raw", -rise))
-    tol = float(m.get("psi_tolerance", PSI_RTOL))
-    surv = m.get("psi_increase_survives_halving")
-    interval = m.get("psi_increase_interval")
-    half = m.get("psi_increase_half_step")
+    rise = an.increase_max
+    raw = an.increase_raw
+    tol = an.tolerance
+    surv = an.survives_halving
+    interval = list(an.interval) if an.interval is not None else None
+    half = an.half_step
     if rise <= tol:
         out.append(Check("sim.psi-decrease", "Psi non-increasing while f* is constant", "pass",
                          -raw, f"largest rise {rise:.3g} <= round-off floor {tol:.3g}"))  # fmt: skip
@@ -262,19 +407,20 @@ def trace_checks(
                          f"halving the step gave {half}: neither a clean RK4 shrink nor a "
                          "reproduced rise (or halving was not run)",
                          {"interval": interval, "rise": rise}))  # fmt: skip
-    out += safety.safety_checks(_safety_data(trace, config))
+    out += safety.safety_checks(dict(_safety_data(trace, config)))
     ch = chattering(trace.events, window=config.sim.chatter_window, count=config.sim.chatter_count)
     out.append(Check("sim.chattering", "no Zeno-like chattering", "fail" if ch else "pass",
                      None, f"{len(ch)} agent(s) switch more than {config.sim.chatter_count} times "
                      f"within {config.sim.chatter_window:g} s" if ch else "no chattering",
                      {"chattering": ch} if ch else {}))  # fmt: skip
-    status = m.get("status", "completed")
-    if status == "completed":
+    run = trace.run
+    if run.status is RunStatus.COMPLETED:
         out.append(Check("sim.finite", "state finite over the run", "pass", None,
                          f"run completed to t = {s['t_final']:.6g}"))  # fmt: skip
     else:
         out.append(Check("sim.finite", "state finite over the run", "inconclusive", None,
-                         f"run stopped ({status}): {m.get('message', '')}"))  # fmt: skip
+                         f"run stopped ({run.status.value}): {run.message}"))  # fmt: skip
+    out.append(step_check(run))
     l2 = trace.lambda2
     if np.any(l2 <= 0):
         k = int(np.argmax(l2 <= 0))
@@ -295,3 +441,21 @@ def trace_checks(
     if trace.f.size:
         out.append(target.moment_conditioning_check(trace.f[-1], config, xi_tol=xi_tol))
     return out
+
+
+def step_check(run: RunInfo) -> Check:
+    """``sim.step`` (info): the RK4 step used, against the stiffness prediction."""
+    auto = run.max_step < run.requested_step
+    detail = (
+        f"RK4 step {run.max_step:.6g} s"
+        + (f" (chosen automatically: the requested {run.requested_step:.6g} s exceeds the stable "
+           "step)" if auto else "")
+        + f"; fastest linear mode bounded by {run.stiffness_rate:.6g} 1/s, largest stable step "
+        + (f"{run.stable_step:.6g} s" if math.isfinite(run.stable_step) else "unbounded")
+    )  # fmt: skip
+    margin = run.stable_step - run.max_step if math.isfinite(run.stable_step) else None
+    return Check("sim.step", "integration step within the predicted stability bound", "info",
+                 margin, detail, {"max_step": run.max_step, "requested_step": run.requested_step,
+                                  "stable_step": run.stable_step if margin is not None else None,
+                                  "stiffness_rate": run.stiffness_rate},
+                 evidence="floating-point")  # fmt: skip

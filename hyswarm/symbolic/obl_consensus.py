@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from ..solver import rk4_integrate
 from ._spec import Outcome, Spec, experiment, latex, num
 
 SECTION = "section4"
@@ -41,19 +42,6 @@ def _random_laplacian(n: int, seed: int) -> np.ndarray:
     W = np.triu(rng.uniform(0.2, 2.0, size=(n, n)), 1)
     W = W + W.T
     return np.diag(W.sum(axis=1)) - W
-
-
-def _rk4(f: Any, y0: np.ndarray, t_end: float, dt: float) -> np.ndarray:
-    """Classical RK4 (fixed step): accurate to ~dt^4 on these smooth linear systems."""
-    y, t = np.array(y0, dtype=float), 0.0
-    for _ in range(round(t_end / dt)):
-        k1 = f(t, y)
-        k2 = f(t + dt / 2, y + dt / 2 * k1)
-        k3 = f(t + dt / 2, y + dt / 2 * k2)
-        k4 = f(t + dt, y + dt * k3)
-        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        t += dt
-    return y
 
 
 def _spectral_experiment(n: int, seed: int, sv: complex, H_mode: Any, *, skip_mean: bool) -> Any:
@@ -135,13 +123,13 @@ def _eq13_steady() -> Outcome:
     n = 5
     L = _path_laplacian(n)
     cvec = np.array([1.0, -0.5, 0.25, 2.0, 0.0])
-    xT = _rk4(lambda t, x: -L @ x + cvec, np.zeros(n), 60.0, 0.01)
+    xT = rk4_integrate(lambda t, x: -L @ x + cvec, np.zeros(n), 60.0, 0.01)
     e_num = xT - cvec.mean() * 60.0
     e_pred = np.linalg.pinv(L) @ cvec
     err = float(np.abs(e_num - e_pred).max())
     # mean offset when sum x(0) != sum z(0)
     x0 = np.array([1.0, 0, 0, 0, 0])
-    xT0 = _rk4(lambda t, x: -L @ x, x0, 20.0, 0.01)
+    xT0 = rk4_integrate(lambda t, x: -L @ x, x0, 20.0, 0.01)
     offset = float(xT0.mean())
     ok = ok and err < 1e-6 and abs(offset - 0.2) < 1e-12
     return Outcome(
@@ -389,7 +377,7 @@ def _hez_steady_experiment() -> list[dict[str, Any]]:
     def mode(t: float, y: np.ndarray) -> np.ndarray:
         return np.array([y[1], (1.0 - 2 * alpha * lam * y[1] - alpha**2 * lam * y[0]) / (1 + lam)])
 
-    e3 = float(_rk4(mode, np.zeros(2), 80.0, 0.01)[0])
+    e3 = float(rk4_integrate(mode, np.zeros(2), 80.0, 0.01)[0])
     # mean mode with sum xd(0) != sum zd(0): error grows linearly
     n = 3
     L = _path_laplacian(n)
@@ -399,7 +387,7 @@ def _hez_steady_experiment() -> list[dict[str, Any]]:
         x, xd = y[:n], y[n:]
         return np.concatenate([xd, Minv @ (-2 * alpha * L @ xd - alpha**2 * L @ x)])
 
-    yT = _rk4(net, np.concatenate([np.zeros(n), [0.3, 0.0, 0.0]]), 10.0, 0.01)
+    yT = rk4_integrate(net, np.concatenate([np.zeros(n), [0.3, 0.0, 0.0]]), 10.0, 0.01)
     drift = float(yT[:n].mean())
     pred = 1 / (alpha**2 * lam)
     return [
@@ -495,7 +483,7 @@ def _eq17_mean() -> Outcome:
         def rhs(t: float, w: np.ndarray) -> np.ndarray:
             return -gam * w - Lc @ (w + z(t))
 
-        wT = _rk4(rhs, w0, 10.0, 0.005)
+        wT = rk4_integrate(rhs, w0, 10.0, 0.005)
         return float((wT + z(10.0)).mean() - z(10.0).mean())
 
     inside = run(np.array([0.5, -0.2, -0.3]), 0.0)
@@ -536,7 +524,7 @@ def _eq17_bias() -> Outcome:
     L = np.array([[1.0, -1.0], [-1.0, 1.0]])
     zv = np.array([0.0, 1.0])
     x_ss = gam * np.linalg.solve(gam * np.eye(n) + L, zv)
-    wT = _rk4(lambda t, w_: -gam * w_ - L @ (w_ + zv), np.zeros(n), 30.0, 0.01)
+    wT = rk4_integrate(lambda t, w_: -gam * w_ - L @ (w_ + zv), np.zeros(n), 30.0, 0.01)
     x_sim = wT + zv
     e = x_sim - zv.mean()
     ok = ok and np.abs(x_sim - x_ss).max() < 1e-9 and np.abs(x_ss - [1 / 3, 2 / 3]).max() < 1e-12

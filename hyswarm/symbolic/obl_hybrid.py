@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from ..solver import rk4_step
 from . import numeric as nm
 from ._spec import Outcome, Spec, experiment, latex
 from .conditions import delta_lower_bound, delta_threshold, psi_condition_margin
@@ -421,21 +422,13 @@ def simulate_switching(
             S = act * sign[:, None, None] * 2.0 * J2
             Dm = act * 0.5 * np.eye(2)
 
-        def f(
-            state: tuple[np.ndarray, ...], S: np.ndarray = S, Dm: np.ndarray = Dm
-        ) -> tuple[np.ndarray, ...]:
-            p_, v_, w_ = state
-            return nm.closed_loop(p_, v_, w_, L, B=B, Delta=Delta, Gamma=G, fstar=fstar, S=S, D=Dm)
+        def f(t: float, y: np.ndarray, S: np.ndarray = S, Dm: np.ndarray = Dm) -> np.ndarray:
+            d = nm.closed_loop(y[:, 0:2], y[:, 2:4], y[:, 4:9], L, B=B, Delta=Delta, Gamma=G,
+                               fstar=fstar, S=S, D=Dm)  # fmt: skip
+            return np.concatenate(d, axis=1)
 
-        y = (p, v, w)
-        k1 = f(y)
-        k2 = f(tuple(a + dt / 2 * b for a, b in zip(y, k1, strict=True)))
-        k3 = f(tuple(a + dt / 2 * b for a, b in zip(y, k2, strict=True)))
-        k4 = f(tuple(a + dt * b for a, b in zip(y, k3, strict=True)))
-        p, v, w = (
-            a + dt / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
-            for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)
-        )
+        y = rk4_step(f, k * dt, np.concatenate([p, v, w], axis=1), dt)
+        p, v, w = y[:, 0:2], y[:, 2:4], y[:, 4:9]
         psis.append(float(nm.psi(p, v, w, Gamma=G, nu=nu, fstar=fstar)))
     ps = np.array(psis)
     f_now = nm.phi(p).mean(axis=0)

@@ -281,8 +281,7 @@ def thin_trace(trace: Any, max_samples: int = TRACE_SAVE_SAMPLES) -> Any:
     idx = np.unique(np.concatenate([idx, extra]))
     arrays = {f.name: getattr(trace, f.name)[idx] for f in dataclasses.fields(trace)
               if isinstance(getattr(trace, f.name), np.ndarray)}  # fmt: skip
-    meta = dict(trace.meta, thinned_from=T)
-    return dataclasses.replace(trace, **arrays, meta=meta)
+    return dataclasses.replace(trace, **arrays, thinned_from=T)
 
 
 def _trace_path(json_path: Path) -> Path:

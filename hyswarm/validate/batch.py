@@ -1,16 +1,15 @@
 r"""A batch of simulations from perturbed initial conditions (seeds recorded).
 
 Run ``k`` uses seed ``settings.seed + k``; positions move by a Gaussian scaled to the
-start spacing, velocities by a small Gaussian.  Runs go to a process pool (``fork``)
-when more than one worker is available; each returns only its checks and summary.
+start spacing, velocities by a small Gaussian.  All runs are integrated as one state by
+:func:`hyswarm.simulate.simulate_batch` (no process pool: the batch is vectorised);
+each contributes its checks and summary.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -73,50 +72,48 @@ def perturb_horizon(config: Config, settings: Settings) -> float:
     return float(min(te, settings.perturb_t_end))
 
 
-def _one_perturbed(args: tuple[Config, int, Settings]) -> dict[str, Any]:
-    from ..simulate import simulate
+def _perturbed_runs(config: Config, settings: Settings) -> list[dict[str, Any]]:
+    """Every perturbed start integrated as one batch (:func:`hyswarm.simulate.simulate_batch`)."""
+    from ..simulate import simulate_batch
     from ..trace import trace_checks
 
-    config, k, settings = args
-    p0, v0, seed = perturbed_initial_conditions(config, k, settings)
+    K = settings.perturbations
+    if K <= 0:
+        return []
+    starts = [perturbed_initial_conditions(config, k, settings) for k in range(K)]
     horizon = perturb_horizon(config, settings)
     t0 = time.perf_counter()
-    tr = simulate(
+    traces = simulate_batch(
         config,
+        p0=np.stack([s[0] for s in starts]),
+        v0=np.stack([s[1] for s in starts]),
         t_end=horizon,
         max_step=settings.max_step,
-        p0=p0,
-        v0=v0,
         progress=False,
         check_halving=settings.check_halving,
     )
-    checks = trace_checks(tr, config)
-    if horizon < config.sim.t_end:  # a shortened run says nothing about the final target
-        checks = [c for c in checks if c.id not in ("sim.final-xi", "sim.target-reached")]
-    checks = [c for c in checks if c.status != "info"]  # info rows never decide
-    summ = tr.summary()
-    return {
-        "k": k,
-        "seed": seed,
-        "wall_s": time.perf_counter() - t0,
-        "checks": [(c.id, c.status, c.margin, c.detail) for c in checks],
-        "Xi": summ.get("Xi"),
-        "min_distance": summ.get("min_distance"),
-    }
+    wall = (time.perf_counter() - t0) / K
+    runs = []
+    for k, tr in enumerate(traces):
+        checks = trace_checks(tr, config)
+        if horizon < config.sim.t_end:  # a shortened run says nothing about the final target
+            checks = [c for c in checks if c.id not in ("sim.final-xi", "sim.target-reached")]
+        summ = tr.summary()
+        runs.append({
+            "k": k,
+            "seed": starts[k][2],
+            "wall_s": wall,
+            "checks": [(c.id, c.status, c.margin, c.detail) for c in checks if c.status != "info"],
+            "Xi": summ.get("Xi"),
+            "min_distance": summ.get("min_distance"),
+        })  # fmt: skip
+    return runs
 
 
 def perturbation_check(config: Config, settings: Settings) -> tuple[Check, list[dict[str, Any]]]:
-    """Simulate ``settings.perturbations`` perturbed starts; fail if any run fails a trace check."""
-    jobs = [(config, k, settings) for k in range(settings.perturbations)]
-    workers = settings.workers or min(2, os.cpu_count() or 1)
-    if workers > 1 and len(jobs) > 1:
-        import multiprocessing as mp
-
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
-            runs = list(ex.map(_one_perturbed, jobs))
-    else:
-        runs = [_one_perturbed(j) for j in jobs]
+    """Simulate ``settings.perturbations`` perturbed starts as one batch; fail if any run fails a
+    trace check."""
+    runs = _perturbed_runs(config, settings)
     worst: dict[str, tuple[str, float | None, str, int]] = {}
     rank = {"pass": 0, "inconclusive": 1, "fail": 2}
     for r in runs:

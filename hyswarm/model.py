@@ -1,0 +1,430 @@
+r"""The closed loop as one frozen object: law (16), estimators (13)/(14)/(17), avoidance (21).
+
+:class:`ClosedLoop` is built once (:meth:`ClosedLoop.from_configs`) from one
+:class:`~hyswarm.config.Config` or from K configs of equal shape (a *batch*:
+same ``n``, estimator kind, avoidance and network kind; gains, references,
+fixed edge sets and initial conditions may differ per run).  It holds no
+mutable state: everything that changes during a run travels in a
+:class:`Hybrid` value that is passed in and returned.
+
+State layout
+    ``y`` is ``(N, 4 + w)`` with ``N = K n`` agent rows (run ``k`` owns rows
+    ``k n .. (k+1) n - 1``): columns ``0:2`` position, ``2:4`` velocity, ``4:``
+    the estimator state of width ``w`` (5: ``w`` of (17) or ``x`` of (13); 10:
+    ``x, ẋ`` of (14)).  Times are per run: ``t`` is a scalar or ``(K,)``.
+
+API (pure functions of their arguments)
+    ``model.rhs(t, y, hybrid) -> dy/dt``  the closed-loop right-hand side with the
+        modes, targets and graph of ``hybrid`` held;
+    ``model.accel(t, y, hybrid) -> (N, 2)``  the acceleration (law + avoidance);
+    ``model.guards(y, hybrid) -> Selection``  the shell test of every agent
+        (:func:`hyswarm.avoidance.select`): the mode each agent *should* be in;
+    ``model.psi(t, y) -> (K,)``  Ψ (18) of each run (:func:`hyswarm.controller.psi`);
+    ``model.f_star(t) -> (N, 5)``  each agent's reference f*(t) of its run;
+    ``model.initial_state(p0, v0)``, ``model.initial_hybrid(y)``, ``model.regraph(y, hybrid)``.
+
+Hybrid state (:class:`Hybrid`, frozen)
+    ``mode`` (N,) int8, ``target`` (N,) int64 (``-1`` none, ``j < N`` agent row
+    ``j``, ``N + k`` obstacle ``k``), ``graph`` (:class:`Graph`: edges, Laplacian,
+    the factorisation of ``I + L`` for (14), a version counter), ``blend``
+    (switches scheduled inside a step, :class:`Blend`).  Two fields exist for a
+    deployment stage (issue 15) and are ``None`` in the idealised model:
+
+    * ``accel_hold`` (N, 2): a zero-order-held acceleration used *instead of*
+      the law and avoidance forces (the sampled controller's last output);
+    * ``coupling``: the operator the estimator applies where the model applies
+      the Laplacian, ``coupling @ u`` with ``u`` (N, k); a stage with delayed or
+      lost neighbour messages passes ``u -> D u_i - A u_seen`` here (see
+      :meth:`Graph.coupling_with`).
+
+Graph providers (:class:`FixedGraph`, :class:`RadiusGraph`) build the block-diagonal
+graph of a batch and, for radius graphs, detect its changes incrementally
+(:meth:`ClosedLoop.regraph`): the Laplacian and its factorisation are rebuilt
+only when an edge changes.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from . import consensus, controller, moments
+from .avoidance import ObstacleSet, Selection, Shell, avoidance_acceleration
+from .errors import ConfigError
+
+__all__ = [
+    "Blend",
+    "ClosedLoop",
+    "EstimatorKind",
+    "FixedGraph",
+    "Graph",
+    "Hybrid",
+    "RadiusGraph",
+]
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+class EstimatorKind(enum.Enum):
+    """Estimator of the closed loop: PI (17), dynamic consensus (13), ramp tracking (14)."""
+
+    PI = "pi"
+    DYNAMIC = "dynamic"
+    RAMP = "ramp"
+
+    @property
+    def width(self) -> int:
+        """Columns of estimator state per agent."""
+        return 10 if self is EstimatorKind.RAMP else 5
+
+
+@dataclass(frozen=True)
+class Graph:
+    """The communication graph of a batch: block diagonal over runs, global agent rows.
+
+    ``edges`` ``(m, 2)`` with ``i < j`` (rows sorted), ``L`` its Laplacian (CSR),
+    ``degree`` the weighted degrees, ``ramp`` the factorisation of ``I + L``
+    (estimator (14) only), ``version`` bumped on every change.
+    """
+
+    edges: IntArray
+    L: sp.csr_array
+    degree: Array
+    ramp: consensus.RampSolver | None
+    version: int = 0
+
+    @classmethod
+    def build(cls, edges: IntArray, N: int, *, ramp: bool, version: int = 0) -> Graph:
+        e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        w = np.ones(e.shape[0])
+        rows = np.concatenate([e[:, 0], e[:, 1], np.arange(N)])
+        cols = np.concatenate([e[:, 1], e[:, 0], np.arange(N)])
+        deg = np.bincount(e.ravel(), minlength=N).astype(np.float64)
+        data = np.concatenate([-w, -w, deg])
+        L = sp.csr_array((data, (rows, cols)), shape=(N, N))
+        L.sum_duplicates()
+        L.sort_indices()
+        solver = consensus.RampSolver(L) if ramp else None
+        return cls(e, L, deg, solver, version)
+
+    @property
+    def max_degree(self) -> float:
+        return float(self.degree.max()) if self.degree.size else 0.0
+
+    def coupling_with(self, u_seen: Array) -> _Coupling:
+        """Operator ``u -> D u - A u_seen``: the Laplacian with neighbours' values as received."""
+        return _Coupling(self, np.asarray(u_seen, dtype=float))
+
+
+@dataclass(frozen=True)
+class _Coupling:
+    graph: Graph
+    seen: Array
+
+    def __matmul__(self, u: Array) -> Array:
+        g = self.graph
+        d = g.degree.reshape((-1,) + (1,) * (u.ndim - 1))
+        seen = self.seen[:, : u.shape[1]] if u.ndim == 2 else self.seen
+        return np.asarray(d * u - (d * seen - g.L @ seen))
+
+
+@dataclass(frozen=True)
+class Blend:
+    """Switches inside a step: agents, per-agent weight of the new mode, new modes and targets."""
+
+    agents: IntArray
+    theta: Array
+    mode: NDArray[np.int8]
+    target: IntArray
+
+
+@dataclass(frozen=True)
+class Hybrid:
+    """Everything held during a step (see the module docstring)."""
+
+    mode: NDArray[np.int8]
+    target: IntArray
+    graph: Graph
+    blend: Blend | None = None
+    accel_hold: Array | None = None
+    coupling: Any = None
+
+    @property
+    def active(self) -> IntArray:
+        return np.flatnonzero(self.target >= 0)
+
+    def with_selection(self, mode: NDArray[np.int8], target: IntArray) -> Hybrid:
+        return replace(self, mode=np.array(mode, dtype=np.int8), target=np.array(target, dtype=np.int64))
+
+
+@dataclass(frozen=True)
+class FixedGraph:
+    """A fixed topology per run (named or explicit edges)."""
+
+    edges: IntArray
+    """Global edges of the whole batch."""
+
+    radius: None = None
+
+
+@dataclass(frozen=True)
+class RadiusGraph:
+    """The communication-radius graph ``|p_i - p_j| <= radius`` within each run."""
+
+    radius: float
+
+
+def _tile(arrs: Sequence[Array]) -> Array:
+    return np.ascontiguousarray(np.concatenate([np.asarray(a, dtype=float) for a in arrs]))
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The closed loop of a batch of K runs of ``n`` agents (see the module docstring)."""
+
+    n: int
+    K: int
+    kind: EstimatorKind
+    B: Array
+    """(N, 2, 2)."""
+    Gamma: Array
+    """(K, 5, 5)."""
+    Gamma_agent: Array
+    """(N, 5, 5): each agent's run's Γ (views of ``Gamma``)."""
+    Delta: Array | None
+    """(N, 5, 5), ``None`` when zero for every agent."""
+    nu: Array
+    """(K,)."""
+    gamma: Array
+    """(N, 1) forgetting factor of (17)."""
+    alpha: Array
+    """(N, 1) gain of (14)."""
+    references: tuple[Any, ...]
+    """One :class:`~hyswarm.config.Reference` per run."""
+    avoidance: Any
+    obstacles: ObstacleSet
+    shell: Shell | None
+    provider: FixedGraph | RadiusGraph
+    w0: Array
+    """(N, 5) initial w of (17)."""
+    run_of: IntArray = field(repr=False)
+    _same_reference: bool = field(repr=False, default=True)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_configs(cls, configs: Sequence[Any]) -> ClosedLoop:
+        """Build the model of one config or of a batch of equal shape (ConfigError if not)."""
+        c0 = configs[0]
+        n, K = c0.n, len(configs)
+        for k, c in enumerate(configs[1:], start=1):
+            for what, a, b in (
+                ("swarm.n", c.n, n),
+                ("estimator.kind", c.estimator.kind, c0.estimator.kind),
+                ("network.topology", c.network.topology == "radius", c0.network.topology == "radius"),
+                ("network.radius", c.network.radius, c0.network.radius),
+                ("avoidance", c.avoidance, c0.avoidance),
+            ):
+                if a != b:
+                    raise ConfigError(what, f"batch run {k} has {a!r}, run 0 has {b!r}: runs of a "
+                                      "batch must have equal shape")  # fmt: skip
+        kind = EstimatorKind(c0.estimator.kind)
+        Gam = np.stack([np.asarray(c.gains.Gamma, dtype=float) for c in configs])
+        run_of = np.repeat(np.arange(K), n)
+        delta = _tile([c.gains.Delta for c in configs])
+        av = c0.avoidance
+        if c0.network.topology == "radius":
+            provider: FixedGraph | RadiusGraph = RadiusGraph(float(c0.network.radius))
+        else:
+            ed = [np.asarray(c.network.edges, dtype=np.int64).reshape(-1, 2) + k * n
+                  for k, c in enumerate(configs)]  # fmt: skip
+            provider = FixedGraph(np.concatenate(ed) if ed else np.zeros((0, 2), np.int64))
+        refs = tuple(c.reference for c in configs)
+        same = all(r is refs[0] or r == refs[0] for r in refs[1:]) if K > 1 else True
+        return cls(
+            n=n, K=K, kind=kind,
+            B=_tile([c.gains.B for c in configs]),
+            Gamma=Gam, Gamma_agent=Gam[run_of],
+            Delta=delta if np.any(delta) else None,
+            nu=np.array([float(c.gains.nu) for c in configs]),
+            gamma=np.repeat([float(c.estimator.gamma) for c in configs], n)[:, None],
+            alpha=np.repeat([float(c.estimator.alpha) for c in configs], n)[:, None],
+            references=refs,
+            avoidance=av,
+            obstacles=ObstacleSet(av.obstacles if av is not None else ()),
+            shell=Shell.from_config(av) if av is not None else None,
+            provider=provider,
+            w0=_tile([c.estimator.w0 for c in configs]),
+            run_of=run_of,
+            _same_reference=same,
+        )  # fmt: skip
+
+    @property
+    def N(self) -> int:
+        return self.n * self.K
+
+    @property
+    def width(self) -> int:
+        return 4 + self.kind.width
+
+    # ------------------------------------------------------------------ state
+    @staticmethod
+    def positions(y: Array) -> Array:
+        return y[:, 0:2]
+
+    @staticmethod
+    def velocities(y: Array) -> Array:
+        return y[:, 2:4]
+
+    def estimates(self, y: Array) -> Array:
+        """Each agent's estimate ``x_i`` of the swarm moments, (N, 5)."""
+        if self.kind is EstimatorKind.PI:
+            return y[:, 4:9] + moments.phi(y[:, 0:2])
+        return y[:, 4:9]
+
+    def initial_state(self, p0: Array, v0: Array) -> Array:
+        """``y(0)``: ``w(0) = estimator.w0`` (17); ``x(0) = φ(p0)`` (13), also ``ẋ(0) = Dφ(p0) v0`` (14)."""
+        p0 = np.asarray(p0, dtype=float).reshape(self.N, 2)
+        v0 = np.asarray(v0, dtype=float).reshape(self.N, 2)
+        if self.kind is EstimatorKind.PI:
+            s = self.w0
+        elif self.kind is EstimatorKind.DYNAMIC:
+            s = moments.phi(p0)
+        else:
+            xd = np.einsum("nkj,nj->nk", moments.dphi(p0), v0)
+            s = np.concatenate([moments.phi(p0), xd], axis=1)
+        return np.ascontiguousarray(np.concatenate([p0, v0, s], axis=1))
+
+    def graph_edges(self, p: Array) -> IntArray:
+        """Edges of the provider's graph at positions ``p`` (global rows, within runs)."""
+        if isinstance(self.provider, FixedGraph):
+            return self.provider.edges
+        from ._kernels import radius_pairs
+
+        return radius_pairs(p, self.provider.radius, self.n, self.K)
+
+    def initial_hybrid(self, y: Array) -> Hybrid:
+        """All agents in N, then the shell test applied once (so a start inside a shell avoids)."""
+        g = Graph.build(self.graph_edges(y[:, 0:2]), self.N, ramp=self.kind is EstimatorKind.RAMP)
+        h = Hybrid(np.zeros(self.N, np.int8), np.full(self.N, -1, np.int64), g)
+        if self.shell is not None:
+            sel = self.guards(y, h)
+            h = h.with_selection(sel.mode, sel.target)
+        return h
+
+    def regraph(self, hybrid: Hybrid, edges: IntArray) -> Hybrid:
+        """``hybrid`` with the graph of ``edges`` (Laplacian and factorisation rebuilt)."""
+        g = Graph.build(edges, self.N, ramp=self.kind is EstimatorKind.RAMP,
+                        version=hybrid.graph.version + 1)  # fmt: skip
+        return replace(hybrid, graph=g)
+
+    # ------------------------------------------------------------------ reference
+    def f_star_runs(self, t: Any) -> Array:
+        """f*(t) of every run, (K, 5); ``t`` scalar or (K,)."""
+        tt = np.broadcast_to(np.asarray(t, dtype=float), (self.K,))
+        if self._same_reference:
+            return np.asarray(self.references[0].f_star(tt))
+        return np.stack([np.asarray(r.f_star(tt[k])) for k, r in enumerate(self.references)])
+
+    def f_star(self, t: Any) -> Array:
+        """Each agent's reference f*(t) of its run, (N, 5)."""
+        fs = self.f_star_runs(t)
+        return fs[self.run_of] if self.K > 1 else np.broadcast_to(fs[0], (self.N, 5))
+
+    # ------------------------------------------------------------------ dynamics
+    def accel(self, t: Any, y: Array, hybrid: Hybrid, jac: Array | None = None) -> Array:
+        """Acceleration of every agent: law (16) plus the avoidance forces of (21)."""
+        if hybrid.accel_hold is not None:
+            return np.array(hybrid.accel_hold, dtype=float)
+        p, v = y[:, 0:2], y[:, 2:4]
+        J = moments.dphi(p) if jac is None else jac
+        G = self.Gamma[0] if self.K == 1 else self.Gamma_agent
+        a = controller.control_law(p, v, self.estimates(y), self.f_star(t), self.B, G, self.Delta,
+                                   jac=J)  # fmt: skip
+        act = hybrid.active
+        av = self.avoidance
+        if act.size:
+            a += avoidance_acceleration(p, v, hybrid.mode, hybrid.target, self.obstacles,
+                                        k_gyro=av.k_gyro, k_brake=av.k_brake, active=act)  # fmt: skip
+        bl = hybrid.blend
+        if bl is not None and bl.agents.size:
+            mode = hybrid.mode.copy()
+            target = hybrid.target.copy()
+            mode[bl.agents], target[bl.agents] = bl.mode, bl.target
+            kw = {"k_gyro": av.k_gyro, "k_brake": av.k_brake}
+            old = avoidance_acceleration(p, v, hybrid.mode, hybrid.target, self.obstacles,
+                                         active=bl.agents[hybrid.target[bl.agents] >= 0], **kw)  # fmt: skip
+            new = avoidance_acceleration(p, v, mode, target, self.obstacles,
+                                         active=bl.agents[bl.target >= 0], **kw)  # fmt: skip
+            a[bl.agents] += bl.theta[:, None] * (new[bl.agents] - old[bl.agents])
+        return a
+
+    def rhs(self, t: Any, y: Array, hybrid: Hybrid) -> Array:
+        """``dy/dt`` with ``hybrid`` held (see the module docstring for the estimators)."""
+        p, v = y[:, 0:2], y[:, 2:4]
+        jac = moments.dphi(p)
+        a = self.accel(t, y, hybrid, jac)
+        Lop = hybrid.graph.L if hybrid.coupling is None else hybrid.coupling
+        out = np.empty_like(y)
+        out[:, 0:2] = v
+        out[:, 2:4] = a
+        if self.kind is EstimatorKind.PI:  # (17): w' = -gamma w - L x
+            w = y[:, 4:9]
+            out[:, 4:9] = consensus.pi_rhs(w, Lop, self.estimates(y) - w, gamma=self.gamma)
+        elif self.kind is EstimatorKind.DYNAMIC:  # (13): x' = -L x + Dphi(p) v
+            out[:, 4:9] = consensus.dynamic_rhs(y[:, 4:9], Lop, np.einsum("nkj,nj->nk", jac, v))
+        else:  # (14): (I + L) x'' = -2 alpha L x' - alpha^2 L x + z''
+            x, xd = y[:, 4:9], y[:, 9:14]
+            zdd = np.einsum("nkj,nj->nk", jac, a) + moments.hessian_terms(v)
+            b = consensus.ramp_rhs_b(x, xd, Lop, zdd, alpha=self.alpha)
+            assert hybrid.graph.ramp is not None
+            out[:, 4:9] = xd
+            out[:, 9:14] = hybrid.graph.ramp.solve_factored(b)
+        return out
+
+    def stage_rhs(self, t: Any, y: Array, hybrid: Hybrid) -> Array:
+        """:meth:`rhs` with the hybrid state as the per-stage argument of :func:`hyswarm.solver.rk4_step`."""
+        return self.rhs(t, y, hybrid)
+
+    def guards(self, y: Array, hybrid: Hybrid) -> Selection:
+        """Shell test of every agent at ``y`` given the held modes/targets (hysteresis)."""
+        from .events import full_selection
+
+        return full_selection(self, y, hybrid)
+
+    def psi(self, t: Any, y: Array) -> Array:
+        """Ψ (18) of every run at ``(t, y)``, (K,)."""
+        K, n = self.K, self.n
+        p = y[:, 0:2].reshape(K, n, 2)
+        f = moments.swarm_moments(p)
+        fs = self.f_star_runs(t)
+        x = self.estimates(y).reshape(K, n, 5)
+        v = y[:, 2:4].reshape(K, n, 2)
+        return np.array([float(controller.psi(v[k], x[k], f[k], fs[k], self.Gamma[k], self.nu[k]))
+                         for k in range(K)])  # fmt: skip
+
+    # ------------------------------------------------------------------ stiffness
+    def fastest_linear_rate(self, hybrid: Hybrid) -> float:
+        r"""Bound on the fastest linear decay rate of the closed loop (1/s).
+
+        Estimator (17): :math:`\gamma + \lambda_{max}(L)` with
+        :math:`\lambda_{max}(L) \le 2 d_{max}` (Gershgorin; ``d_max`` the
+        largest weighted degree); (13): :math:`\lambda_{max}(L)`; (14): the
+        error modes have :math:`|s| \le \alpha` plus the consensus rate.  Damping:
+        the largest singular value of any ``B_i``.  Nonlinear and position-
+        dependent terms (the Γ coupling through Dφ, the braking ``k_b/d``) are
+        not bounded here.
+        """
+        lam = 2.0 * hybrid.graph.max_degree
+        est = float(np.max(self.gamma)) + lam
+        if self.kind is EstimatorKind.RAMP:  # (1+l)s^2 + 2 a l s + a^2 l = 0 has |s| < alpha
+            est = float(np.max(self.alpha))
+        damp = float(np.max(np.linalg.norm(self.B, ord=2, axis=(1, 2)))) if self.N else 0.0
+        return max(est, damp, 0.0)
+
