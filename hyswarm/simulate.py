@@ -81,8 +81,8 @@ Estimators, with ``x_i`` the estimate of agent ``i``:
     first: no algebraic loop); the sparse LU of ``I + L`` is built once per
     graph; ``x(0) = φ(p0)``, ``ẋ(0) = Dφ(p0)v0``.
 
-Trouble is recorded, never raised: a non-finite state stops the run
-(``RunStatus.NONFINITE``), as does exhausting ``max_events``
+Trouble is recorded, never raised: a non-finite state (or one above
+:data:`DIVERGED` in magnitude) stops the run (``RunStatus.NONFINITE``), as does exhausting ``max_events``
 (``RunStatus.EVENT_BUDGET``, a Zeno guard).
 """
 
@@ -134,6 +134,10 @@ EVENTS_PER_AGENT = 2000
 
 STABLE_FRACTION = 0.9
 """``stiffness="auto"`` integrates with this fraction of the largest stable step."""
+
+DIVERGED = 1e100
+"""A state entry above this magnitude counts as non-finite (its square would overflow in the
+distance computations downstream); the run stops at the last state below it."""
 
 SKIN = 0.25
 """Verlet skin of the radius graph, as a fraction of the radius."""
@@ -351,13 +355,15 @@ def _stop_nonfinite(y1: Array, y: Array, t: Array, hs: Array, live: NDArray[np.b
                     n: int) -> Array:  # fmt: skip
     """Stop the runs whose new state is not finite (in place: ``y1`` rows back to ``y``)."""
     K = live.size
-    fin = np.isfinite(y1).reshape(K, -1).all(axis=1)
+    with np.errstate(invalid="ignore"):
+        fine = np.abs(y1) <= DIVERGED  # False for nan and inf too
+    fin = fine.reshape(K, -1).all(axis=1)
     for k in np.flatnonzero(live & ~fin).tolist():
         rows = slice(k * n, (k + 1) * n)
-        ag = np.flatnonzero(~np.isfinite(y1[rows, 0:4]).all(axis=1))
+        ag = np.flatnonzero(~fine[rows, 0:4].all(axis=1))
         status[k] = RunStatus.NONFINITE
-        message[k] = (f"non-finite state in the step from t = {t[k]:.9g} (h = {hs[k]:.3g}); "
-                      f"agents {ag[:10].tolist()}")  # fmt: skip
+        message[k] = (f"non-finite or diverged (|y| > {DIVERGED:g}) state in the step from "
+                      f"t = {t[k]:.9g} (h = {hs[k]:.3g}); agents {ag[:10].tolist()}")  # fmt: skip
         y1.reshape(K, n, -1)[k] = y.reshape(K, n, -1)[k]
         hs[k] = 0.0
         live[k] = False

@@ -541,3 +541,133 @@ def test_exact_psi_dot_matches_finite_differences_along_a_trace():
         # error (~1e-12) amplified by 1/h and round-off 1e-16 |Psi| / h: 1e-7 relative is ample
         np.testing.assert_allclose((4 * fd1 - fd2) / 3, exact, rtol=1e-7)
         assert abs(fd1 - exact) > 10 * abs((4 * fd1 - fd2) / 3 - exact)  # the FD error is real
+
+
+# ----------------------------------------------------------------------------- model, batch, budget
+
+
+def _complete_cfg(n, h, t_end=0.2):
+    rng = np.random.default_rng(40)
+    return config_from_dict(_raw(n, rng.uniform(-5, 5, (n, 2)).tolist(), np.zeros((n, 2)).tolist(),
+                                 h=h, t_end=t_end))  # fmt: skip
+
+
+def test_stiff_complete_graph_gets_a_stable_step_or_a_named_refusal():
+    """Complete graph of 60: lambda_max = 60 <= 2 d_max = 118, RK4 stable below 2.785/118 s."""
+    from hyswarm.solver import RK4_REAL_STABILITY
+
+    cfg = _complete_cfg(60, h=0.05)
+    stable = RK4_REAL_STABILITY / (2 * 59)
+    tr = simulate(cfg, check_halving=False)
+    assert tr.run.status.value == "completed" and np.all(np.isfinite(tr.x))
+    assert tr.run.stable_step == pytest.approx(stable, rel=1e-12)
+    assert tr.run.max_step < stable < tr.run.requested_step == 0.05
+    assert {c.id: c.status for c in trace_checks(tr, cfg)}["sim.step"] == "info"
+    with pytest.raises(ConfigError) as exc:
+        simulate(cfg, check_halving=False, stiffness="refuse")
+    assert exc.value.field == "sim.max_step" and f"{stable:.6g}" in str(exc.value)
+    # just inside the bound: the requested step is kept
+    ok = simulate(cfg, check_halving=False, max_step=0.999 * stable, stiffness="refuse")
+    assert ok.run.max_step == 0.999 * stable
+
+
+def test_step_budget_refuses_a_run_that_would_not_end():
+    from hyswarm.simulate import MAX_STEPS
+
+    cfg = _complete_cfg(3, h=0.01, t_end=1.0)
+    with pytest.raises(ConfigError) as exc:
+        simulate(cfg, t_end=1e308)
+    assert exc.value.field == "sim.t_end"
+    with pytest.raises(ConfigError):
+        simulate(cfg, t_end=0.01 * MAX_STEPS * 1.001)
+    # one step under the budget is accepted (checked without integrating: max_step = t_end)
+    simulate(cfg, t_end=0.01, max_step=0.01, check_halving=False)
+
+
+def test_batch_runs_equal_their_solo_runs():
+    """simulate_batch integrates K runs as one state; each run is its solo run (events included)."""
+    from hyswarm import simulate_batch
+
+    cfg = _shell_entry_cfg()
+    rng = np.random.default_rng(8)
+    p0 = np.stack([np.asarray(cfg.swarm.p0) + rng.normal(0, 0.05, (2, 2)) for _ in range(3)])
+    v0 = np.stack([np.asarray(cfg.swarm.v0)] * 3)
+    batch = simulate_batch(cfg, p0=p0, v0=v0, check_halving=False)
+    assert len(batch) == 3
+    for k in range(3):
+        solo = simulate(cfg, p0=p0[k], v0=v0[k], check_halving=False)
+        assert [(e.t, e.agent, e.cause) for e in batch[k].events] == [
+            (e.t, e.agent, e.cause) for e in solo.events
+        ]
+        assert batch[k].t.shape == solo.t.shape
+        np.testing.assert_allclose(batch[k].p, solo.p, rtol=0, atol=1e-12)
+    # the runs really differ (the perturbation moved the switch)
+    assert batch[0].events[0].t != batch[1].events[0].t
+
+
+def test_batch_of_radius_graphs_keeps_runs_apart():
+    """Two overlapping runs on radius graphs: no link ever joins agents of different runs."""
+    from hyswarm import simulate_batch
+
+    raw = _raw(3, [[0.0, 0.0], [1.0, 0.0], [0.5, 0.5]], [[-0.5, 0.0], [0.5, 0.0], [0.0, 0.0]],
+               topology="radius", radius=1.5, t_end=1.0, h=0.01, B=1e-3)  # fmt: skip
+    cfg = _first_moment_only(config_from_dict(raw), g=(1e-6, 1e-6))
+    p0 = np.stack([cfg.swarm.p0, cfg.swarm.p0 + 0.01])
+    v0 = np.stack([cfg.swarm.v0, cfg.swarm.v0])
+    a, b = simulate_batch(cfg, p0=p0, v0=v0, check_halving=False)
+    solo = simulate(cfg, check_halving=False)
+    assert [(e.t, e.agent, e.other) for e in a.events] == [(e.t, e.agent, e.other) for e in solo.events]
+    assert all(0 <= e.other < 3 for e in a.events + b.events)
+    np.testing.assert_array_equal(a.lambda2, solo.lambda2)
+
+
+def test_event_budget_scales_with_n_and_counts_mode_switches_only():
+    cfg = _sliding_cfg(0.0)
+    tr = simulate(cfg, check_halving=False, max_events=3)
+    assert tr.run.status.value == "event-budget" and "max_events = 3" in tr.run.message
+    assert tr.switches == 4  # stopped at the first switch beyond the budget
+    assert simulate(cfg, check_halving=False).run.status.value == "completed"  # default 2000 n
+
+
+def test_settings_object_and_unknown_keywords():
+    from hyswarm.simulate import Settings
+
+    cfg = _complete_cfg(4, h=0.01)
+    s = Settings(t_end=0.05, check_halving=False)
+    tr = simulate(cfg, settings=s)
+    assert tr.t[-1] == pytest.approx(0.05)
+    assert simulate(cfg, settings=s, t_end=0.03).t[-1] == pytest.approx(0.03)
+    with pytest.raises(TypeError):
+        simulate(cfg, t_ned=1.0)
+
+
+def test_model_rhs_is_pure_and_matches_the_controller():
+    """ClosedLoop.rhs writes nothing: the hybrid value in is the value out; accel is law (16)."""
+    from hyswarm.model import ClosedLoop
+
+    cfg = load_paper()
+    m = ClosedLoop.from_configs([cfg])
+    y = m.initial_state(cfg.swarm.p0, np.ones((cfg.n, 2)))
+    h = m.initial_hybrid(y)
+    before = (h.mode.copy(), h.target.copy(), h.graph.version)
+    d1 = m.rhs(0.0, y, h)
+    d2 = m.rhs(0.0, y, h)
+    np.testing.assert_array_equal(d1, d2)
+    assert (h.mode.tolist(), h.target.tolist(), h.graph.version) == (
+        before[0].tolist(), before[1].tolist(), before[2])  # fmt: skip
+    p, v = y[:, 0:2], y[:, 2:4]
+    x = m.estimates(y)
+    law = controller.control_law(p, v, x, cfg.reference.f_star(0.0), cfg.gains.B, cfg.gains.Gamma,
+                                 cfg.gains.Delta)  # fmt: skip
+    np.testing.assert_allclose(d1[:, 2:4][h.target < 0], law[h.target < 0], rtol=1e-13)
+    # a held acceleration (deployment's zero-order hold) replaces the law
+    import dataclasses
+
+    held = dataclasses.replace(h, accel_hold=np.full((cfg.n, 2), 0.25))
+    assert np.all(m.rhs(0.0, y, held)[:, 2:4] == 0.25)
+
+
+def load_paper():
+    from hyswarm.config import load_config
+
+    return load_config("sims/paper_fig4_7_pass.toml")
