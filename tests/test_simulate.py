@@ -572,11 +572,20 @@ def test_stiff_complete_graph_gets_a_stable_step_or_a_named_refusal():
 
 
 def test_step_budget_refuses_a_run_that_would_not_end():
-    from hyswarm.simulate import MAX_STEPS
+    from hyswarm.config import MAX_STEPS
 
     cfg = _complete_cfg(3, h=0.01, t_end=1.0)
     with pytest.raises(ConfigError) as exc:
         simulate(cfg, t_end=1e308)
+    assert exc.value.field == "t_end"  # the override is named
+    with pytest.raises(ConfigError) as exc:
+        config_from_dict(_raw(3, [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], np.zeros((3, 2)).tolist(),
+                              t_end=1e308))  # fmt: skip
+    assert exc.value.field == "sim.t_end"
+    # the budget is on the step actually used: a stiff graph's smaller automatic step counts
+    stiff = _complete_cfg(60, h=0.05, t_end=0.05 * MAX_STEPS)
+    with pytest.raises(ConfigError) as exc:
+        simulate(stiff, check_halving=False)
     assert exc.value.field == "sim.t_end"
     with pytest.raises(ConfigError):
         simulate(cfg, t_end=0.01 * MAX_STEPS * 1.001)
