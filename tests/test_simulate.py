@@ -679,4 +679,4 @@ def test_model_rhs_is_pure_and_matches_the_controller():
 def load_paper():
     from hyswarm.config import load_config
 
-    return load_config("sims/paper_fig4_7_pass.toml")
+    return load_config("sims/paper_fig4_7_certified.toml")
