@@ -18,6 +18,7 @@ Entry points: :func:`run_checks` (``config -> list[Check]``) and :func:`cli_main
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,7 @@ from .cqlf import avoidance_mode_systems, common_lyapunov, cqlf_check
 from .estimator_lmi import per_mode_checks, switching_topology_check, universal_interval
 from .gain_condition import gain_condition, gain_condition_check, minimal_delta
 from .realisability import realisability_check, waypoints_checks
+from .rigorous_checks import lyapunov_exact
 from .spectral import (
     certify_lambda2,
     certify_lambda_max,
@@ -114,6 +116,8 @@ def avoidance_checks(config: Any, *, eps: float = EPS) -> list[Check]:
     pts = _target_points(config)
     out = []
     results = []
+    certs: list[Any] = []
+    all_proved = True
     for i in np.sort(idx):
         for k, p in enumerate(pts):
             dp = _dphi(p[None])[0]
@@ -127,7 +131,13 @@ def avoidance_checks(config: Any, *, eps: float = EPS) -> list[Check]:
                 damping=dp.T @ ds[i] @ dp,
             )
             res = cqlf_check(systems, id="avoidance.cqlf", title="", eps=eps, labels=labels)
+            proved = False
+            if res.status == "pass" and "P" in res.data:
+                proved, cert = lyapunov_exact(res.data["P"], systems)
+                if proved:
+                    certs.append(cert)
             results.append((int(i), k, p, res))
+            all_proved = all_proved and proved
     statuses = [r.status for *_, r in results]
     status = combine(statuses)
     margins = [r.margin for *_, r in results if r.margin is not None]
@@ -148,6 +158,44 @@ def avoidance_checks(config: Any, *, eps: float = EPS) -> list[Check]:
             ],
         )
     )
+    if status == "pass" and all_proved:
+        out[-1].data["certificates"] = certs
+        out[-1] = replace(
+            out[-1],
+            evidence="interval",
+            detail=out[-1].detail + "; every P re-proved in exact rationals (allowance "
+            "1e-12 |A| for the floating-point construction of A); the claim is about the "
+            "listed points, not between them",
+        )
+    return out
+
+
+def _mode_evidence(checks: list[Check], kind: str, est: Any, c2: Check) -> list[Check]:
+    """Evidence of the per-mode checks: an exact argument when lambda2 > 0 is proved.
+
+    Every error mode has :math:`\lambda \ge \lambda_2 > 0` and its realisation is Hurwitz
+    for **every** :math:`\lambda > 0`: :math:`-\lambda` (13), :math:`-(\gamma+\lambda)`
+    with :math:`\gamma \ge 0` (17), and for (14) the 2x2 companion matrix with trace
+    :math:`-2\alpha\kappa < 0` and determinant :math:`\alpha^2\kappa > 0`,
+    :math:`\kappa = \lambda/(1+\lambda) > 0`, :math:`\alpha > 0`.  So with a proved
+    :math:`\lambda_2` bound the Lyapunov pass is a proof (the solver's P is not needed).
+    The H-infinity / steady-error figures do not bear on the verdict: ``info``.
+    """
+    out = []
+    hurwitz = c2.is_proof and float(c2.data.get("t", 0.0)) > 0 and est.gamma >= 0
+    if kind == "ramp":
+        hurwitz = hurwitz and est.alpha > 0
+    for c in checks:
+        if c.id.endswith("modes_lyapunov") and c.status == "pass" and hurwitz:
+            c = replace(
+                c,
+                evidence=c2.evidence,
+                detail=c.detail + "; proved for every lambda > 0 (closed-form Hurwitz test) "
+                "given the proved lambda2 bound",
+            )
+        elif c.id.endswith("modes_hinf") and c.status == "pass":
+            c = replace(c, status="info", detail=c.detail + " (figures; not a verdict)")
+        out.append(c)
     return out
 
 
@@ -177,8 +225,13 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
             lo = universal_interval(n)[0]
         eig = np.array([0.0, lo, top]) if lo > 0 else np.array([0.0, 0.0, top])
     checks.extend(
-        per_mode_checks(
-            kind, eig, alpha=est.alpha, gamma=est.gamma, eps=eps, interval=n > DENSE_SPECTRUM_MAX
+        _mode_evidence(
+            per_mode_checks(
+                kind, eig, alpha=est.alpha, gamma=est.gamma, eps=eps, interval=n > DENSE_SPECTRUM_MAX
+            ),
+            kind,
+            est,
+            c2,
         )
     )
     if kind == "pi" and est.gamma == 0.0:
@@ -195,6 +248,7 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
                 else f"mean estimate is offset by mean(w0) forever (max |component| {drift:.3g})",
             )
         )
+        checks[-1] = replace(checks[-1], evidence="exact")  # an exact sum and comparison
     if config.network.topology == "radius":
         lo, hi = universal_interval(n)
         sw = switching_topology_check(
@@ -262,13 +316,15 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
 
 def format_table(checks: list[Check]) -> str:
     """Plain-text table: id, status, margin, detail (truncated)."""
-    rows = [("check", "status", "margin", "detail")]
+    rows = [("check", "status", "evidence", "margin", "detail")]
     for c in checks:
         m = "-" if c.margin is None else f"{c.margin:.3g}"
         d = c.detail if len(c.detail) <= 90 else c.detail[:87] + "..."
-        rows.append((c.id, c.status, m, d))
-    w = [max(len(r[k]) for r in rows) for k in range(3)]
-    lines = [f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:>{w[2]}}  {r[3]}" for r in rows]
+        rows.append((c.id, c.status, c.evidence, m, d))
+    w = [max(len(r[k]) for r in rows) for k in range(4)]
+    lines = [
+        f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]:>{w[3]}}  {r[4]}" for r in rows
+    ]
     return "\n".join(lines)
 
 

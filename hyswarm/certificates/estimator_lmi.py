@@ -54,7 +54,7 @@ is realised exactly by switching the network between the path and the complete g
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -397,7 +397,17 @@ def switching_topology_check(
             detail = f"{detail}; realised by switching the network {realisable_by}"
     if res.no_cqlf_margin is not None:
         data["no_cqlf_margin"] = res.no_cqlf_margin
-    return make_check(
+    evidence = "floating-point"
+    if status == "pass" and res.P is not None:
+        from .rigorous_checks import lyapunov_exact
+
+        # the allowance (1e-12 |A|) also covers the last-ulp rounding of the interval ends
+        proved, cert = lyapunov_exact(res.P, [a_lo, a_hi])
+        if proved:
+            evidence = "interval"
+            data["certificate"] = cert
+            detail += "; P re-proved in exact rationals at both ends (allowance 1e-12 |A|)"
+    chk = make_check(
         id,
         f"estimator ({kind}) under switching topologies: CQLF P (x) I over spectrum "
         f"[{lam_lo:.4g}, {lam_hi:.4g}]",
@@ -406,3 +416,4 @@ def switching_topology_check(
         detail,
         **data,
     )
+    return replace(chk, evidence=evidence)  # type: ignore[arg-type]

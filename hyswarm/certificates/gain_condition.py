@@ -437,7 +437,7 @@ def gain_condition_check(
     :math:`\gamma = 0`).  ``data`` carries the free-:math:`\nu` search, the exact threshold
     :math:`M^TM/(4(1+\nu)\lambda_2)` and the smallest Δ at ε = 2λ2, as matrices.
     """
-    from .rigorous_checks import psi_exact, weakest
+    from .rigorous_checks import psi_certificate, psi_exact, weakest
 
     title = "Psi-decrease (19): cross terms of dPsi/dt dominated (LMI in nu, eps)"
     if lam2_lower <= 0:
@@ -492,6 +492,7 @@ def gain_condition_check(
     if ex.status == "psd":
         assert ex.eps is not None
         ev = weakest(["exact", lam2_evidence])
+        data["certificate"] = psi_certificate(ex)
         margin = res.margin if res.margin is not None and res.margin > 0 else 0.0
         return replace(
             make_check(

@@ -73,6 +73,24 @@ def realisability_check(
             witness=witness,
             **data,
         )
+    from dataclasses import replace
+
+    from .rigorous_checks import covariance_exact
+
+    sign, cert = covariance_exact(f)
+    if sign in ("pd", "psd") and cert is not None:
+        data["certificate"] = cert
+        word = "positive definite" if sign == "pd" else "PSD and singular (a degenerate formation)"
+        chk = make_check(
+            id,
+            title,
+            "pass",
+            lam_min,
+            f"{label} realisable: covariance {word}, proved by exact LDL^T; "
+            f"lambda_min(C) = {lam_min:.6g}",
+            **data,
+        )
+        return replace(chk, evidence="exact")
     agree = info.ok and info.value is not None and abs(info.value - lam_min) <= 1e-6 * scale
     if lam_min > tol * scale and agree:
         return make_check(

@@ -19,10 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from ..rigorous.exact import LDL, decimal_fraction, fraction, ldl_psd, matrix
+from ..rigorous.exact import LDL, decimal_fraction, fraction, ldl_psd, matrix  # noqa: F401
 
 __all__ = [
+    "ALLOWANCE_REL",
     "EVIDENCE_ORDER",
+    "covariance_exact",
+    "lyapunov_exact",
+    "psi_certificate",
     "PsiExact",
     "psi_matrix_exact",
     "psi_exact",
@@ -53,20 +57,10 @@ def psi_matrix_exact(
     lam2: Fraction,
     eps: Fraction,
 ) -> list[list[Fraction]]:
-    r""":math:`Q = [[2\,\mathrm{sym}\Delta, -M^T], [-M, (2(1+\nu)\lambda_2 - \nu\epsilon)I]]`,
-    :math:`M = (1+\nu)I - \Gamma`, in exact rationals (the same block as
-    :func:`hyswarm.symbolic.conditions.psi_condition_matrix`; a test checks they agree)."""
-    n = len(Gamma)
-    m = [[(1 + nu) * int(i == j) - Gamma[i][j] for j in range(n)] for i in range(n)]
-    c = 2 * (1 + nu) * lam2 - nu * eps
-    q = [[Fraction(0)] * (2 * n) for _ in range(2 * n)]
-    for i in range(n):
-        for j in range(n):
-            q[i][j] = Delta[i][j] + Delta[j][i]  # 2 sym(Delta)
-            q[i][n + j] = -m[j][i]
-            q[n + i][j] = -m[i][j]
-        q[n + i][n + i] = c
-    return q
+    """:math:`Q_i` in exact rationals: :func:`hyswarm.rigorous.certificate.psi_matrix`."""
+    from ..rigorous.certificate import psi_matrix
+
+    return psi_matrix([list(r) for r in Delta], [list(r) for r in Gamma], nu, lam2, eps)
 
 
 @dataclass(frozen=True)
@@ -155,3 +149,107 @@ def psi_exact(
                 "not_psd", eq, lam_q, nu_q, deltas, g, witness=bad[1].witness, agent_block=bad[0]
             )
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def psi_certificate(ex: PsiExact) -> dict[str, Any]:
+    """Portable certificate payload (``kind = "psi_decrease"``) of a proved :class:`PsiExact`."""
+    from ..rigorous.certificate import factor_payload, smat
+
+    assert ex.proved and ex.eps is not None
+    return {
+        "kind": "psi_decrease",
+        "claim": "Q_i(nu, eps) >= 0 for every distinct Delta_i: (19) holds with this eps, "
+        "given lambda2 >= lam2_lower",
+        "data": {
+            "Delta": [smat(d) for d in ex.deltas],
+            "Gamma": smat(ex.gamma),
+            "nu": str(ex.nu),
+            "lam2_lower": str(ex.lam2),
+            "eps": str(ex.eps),
+            "factors": [factor_payload(f) for f in ex.factors],
+        },
+    }
+
+
+def covariance_exact(f: Any) -> tuple[str, dict[str, Any] | None]:
+    """Exact sign of a waypoint's covariance: ``("pd" | "psd" | "not_psd", certificate)``.
+
+    ``f`` at its exact binary value: the moments are computed from shape variables in
+    floating point, and these are the numbers the reference hands the controller.
+    """
+    from ..rigorous.certificate import _covariance, factor_payload
+    fq = [fraction(x) for x in np.asarray(f, dtype=float).ravel()]
+    res = ldl_psd(_covariance(fq))
+    if not res.psd:
+        return "not_psd", None
+    kind = "pd" if res.definite else "psd"
+    return kind, {
+        "kind": "covariance",
+        "claim": "the waypoint's moments f* have a PSD covariance (realisable)",
+        "data": {"f": [str(x) for x in fq], "strict": kind == "pd", "factor": factor_payload(res)},
+    }
+
+
+def _round_sym(p: Any, den: int) -> list[list[Fraction]]:
+    a = np.asarray(p, dtype=float)
+    a = 0.5 * (a + a.T)
+    n = a.shape[0]
+    q = [[Fraction(float(a[i, j])).limit_denominator(den) for j in range(n)] for i in range(n)]
+    for i in range(n):
+        for j in range(i):
+            q[i][j] = q[j][i]
+    return q
+
+
+ALLOWANCE_REL = 1e-12
+"""Allowance ρ = 1e-12 · max|A_k| (2-norm) for matrices built from the config in floating point:
+each entry is a short formula (a few flops, |error| ≲ 10 u |value|), so 1e-12 is a wide cushion."""
+
+
+def lyapunov_exact(
+    P: Any, As: Sequence[Any], *, allowance: float | None = None, exact_As: Sequence[Any] | None = None
+) -> tuple[bool, dict[str, Any] | None]:
+    r"""Exact re-check of a Lyapunov certificate: :math:`P \succ 0`,
+    :math:`-(A_k^TP+PA_k) - 2
+ho\|P\|_1 I \succ 0` with ``P`` rounded to rationals.
+
+    ``exact_As`` (rational matrices) when the :math:`A_k` are known exactly (then ρ = 0,
+    evidence ``exact``); otherwise the float ``As`` are taken at their binary values and
+    ρ = ``allowance`` (default ``ALLOWANCE_REL * max |A|`` times the dimension), evidence
+    ``interval``.  Returns ``(proved, certificate payload)``.
+    """
+    from ..rigorous.certificate import _lyapunov_matrix, factor_payload, smat
+
+    if exact_As is not None:
+        mats = [[list(r) for r in a] for a in exact_As]
+        rho = Fraction(0)
+    else:
+        arrs = [np.asarray(a, dtype=float) for a in As]
+        mats = [matrix(a) for a in arrs]
+        big = max(float(np.max(np.abs(a))) for a in arrs)
+        dim = arrs[0].shape[0]
+        rho = fraction(ALLOWANCE_REL * big * dim if allowance is None else allowance)
+    for den in (10**6, 10**9, 10**12):
+        pq = _round_sym(P, den)
+        pf = ldl_psd(pq)
+        if not pf.definite:
+            continue
+        facs = []
+        for a in mats:
+            r = ldl_psd(_lyapunov_matrix(pq, a, rho))
+            if not r.definite:
+                break
+            facs.append(r)
+        else:
+            return True, {
+                "kind": "lyapunov",
+                "claim": "P > 0 and A_k^T P + P A_k < 0 for every A within the allowance of A_k",
+                "data": {
+                    "P": smat(pq),
+                    "allowance": str(rho),
+                    "A": [smat(a) for a in mats],
+                    "P_factor": factor_payload(pf),
+                    "factors": [factor_payload(f) for f in facs],
+                },
+            }
+    return False, None

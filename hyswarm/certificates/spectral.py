@@ -531,6 +531,46 @@ def exact_lambda2_bound(L: Any, t: float) -> tuple[Any, bool] | None:
     return tau, bool(neg == 1 and zero == 0)
 
 
+def _laplacian_certificate(kind: str, L: Any, tau: Any) -> dict[str, Any]:
+    li = integer_laplacian(L)
+    assert li is not None
+    claim = {"lambda2": "lambda2(L) > tau: L - tau I has inertia (1, 0, n-1)",
+             "lambda_max": "lambda_max(L) < tau: tau I - L is positive definite"}[kind]  # fmt: skip
+    return {"kind": kind, "claim": claim,
+            "data": {"L": [[str(x) for x in r] for r in li], "tau": str(tau)}}  # fmt: skip
+
+
+def exact_lambda_max_bound(L: Any, t: float) -> tuple[Any, bool] | None:
+    r"""Prove :math:`\lambda_{max}(L) < \tau` exactly for a rational :math:`\tau \ge t`
+    (small integer Laplacians): :math:`\tau I - L \succ 0` by exact :math:`LDL^T`."""
+    from fractions import Fraction
+
+    from ..rigorous.exact import ldl_psd
+
+    n = L.shape[0]
+    if n > EXACT_INERTIA_MAX or t <= 0:
+        return None
+    li = integer_laplacian(L)
+    if li is None:
+        return None
+    tau = -rational_below_neg(t)
+    a = [[(tau if i == j else Fraction(0)) - li[i][j] for j in range(n)] for i in range(n)]
+    return tau, ldl_psd(a).definite
+
+
+def rational_below_neg(t: float) -> Any:
+    from ..rigorous.exact import rational_below
+
+    return rational_below(-t)
+
+
+def _float_above(q: Any) -> float:
+    import math
+
+    f = float(q)
+    return f if f >= q else math.nextafter(f, math.inf)
+
+
 def _float_below(q: Any) -> float:
     import math
 
@@ -569,11 +609,13 @@ def lambda2_check(
                 c = replace(c, status="inconclusive")
         evidence = "floating-point"
         exact_note = ""
+        cert = None
         if c.status == "pass" and c.t > 0:
             ex = exact_lambda2_bound(L, c.t)
             if ex is not None and ex[1]:
                 c = replace(c, t=_float_below(ex[0]))
                 evidence = "exact"
+                cert = _laplacian_certificate("lambda2", L, ex[0])
                 exact_note = f"; proved exactly: inertia of L - ({ex[0]}) I is (1, 0, n-1)"
         comb = 0.0
         if t is None and c.status != "pass":
@@ -619,6 +661,8 @@ def lambda2_check(
             residual_bound=c.inertia.residual_bound,
             seconds=c.seconds,
         )
+        if cert is not None:
+            chk.data["certificate"] = cert
         return replace(chk, evidence=evidence)  # type: ignore[arg-type]
     if method not in ("subspace", "direct"):
         raise ValueError(f"method: expected 'structured', 'subspace' or 'direct', got {method!r}")
@@ -658,7 +702,15 @@ def lambda2_check(
 def lambda_max_check(L: Any, t: float, *, id: str = "spectral.lambda_max") -> Check:
     r"""Check :math:`\lambda_{max}(L) \le t` (structured inertia path); margin ``t - estimate``."""
     c = certify_lambda_max(L, t)
-    return make_check(
+    evidence = "floating-point"
+    cert = None
+    if c.status == "pass":
+        ex = exact_lambda_max_bound(_as_sparse(L), c.t)
+        if ex is not None and ex[1]:
+            c = replace(c, t=_float_above(ex[0]))
+            evidence = "exact"
+            cert = _laplacian_certificate("lambda_max", L, ex[0])
+    chk = make_check(
         id,
         "largest Laplacian eigenvalue lambda_max(L) <= t",
         c.status,
@@ -668,3 +720,6 @@ def lambda_max_check(L: Any, t: float, *, id: str = "spectral.lambda_max") -> Ch
         estimate=c.estimate,
         residual_bound=c.inertia.residual_bound,
     )
+    if cert is not None:
+        chk.data["certificate"] = cert
+    return replace(chk, evidence=evidence)  # type: ignore[arg-type]

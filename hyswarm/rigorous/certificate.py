@@ -1,0 +1,269 @@
+r"""Portable certificates: small JSON files that ``hyswarm verify-certificate`` re-checks.
+
+A certificate file holds what a claim rests on, in exact rationals written as strings
+(``"3/4"``, ``"-12"``), plus what it proves about which configuration:
+
+.. code-block:: json
+
+   {"format": "hyswarm-certificate/1", "kind": "psi_decrease", "check": "gains.psi_decrease",
+    "claim": "...", "config": {"name": ..., "sha256": ...}, "data": {...}}
+
+Kinds and what the verifier recomputes (exact rational arithmetic only; this module and
+:mod:`.exact` import nothing but the standard library, so no solver, numpy or LAPACK is
+trusted):
+
+``psi_decrease``
+    Δ_i, Γ, ν, a λ2 lower bound and ε: rebuilds :math:`Q_i` (:func:`psi_matrix`), checks the
+    stored :math:`L_iD_iL_i^T = Q_i` exactly and :math:`D_i \ge 0`.  The λ2 bound is a
+    separate claim (its own certificate, or the combinatorial bound for radius networks).
+``lambda2``
+    an integer Laplacian and a rational τ: the inertia of :math:`L - \tau I` is
+    (1, 0, n-1), hence :math:`\lambda_2(L) > \tau`.
+``lambda_max``
+    an integer Laplacian and τ: :math:`\tau I - L \succ 0`.
+``covariance``
+    a waypoint's moments :math:`f^*`: its covariance is PSD (:math:`\succ 0` if ``strict``).
+``lyapunov``
+    :math:`P` and matrices :math:`A_k`: :math:`P \succ 0` and
+    :math:`-(A_k^TP + PA_k) - 2\rho\,\|P\|_1 I \succ 0` for the stated allowance ρ, which
+    covers every :math:`A` with :math:`\|A - A_k\|_2 \le \rho` (floating-point construction
+    of :math:`A_k` from the configuration).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Sequence
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+from .exact import fraction, inertia, ldl_psd
+
+__all__ = [
+    "FORMAT",
+    "CertificateError",
+    "config_sha256",
+    "dump",
+    "factor_payload",
+    "psi_matrix",
+    "verify",
+    "verify_file",
+]
+
+FORMAT = "hyswarm-certificate/1"
+RMat = list[list[Fraction]]
+
+
+class CertificateError(ValueError):
+    """A certificate that does not verify (or cannot be read); the message says which entry."""
+
+
+def config_sha256(raw: Any) -> str:
+    """SHA-256 of the configuration's parsed TOML, canonical JSON (sorted keys)."""
+    text = json.dumps(raw, sort_keys=True, default=str, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _s(x: Fraction) -> str:
+    return str(x)
+
+
+def smat(a: Sequence[Sequence[Fraction]]) -> list[list[str]]:
+    return [[_s(x) for x in row] for row in a]
+
+
+def _q(x: Any, where: str) -> Fraction:
+    if not isinstance(x, (str, int)):
+        raise CertificateError(f"{where}: expected a rational as a string, got {x!r}")
+    try:
+        return fraction(x)
+    except (ValueError, ZeroDivisionError) as exc:
+        raise CertificateError(f"{where}: not a rational: {x!r}") from exc
+
+
+def _qmat(a: Any, where: str, shape: tuple[int, int] | None = None) -> RMat:
+    if not isinstance(a, list) or not all(isinstance(r, list) for r in a):
+        raise CertificateError(f"{where}: expected a list of rows")
+    out = [[_q(x, f"{where}[{i}][{j}]") for j, x in enumerate(r)] for i, r in enumerate(a)]
+    if shape is not None and (len(out) != shape[0] or any(len(r) != shape[1] for r in out)):
+        raise CertificateError(f"{where}: expected shape {shape}")
+    return out
+
+
+def psi_matrix(delta: RMat, gamma: RMat, nu: Fraction, lam2: Fraction, eps: Fraction) -> RMat:
+    r""":math:`Q = [[2\,\mathrm{sym}\Delta, -M^T], [-M, (2(1+\nu)\lambda_2 - \nu\epsilon)I]]`,
+    :math:`M = (1+\nu)I - \Gamma`, exactly (the block of
+    :func:`hyswarm.symbolic.conditions.psi_condition_matrix`; a test checks they agree)."""
+    n = len(gamma)
+    m = [[(1 + nu) * int(i == j) - gamma[i][j] for j in range(n)] for i in range(n)]
+    c = 2 * (1 + nu) * lam2 - nu * eps
+    q = [[Fraction(0)] * (2 * n) for _ in range(2 * n)]
+    for i in range(n):
+        for j in range(n):
+            q[i][j] = delta[i][j] + delta[j][i]
+            q[i][n + j] = -m[j][i]
+            q[n + i][j] = -m[i][j]
+        q[n + i][n + i] = c
+    return q
+
+
+def factor_payload(res: Any) -> dict[str, Any]:
+    """The ``L`` (strictly lower part, rows) and ``D`` of an exact :class:`~.exact.LDL`."""
+    n = len(res.D)
+    return {
+        "L": [[_s(res.L[i][j]) for j in range(i)] for i in range(n)],
+        "D": [_s(d) for d in res.D],
+    }
+
+
+def _check_factor(a: RMat, fac: Any, where: str, *, strict: bool) -> None:
+    """``a == L D L^T`` exactly with ``D >= 0`` (``> 0`` if ``strict``)."""
+    n = len(a)
+    if not isinstance(fac, dict) or "L" not in fac or "D" not in fac:
+        raise CertificateError(f"{where}: missing factorisation L, D")
+    d = [_q(x, f"{where}.D[{i}]") for i, x in enumerate(fac["D"])]
+    rows = fac["L"]
+    if len(d) != n or not isinstance(rows, list) or len(rows) != n:
+        raise CertificateError(f"{where}: factor sizes do not match the {n}x{n} matrix")
+    lo = [[_q(x, f"{where}.L[{i}][{j}]") for j, x in enumerate(r)] for i, r in enumerate(rows)]
+    if any(len(lo[i]) != i for i in range(n)):
+        raise CertificateError(f"{where}.L: row i must hold i entries (strictly lower part)")
+    lm = [[lo[i][j] if j < i else Fraction(int(i == j)) for j in range(n)] for i in range(n)]
+    for i in range(n):
+        if d[i] < 0 or (strict and d[i] == 0):
+            raise CertificateError(f"{where}.D[{i}] = {d[i]} is not {'> 0' if strict else '>= 0'}")
+    for i in range(n):
+        for j in range(i + 1):
+            s = sum((lm[i][k] * d[k] * lm[j][k] for k in range(j + 1)), Fraction(0))
+            if s != a[i][j] or a[i][j] != a[j][i]:
+                raise CertificateError(
+                    f"{where}: (L D L^T)[{i}][{j}] = {s} but the matrix entry is {a[i][j]}"
+                )
+
+
+def _covariance(f: list[Fraction]) -> RMat:
+    mx, my, m2x, mxy, m2y = f
+    return [[m2x - mx * mx, mxy - mx * my], [mxy - mx * my, m2y - my * my]]
+
+
+def _shifted(a: RMat, tau: Fraction, sign: int) -> RMat:
+    n = len(a)
+    return [[sign * a[i][j] - (sign * tau if i == j else 0) for j in range(n)] for i in range(n)]
+
+
+def _lyapunov_matrix(p: RMat, a: RMat, rho: Fraction) -> RMat:
+    n = len(p)
+    pa = [[sum((p[i][k] * a[k][j] for k in range(n)), Fraction(0)) for j in range(n)]
+          for i in range(n)]  # fmt: skip
+    norm1 = sum((abs(x) for row in p for x in row), Fraction(0))  # >= ||P||_2
+    return [[-(pa[i][j] + pa[j][i]) - (2 * rho * norm1 if i == j else 0) for j in range(n)]
+            for i in range(n)]  # fmt: skip
+
+
+def verify(cert: dict[str, Any]) -> str:
+    """Re-check one certificate exactly; returns a one-line statement of what is proved.
+
+    Raises :class:`CertificateError` naming the first entry that does not verify.
+    """
+    if not isinstance(cert, dict) or cert.get("format") != FORMAT:
+        raise CertificateError(f"format: expected {FORMAT!r}")
+    kind = cert.get("kind")
+    d = cert.get("data")
+    if not isinstance(d, dict):
+        raise CertificateError("data: missing")
+    if kind == "psi_decrease":
+        gamma = _qmat(d.get("Gamma"), "data.Gamma", (5, 5))
+        nu, lam2, eps = (_q(d.get(k), f"data.{k}") for k in ("nu", "lam2_lower", "eps"))
+        if not (nu > 0 and lam2 > 0 and eps > 0):
+            raise CertificateError("data: nu, lam2_lower and eps must be > 0")
+        deltas, facs = d.get("Delta"), d.get("factors")
+        if not isinstance(deltas, list) or not isinstance(facs, list) or len(deltas) != len(facs):
+            raise CertificateError("data: one factorisation per distinct Delta_i expected")
+        for k, (dl, fac) in enumerate(zip(deltas, facs, strict=True)):
+            q = psi_matrix(_qmat(dl, f"data.Delta[{k}]", (5, 5)), gamma, nu, lam2, eps)
+            _check_factor(q, fac, f"data.factors[{k}]", strict=False)
+        return (
+            f"Q_i(nu={nu}, eps={eps}) >= 0 for {len(deltas)} distinct Delta_i given "
+            f"lambda2 >= {lam2}: (19) holds"
+        )
+    if kind in ("lambda2", "lambda_max"):
+        lap = _qmat(d.get("L"), "data.L")
+        n = len(lap)
+        if any(len(r) != n for r in lap):
+            raise CertificateError("data.L: expected a square matrix")
+        for i in range(n):
+            if sum(lap[i], Fraction(0)) != 0 or any(
+                lap[i][j] != lap[j][i] or (i != j and lap[i][j] > 0) for j in range(n)
+            ):
+                raise CertificateError(f"data.L: row {i} is not that of a Laplacian")
+        tau = _q(d.get("tau"), "data.tau")
+        if kind == "lambda2":
+            neg, zero, _ = inertia(_shifted(lap, tau, 1))
+            if (neg, zero) != (1, 0):
+                raise CertificateError(
+                    f"data: inertia of L - tau I has {neg} negative and {zero} zero "
+                    f"eigenvalues; lambda2 > {tau} needs (1, 0)"
+                )
+            return f"lambda2(L) > {tau} (n = {n})"
+        res = ldl_psd(_shifted(lap, tau, -1))
+        if not res.definite:
+            raise CertificateError(f"data: tau I - L is not positive definite for tau = {tau}")
+        return f"lambda_max(L) < {tau} (n = {n})"
+    if kind == "covariance":
+        f = [_q(x, f"data.f[{i}]") for i, x in enumerate(d.get("f") or [])]
+        if len(f) != 5:
+            raise CertificateError("data.f: expected 5 moments")
+        _check_factor(_covariance(f), d.get("factor"), "data.factor", strict=bool(d.get("strict")))
+        return f"covariance of f* = {[str(x) for x in f]} is {'> 0' if d.get('strict') else '>= 0'}"
+    if kind == "lyapunov":
+        p = _qmat(d.get("P"), "data.P")
+        rho = _q(d.get("allowance", "0"), "data.allowance")
+        if rho < 0:
+            raise CertificateError("data.allowance: must be >= 0")
+        _check_factor(p, d.get("P_factor"), "data.P_factor", strict=True)
+        mats, facs = d.get("A"), d.get("factors")
+        if not isinstance(mats, list) or not isinstance(facs, list) or len(mats) != len(facs):
+            raise CertificateError("data: one factorisation per matrix A_k expected")
+        for k, (am, fac) in enumerate(zip(mats, facs, strict=True)):
+            a = _qmat(am, f"data.A[{k}]", (len(p), len(p)))
+            _check_factor(_lyapunov_matrix(p, a, rho), fac, f"data.factors[{k}]", strict=True)
+        return (
+            f"P > 0 and A_k^T P + P A_k < 0 for {len(mats)} matrices, and for every matrix "
+            f"within {rho} (2-norm) of them"
+        )
+    raise CertificateError(f"kind: unknown certificate kind {kind!r}")
+
+
+def dump(cert: dict[str, Any], path: str | Path) -> None:
+    """Write one certificate (UTF-8 JSON, atomically)."""
+    p = Path(path)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(json.dumps(cert, indent=1) + "\n", encoding="utf-8")
+    tmp.replace(p)
+
+
+def verify_file(path: str | Path) -> str:
+    """Read and :func:`verify` one file; :class:`CertificateError` on anything wrong."""
+    try:
+        cert = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CertificateError(f"cannot read certificate: {exc}") from exc
+    what = verify(cert)
+    cfg = cert.get("config", {}) if isinstance(cert.get("config"), dict) else {}
+    return f"{cert.get('check', '?')}: {what} [config {cfg.get('name', '?')}, sha256 {str(cfg.get('sha256', '?'))[:12]}]"
+
+
+def cli_main(args: Any) -> int:
+    """``hyswarm verify-certificate FILE...``: exit 0 if every file verifies, 1 otherwise."""
+    import sys
+
+    rc = 0
+    for f in args.files:
+        try:
+            print(f"verified {f}: {verify_file(f)}")
+        except CertificateError as exc:
+            print(f"REJECTED {f}: {exc}", file=sys.stderr)
+            rc = 1
+    return rc
