@@ -43,6 +43,7 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "campaign": ("hyswarm.campaign", "cli_main"),
     "replay": ("hyswarm.campaign", "replay_main"),
     "compare": ("hyswarm.compare", "cli_main"),
+    "verify-certificate": ("hyswarm.rigorous.certificate", "cli_main"),
 }
 
 # argparse destination -> (option as the user wrote it, "file" | "dir"): every option that names
@@ -88,6 +89,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--markdown", metavar="PATH.md", help="write a Markdown report (images beside it)"
     )
     v.add_argument("--quick", action="store_true", help="shorter simulation and perturbation batch")
+    v.add_argument(
+        "--rigorous",
+        action="store_true",
+        help="a certificate pass needs exact or interval evidence (else inconclusive)",
+    )
+    v.add_argument(
+        "--certificates", metavar="DIR", help="write portable certificate files into DIR"
+    )
+
+    vc = sub.add_parser(
+        "verify-certificate", help="re-check certificate files in exact arithmetic (no solver)"
+    )
+    vc.add_argument("files", nargs="+", metavar="FILE", help="certificate JSON file(s)")
+    vc.add_argument("--config", metavar="TOML", help="also check the files are about this config")
 
     c = sub.add_parser("check", help="config well-formedness plus the LMI/SDP certificates")
     c.add_argument("config", help="scenario TOML file")

@@ -171,7 +171,7 @@ def avoidance_checks(config: Any, *, eps: float = EPS) -> list[Check]:
 
 
 def _mode_evidence(checks: list[Check], kind: str, est: Any, c2: Check) -> list[Check]:
-    """Evidence of the per-mode checks: an exact argument when lambda2 > 0 is proved.
+    r"""Evidence of the per-mode checks: an exact argument when lambda2 > 0 is proved.
 
     Every error mode has :math:`\lambda \ge \lambda_2 > 0` and its realisation is Hurwitz
     for **every** :math:`\lambda > 0`: :math:`-\lambda` (13), :math:`-(\gamma+\lambda)`
@@ -227,7 +227,12 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
     checks.extend(
         _mode_evidence(
             per_mode_checks(
-                kind, eig, alpha=est.alpha, gamma=est.gamma, eps=eps, interval=n > DENSE_SPECTRUM_MAX
+                kind,
+                eig,
+                alpha=est.alpha,
+                gamma=est.gamma,
+                eps=eps,
+                interval=n > DENSE_SPECTRUM_MAX,
             ),
             kind,
             est,

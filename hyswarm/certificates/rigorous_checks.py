@@ -178,6 +178,7 @@ def covariance_exact(f: Any) -> tuple[str, dict[str, Any] | None]:
     floating point, and these are the numbers the reference hands the controller.
     """
     from ..rigorous.certificate import _covariance, factor_payload
+
     fq = [fraction(x) for x in np.asarray(f, dtype=float).ravel()]
     res = ldl_psd(_covariance(fq))
     if not res.psd:
@@ -207,16 +208,20 @@ each entry is a short formula (a few flops, |error| ≲ 10 u |value|), so 1e-12 
 
 
 def lyapunov_exact(
-    P: Any, As: Sequence[Any], *, allowance: float | None = None, exact_As: Sequence[Any] | None = None
+    P: Any,
+    As: Sequence[Any],
+    *,
+    allowance: float | None = None,
+    exact_As: Sequence[Any] | None = None,
 ) -> tuple[bool, dict[str, Any] | None]:
     r"""Exact re-check of a Lyapunov certificate: :math:`P \succ 0`,
-    :math:`-(A_k^TP+PA_k) - 2
-ho\|P\|_1 I \succ 0` with ``P`` rounded to rationals.
+        :math:`-(A_k^TP+PA_k) - 2
+    ho\|P\|_1 I \succ 0` with ``P`` rounded to rationals.
 
-    ``exact_As`` (rational matrices) when the :math:`A_k` are known exactly (then ρ = 0,
-    evidence ``exact``); otherwise the float ``As`` are taken at their binary values and
-    ρ = ``allowance`` (default ``ALLOWANCE_REL * max |A|`` times the dimension), evidence
-    ``interval``.  Returns ``(proved, certificate payload)``.
+        ``exact_As`` (rational matrices) when the :math:`A_k` are known exactly (then ρ = 0,
+        evidence ``exact``); otherwise the float ``As`` are taken at their binary values and
+        ρ = ``allowance`` (default ``ALLOWANCE_REL * max |A|`` times the dimension), evidence
+        ``interval``.  Returns ``(proved, certificate payload)``.
     """
     from ..rigorous.certificate import _lyapunov_matrix, factor_payload, smat
 

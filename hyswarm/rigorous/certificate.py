@@ -39,11 +39,12 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
-from .exact import fraction, inertia, ldl_psd
+from .exact import decimal_fraction, fraction, inertia, ldl_psd
 
 __all__ = [
     "FORMAT",
     "CertificateError",
+    "CertificateReadError",
     "config_sha256",
     "dump",
     "factor_payload",
@@ -58,6 +59,10 @@ RMat = list[list[Fraction]]
 
 class CertificateError(ValueError):
     """A certificate that does not verify (or cannot be read); the message says which entry."""
+
+
+class CertificateReadError(CertificateError):
+    """The file cannot be read or is not JSON (bad input: exit status 2)."""
 
 
 def config_sha256(raw: Any) -> str:
@@ -162,6 +167,27 @@ def _lyapunov_matrix(p: RMat, a: RMat, rho: Fraction) -> RMat:
             for i in range(n)]  # fmt: skip
 
 
+def _match_gains(cert: dict[str, Any], deltas: list[RMat], gamma: RMat, nu: Fraction) -> None:
+    """The certificate's Δ_i, Γ, ν are the config's gains (read as the decimals written)."""
+    cfg = cert.get("config")
+    g = cfg.get("gains") if isinstance(cfg, dict) else None
+    if not isinstance(g, dict):
+        raise CertificateError("config.gains: missing (what the certificate is about)")
+    try:
+        gq = [[decimal_fraction(x) for x in r] for r in g["Gamma"]]
+        dcfg = [[[decimal_fraction(x) for x in r] for r in m] for m in g["Delta"]]
+        nq = decimal_fraction(g["nu"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CertificateError(f"config.gains: unreadable ({exc})") from exc
+    if gq != gamma:
+        raise CertificateError("data.Gamma: differs from config.gains.Gamma")
+    if nq != nu:
+        raise CertificateError(f"data.nu = {nu}: differs from config.gains.nu = {nq}")
+    for i, d in enumerate(dcfg):
+        if d not in deltas:
+            raise CertificateError(f"config.gains.Delta[{i}] is not among data.Delta")
+
+
 def verify(cert: dict[str, Any]) -> str:
     """Re-check one certificate exactly; returns a one-line statement of what is proved.
 
@@ -181,8 +207,10 @@ def verify(cert: dict[str, Any]) -> str:
         deltas, facs = d.get("Delta"), d.get("factors")
         if not isinstance(deltas, list) or not isinstance(facs, list) or len(deltas) != len(facs):
             raise CertificateError("data: one factorisation per distinct Delta_i expected")
-        for k, (dl, fac) in enumerate(zip(deltas, facs, strict=True)):
-            q = psi_matrix(_qmat(dl, f"data.Delta[{k}]", (5, 5)), gamma, nu, lam2, eps)
+        dq = [_qmat(dl, f"data.Delta[{k}]", (5, 5)) for k, dl in enumerate(deltas)]
+        _match_gains(cert, dq, gamma, nu)
+        for k, (dl, fac) in enumerate(zip(dq, facs, strict=True)):
+            q = psi_matrix(dl, gamma, nu, lam2, eps)
             _check_factor(q, fac, f"data.factors[{k}]", strict=False)
         return (
             f"Q_i(nu={nu}, eps={eps}) >= 0 for {len(deltas)} distinct Delta_i given "
@@ -244,26 +272,45 @@ def dump(cert: dict[str, Any], path: str | Path) -> None:
     tmp.replace(p)
 
 
-def verify_file(path: str | Path) -> str:
-    """Read and :func:`verify` one file; :class:`CertificateError` on anything wrong."""
+def verify_file(path: str | Path, *, config: str | Path | None = None) -> str:
+    """Read and :func:`verify` one file; :class:`CertificateError` on anything wrong.
+
+    With ``config`` (a TOML path), also check that the certificate is about that file:
+    the SHA-256 of its parsed TOML (:func:`config_sha256`) must match.
+    """
     try:
         cert = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CertificateError(f"cannot read certificate: {exc}") from exc
+        raise CertificateReadError(f"cannot read certificate: {exc}") from exc
+    if config is not None:
+        import tomllib
+
+        try:
+            raw = tomllib.loads(Path(config).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise CertificateReadError(f"cannot read config {str(config)!r}: {exc}") from exc
+        want = config_sha256(raw)
+        got = cert.get("config", {}).get("sha256") if isinstance(cert.get("config"), dict) else None
+        if got != want:
+            raise CertificateError(f"config.sha256: certificate is about {got}, not {config}")
     what = verify(cert)
     cfg = cert.get("config", {}) if isinstance(cert.get("config"), dict) else {}
     return f"{cert.get('check', '?')}: {what} [config {cfg.get('name', '?')}, sha256 {str(cfg.get('sha256', '?'))[:12]}]"
 
 
 def cli_main(args: Any) -> int:
-    """``hyswarm verify-certificate FILE...``: exit 0 if every file verifies, 1 otherwise."""
+    """``hyswarm verify-certificate FILE...``: exit 0 if every file verifies, 1 if one is
+    rejected, 2 if one cannot be read."""
     import sys
 
     rc = 0
     for f in args.files:
         try:
-            print(f"verified {f}: {verify_file(f)}")
+            print(f"verified {f}: {verify_file(f, config=getattr(args, 'config', None))}")
+        except CertificateReadError as exc:
+            print(f"{f}: {exc}", file=sys.stderr)
+            rc = max(rc, 2)
         except CertificateError as exc:
             print(f"REJECTED {f}: {exc}", file=sys.stderr)
-            rc = 1
+            rc = max(rc, 1)
     return rc

@@ -306,8 +306,21 @@ def cli_main(args: Any) -> int:
             raise ConfigError(
                 "--json/--report/--markdown", f"output {out!r} would overwrite the config"
             )
+    cert_dir = getattr(args, "certificates", None)
+    if cert_dir and Path(cert_dir).exists() and not Path(cert_dir).is_dir():
+        raise ConfigError("--certificates", f"{cert_dir!r} exists and is not a directory")
     v = run(config, quick=bool(getattr(args, "quick", False)))
     res = v.result
+    if getattr(args, "rigorous", False) or cert_dir:
+        from ..certificates.portable import rigorous, write_certificates
+
+        if getattr(args, "rigorous", False):
+            res = Result(tuple(rigorous(res.checks, res.meta.get("certificate_ids", []))), res.meta)
+            res.meta["rigorous"] = True
+        if cert_dir:
+            res.meta["certificate_files"] = [
+                str(p) for p in write_certificates(res.checks, config, cert_dir)
+            ]
     width = max((len(c.id) for c in res.checks), default=10)
     for c in res.checks:
         margin = "" if c.margin is None else f" [margin {c.margin:.4g}]"

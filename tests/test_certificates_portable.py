@@ -1,0 +1,167 @@
+"""Portable certificates: written for every sims/ config, re-checked without solver or numpy."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from hyswarm import load_config
+from hyswarm.certificates import run_checks
+from hyswarm.certificates.portable import certificate_payloads, rigorous, write_certificates
+from hyswarm.rigorous.certificate import CertificateError, verify, verify_file
+from hyswarm.verdict import Check
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted([*ROOT.glob("sims/*.toml"), *ROOT.glob("sims/examples/*.toml")])
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[Path]]:
+    out: dict[str, list[Path]] = {}
+    base = tmp_path_factory.mktemp("certs")
+    for path in CONFIGS:
+        cfg = load_config(path)
+        checks = run_checks(cfg)
+        proofs = [c for c in checks if c.is_proof and certificate_payloads(c)]
+        files = write_certificates(checks, cfg, base / path.stem)
+        assert len(files) >= len(proofs)
+        out[path.stem] = files
+    return out
+
+
+def test_every_sims_config_with_a_proof_writes_files_that_verify(
+    written: dict[str, list[Path]],
+) -> None:
+    assert len(written) == len(CONFIGS) >= 5
+    kinds = set()
+    for stem, files in written.items():
+        assert files, f"{stem}: no certificate written"
+        src = next(p for p in CONFIGS if p.stem == stem)
+        for f in files:
+            assert "verified" not in verify_file(f, config=src)  # returns the claim
+            kinds.add(json.loads(f.read_text())["kind"])
+    # every kind of certificate is exercised by the shipped scenarios
+    assert kinds >= {"psi_decrease", "lambda2", "lambda_max", "covariance", "lyapunov"}
+
+
+def test_certificate_is_bound_to_its_config(written: dict[str, list[Path]]) -> None:
+    f = next(p for p in written["paper_fig4_7_pass"] if p.name == "gains.psi_decrease.json")
+    with pytest.raises(CertificateError, match="sha256"):
+        verify_file(f, config=ROOT / "sims" / "paper_fig4_7.toml")
+
+
+def _corrupt(path: Path, tmp: Path, edit) -> Path:  # type: ignore[no-untyped-def]
+    cert = json.loads(path.read_text())
+    edit(cert)
+    out = tmp / ("bad_" + path.name)
+    out.write_text(json.dumps(cert))
+    return out
+
+
+@pytest.mark.parametrize(
+    ("name", "edit", "message"),
+    [
+        ("gains.psi_decrease.json",
+         lambda c: c["data"]["factors"][0]["D"].__setitem__(0, "25"), "L D L^T"),
+        ("gains.psi_decrease.json",
+         lambda c: c["data"]["Gamma"][0].__setitem__(0, "41"), "Gamma"),
+        ("gains.psi_decrease.json",
+         lambda c: c["data"].__setitem__("lam2_lower", "21"), "L D L^T"),
+        ("spectral.lambda2.json", lambda c: c["data"].__setitem__("tau", "20"), "inertia"),
+        ("spectral.lambda_max.json", lambda c: c["data"].__setitem__("tau", "19"), "definite"),
+        ("reference.realisable_2.json", lambda c: c["data"]["f"].__setitem__(4, "289"), "D"),
+        ("avoidance.cqlf.json",
+         lambda c: c["data"]["A"][0][3].__setitem__(3, "10"), "L D L^T"),
+    ],
+)  # fmt: skip
+def test_corrupted_entry_is_rejected_with_exit_1(
+    written: dict[str, list[Path]],
+    tmp_path: Path,
+    name: str,
+    edit,
+    message: str,  # type: ignore[no-untyped-def]
+) -> None:
+    src = next(p for p in written["paper_fig4_7_pass"] if p.name == name)
+    bad = _corrupt(src, tmp_path, edit)
+    with pytest.raises(CertificateError, match=re.escape(message)):
+        verify(json.loads(bad.read_text()))
+    r = subprocess.run(
+        [sys.executable, "-m", "hyswarm", "verify-certificate", str(bad)],
+        capture_output=True, text=True, cwd=ROOT, check=False,
+    )  # fmt: skip
+    assert r.returncode == 1
+    assert r.stderr.startswith("REJECTED") and len(r.stderr.strip().splitlines()) == 1
+    ok = subprocess.run(
+        [sys.executable, "-m", "hyswarm", "verify-certificate", str(src)],
+        capture_output=True, text=True, cwd=ROOT, check=False,
+    )  # fmt: skip
+    assert ok.returncode == 0, ok.stderr
+
+
+def test_unreadable_file_is_bad_input(tmp_path: Path) -> None:
+    bad = tmp_path / "x.json"
+    bad.write_text("{not json")
+    r = subprocess.run(
+        [sys.executable, "-m", "hyswarm", "verify-certificate", str(bad)],
+        capture_output=True, text=True, cwd=ROOT, check=False,
+    )  # fmt: skip
+    assert r.returncode == 2 and "cannot read" in r.stderr
+
+
+def test_verifier_runs_without_numpy_scipy_cvxpy(written: dict[str, list[Path]]) -> None:
+    # load hyswarm/rigorous as a standalone package with numpy (hence numpy.linalg), scipy,
+    # cvxpy and the rest of hyswarm blocked: the verifier trusts no solver and no LAPACK
+    files = [str(f) for fs in written.values() for f in fs]
+    code = textwrap.dedent(
+        f"""
+        import importlib.util, json, sys
+        for mod in ("numpy", "numpy.linalg", "scipy", "cvxpy", "hyswarm", "clarabel"):
+            sys.modules[mod] = None
+        spec = importlib.util.spec_from_file_location(
+            "rig", {str(ROOT / "hyswarm" / "rigorous" / "__init__.py")!r},
+            submodule_search_locations=[{str(ROOT / "hyswarm" / "rigorous")!r}])
+        rig = importlib.util.module_from_spec(spec)
+        sys.modules["rig"] = rig
+        spec.loader.exec_module(rig)
+        from rig.certificate import verify_file
+        files = json.loads(sys.argv[1])
+        for f in files:
+            verify_file(f)
+        bad = [m for m in ("numpy", "scipy", "cvxpy") if sys.modules.get(m) is not None]
+        print(len(files), bad)
+        """
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code, json.dumps(files)], capture_output=True, text=True, check=False
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == [str(len(files)), "[]"]
+
+
+def test_rigorous_turns_floating_point_passes_inconclusive() -> None:
+    checks = [
+        Check("a", "t", "pass", 1.0, "d", evidence="floating-point"),
+        Check("b", "t", "pass", 1.0, "d", evidence="exact"),
+        Check("c", "t", "pass", 1.0, "d", evidence="interval"),
+        Check("d", "t", "pass", 1.0, "d", evidence="sampled"),
+        Check("sim", "t", "pass", 1.0, "d", evidence="simulation"),  # not a certificate
+        Check("e", "t", "fail", -1.0, "d", evidence="floating-point"),
+    ]
+    out = {c.id: c.status for c in rigorous(checks, ["a", "b", "c", "d", "e"])}
+    assert out == {"a": "inconclusive", "b": "pass", "c": "pass", "d": "inconclusive",
+                   "sim": "pass", "e": "fail"}  # fmt: skip
+
+
+def test_fig4_7_pass_every_certificate_pass_is_a_proof() -> None:
+    cfg = load_config(ROOT / "sims" / "paper_fig4_7_pass.toml")
+    checks = run_checks(cfg)
+    passes = [c for c in checks if c.status == "pass"]
+    assert passes and all(c.is_proof for c in passes), [
+        (c.id, c.evidence) for c in passes if not c.is_proof
+    ]
