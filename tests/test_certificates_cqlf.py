@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as sla
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hyswarm.certificates.cqlf import (
     LIBERZON_PAIR,
     UNSTABLE_SWITCHING_PAIR,
     avoidance_mode_systems,
     common_lyapunov,
+    cqlf_check,
     lyapunov_margin,
     no_cqlf_certificate,
     planar_worst_case_growth,
@@ -143,3 +146,23 @@ def test_inaccurate_solver_with_a_good_matrix_is_inconclusive(monkeypatch) -> No
     info = _sdp.SolveInfo("optimal_inaccurate", 1.0, 0.0)
     assert _sdp.classify(info, 1.0) == "inconclusive"
     assert _sdp.classify(_sdp.SolveInfo("optimal", 1.0, 0.0), 1.0) == "pass"
+
+
+@given(st.integers(-3, 6))
+@settings(max_examples=10, deadline=None)
+def test_avoidance_cqlf_verdict_and_proof_do_not_depend_on_the_time_unit(k: int) -> None:
+    # time rescaled by c = 10^k: B, the damping and the avoidance gains scale as c, the
+    # stiffness as c^2; the loops are c T A T^-1 (T = diag(I, cI)): same verdict, same proof
+    from hyswarm.certificates.rigorous_checks import lyapunov_exact
+    from hyswarm.rigorous.certificate import FORMAT, verify
+
+    c = float(f"1e{k}")
+    b, kk = 2.0 * np.eye(2), np.array([[3.0, 0.5], [0.5, 2.0]])
+    systems, labels = avoidance_mode_systems(
+        b * c, kk * c * c, k_gyro=0.5 * c, k_brake=1.0 * c, d_min=0.05, r_s=2.5
+    )
+    res = cqlf_check(systems, id="avoidance.cqlf", title="", labels=labels)
+    assert res.status == "pass"
+    ok, cert = lyapunov_exact(res.data["P"], systems)
+    assert ok and cert is not None
+    assert verify({"format": FORMAT, **cert}).startswith("P > 0")

@@ -76,9 +76,11 @@ def test_per_mode_checks_pass_fail_inconclusive() -> None:
     assert per_mode_checks("dynamic", np.array([0.0, 0.0, 1.0]))[0].status == "fail"
     # a negative alpha makes the ramp modes unstable: fail with the mode
     assert per_mode_checks("ramp", lam, alpha=-0.5)[0].status == "fail"
-    # a mode so slow that the decrease margin is below EPS: inconclusive, not pass
+    # a slow mode is as stable as a fast one (time rescaling): margins are relative, the
+    # verdict does not depend on the units; its boundary is the disconnected case above
     slow = per_mode_checks("pi", np.array([0.0, 5e-8]), gamma=0.0)[0]
-    assert slow.status == "inconclusive"
+    fast = per_mode_checks("pi", np.array([0.0, 5e8]), gamma=0.0)[0]
+    assert slow.status == fast.status == "pass"
 
 
 def test_universal_interval_bounds_every_connected_graph() -> None:

@@ -6,6 +6,8 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hyswarm.certificates.gain_condition import (
     _own_block,
@@ -336,3 +338,47 @@ def test_messages_state_the_exact_threshold_and_a_matrix() -> None:
     assert isinstance(dmin, list) and len(dmin) == 5 and all(len(r) == 5 for r in dmin)
     np.testing.assert_allclose(dmin[0][0], 9.0 / (4 * lam), rtol=1e-12)  # M^TM/(2 eps), eps=2lam2
     assert "M^TM/(4(1+nu)lambda2)" in c.detail and "[" in c.detail
+
+
+# --------------------------------------------------------------------------- scale invariance
+
+
+def _scaled_design(k: int, factor: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+    r"""The same design with time rescaled by c = 10^k: B, Delta scale as c, Gamma and
+    (1+nu) as c^2, lambda2 (a consensus rate) as c; then Q_i(c) is congruent to c^{3/2}...
+    i.e. diag(c^{1/2} I, c^{3/2} I) Q_i diag(c^{1/2} I, c^{3/2} I) with eps scaled so that
+    nu eps scales as c^3, and its sign is the same.  ``factor`` places Delta relative to the
+    exact threshold M^TM/(4(1+nu)lambda2) (1.1: above, 0.9: below)."""
+    c = float(f"1e{k}")
+    c2 = float(f"1e{2 * k}")
+    a, lam = 2.0e6, 6.0  # 1 + nu at c = 1 (so nu > 0 down to c = 1e-3)
+    g = np.array([1.5, 0.7, 0.5, 1.2, 0.9]) * a  # M = (1+nu) - Gamma != 0 on every row
+    thr = (a - g) ** 2 / (4 * a * lam)
+    gamma = np.diag(g * c2)
+    delta = np.diag(factor * thr * c)
+    return delta, gamma, a * c2 - 1.0, lam * c
+
+
+@given(st.integers(-3, 6), st.sampled_from([1.1, 0.9, 3.0, 0.3]))
+@settings(max_examples=12, deadline=None)
+def test_same_design_at_every_power_of_ten_gets_the_same_verdict(k: int, factor: float) -> None:
+    base = gain_condition_check(*_scaled_design(0, factor)[:2], _scaled_design(0, factor)[3],
+                                nu=_scaled_design(0, factor)[2])  # fmt: skip
+    d, g, nu, lam = _scaled_design(k, factor)
+    got = gain_condition_check(d, g, lam, nu=nu)
+    assert (got.status, got.evidence) == (base.status, base.evidence)
+    assert got.status == ("pass" if factor > 1 else "inconclusive")
+    assert got.data["exact"]["status"] == ("psd" if factor > 1 else "not_psd")
+
+
+@pytest.mark.parametrize("k", [-3, 0, 3, 6])
+def test_boundary_design_is_a_proof_at_every_representable_scale(k: int) -> None:
+    # Gamma = (1+nu)I, Delta = 0, written as decimals at scale 10^k
+    c2 = float(f"1e{2 * k}")
+    one_plus_nu = 2e6 * c2 if k < 0 else 2.0 * c2
+    nu = float(repr(one_plus_nu - 1.0))
+    if Fraction(repr(nu)) + 1 != Fraction(repr(one_plus_nu)):
+        pytest.fail(f"test design not representable at k={k}")
+    c = gain_condition_check(np.zeros((5, 5)), one_plus_nu * np.eye(5), 6.0 * float(f"1e{k}"),
+                             nu=nu, lam2_evidence="exact")  # fmt: skip
+    assert (c.status, c.evidence) == ("pass", "exact")

@@ -168,3 +168,38 @@ def test_a_too_high_estimate_does_not_fail_a_connected_graph(
     assert chk.status == "pass"
     assert chk.margin is not None and 0 < chk.margin < l2  # a certified lower bound
     assert S.certify_lambda2(lap).status == "fail"  # what the unguarded path said
+
+
+# --------------------------------------------------------------------------- rigour
+
+
+def test_residual_bound_dominates_the_exact_residual() -> None:
+    # the bound of ldl_inertia must exceed || L^ D^ L^T - A ||_F computed in exact rationals
+    # from the floating-point factors, shifted Laplacians near lambda2 included
+    from fractions import Fraction
+
+    from hyswarm.certificates.spectral import _ldl_factors, ldl_inertia
+    from hyswarm.graphs import laplacian, radius_edges
+
+    rng = np.random.default_rng(4)
+    for trial in range(6):
+        n = 30
+        p = rng.uniform(0, 3, (n, 2))
+        lap = laplacian(radius_edges(p, 1.5), n=n)
+        ev = np.linalg.eigvalsh(lap.toarray())
+        tau = [0.3, ev[1] * (1 - 1e-7), 0.5 * (ev[1] + ev[2])][trial % 3] * (1 + 0.1 * trial)
+        a = sp.csc_array(lap - tau * sp.eye_array(n))
+        inert = ldl_inertia(a)
+        got = _ldl_factors(a)
+        assert got is not None
+        lf, d, b, valid = got
+        assert valid
+        lq = [[Fraction(float(x)) for x in r] for r in lf.toarray()]
+        bq = [[Fraction(float(x)) for x in r] for r in b.toarray()]
+        dq = [Fraction(float(x)) for x in d]
+        err2 = Fraction(0)
+        for i in range(n):
+            for j in range(n):
+                sij = sum((lq[i][k] * dq[k] * lq[j][k] for k in range(n)), Fraction(0))
+                err2 += (sij - bq[i][j]) ** 2
+        assert float(err2) ** 0.5 <= inert.residual_bound

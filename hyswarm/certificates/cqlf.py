@@ -82,6 +82,17 @@ def _as_family(As: Sequence[ArrayLike]) -> list[Array]:
     return fam
 
 
+def _balancing(fam: list[Array]) -> Array:
+    """Power-of-two diagonal ``D`` balancing ``sum_k |A_k|`` (``scipy.linalg.matrix_balance``)."""
+    tot = np.sum([np.abs(a) for a in fam], axis=0)
+    try:
+        _, (scale, _) = sla.matrix_balance(tot, permute=False, separate=True)
+    except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - degenerate input
+        return np.ones(tot.shape[0])
+    scale = np.asarray(scale, dtype=float)
+    return scale if np.all(np.isfinite(scale)) and np.all(scale > 0) else np.ones(tot.shape[0])
+
+
 def lyapunov_margin(P: ArrayLike, As: Sequence[ArrayLike]) -> float:
     r"""Numpy re-check: :math:`\min(\lambda_{min}(\hat P), \min_i \lambda_{min}(-(A_i^T\hat P + \hat PA_i)))`.
 
@@ -207,12 +218,22 @@ def common_lyapunov(
         The vertex systems.
     eps : float, keyword-only
         Required re-checked margin (``P >> eps I`` and ``A^T P + P A << -eps I`` with
-        ``||P|| = 1``) for a ``pass``.
+        ``tr P = d`` and the family divided by ``sigma = max_k max |A_k|``, so the margin is
+        relative and the verdict does not change when time is rescaled) for a ``pass``.
     search_counterexample, dual : bool, keyword-only
         When no CQLF is certified: search for an unstable periodic switching sequence
         (-> ``fail``), and compute the dual certificate that no CQLF exists.
     """
-    fam = _as_family(As)
+    fam_in = _as_family(As)
+    # scale-free: with D a power-of-two diagonal balancing Sum |A_k| (an exact similarity)
+    # and sigma the largest entry, V = y^T P y is a CQLF of {D^-1 A_k D / sigma} iff
+    # x^T D^-1 P D^-1 x is one of {A_k}.  Rescaling time (A_k -> c T A_k T^-1 for the
+    # position/velocity systems) then leaves the problem the solver sees unchanged up to
+    # powers of two, so the verdict does not depend on the units.
+    dscale = _balancing(fam_in)
+    bal = [a * dscale[None, :] / dscale[:, None] for a in fam_in]
+    sigma = max(float(np.max(np.abs(a))) for a in bal) or 1.0
+    fam = [a / sigma for a in bal]
     d = fam[0].shape[0]
     p = cp.Variable((d, d), symmetric=True)
     t = cp.Variable()
@@ -220,12 +241,13 @@ def common_lyapunov(
     cons = [p - t * eye >> 0, cp.trace(p) == d]
     cons += [-(a.T @ p + p @ a) - t * eye >> 0 for a in fam]
     info = solve(cp.Problem(cp.Maximize(t), cons))
-    pv = None if p.value is None else sym(p.value)
-    margin = None if pv is None else lyapunov_margin(pv, fam)
+    pb = None if p.value is None else sym(p.value)
+    margin = None if pb is None else lyapunov_margin(pb, fam)
+    pv = None if pb is None else pb / dscale[:, None] / dscale[None, :]  # D^-1 P D^-1
     tv = None if t.value is None else float(t.value)
     if info.ok and margin is not None and margin >= eps:
         return CQLFResult("pass", pv, tv, margin, info, reason="CQLF found and re-checked")
-    maxre = [float(np.max(np.linalg.eigvals(a).real)) for a in fam]
+    maxre = [float(np.max(np.linalg.eigvals(a).real)) for a in fam_in]
     worst = int(np.argmax(maxre))
     if maxre[worst] > 0:
         return CQLFResult(
@@ -238,7 +260,7 @@ def common_lyapunov(
             max_real_part=maxre[worst],
             reason=f"mode {worst} is unstable (eigenvalue real part {maxre[worst]:.3g} > 0)",
         )
-    cex = find_unstable_switching(fam) if search_counterexample and len(fam) > 1 else None
+    cex = find_unstable_switching(fam_in) if search_counterexample and len(fam) > 1 else None
     if cex is not None:
         return CQLFResult(
             "fail",
@@ -250,7 +272,8 @@ def common_lyapunov(
             max_real_part=maxre[worst],
             reason=(
                 f"switching A{cex.i} for {cex.tau_i:.3g}s then A{cex.j} for {cex.tau_j:.3g}s "
-                f"diverges: spectral radius {cex.rho:.4f} > 1"
+                f"diverges: spectral radius {cex.rho:.4f} > 1 per period (the worst growth is "
+                f"at least this: the best of a dwell-time grid, a finer grid can find more)"
             ),
         )
     dm = no_cqlf_certificate(fam)[1] if dual else None

@@ -395,6 +395,12 @@ def switching_topology_check(
         else:
             data["counterexample"]["graphs"] = realisable_by
             detail = f"{detail}; realised by switching the network {realisable_by}"
+        if kind == "ramp":
+            # A(kappa) = [[0, 1], [-a^2 k, -2 a k]] = T (a A_1(kappa)) T^-1, T = diag(1, a)
+            detail += (
+                f"; for other alpha the same growth per period holds only with the dwell "
+                f"times scaled by {alpha:g}/alpha (A is similar to alpha A_1)"
+            )
     if res.no_cqlf_margin is not None:
         data["no_cqlf_margin"] = res.no_cqlf_margin
     evidence = "floating-point"

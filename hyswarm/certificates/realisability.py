@@ -78,15 +78,16 @@ def realisability_check(
     from .rigorous_checks import covariance_exact
 
     sign, cert = covariance_exact(f)
-    if sign in ("pd", "psd") and cert is not None:
+    # a covariance singular to round-off (agents on a line, a2 = 0) stays inconclusive below:
+    # its exact sign is that of the rounding of f*, not of the shape the user asked for
+    if sign == "pd" and cert is not None and lam_min > tol * scale:
         data["certificate"] = cert
-        word = "positive definite" if sign == "pd" else "PSD and singular (a degenerate formation)"
         chk = make_check(
             id,
             title,
             "pass",
             lam_min,
-            f"{label} realisable: covariance {word}, proved by exact LDL^T; "
+            f"{label} realisable: covariance positive definite, proved by exact LDL^T; "
             f"lambda_min(C) = {lam_min:.6g}",
             **data,
         )

@@ -191,11 +191,17 @@ def covariance_exact(f: Any) -> tuple[str, dict[str, Any] | None]:
     }
 
 
-def _round_sym(p: Any, den: int) -> list[list[Fraction]]:
+def _round_sym(p: Any, den: int | None) -> list[list[Fraction]]:
+    """Symmetric rational ``P``: entries relative to ``max |P|`` rounded to denominator ``den``
+    (simpler numbers), or the exact binary values (``den=None``)."""
     a = np.asarray(p, dtype=float)
     a = 0.5 * (a + a.T)
     n = a.shape[0]
-    q = [[Fraction(float(a[i, j])).limit_denominator(den) for j in range(n)] for i in range(n)]
+    if den is None:
+        return [[Fraction(float(a[i, j])) for j in range(n)] for i in range(n)]
+    top = Fraction(float(np.max(np.abs(a))) or 1.0)
+    q = [[(Fraction(float(a[i, j])) / top).limit_denominator(den) * top for j in range(n)]
+         for i in range(n)]  # fmt: skip
     for i in range(n):
         for j in range(i):
             q[i][j] = q[j][i]
@@ -223,24 +229,34 @@ def lyapunov_exact(
         ρ = ``allowance`` (default ``ALLOWANCE_REL * max |A|`` times the dimension), evidence
         ``interval``.  Returns ``(proved, certificate payload)``.
     """
-    from ..rigorous.certificate import _lyapunov_matrix, factor_payload, smat
+    from ..rigorous.certificate import _lyapunov_matrix, balance_exact, factor_payload, smat
+    from .cqlf import _balancing
 
     if exact_As is not None:
         mats = [[list(r) for r in a] for a in exact_As]
+        dq = [Fraction(1)] * len(mats[0])
         rho = Fraction(0)
+        p_bal = np.asarray(P, dtype=float)
     else:
         arrs = [np.asarray(a, dtype=float) for a in As]
         mats = [matrix(a) for a in arrs]
-        big = max(float(np.max(np.abs(a))) for a in arrs)
+        # an exact power-of-two similarity D^-1 A D puts badly scaled systems (position and
+        # velocity states of a fast loop) on one scale, so the allowance can be relative
+        dsc = _balancing(arrs)
+        dq = [fraction(x) for x in dsc]
+        bal = [a * dsc[None, :] / dsc[:, None] for a in arrs]
+        big = max(float(np.max(np.abs(a))) for a in bal)
         dim = arrs[0].shape[0]
         rho = fraction(ALLOWANCE_REL * big * dim if allowance is None else allowance)
-    for den in (10**6, 10**9, 10**12):
-        pq = _round_sym(P, den)
+        p_bal = np.asarray(P, dtype=float) * dsc[:, None] * dsc[None, :]  # D P D
+    mats_bal = [balance_exact(a, dq) for a in mats]
+    for den in (10**6, 10**12, None):
+        pq = _round_sym(p_bal, den)
         pf = ldl_psd(pq)
         if not pf.definite:
             continue
         facs = []
-        for a in mats:
+        for a in mats_bal:
             r = ldl_psd(_lyapunov_matrix(pq, a, rho))
             if not r.definite:
                 break
@@ -248,9 +264,11 @@ def lyapunov_exact(
         else:
             return True, {
                 "kind": "lyapunov",
-                "claim": "P > 0 and A_k^T P + P A_k < 0 for every A within the allowance of A_k",
+                "claim": "P > 0 and A^T P + P A < 0 in the coordinates y = D^-1 x, for every A "
+                "with ||D^-1 (A - A_k) D||_2 <= allowance",
                 "data": {
                     "P": smat(pq),
+                    "D": [str(x) for x in dq],
                     "allowance": str(rho),
                     "A": [smat(a) for a in mats],
                     "P_factor": factor_payload(pf),

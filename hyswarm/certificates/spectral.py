@@ -104,6 +104,8 @@ RETRY_LOWER = 8
 """``lambda2_check(t=None)``: lower bounds tried (each 16x smaller) when the estimate is refuted."""
 DEFAULT_REL_MARGIN = 1e-6
 """Default gap between the estimated eigenvalue and the bound certified: t = lam2 * (1 - 1e-6)."""
+LARGE_REL_MARGIN = 1e-3
+"""The gap used above ``DENSE_LDL_MAX`` nodes (t = lam2 * (1 - 1e-3)): one sparse factorisation."""
 
 
 def _as_sparse(L: Any) -> sp.csc_array:
@@ -211,14 +213,43 @@ class Inertia:
     fill: int
 
 
-def ldl_inertia(A: Any) -> Inertia:
-    r"""Inertia of the symmetric sparse matrix ``A`` via SuperLU with diagonal pivoting.
+def _gamma(m: int) -> float:
+    return m * UNIT_ROUNDOFF / (1.0 - m * UNIT_ROUNDOFF)
 
-    See the module docstring for the a-posteriori residual bound that makes the
-    count trustworthy (inertia of :math:`A + F` with :math:`\|F\|_2 \le` ``residual_bound``).
+
+NORM_SAFETY = 1e-8
+"""Relative inflation covering the round-off of the bound's own evaluation: the Frobenius norms
+(sums of at most ``N = nnz`` squares, error <= gamma_N) and the final additions; sound while
+``N * u < 1e-9``, i.e. ``nnz < 4.5e6`` (checked)."""
+
+
+def rigorous_residual_bound(
+    resid_f: float, abs_prod_f: float, k: int, diag_max: float, nnz: int
+) -> float:
+    r"""Rigorous upper bound on :math:`\|\hat L\hat D\hat L^T - A\|_2` from floating-point figures.
+
+    With :math:`\hat S = fl(\hat L\hat D\hat L^T)` (inner products of at most ``k`` terms:
+    :math:`|\hat S - \hat L\hat D\hat L^T| \le \gamma_{k+1}|\hat L||\hat D||\hat L^T|`), the
+    computed residual :math:`\hat R = fl(\hat S - B)` (:math:`|\hat R - (\hat S - B)| \le
+    u|\hat R|/(1-u)`) and the computed :math:`\hat P = fl(|\hat L||\hat D||\hat L^T|) \ge
+    (1-\gamma_{k+1})|\hat L||\hat D||\hat L^T|` (non-negative terms):
+
+    .. math:: \|F\|_2 \le \|F\|_F \le (1+2u)\|\hat R\|_F
+              + rac{\gamma_{k+1}}{1-\gamma_{k+1}}\|\hat P\|_F + 2u\max_i|a_{ii}|,
+
+    the last term for the rounding of the shifted diagonal :math:`fl(l_{ii} - 	au)`.  The
+    norms are evaluated in floating point and inflated by ``1 + NORM_SAFETY``.
     """
-    t0 = time.perf_counter()
-    a = _as_sparse(A)
+    if nnz * UNIT_ROUNDOFF >= 1e-9:
+        return float("inf")
+    g = _gamma(k + 1)
+    r = (1 + 2 * UNIT_ROUNDOFF) * resid_f + g / (1 - g) * abs_prod_f
+    r += 2 * UNIT_ROUNDOFF * diag_max
+    return r * (1.0 + NORM_SAFETY)
+
+
+def _ldl_factors(a: sp.csc_array) -> tuple[sp.csc_array, Array, sp.csc_array, bool] | None:
+    """SuperLU in symmetric mode: ``(L, d, B = P^T A P, valid)``, or None if a pivot is 0."""
     n = a.shape[0]
     try:
         lu = spla.splu(
@@ -227,20 +258,41 @@ def ldl_inertia(A: Any) -> Inertia:
             diag_pivot_thresh=0.0,
             options={"SymmetricMode": True},
         )
-    except RuntimeError:  # exactly singular pivot
-        return Inertia(0, 1, 0, float("inf"), False, time.perf_counter() - t0, 0)
+    except RuntimeError:
+        return None
     valid = bool(np.array_equal(lu.perm_r, lu.perm_c))
-    d = lu.U.diagonal()
+    d = np.asarray(lu.U.diagonal(), dtype=float)
     lf = sp.csc_array(lu.L)
+    valid = valid and bool(np.all(lf.diagonal() == 1.0)) and sp.triu(lf, k=1).nnz == 0
     pr = sp.csc_array((np.ones(n), (lu.perm_r, np.arange(n))), shape=(n, n))
     pc = sp.csc_array((np.ones(n), (np.arange(n), lu.perm_c)), shape=(n, n))
-    b = pr @ a @ pc
+    return lf, d, sp.csc_array(pr @ a @ pc), valid
+
+
+def ldl_inertia(A: Any) -> Inertia:
+    r"""Inertia of the symmetric sparse matrix ``A`` via SuperLU with diagonal pivoting.
+
+    The count is that of :math:`S = \hat L\hat D\hat L^T` exactly (Sylvester: ``L`` is
+    checked to be unit lower triangular, the row and column permutations equal), and
+    ``residual_bound`` is a rigorous bound on :math:`\|S - A\|_2`
+    (:func:`rigorous_residual_bound`), so by Weyl every eigenvalue of ``A`` lies within it
+    of the corresponding one of :math:`S`.  ``valid`` is False when a check fails.
+    """
+    t0 = time.perf_counter()
+    a = _as_sparse(A)
+    n = a.shape[0]
+    got = _ldl_factors(a)
+    if got is None:  # exactly singular pivot
+        return Inertia(0, 1, 0, float("inf"), False, time.perf_counter() - t0, 0)
+    lf, d, b, valid = got
     s = lf @ sp.diags_array(d) @ lf.T
     resid = float(spla.norm(s - b))
     abs_prod = abs(lf) @ sp.diags_array(np.abs(d)) @ abs(lf).T
-    k = int(np.max(np.diff(sp.csr_array(lf).indptr))) + 2
-    gamma = k * UNIT_ROUNDOFF / (1.0 - k * UNIT_ROUNDOFF)
-    bound = resid + gamma * (float(spla.norm(abs_prod)) + float(spla.norm(b)))
+    k = int(np.max(np.diff(sp.csr_array(lf).indptr)))
+    nnz = int(max(abs_prod.nnz, b.nnz))
+    bound = rigorous_residual_bound(
+        resid, float(spla.norm(abs_prod)), k, float(np.max(np.abs(a.diagonal()))), nnz
+    )
     n_neg = int(np.sum(d < 0))
     n_zero = int(np.sum(d == 0))
     return Inertia(
@@ -268,17 +320,47 @@ def ldl_inertia_dense(A: Any) -> Inertia:
     lu, d, _ = sla.ldl(a, lower=True)
     resid = float(np.linalg.norm(lu @ d @ lu.T - a))
     abs_prod = np.abs(lu) @ np.abs(d) @ np.abs(lu).T
-    k = n + 2
-    gamma = k * UNIT_ROUNDOFF / (1.0 - k * UNIT_ROUNDOFF)
-    bound = resid + gamma * (float(np.linalg.norm(abs_prod)) + float(np.linalg.norm(a)))
-    w = sla.eigvalsh_tridiagonal(np.diag(d).copy(), np.diag(d, 1).copy())
-    n_neg = int(np.sum(w < 0))
-    n_zero = int(np.sum(w == 0))
+    # (L D) L^T: inner products of at most n terms of products of three factors
+    bound = rigorous_residual_bound(
+        resid, float(np.linalg.norm(abs_prod)), n + 1, float(np.max(np.abs(np.diag(a)))), n * n
+    )
+    n_neg, n_zero = _block_inertia(d)
     return Inertia(n_neg, n_zero, n - n_neg - n_zero, bound, True, time.perf_counter() - t0, n * n)
 
 
-def _verified(inert: Inertia, s: float) -> bool:
-    return inert.valid and inert.n_zero == 0 and inert.residual_bound <= s
+def _block_inertia(d: Array) -> tuple[int, int]:
+    """Negative and zero counts of a 1x1/2x2 block-diagonal ``D``, exactly (rational signs)."""
+    from fractions import Fraction
+
+    n = d.shape[0]
+    neg = zero = 0
+    i = 0
+    while i < n:
+        if i + 1 < n and d[i + 1, i] != 0.0:
+            a, b, c = (Fraction(float(x)) for x in (d[i, i], d[i + 1, i], d[i + 1, i + 1]))
+            det = a * c - b * b
+            if det < 0:
+                neg += 1
+            elif det == 0:
+                zero += 1
+                neg += int(a + c < 0)
+                zero += int(a + c == 0)
+            else:
+                neg += 2 * int(a + c < 0)
+            i += 2
+        else:
+            neg += int(d[i, i] < 0)
+            zero += int(d[i, i] == 0)
+            i += 1
+    return neg, zero
+
+
+def _verified(inert: Inertia, s: float, shift: float = 0.0) -> bool:
+    """The count is trusted: valid factorisation, no zero pivot, and the rigorous residual
+    bound plus the rounding of the shift itself (``fl(t +- s)``, at most ``u |shift|``,
+    doubled) within the margin ``s``."""
+    r = inert.residual_bound + 2.0 * UNIT_ROUNDOFF * abs(shift)
+    return bool(inert.valid and inert.n_zero == 0 and r <= s)
 
 
 def _attempt(
@@ -303,7 +385,7 @@ def _attempt(
         while s_try is not None:
             m = sign * (a - shift_of(s_try) * eye)
             inert = ldl_inertia_dense(m) if dense else ldl_inertia(m)
-            if _verified(inert, s_try):
+            if _verified(inert, s_try, shift_of(s_try)):
                 return (inert, s_try) if accept(inert) else None
             s_try = _next_margin(s_try, inert, room)
     return None
@@ -597,6 +679,11 @@ def lambda2_check(
     :math:`\lambda_2 >` margin).  With ``t`` given the margin is ``lambda2_estimate - t``.
     """
     if method == "structured":
+        n = L.shape[0]
+        if n > DENSE_LDL_MAX and rel_margin < LARGE_REL_MARGIN:
+            # no dense fallback: pivots grow like 1/(lambda2 - tau) next to the eigenvalue, so
+            # leave room for the rounding margin at the first try (one factorisation ~ 1 s)
+            rel_margin = LARGE_REL_MARGIN
         c = certify_lambda2(L, t, rel_margin=rel_margin)
         if t is None:
             # the bound asked about comes from an iterative estimate; if that estimate is
@@ -607,7 +694,8 @@ def lambda2_check(
                 c = certify_lambda2(L, c.t / 16.0)
             if c.status == "fail" and c.t > 0:
                 c = replace(c, status="inconclusive")
-        evidence = "floating-point"
+        # a verified count is rigorous: exact inertia of L^ D^ L^T plus a proved residual bound
+        evidence = "interval" if c.status in ("pass", "fail") else "floating-point"
         exact_note = ""
         cert = None
         if c.status == "pass" and c.t > 0:
@@ -702,7 +790,7 @@ def lambda2_check(
 def lambda_max_check(L: Any, t: float, *, id: str = "spectral.lambda_max") -> Check:
     r"""Check :math:`\lambda_{max}(L) \le t` (structured inertia path); margin ``t - estimate``."""
     c = certify_lambda_max(L, t)
-    evidence = "floating-point"
+    evidence = "interval" if c.status in ("pass", "fail") else "floating-point"
     cert = None
     if c.status == "pass":
         ex = exact_lambda_max_bound(_as_sparse(L), c.t)

@@ -24,10 +24,12 @@ trusted):
 ``covariance``
     a waypoint's moments :math:`f^*`: its covariance is PSD (:math:`\succ 0` if ``strict``).
 ``lyapunov``
-    :math:`P` and matrices :math:`A_k`: :math:`P \succ 0` and
-    :math:`-(A_k^TP + PA_k) - 2\rho\,\|P\|_1 I \succ 0` for the stated allowance ρ, which
-    covers every :math:`A` with :math:`\|A - A_k\|_2 \le \rho` (floating-point construction
-    of :math:`A_k` from the configuration).
+    :math:`P`, a positive diagonal :math:`D` and matrices :math:`A_k`, with
+    :math:`\tilde A_k = D^{-1}A_kD`: :math:`P \succ 0` and
+    :math:`-(\tilde A_k^TP + P\tilde A_k) - 2\rho\,\|P\|_1 I \succ 0` for the stated
+    allowance ρ, which covers every :math:`A` with :math:`\|D^{-1}(A - A_k)D\|_2 \le \rho`
+    (floating-point construction of :math:`A_k`); :math:`x^TD^{-1}PD^{-1}x` is then a
+    common Lyapunov function of the original systems.
 """
 
 from __future__ import annotations
@@ -158,6 +160,12 @@ def _shifted(a: RMat, tau: Fraction, sign: int) -> RMat:
     return [[sign * a[i][j] - (sign * tau if i == j else 0) for j in range(n)] for i in range(n)]
 
 
+def balance_exact(a: RMat, d: Sequence[Fraction]) -> RMat:
+    """:math:`D^{-1}AD` exactly, ``D = diag(d)``."""
+    n = len(a)
+    return [[a[i][j] * d[j] / d[i] for j in range(n)] for i in range(n)]
+
+
 def _lyapunov_matrix(p: RMat, a: RMat, rho: Fraction) -> RMat:
     n = len(p)
     pa = [[sum((p[i][k] * a[k][j] for k in range(n)), Fraction(0)) for j in range(n)]
@@ -254,8 +262,11 @@ def verify(cert: dict[str, Any]) -> str:
         mats, facs = d.get("A"), d.get("factors")
         if not isinstance(mats, list) or not isinstance(facs, list) or len(mats) != len(facs):
             raise CertificateError("data: one factorisation per matrix A_k expected")
+        dd = [_q(x, f"data.D[{i}]") for i, x in enumerate(d.get("D") or ["1"] * len(p))]
+        if len(dd) != len(p) or any(x <= 0 for x in dd):
+            raise CertificateError("data.D: expected positive diagonal scalings, one per state")
         for k, (am, fac) in enumerate(zip(mats, facs, strict=True)):
-            a = _qmat(am, f"data.A[{k}]", (len(p), len(p)))
+            a = balance_exact(_qmat(am, f"data.A[{k}]", (len(p), len(p))), dd)
             _check_factor(_lyapunov_matrix(p, a, rho), fac, f"data.factors[{k}]", strict=True)
         return (
             f"P > 0 and A_k^T P + P A_k < 0 for {len(mats)} matrices, and for every matrix "

@@ -1,6 +1,6 @@
 """Benchmark: lambda2 certificates — direct SDP vs disagreement-subspace SDP vs structured path.
 
-Run: ``python sims/bench/bench_certificates.py [--quick]`` (``--quick`` for CI: n = 60 and
+Run: ``python sims/bench/bench_certificates.py [--quick | --rigorous-only]`` (``--quick`` for CI: n = 60 and
 1,000 only; the n = 100 SDPs alone take minutes, which is the point being measured).  Prints wall times and ratios,
 all timed in the same run:
 
@@ -30,6 +30,7 @@ import numpy as np  # noqa: E402
 
 from hyswarm.certificates.spectral import (  # noqa: E402
     certify_lambda2,
+    lambda2_check,
     lambda2_sdp_direct,
     lambda2_sdp_subspace,
 )
@@ -58,6 +59,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
         "--quick", action="store_true", help="skip the n = 100 SDPs (minutes) and n = 10,000"
+    )
+    ap.add_argument(
+        "--rigorous-only", action="store_true", help="only the rigorous lambda2 check timings"
     )
     args = ap.parse_args()
 
@@ -125,5 +129,30 @@ def main() -> None:
         )
 
 
+def rigorous_lambda2(sizes: tuple[int, ...]) -> None:
+    """The check ``hyswarm check`` runs: lambda2 proved (exact inertia for n <= 60 integer
+    graphs, else sparse LDL^T with a rigorous residual bound), best of 3 wall times."""
+    print()
+    print("== rigorous lambda2 check (spectral.lambda2) on radius graphs, best of 3 ==")
+    print(f"{'n':>6} {'edges':>8} {'check_s':>8} {'evidence':<9} {'proved t':>12} {'estimate':>12}")
+    for n in sizes:
+        lap, _ = radius_laplacian(n, seed=7)
+        best, chk = float("inf"), None
+        for _ in range(3):
+            chk, t = timed(lambda2_check, lap)
+            best = min(best, t)
+        assert chk is not None
+        print(
+            f"{n:>6} {(lap.nnz - n) // 2:>8} {best:>8.3f} {chk.evidence:<9} "
+            f"{chk.data['t']:>12.6g} {chk.data['estimate']:>12.6g}  ({chk.status})"
+        )
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if "--rigorous-only" in sys.argv:
+        rigorous_lambda2((20, 1000, 10000))
+    else:
+        main()
+        rigorous_lambda2((20, 1000) if "--quick" in sys.argv else (20, 1000, 10000))
