@@ -51,7 +51,7 @@ def test_every_sims_config_with_a_proof_writes_files_that_verify(
 
 
 def test_certificate_is_bound_to_its_config(written: dict[str, list[Path]]) -> None:
-    f = next(p for p in written["paper_fig4_7_pass"] if p.name == "gains.psi_decrease.json")
+    f = next(p for p in written["paper_fig4_7_certified"] if p.name == "gains.psi_decrease.json")
     with pytest.raises(CertificateError, match="sha256"):
         verify_file(f, config=ROOT / "sims" / "paper_fig4_7.toml")
 
@@ -87,7 +87,7 @@ def test_corrupted_entry_is_rejected_with_exit_1(
     edit,
     message: str,  # type: ignore[no-untyped-def]
 ) -> None:
-    src = next(p for p in written["paper_fig4_7_pass"] if p.name == name)
+    src = next(p for p in written["paper_fig4_7_certified"] if p.name == name)
     bad = _corrupt(src, tmp_path, edit)
     with pytest.raises(CertificateError, match=re.escape(message)):
         verify(json.loads(bad.read_text()))
@@ -158,8 +158,9 @@ def test_rigorous_turns_floating_point_passes_inconclusive() -> None:
                    "sim": "pass", "e": "fail"}  # fmt: skip
 
 
-def test_fig4_7_pass_every_certificate_pass_is_a_proof() -> None:
-    cfg = load_config(ROOT / "sims" / "paper_fig4_7_pass.toml")
+@pytest.mark.parametrize("name", ["paper_fig4_7_certified", "formation_pass"])
+def test_every_certificate_pass_is_a_proof(name: str) -> None:
+    cfg = load_config(ROOT / "sims" / f"{name}.toml")
     checks = run_checks(cfg)
     passes = [c for c in checks if c.status == "pass"]
     assert passes and all(c.is_proof for c in passes), [
