@@ -53,6 +53,7 @@ All functions are pure: arrays in (``t (T,)``, ``p, v (T, n, 2)``), numbers out.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -287,33 +288,50 @@ def _sampled_pair_min(p: Array) -> Array:
     return out
 
 
-def _close_pairs(centre: Array, radius: Array, thr: float) -> tuple[IntArray, IntArray, IntArray]:
-    """(step, i, j) with ``|c_i - c_j| - R_i - R_j < thr``, from stacked k-d trees."""
+HUGE = 1e100
+"""Swept balls with a centre or radius beyond this (m; a run that blew up) are not screened;
+they are counted as unevaluated."""
+
+
+def _judgeable(centre: Array, radius: Array) -> NDArray[np.bool_]:
+    with np.errstate(all="ignore"):
+        return np.asarray(
+            np.isfinite(radius) & (radius < HUGE) & np.all(np.abs(centre) < HUGE, axis=-1)
+        )
+
+
+def _close_pairs(
+    centre: Array, radius: Array, thr: float
+) -> tuple[IntArray, IntArray, IntArray]:
+    """(step, i, j) with ``|c_i - c_j| - R_i - R_j < thr``, from stacked k-d trees.
+
+    Balls that are not :func:`_judgeable` are left out (the caller counts them).
+    """
     K, n = radius.shape
+    ok = _judgeable(centre, radius)
     out_k: list[IntArray] = []
     out_i: list[IntArray] = []
     out_j: list[IntArray] = []
     per = max(1, _BLOCK // max(n, 1))
     for a in range(0, K, per):
-        c = centre[a : a + per]
-        r = radius[a : a + per]
-        kb = c.shape[0]
-        rq = thr + 2.0 * float(r.max()) if r.size else thr
-        if not math.isfinite(rq):
-            rq = float(np.ptp(c.reshape(-1, 2), axis=0).max()) + 1.0
+        okb = ok[a : a + per].ravel()
+        ids = np.flatnonzero(okb)  # flat (step-in-block, agent) indices kept
+        if ids.size < 2:
+            continue
+        cf = centre[a : a + per].reshape(-1, 2)[ids]
+        rf = radius[a : a + per].ravel()[ids]
+        rq = thr + 2.0 * float(rf.max())
         gap = 2.0 * rq + 1.0
-        z = np.repeat(np.arange(kb) * gap, n)
-        pts = np.column_stack([c.reshape(-1, 2), z])
+        pts = np.column_stack([cf, (ids // n) * gap])
         pr = cKDTree(pts).query_pairs(rq, output_type="ndarray")
         if pr.size == 0:
             continue
         u, w = pr[:, 0], pr[:, 1]
-        cf, rf = c.reshape(-1, 2), r.ravel()
         lb = np.linalg.norm(cf[u] - cf[w], axis=1) - rf[u] - rf[w]
         keep = lb < thr
-        u, w = u[keep], w[keep]
-        out_k.append(a + u // n)
-        i, j = u % n, w % n
+        gu, gw = ids[u[keep]], ids[w[keep]]
+        out_k.append(a + gu // n)
+        i, j = gu % n, gw % n
         out_i.append(np.minimum(i, j))
         out_j.append(np.maximum(i, j))
     if not out_k:
@@ -348,16 +366,18 @@ def pair_minimum(
     steps, h, centre, radius = swept_balls(t, p, v)
     thr = max(best, threshold) * (1.0 + 1e-9) + 1e-300
     kk, i, j = _close_pairs(centre, radius, thr)
+    lost = int(np.sum(~_judgeable(centre, radius)))
     if kk.size == 0:
-        return base
+        return dataclasses.replace(base, unevaluated=lost)
     s0 = steps[kk]
     P = hermite_coefficients(p[s0, i] - p[s0, j], v[s0, i] - v[s0, j],
                              p[s0 + 1, i] - p[s0 + 1, j], v[s0 + 1, i] - v[s0 + 1, j], h[kk])  # fmt: skip
     with np.errstate(all="ignore"):
         gmin, smin = unit_minimum(_squared_norm(P))
         d, err = _resolved_norm(P, smin, gmin)
-    return _finish(d, err, t[s0] + smin * h[kk], i, j, t[s0], t[s0 + 1], best, float(t[k0]),
-                   threshold)  # fmt: skip
+    out = _finish(d, err, t[s0] + smin * h[kk], i, j, t[s0], t[s0 + 1], best, float(t[k0]),
+                  threshold)  # fmt: skip
+    return dataclasses.replace(out, unevaluated=out.unevaluated + lost)
 
 
 def _resolved_norm(
@@ -452,13 +472,16 @@ def _obstacle_minimum(
     out_e: list[Array] = []
     out_t: list[Array] = []
     out_w: list[tuple[IntArray, IntArray, IntArray]] = []
+    lost = 0
     if T >= 2:
         steps, h, centre, radius = swept_balls(t, p, v)
         thr = max(best, threshold) + 1e-9 * max(abs(best), abs(threshold), 1e-300)
         cf = centre.reshape(-1, 2)
+        okb = _judgeable(centre, radius).ravel()
+        lost = int(np.sum(~okb)) * obstacles.k
         for ob_k in range(obstacles.k):
-            lb = obstacles.nearest(cf, ob_k)[1] - radius.ravel()
-            idx = np.flatnonzero(lb < thr)
+            lb = obstacles.nearest(np.where(okb[:, None], cf, 0.0), ob_k)[1] - radius.ravel()
+            idx = np.flatnonzero((lb < thr) & okb)
             if idx.size == 0:
                 continue
             kk, ag = idx // n, idx % n
@@ -488,14 +511,15 @@ def _obstacle_minimum(
             out_t.append(t[s0] + smin * h[kk])
             out_w.append((s0, ag, np.full(idx.size, ob_k, dtype=np.int64)))
     if not out_d:
-        return Approach(best, float(t[k0]), None, None, best, threshold)
+        return Approach(best, float(t[k0]), None, None, best, threshold, unevaluated=lost)
     d = np.concatenate(out_d)
     tm = np.concatenate(out_t)
     s0 = np.concatenate([w[0] for w in out_w])
     ag = np.concatenate([w[1] for w in out_w])
     obk = np.concatenate([w[2] for w in out_w])
-    return _finish(d, np.concatenate(out_e), tm, ag, obk, t[s0], t[s0 + 1], best, float(t[k0]),
-                   threshold)  # fmt: skip
+    out = _finish(d, np.concatenate(out_e), tm, ag, obk, t[s0], t[s0 + 1], best, float(t[k0]),
+                  threshold)  # fmt: skip
+    return dataclasses.replace(out, unevaluated=out.unevaluated + lost)
 
 
 # --------------------------------------------------------------------------- shell guards
@@ -564,9 +588,11 @@ def shell_misses(
     ags: list[IntArray] = []
     tgs: list[IntArray] = []
     cf = centre.reshape(-1, 2)
+    okb = _judgeable(centre, radius).ravel()
     for ob_k in range(obstacles.k):
-        lb = obstacles.nearest(cf, ob_k)[1] - radius.ravel()
-        idx = np.flatnonzero((lb < r_s) & free.ravel())
+        with np.errstate(all="ignore"):
+            lb = obstacles.nearest(np.where(okb[:, None], cf, 0.0), ob_k)[1] - radius.ravel()
+        idx = np.flatnonzero((lb < r_s) & free.ravel() & okb)
         ks.append(idx // n)
         ags.append(idx % n)
         tgs.append(np.full(idx.size, n + ob_k, dtype=np.int64))

@@ -212,6 +212,10 @@ def test_contact_inside_a_step_fails_and_agrees_with_dop853_and_a_fine_step():
     assert col.margin == pytest.approx(d01.min() - 0.05, abs=0.01)
     assert 0.0 < clr.data["first_contact_t"] < 0.15
     assert "max speed × h" in col.detail and "safety radius" in col.detail
+    # agent 2 enters (and leaves) the 0.02 m shell of the obstacle inside the step, unseen
+    sh = checks["sim.shell-guards"]
+    assert sh.status == "inconclusive" and sh.evidence == "sampled"
+    assert sh.data["first"][0]["agent"] == 2 and 0.0 < sh.data["first"][0]["t"] < 0.15
     s = tr.summary()
     assert s["min_distance"] == pytest.approx(col.data["distance"])
     assert s["min_distance_t"] == pytest.approx(col.data["t"])
@@ -229,6 +233,7 @@ def test_a_pass_at_a_safe_distance_is_not_a_contact():
     assert checks["sim.collision"].status == "pass"
     assert checks["sim.clearance"].status == "pass"
     assert checks["sim.collision"].data["distance"] == pytest.approx(0.2, abs=0.02)
+    assert checks["sim.shell-guards"].status == "pass"  # 0.4 m from the obstacle, r_s = 0.02 m
 
 
 def test_sparse_recording_cannot_pass():
@@ -290,3 +295,20 @@ def test_obstacle_minimum_agrees_with_a_dense_search(seed):
     speed = np.linalg.norm(pts[:, :, 1:] - pts[:, :, :-1], axis=-1).max()
     assert a.distance <= brute + 1e-12
     assert a.distance >= brute - speed
+
+
+@pytest.mark.parametrize("big", [1e150, 1e307])
+def test_a_run_that_blew_up_is_unevaluated_not_safe(big):
+    t = np.array([0.0, 0.1, 0.2])
+    p = np.array([[[0, 0], [1, 0], [0, 1]], [[5, 5], [big, 3], [2, 2]],
+                  [[big, -big], [1, big], [3, 3]]], dtype=float)  # fmt: skip
+    obs = [Obstacle("circle", center=np.array([10.0, 10.0]), radius=1.0)]
+    av = type("Av", (), {"safety_radius": 0.05, "obstacles": obs, "r_s": 1.0, "alpha_s": 1.0,
+                         "agents_as_obstacles": True})()  # fmt: skip
+    with np.errstate(all="ignore"):
+        data = safety.assess(t, p, 10 * p, avoidance=av, max_step=0.1,
+                             target=np.full((3, 3), -1, dtype=np.int64))  # fmt: skip
+    assert data["pair"]["unevaluated"] > 0 and data["obstacle"]["unevaluated"] > 0
+    checks = {c.id: c for c in safety.safety_checks(data)}
+    assert checks["sim.collision"].status == "inconclusive"
+    assert checks["sim.clearance"].status == "inconclusive"
