@@ -143,3 +143,17 @@ def test_shipped_pass_scenario_really_reaches_its_formation():
     c2 = {k.id: k for k in trace_checks(simulate(cert, check_halving=False), cert)}
     assert c2["sim.target-reached"].status == "fail"
     assert c2["sim.target-reached"].data["errors"]["a2_rel"] > 0.3
+
+
+def test_a_small_gamma_no_longer_passes_a_swarm_that_never_moved():
+    # Xi scales with Gamma: with Gamma = 1e-7 I a swarm still at its start (centre 17 m away)
+    # had Xi < 0.05 and passed main's sim.final-xi
+    raw = _raw()
+    raw["gains"].update(Gamma=[1e-7] * 5)
+    cfg = config_from_dict(raw)
+    f_start = _f([0.0, 0.0], 0.0, 3.0, 3.0)
+    xi = float(controller.xi(f_start[None], cfg.reference.f_star(60.0)[None], cfg.gains.Gamma)[0])
+    assert xi < 0.05
+    c = _check(f_start, cfg)
+    assert c.status == "fail"
+    assert c.data["errors"]["center_m"] == pytest.approx(17 * np.sqrt(2))
