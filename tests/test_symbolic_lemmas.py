@@ -74,3 +74,42 @@ def test_sec4_static_status_does_not_depend_on_the_numeric_experiment(monkeypatc
     (bad,) = run_audit(["sec4.static"])
     assert bad.status == "proved"
     assert bad.data["discrepancies"] and all("t =" in d for d in bad.data["discrepancies"])
+
+
+def test_no_numeric_experiment_can_move_a_status(monkeypatch) -> None:
+    """Corrupt every numeric helper the audit's experiments use: every status stays as derived
+    (the statuses are symbolic), and the corrupted experiments are reported as discrepancies."""
+    from hyswarm.symbolic import numeric
+
+    from .test_symbolic_audit import EXPECTED
+
+    def shifted(fn, by=1.0):
+        def wrapped(*a, **k):
+            out = fn(*a, **k)
+            if isinstance(out, tuple):
+                return tuple(np.asarray(o) + by for o in out)
+            return out + by
+
+        return wrapped
+
+    for mod, name in [
+        (numeric, "psi_dot_complex_step"),
+        (numeric, "psi_dot_formula"),
+        (numeric, "claimed_bound"),
+        (numeric, "psi"),
+        (obl_consensus, "_rk4"),
+        (obl_consensus, "expm_mul"),
+    ]:
+        monkeypatch.setattr(mod, name, shifted(getattr(mod, name)))
+    obs = run_audit()
+    assert {o.id: o.status for o in obs} == EXPECTED
+    flagged = {o.id for o in obs if o.data["discrepancies"]}
+    # at least these use the corrupted helpers and must say so
+    assert {
+        "sec4.static",
+        "eq13.steady",
+        "eq17.mean",
+        "eq19",
+        "eq19.ramp",
+        "eq19.delta0",
+    } <= flagged

@@ -131,7 +131,13 @@ def _eq13_steady() -> Outcome:
     x0 = np.array([1.0, 0, 0, 0, 0])
     xT0 = rk4_integrate(lambda t, x: -L @ x, x0, 20.0, 0.01)
     offset = float(xT0.mean())
-    ok = ok and err < 1e-6 and abs(offset - 0.2) < 1e-12
+    scale = float(np.abs(e_pred).max())
+    evidence = [
+        experiment("RK4: path n = 5, ramps z_i = c_i t: error -> pinv(L) c", err, 0.0,
+                   scale=scale, scale_name="max |pinv(L) c|", rtol=1e-6),
+        experiment("RK4: x(0) = e_1, z = 0: the mean stays 1/5", offset, 0.2, scale=1.0,
+                   scale_name="|x(0)|", rtol=1e-12),
+    ]  # fmt: skip
     return Outcome(
         "conditional" if ok else "unknown",
         "sum_i x_i(0) = sum_i z_i(0), and Z(s) has at most one pole at s = 0, the others in Re s < 0",
@@ -142,6 +148,7 @@ def _eq13_steady() -> Outcome:
         {
             "final_values": {"step": str(fv[0]), "ramp": str(fv[1])},
             "ramp_error": "e_inf = L^+ c (per mode c_k / lambda_k)",
+            "evidence": evidence,
             "counterexample": {
                 "ramp_slopes": cvec.tolist(),
                 "error": e_num.tolist(),
@@ -280,7 +287,19 @@ def _eq14_input() -> Outcome:
         return np.array([p[0], p[1], p[0] ** 2, p[0] * p[1], p[1] ** 2])
 
     zdd_num = (ph(p0 + v * h) - 2 * ph(p0) + ph(p0 - v * h)) / h**2
-    ok = extra[2] != 0 and np.abs(zdd_num - [0, 0, 2, 2, 2]).max() < 1e-6
+    # exact: at zero acceleration the input is the Hessian term, here v = (1, 1): [0, 0, 2, 2, 2]
+    at = [sp.simplify(e.subs({vx: 1, vy: 1})) for e in extra]
+    ok = extra[2] != 0 and at == [0, 0, 2, 2, 2]
+    evidence = [
+        experiment(
+            "second difference of phi along p = (1, 2) + (1, 1) t, h = 1e-3",
+            float(np.abs(zdd_num - [0, 0, 2, 2, 2]).max()),
+            0.0,
+            scale=2.0,
+            scale_name="|zdd| = 2",
+            rtol=1e-5,
+        )
+    ]
     return Outcome(
         "refuted" if ok else "unknown",
         None,
@@ -290,6 +309,7 @@ def _eq14_input() -> Outcome:
         f"{np.round(zdd_num, 6).tolist()} (second difference) != 0.",
         {
             "hessian_terms": [str(e) for e in extra],
+            "evidence": evidence,
             "counterexample": {
                 "p": p0.tolist(),
                 "v": v.tolist(),
@@ -314,8 +334,17 @@ def _eq14_hurwitz() -> Outcome:
         bool(sp.ask(sp.Q.positive(c), sp.Q.positive(lam) & sp.Q.positive(alpha))) for c in routh
     )
     grid = [(lk, al) for lk in np.geomspace(1e-3, 1e3, 13) for al in np.geomspace(1e-3, 1e3, 13)]
+    rel = [
+        float(np.roots([1 + lk, 2 * al * lk, al * al * lk]).real.max()) / (al * lk / (1 + lk))
+        for lk, al in grid
+    ]
     worst = max(float(np.roots([1 + lk, 2 * al * lk, al * al * lk]).real.max()) for lk, al in grid)
-    ok = ok and worst < 0
+    evidence = [
+        experiment("largest real part of the poles over lambda, alpha in [1e-3, 1e3]^2, relative "
+                   "to alpha lambda/(1+lambda)", max(rel), 0.0, scale=1.0,
+                   scale_name="alpha lambda/(1+lambda) (the predicted |Re s|)", rtol=-1e-9,
+                   kind="at_most"),
+    ]  # fmt: skip
     return Outcome(
         "proved" if ok else "unknown",
         None,
@@ -325,6 +354,7 @@ def _eq14_hurwitz() -> Outcome:
         {
             "routh_first_column": [str(c) for c in routh],
             "max_real_pole": worst,
+            "evidence": evidence,
             "latex": {"denominator": latex(den.as_expr())},
         },
     )
@@ -489,12 +519,14 @@ def _eq17_mean() -> Outcome:
     inside = run(np.array([0.5, -0.2, -0.3]), 0.0)
     outside = run(np.array([1.0, 0.0, 0.0]), 0.0)
     decays = run(np.array([1.0, 0.0, 0.0]), 0.5)
-    ok = (
-        ok
-        and abs(inside) < 1e-9
-        and abs(outside - 1 / 3) < 1e-9
-        and abs(decays - np.exp(-5) / 3) < 1e-8
-    )
+    evidence = [
+        experiment("RK4, sum w(0) = 0: mean error at t = 10", inside, 0.0, scale=1.0,
+                   scale_name="|z| <= 1", rtol=1e-9),
+        experiment("RK4, w(0) = e_1, gamma = 0: mean error 1/3", outside, 1 / 3, scale=1.0,
+                   scale_name="|w(0)| = 1", rtol=1e-9),
+        experiment("RK4, w(0) = e_1, gamma = 0.5: mean error e^-5/3", decays, np.exp(-5) / 3,
+                   scale=1.0, scale_name="|w(0)| = 1", rtol=1e-8),
+    ]  # fmt: skip
     return Outcome(
         "conditional" if ok else "unknown",
         "sum_i w_i(0) = 0 (exact tracking of the mean for every gamma >= 0; with gamma > 0 an "
@@ -506,6 +538,7 @@ def _eq17_mean() -> Outcome:
         {
             "counterexample": {"gamma": 0.0, "w0": [1.0, 0.0, 0.0], "mean_error_t10": outside},
             "inside": {"w0": [0.5, -0.2, -0.3], "mean_error_t10": inside},
+            "evidence": evidence,
             "latex": {"sum_w": latex(sol.rhs)},
         },
     )
@@ -527,7 +560,16 @@ def _eq17_bias() -> Outcome:
     wT = rk4_integrate(lambda t, w_: -gam * w_ - L @ (w_ + zv), np.zeros(n), 30.0, 0.01)
     x_sim = wT + zv
     e = x_sim - zv.mean()
-    ok = ok and np.abs(x_sim - x_ss).max() < 1e-9 and np.abs(x_ss - [1 / 3, 2 / 3]).max() < 1e-12
+    # exact equilibrium: (gamma I + L) x = gamma z in rationals
+    x_exact = (sp.Integer(1) * sp.eye(n) + sp.Matrix([[1, -1], [-1, 1]])).solve(sp.Matrix([0, 1]))
+    ok = ok and list(x_exact) == [sp.Rational(1, 3), sp.Rational(2, 3)]
+    evidence = [
+        experiment("RK4 to t = 30 reaches the equilibrium (1/3, 2/3)",
+                   float(np.abs(x_sim - [1 / 3, 2 / 3]).max()), 0.0, scale=1.0,
+                   scale_name="|z| = 1", rtol=1e-9),
+        experiment("numpy solve of (gamma I + L) x = gamma z", float(np.abs(x_ss - [1 / 3, 2 / 3]).max()),
+                   0.0, scale=1.0, scale_name="|z| = 1", rtol=1e-12),
+    ]  # fmt: skip
     return Outcome(
         "refuted" if ok else "unknown",
         None,
@@ -538,6 +580,7 @@ def _eq17_bias() -> Outcome:
         f"estimate errors {np.round(e, 9).tolist()} instead of 0.",
         {
             "bias_factor": str(gain),
+            "evidence": evidence,
             "counterexample": {
                 "L": L.tolist(),
                 "gamma": gam,
@@ -635,7 +678,14 @@ def _jacobi() -> Outcome:
         for _k in range(400):
             x = (r + A @ x) / (1.0 + np.diag(L))
         worst_res = max(worst_res, float(np.abs((np.eye(12) + L) @ x - r).max()))
-    ok = ok and worst_rho < 1 and worst_res < 1e-8
+    evidence = [
+        experiment("10 random weighted 12-node graphs: spectral radius of the Jacobi iteration",
+                   worst_rho, 1.0, scale=1.0, scale_name="1 (the convergence boundary)",
+                   rtol=-1e-9, kind="at_most"),
+        experiment("residual after 400 sweeps", worst_res, 0.0, scale=1.0,
+                   scale_name="|r| ~ 1 (standard normal right-hand side)", rtol=1e-8,
+                   kind="at_most"),
+    ]  # fmt: skip
     return Outcome(
         "proved" if ok else "unknown",
         None,
@@ -644,7 +694,7 @@ def _jacobi() -> Outcome:
         "iteration converges for every graph (rate max d_i/(1+d_i): slow on high-degree nodes). "
         f"10 random weighted 12-node graphs: spectral radius <= {worst_rho:.3f}, residual after 400 "
         f"sweeps {worst_res:.1e}.",
-        {"max_spectral_radius": worst_rho, "latex": {"row_sum": latex(row)}},
+        {"max_spectral_radius": worst_rho, "evidence": evidence, "latex": {"row_sum": latex(row)}},
     )
 
 

@@ -8,12 +8,13 @@ gain choice that makes Delta_i unnecessary.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
 
 from . import numeric as nm
-from ._spec import Outcome, Spec, latex
+from ._spec import Outcome, Spec, experiment, latex
 from .conditions import psi_condition_margin
 
 SECTION = "section5"
@@ -33,6 +34,78 @@ def two_agent_state(
     w = e + f - nm.phi(p)
     _ = fstar
     return p, v, w
+
+
+def _q(a: Any) -> Any:
+    """Exact rationals of a float array (every binary float is a rational)."""
+    import sympy as sp
+
+    arr = np.asarray(a, dtype=float)
+    return np.vectorize(lambda x: sp.Rational(float(x)), otypes=[object])(arr)
+
+
+def exact_psidot(
+    p: Any,
+    v: Any,
+    w: Any,
+    L: Any,
+    *,
+    B: Any,
+    Delta: Any,
+    Gamma: Any,
+    nu: float,
+    fstar: Any,
+    fstar_dot: Any = None,
+    gamma: float = 0.0,
+) -> Any:
+    """Psidot at a state in exact rational arithmetic: the sympy chain-rule derivative of Psi
+    along (16)+(17) on the generic n-agent network (obligation eq19.psidot), values substituted."""
+    from .obl_lyapunov import network
+
+    p, v, w = (np.asarray(a, dtype=float) for a in (p, v, w))
+    n = p.shape[0]
+    net = network(n)
+    Bm = np.broadcast_to(np.asarray(B, dtype=float), (n, 2, 2))
+    Dl = np.asarray(Delta, dtype=float)
+    Dl = np.broadcast_to(Dl * np.eye(5) if Dl.ndim == 0 else Dl, (n, 5, 5))
+    G = np.asarray(Gamma, dtype=float)
+    G = np.diag(G) if G.ndim == 1 else G
+    fsd = np.zeros(5) if fstar_dot is None else np.asarray(fstar_dot, dtype=float)
+    sub: dict[Any, Any] = {}
+
+    def put(symbols: Any, values: Any) -> None:
+        for sym, val in zip(list(symbols), list(np.ravel(_q(values))), strict=True):
+            prev = sub.setdefault(sym, val)
+            if prev != val:  # a symmetric matrix shares its (i, j) and (j, i) symbol
+                raise ValueError(f"{sym}: asymmetric value {prev} vs {val}")
+
+    for i in range(n):
+        put(net["P"][i], p[i])
+        put(net["V"][i], v[i])
+        put(net["W"][i], w[i])
+        put(net["B"][i], Bm[i])
+        put(net["Delta"][i], Dl[i])
+    put(net["Gamma"], G)
+    put(net["fs"], fstar)
+    put(net["fsd"], fsd)
+    Lm = np.asarray(L, dtype=float)
+    for i in range(n):
+        for j in range(i + 1, n):
+            (a_ij,) = net["Lap"][i, j].free_symbols  # Lap_ij = -a_ij
+            put([a_ij], [-Lm[i, j]])
+    put([net["nu"], net["gamma"]], [nu, gamma])
+    return net["psidot"].xreplace(sub)
+
+
+def exact_bound(p: Any, v: Any, w: Any, *, B: Any, nu: float, eps: float) -> Any:
+    """The right-hand side of (19) in exact rationals, e_i = w_i + phi(p_i) - f."""
+    pq, vq, wq = _q(p), _q(v), _q(w)
+    n = pq.shape[0]
+    Bq = np.broadcast_to(_q(B), (n, 2, 2))
+    ph = np.stack([pq[:, 0], pq[:, 1], pq[:, 0] ** 2, pq[:, 0] * pq[:, 1], pq[:, 1] ** 2], axis=1)
+    e = wq + ph - ph.sum(axis=0) / n
+    vbv = sum(vq[i] @ (Bq[i] + Bq[i].T) @ vq[i] for i in range(n))
+    return -vbv - _q(nu).item() * _q(eps).item() * (e * e).sum()
 
 
 COUNTEREXAMPLE: dict[str, Any] = {
@@ -61,19 +134,41 @@ def eq19_counterexample() -> dict[str, Any]:
     fm = nm.psi_dot_formula(p, v, w, L, **kw)
     e = w + nm.phi(p) - nm.phi(p).mean(axis=0)
     b0 = nm.claimed_bound(v, e, B=np.array(c["B"]), nu=c["nu"], eps=0.0)
-    return {"p": p, "v": v, "w": w, "psi_dot": cs, "psi_dot_formula": fm, "bound_eps0": b0}
+    return {"p": p, "v": v, "w": w, "psi_dot": cs, "psi_dot_formula": fm, "bound_eps0": b0,
+            **_exact_eq19()}  # fmt: skip
+
+
+@functools.cache
+def _exact_eq19() -> dict[str, Any]:
+    c = COUNTEREXAMPLE
+    G = np.diag(c["Gamma"])
+    fstar = np.array(c["fstar"])
+    p, v, w = two_agent_state(c["R"], c["t"], Gamma=G, nu=c["nu"], fstar=fstar)
+    L = c["edge_weight"] * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    kw: dict[str, Any] = dict(B=np.array(c["B"]), Delta=0.0, Gamma=G, nu=c["nu"], fstar=fstar)
+    ex = exact_psidot(p, v, w, L, **kw)
+    b0 = exact_bound(p, v, w, B=np.array(c["B"]), nu=c["nu"], eps=0.0)
+    return {"psi_dot_exact": ex, "bound_eps0_exact": b0}
+
+
+def recheck(name: str, numeric: float, exact: Any) -> dict[str, Any]:
+    """Evidence: the numpy complex-step value against the exact rational one."""
+    return experiment(name, numeric, float(exact), scale=max(1.0, abs(float(exact))),
+                      scale_name="max(1, |exact Psidot|)", rtol=1e-9)  # fmt: skip
 
 
 def _eq19() -> Outcome:
     ce = eq19_counterexample()
-    ok = (
-        ce["psi_dot"] > ce["bound_eps0"] + 1e-9
-        and abs(ce["psi_dot"] - ce["psi_dot_formula"]) < 1e-9
-    )
+    ok = bool(ce["psi_dot_exact"] > ce["bound_eps0_exact"])  # exact rationals
+    evidence = [
+        recheck("numpy complex-step Psidot", ce["psi_dot"], ce["psi_dot_exact"]),
+        recheck("numpy derived formula", ce["psi_dot_formula"], ce["psi_dot_exact"]),
+    ]
     return Outcome(
         "refuted" if ok else "unknown",
         None,
-        "Without a condition on Delta_i, (19) fails. Counterexample (n = 2, one edge, lambda2 = 2, "
+        f"Exactly (rational arithmetic on the sympy Psidot): Psidot = {ce['psi_dot_exact']} > "
+        f"{ce['bound_eps0_exact']}. Without a condition on Delta_i, (19) fails. Counterexample (n = 2, one edge, lambda2 = 2, "
         "B = I, Delta = 0, Gamma = I, nu = 1, f* = [0,0,3,0,3], p = (+-3, 0), v_0 = (1, 0), v_1 = 0, "
         "e_0 = -e_1 = M Dphi(p_0) v_0 / 16, sum w = 0): Psidot = "
         f"{ce['psi_dot']:.6f} > -sum v^T(B+B^T)v = {ce['bound_eps0']:.6f}, so the inequality is "
@@ -81,7 +176,9 @@ def _eq19() -> Outcome:
         "complex-step differentiation of Psi along the numpy closed loop.",
         {
             "counterexample": {**COUNTEREXAMPLE, "p": ce["p"], "v": ce["v"], "w": ce["w"],
-                               "psi_dot": ce["psi_dot"], "bound_any_eps": ce["bound_eps0"]},
+                               "psi_dot": ce["psi_dot"], "bound_any_eps": ce["bound_eps0"],
+                               "psi_dot_exact": str(ce["psi_dot_exact"])},
+            "evidence": evidence,
             "latex": {"claim": r"\dot\Psi\le-\sum_i[v_i^T(B_i+B_i^T)v_i+\nu\epsilon|e_i|^2]"},
         },
     )  # fmt: skip
@@ -89,21 +186,23 @@ def _eq19() -> Outcome:
 
 def _eq19_delta0() -> Outcome:
     ce = eq19_counterexample()
-    ok = ce["psi_dot"] > 0
+    ok = bool(ce["psi_dot_exact"] > 0)  # exact rationals
     # the same construction grows with the distance R for any B: max over t is
     # -b + |M y|^2 / (8 a (1+nu)) with |y|^2 = 1 + 4R^2
     return Outcome(
         "refuted" if ok else "unknown",
         None,
         "With Delta_i = 0 (the paper's simulations) Psi is not non-increasing: the (19) "
-        f"counterexample has Psidot = {ce['psi_dot']:.6f} > 0. With agents at (+-R, 0), v_1 = 0 and "
+        f"counterexample has Psidot = {ce['psi_dot_exact']} > 0 (exact). With agents at (+-R, 0), v_1 = 0 and "
         "e_0 = -e_1 = M y_0/(8a(1+nu)), Psidot = -v_0^T(B+B^T)v_0 + |M Dphi(p_0) v_0|^2/(8a(1+nu)); "
         "Dphi(p_0) v_0 grows with |p_0| in the second-moment rows, so for every B the state can be "
         "chosen with Psidot > 0 as soon as M = (1+nu)I - Gamma has a nonzero entry in a "
         "second-moment column (3-5). If M only acts on the centre columns the cross term does not "
         "grow with |p| and a large enough B + B^T restores the decrease.",
-        {"counterexample": {**COUNTEREXAMPLE, "psi_dot": ce["psi_dot"]}},
-    )
+        {"counterexample": {**COUNTEREXAMPLE, "psi_dot": ce["psi_dot"],
+                            "psi_dot_exact": str(ce["psi_dot_exact"])},
+         "evidence": [recheck("numpy complex-step Psidot", ce["psi_dot"], ce["psi_dot_exact"])]},
+    )  # fmt: skip
 
 
 def _eq19_gamma() -> Outcome:
@@ -120,8 +219,9 @@ def _eq19_gamma() -> Outcome:
         B=np.eye(2), Delta=0.0, Gamma=G, nu=nu, fstar=np.zeros(5), gamma=gamma
     )
     cs = nm.psi_dot_complex_step(p, v, w, L, **kw)
+    ex = exact_psidot(p, v, w, L, **kw)
     extra = -2 * gamma * (1 + nu) * float(np.sum(e * w))
-    ok = cs > 0 and abs(np.sum(w, axis=0)).max() < 1e-12
+    ok = bool(ex > 0) and all(x == 0 for x in _q(w).sum(axis=0))  # exact: sum w = 0 too
     return Outcome(
         "refuted" if ok else "unknown",
         "gamma = 0",
@@ -129,9 +229,12 @@ def _eq19_gamma() -> Outcome:
         "w_i = e_i + f - phi(p_i), which is positive for e_i = t(phi(p_i) - f), 0 < t < 1; at v = 0 "
         "no choice of Delta helps (y_i = 0). Counterexample: n = 2, one edge, gamma = 0.5, nu = 1, "
         f"Gamma = I, f* = 0, p = (1, .5), (-1, 0), v = 0, t = 0.05: Psidot = {cs:.6f} > 0 "
-        f"(extra term {extra:.6f}); the estimates keep the bias of eq17.bias, so Psi does not decay to 0.",
-        {"counterexample": {"gamma": gamma, "nu": nu, "p": p, "v": v, "w": w, "psi_dot": cs}},
-    )
+        f"(exactly {float(ex):.17g} > 0; extra term {extra:.6f}); the estimates keep the bias of "
+        "eq17.bias, so Psi does not decay to 0.",
+        {"counterexample": {"gamma": gamma, "nu": nu, "p": p, "v": v, "w": w, "psi_dot": cs,
+                            "psi_dot_exact": str(ex)},
+         "evidence": [recheck("numpy complex-step Psidot", cs, ex)]},
+    )  # fmt: skip
 
 
 def _eq19_ramp() -> Outcome:
@@ -148,17 +251,21 @@ def _eq19_ramp() -> Outcome:
         B=np.eye(2), Delta=0.0, Gamma=G, nu=nu, fstar=fstar, fstar_dot=fstar_dot
     )
     cs = nm.psi_dot_complex_step(p, v, w, L, **kw)
+    ex = exact_psidot(p, v, w, L, **kw)
     extra = float(-2 * n * (f - fstar) @ G @ fstar_dot)
-    ok = cs > 0 and abs(cs - extra) < 1e-9
+    ok = bool(ex > 0)
     return Outcome(
         "refuted" if ok else "unknown",
         "fstar_dot = 0 (f* constant)",
         "While f* moves, Psidot gets -2n (f - f*)^T Gamma fstar_dot, of either sign. Counterexample: "
         "n = 3 (complete), Gamma = I, swarm centred at (-1, -1) at rest with exact estimates, f* = "
-        f"[0,0,3,0,3] ramping its centre at (1, 1)/s: Psidot = {cs:.6f} > 0 (= the extra term "
+        f"[0,0,3,0,3] ramping its centre at (1, 1)/s: Psidot = {ex} > 0 exactly (= the extra term "
         f"{extra:.6f}). This is the situation of the paper's experiment (3 s < t < 21 s).",
-        {"counterexample": {"p": p, "fstar": fstar, "fstar_dot": fstar_dot, "psi_dot": cs}},
-    )
+        {"counterexample": {"p": p, "fstar": fstar, "fstar_dot": fstar_dot, "psi_dot": cs,
+                            "psi_dot_exact": str(ex)},
+         "evidence": [recheck("numpy complex-step Psidot", cs, ex),
+                      recheck("the extra term -2n (f - f*)^T Gamma fstar_dot", extra, ex)]},
+    )  # fmt: skip
 
 
 def _eq19_sumw() -> Outcome:
@@ -172,16 +279,21 @@ def _eq19_sumw() -> Outcome:
     kw: dict[str, Any] = dict(B=np.eye(2), Delta=0.0, Gamma=np.eye(5), nu=nu, fstar=np.zeros(5))
     cs = nm.psi_dot_complex_step(p, v, w, L, **kw)
     bound = nm.claimed_bound(v, np.stack([c, c]), B=np.eye(2), nu=nu, eps=eps)
-    ok = abs(cs) < 1e-12 and bound < 0
+    ex = exact_psidot(p, v, w, L, **kw)
+    ex_bound = exact_bound(p, v, w, B=np.eye(2), nu=nu, eps=eps)
+    ok = bool(ex > ex_bound) and bool(ex_bound < 0)
     return Outcome(
         "refuted" if ok else "unknown",
         "sum_i w_i(0) = 0",
         "With gamma = 0 and sum_i w_i(0) != 0 the estimate errors keep a common offset "
         "(eq17.mean) that the Laplacian term cannot see. Counterexample: n = 2, v = 0, e_0 = e_1 = "
-        f"(0.1,0,0,0,0): Psidot = {cs:.2e} but the bound of (19) is {bound:.3f} < 0 (eps = 4, nu = 1); "
-        "it fails for every eps > 0.",
-        {"counterexample": {"p": p, "w": w, "psi_dot": cs, "bound": bound}},
-    )
+        f"(0.1,0,0,0,0): Psidot = {ex} (exact) but the bound of (19) is {float(ex_bound):.3f} < 0 "
+        "(eps = 4, nu = 1); it fails for every eps > 0.",
+        {"counterexample": {"p": p, "w": w, "psi_dot": cs, "bound": bound,
+                            "psi_dot_exact": str(ex), "bound_exact": str(ex_bound)},
+         "evidence": [recheck("numpy complex-step Psidot", cs, ex),
+                      recheck("numpy bound", bound, ex_bound)]},
+    )  # fmt: skip
 
 
 def _eq19_delta_free() -> Outcome:
@@ -209,7 +321,14 @@ def _eq19_delta_free() -> Outcome:
         bound = nm.claimed_bound(v, w + nm.phi(p) - nm.phi(p).mean(axis=0), B=B, nu=nui, eps=epsi)
         worst = max(worst, (pd - bound) / max(1.0, abs(bound)))
     ce = eq19_counterexample()
-    ok = ok and margin_in >= 0 and worst <= 1e-12 and ce["psi_dot"] > ce["bound_eps0"]
+    ok = ok and bool(ce["psi_dot_exact"] > ce["bound_eps0_exact"])
+    evidence = [
+        experiment("inside: margin of Q at Gamma = 2I, nu = 1, Delta = 0", margin_in, 0.0,
+                   scale=2 * (1 + nui) * lam2i, scale_name="the e-block 2(1+nu) lambda2",
+                   rtol=1e-12, kind="at_least"),
+        experiment("inside: max scaled (Psidot - bound) over 60 random states", worst, 0.0,
+                   scale=1.0, scale_name="max(1, |bound|) per state", rtol=1e-12, kind="at_most"),
+    ]  # fmt: skip
     return Outcome(
         "conditional" if ok else "unknown",
         "Gamma = g I with g > 1 and nu = g - 1 (so M = 0), eps <= 2 g lambda2 / (g - 1); gamma = 0, "
@@ -223,6 +342,7 @@ def _eq19_delta_free() -> Outcome:
         "Delta; this is the gain choice under which that is justified.",
         {"inside": {"g": gi, "nu": nui, "lambda2": lam2i, "eps": epsi, "margin": margin_in,
                     "max_scaled_gap": worst},
+         "evidence": evidence,
          "latex": {"eps_max": latex(eps_max)}},
     )  # fmt: skip
 

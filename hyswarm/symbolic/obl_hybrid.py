@@ -39,13 +39,19 @@ def _eq22_skew() -> Outcome:
     S = A - A.transpose(0, 2, 1)
     vv = rng.normal(size=(100, 2))
     num_ = float(np.abs(np.einsum("ni,nij,nj->n", vv, S, vv)).max())
-    ok = work == 0 and work_g == 0 and num_ < 1e-14
+    size = np.abs(S).max(axis=(1, 2)) * np.einsum("ni,ni->n", vv, vv)
+    rel = float((np.abs(np.einsum("ni,nij,nj->n", vv, S, vv)) / size).max())
+    ok = work == 0 and work_g == 0
+    evidence = [
+        experiment("100 random skew S: max |v^T S v| / (|S|_max |v|^2)", rel, 0.0, scale=1.0,
+                   scale_name="|S|_max |v|^2", rtol=1e-14, kind="at_most")
+    ]  # fmt: skip
     return Outcome(
         "proved" if ok else "unknown",
         None,
         f"v^T S v = {work} for S = s J and {work_g} for a generic S with S + S^T = 0 (sympy): the "
         f"gyroscopic force F_G = S pdot does no work; 100 random skew matrices: max |v^T S v| = {num_:.1e}.",
-        {"latex": {"work": r"\dot p^T S\dot p = 0"}},
+        {"evidence": evidence, "latex": {"work": r"\dot p^T S\dot p = 0"}},
     )
 
 
@@ -65,7 +71,10 @@ def _eq22_brake() -> Outcome:
     Dn = A @ A.transpose(0, 2, 1) + 1e-3 * np.eye(2)
     vv = rng.normal(size=(200, 2))
     mn = float(np.einsum("ni,nij,nj->n", vv, Dn, vv).min())
-    ok = ok and mn > 0
+    evidence = [
+        experiment("200 random SPD D: min v^T D v", mn, 0.0, scale=1.0, scale_name="|v|^2 ~ 1",
+                   rtol=0.0, kind="at_least")
+    ]  # fmt: skip
     return Outcome(
         "proved" if ok else "unknown",
         None,
@@ -73,9 +82,10 @@ def _eq22_brake() -> Outcome:
         "(D > 0) give v^T D v > 0 for v != 0: the braking force -D pdot removes energy "
         f"(-2 v^T D v < 0). 200 random SPD D: min v^T D v = {mn:.2e} > 0.",
         {
+            "evidence": evidence,
             "latex": {
                 "completing_square": latex(sp.Eq(d00 * q, (d00 * vx + d01 * vy) ** 2 + det * vy**2))
-            }
+            },
         },
     )
 

@@ -104,22 +104,47 @@ def structured_psidot(net: dict[str, Any]) -> Any:
 def _eq16_gradient() -> Outcome:
     import sympy as sp
 
-    from .models import dphi_sym
+    from .models import dphi_sym, phi_sym, sym_matrix
 
-    net = network(3)
-    n, f, fs, G = net["n"], net["f"], net["fs"], net["Gamma"]
+    # every n: f = (phi(p_i) + R)/n, R = sum_{j != i} phi(p_j) does not depend on p_i
+    n = sp.Symbol("n", positive=True)
+    pi = sp.Matrix(sp.symbols("px py", real=True))
+    Rs = sp.Matrix(sp.symbols("R0:5", real=True))
+    fs = sp.Matrix(sp.symbols("fs0:5", real=True))
+    G = sym_matrix("Gamma", 5, symmetric=True)
+    f = (phi_sym(pi) + Rs) / n
     Xi = ((f - fs).T * G * (f - fs))[0]
-    ok = True
-    for i in range(n):
-        grad = sp.Matrix([sp.diff(n * Xi / 2, c) for c in net["P"][i]])
-        ok = ok and sp.expand(grad - dphi_sym(net["P"][i]).T * G * (f - fs)) == sp.zeros(2, 1)
+    grad = sp.Matrix([sp.diff(n * Xi / 2, c) for c in pi])
+    rem = sp.simplify(sp.expand(grad - dphi_sym(pi).T * G * (f - fs)))
+    ok = rem == sp.zeros(2, 1)
     return Outcome(
         "proved" if ok else "unknown",
         "x_i = f(p) (exact estimate); with x_i != f the term is -Dphi_i^T Gamma(f - f*) - Dphi_i^T Gamma e_i",
-        "d(n Xi/2)/dp_i = Dphi(p_i)^T Gamma (f - f*) (sympy, generic symmetric Gamma): the last "
-        "term of (16) is minus the gradient of n Xi/2 once the estimate x_i equals f(p).",
+        "d(n Xi/2)/dp_i = Dphi(p_i)^T Gamma (f - f*) for every n (sympy, n symbolic, f = (phi(p_i) + "
+        "R)/n with R the other agents' sum, generic symmetric Gamma): the last term of (16) is "
+        "minus the gradient of n Xi/2 once the estimate x_i equals f(p).",
         {"latex": {"gradient": r"\nabla_{p_i}\tfrac{n}{2}\Xi = D\phi(p_i)^T\Gamma(f-f^*)"}},
     )
+
+
+def _psidot_per_agent() -> tuple[bool, Any]:
+    """Agent i's chain-rule share of Psidot (models.agent_psi_dot, mode N) against its share of the
+    derived form: generic symbols for one agent, so the identity holds for every n."""
+    import sympy as sp
+
+    from .models import agent_psi_dot, agent_symbols, dphi_sym
+
+    a = agent_symbols()
+    y = dphi_sym(a.p) * a.v
+    M = (1 + a.nu) * sp.eye(5) - a.Gamma
+    d = a.f - a.fstar
+    derived = (
+        -a.v.T * (a.B + a.B.T) * a.v - 2 * y.T * a.Delta * y + 2 * a.e.T * M * y
+        - 2 * (1 + a.nu) * a.e.T * a.Le - 2 * a.gamma * (1 + a.nu) * a.e.T * a.w
+        - 2 * d.T * a.Gamma * a.fstar_dot - 2 * (1 + a.nu) * a.e.T * a.fdot
+    )[0]  # fmt: skip
+    rem = sp.expand(agent_psi_dot("N") - derived)
+    return rem == 0, rem
 
 
 def _eq19_psidot() -> Outcome:
@@ -146,7 +171,12 @@ def _eq19_psidot() -> Outcome:
     cs = nm.psi_dot_complex_step(p, v, w, L, **kw)
     fm = nm.psi_dot_formula(p, v, w, L, **kw)
     rel = abs(cs - fm) / max(1.0, abs(cs))
-    ok = ok and rel < 1e-12
+    gen_ok, gen_rem = _psidot_per_agent()
+    ok = ok and gen_ok
+    evidence = [
+        experiment("random 7-agent graph: complex-step Psidot vs the derived formula", fm, cs,
+                   scale=max(1.0, abs(cs)), scale_name="max(1, |Psidot|)", rtol=1e-12),
+    ]  # fmt: skip
     cross = sp.expand(2 * (net["E"][0].T * net["M"] * net["Y"][0])[0])
     return Outcome(
         "proved" if ok else "unknown",
@@ -161,6 +191,13 @@ def _eq19_psidot() -> Outcome:
         {
             "modes": list(MODES),
             "recheck": {"complex_step": cs, "formula": fm},
+            "evidence": evidence,
+            "steps": [
+                f"per-agent chain-rule share minus the per-agent derived terms: {gen_rem} (generic "
+                "agent symbols; the shares sum to Psidot for every n since n fdot = sum_i y_i and "
+                "(Lx)_i = (Le)_i by L1 = 0)",
+                f"generic weighted 3-agent network, chain rule vs derived form: {diff}",
+            ],
             "latex": {
                 "psidot": r"\dot\Psi=\sum_i\big[-v_i^T(B_i+B_i^T)v_i-2y_i^T\Delta_iy_i+2e_i^TMy_i"
                 r"-2(1+\nu)e_i^T(Le)_i-2\gamma(1+\nu)e_i^Tw_i\big]-2n(f-f^*)^T\Gamma\dot f^*"
@@ -417,7 +454,20 @@ def _eq15() -> Outcome:
     xi_other = float((f_other - fstar) @ G_sing @ (f_other - fstar))
     unreal = np.array([0.0, 0.0, 1.0, 2.0, 1.0])  # covariance [[1, 2], [2, 1]] is indefinite
     out_unreal = _xi_min_over_swarms(np.eye(5), unreal)
-    ok = ok and inside < 1e-10 and xi_other == 0 and out_unreal > 0.1
+    # exact outside cases: a singular Gamma has Xi = 0 at f = f* + e5; the covariance of
+    # f* = [0,0,1,2,1] has determinant 1 - 4 < 0, while every swarm's covariance is PSD
+    e5 = sp.Matrix([0, 0, 0, 0, 1])
+    ok = ok and (e5.T * sp.diag(1, 1, 1, 1, 0) * e5)[0] == 0
+    ok = ok and sp.Matrix([[1, 2], [2, 1]]).det() < 0
+    evidence = [
+        experiment("inside: BFGS reaches a realisable f* (min Xi over 4-agent swarms)", inside,
+                   0.0, scale=float(np.sum(np.array([1.0, -1.0, 3.0, -0.5, 2.0]) ** 2)),
+                   scale_name="|f*|^2", rtol=1e-10, kind="at_most"),
+        experiment("outside: BFGS cannot reach the unrealisable f*", out_unreal, 0.0,
+                   scale=1.0, scale_name="|f*|^2 / 6", rtol=-0.1, kind="at_least"),
+        experiment("outside: singular Gamma, Xi(f* + e5)", xi_other, 0.0, scale=1.0,
+                   scale_name="|e5|^2", rtol=0.0),
+    ]  # fmt: skip
     return Outcome(
         "conditional" if ok else "unknown",
         "Gamma symmetric positive definite, and f* realisable (its covariance [[M2x - mu_x^2, "
@@ -428,7 +478,8 @@ def _eq15() -> Outcome:
         f"covariance) cannot be reached: min Xi over swarms = {out_unreal:.3f} > 0. The minimiser "
         "is unique in f, not in p (every swarm with the same moments).",
         {"counterexample": {"Gamma_singular": np.diag(G_sing), "f": f_other, "fstar": fstar,
-                            "unrealisable_fstar": unreal, "min_xi": out_unreal}},
+                            "unrealisable_fstar": unreal, "min_xi": out_unreal},
+         "evidence": evidence},
     )  # fmt: skip
 
 
@@ -455,7 +506,18 @@ def _eq18_radial() -> Outcome:
     big = [float(nm.psi(np.array([[R, 0.0], [-R, 0.0]]), np.zeros((2, 2)),
                         nm.phi(np.array([[R, 0.0], [-R, 0.0]])).mean(0) - nm.phi(np.array([[R, 0.0], [-R, 0.0]])),
                         Gamma=G_sing, nu=1.0, fstar=fstar)) for R in (1.0, 1e3)]  # fmt: skip
-    ok = ok and worst >= -1e-9 and max(big) == 0.0
+    # exact outside: Gamma = diag(1,1,0,0,0), agents at (+-R, 0), v = 0, e = 0: Psi = n Xi = 0
+    Rr = sp.Symbol("R", positive=True)
+    f_c = sp.Matrix([0, 0, Rr**2, 0, 0])  # moments of (+-R, 0)
+    d_c = f_c - sp.Matrix([0, 0, 3, 0, 3])
+    ok = ok and sp.expand(2 * (d_c.T * sp.diag(1, 1, 0, 0, 0) * d_c)[0]) == 0
+    evidence = [
+        experiment("random states at scales 1, 10, 100 respect the lower bound (min slack)",
+                   worst, 0.0, scale=1e8, scale_name="Psi at scale 100 (~1e8)", rtol=1e-12,
+                   kind="at_least"),
+        experiment("outside: Psi stays 0 for R = 1 and R = 1000", max(big), 0.0, scale=1.0,
+                   scale_name="Psi", rtol=0.0),
+    ]  # fmt: skip
     return Outcome(
         "conditional" if ok else "unknown",
         "Gamma positive definite",
@@ -470,7 +532,8 @@ def _eq18_radial() -> Outcome:
                 "Gamma_diag": [1.0, 1.0, 0.0, 0.0, 0.0],
                 "R": [1.0, 1000.0],
                 "psi": big,
-            }
+            },
+            "evidence": evidence,
         },
     )
 

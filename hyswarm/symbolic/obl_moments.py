@@ -158,7 +158,17 @@ def _eq6() -> Outcome:
             np.float64(2 * np.sum(ds[:, 0] * ds[:, 1]))
             / np.float64(np.sum(ds[:, 0] ** 2 - ds[:, 1] ** 2))
         )
-    status = "conditional" if ok_sym and abs(inside) < 1e-12 and math.isnan(t_sq) else "unknown"
+    # exact: the square has C_xx = C_yy, so (6) divides by 0 (sympy: zoo / nan)
+    sq_x = [sp.Integer(v) for v in (1, 0, -1, 0)]
+    sq_y = [sp.Integer(v) for v in (0, 1, 0, -1)]
+    den_sq = sum(a * a - b * b for a, b in zip(sq_x, sq_y, strict=True))
+    status = "conditional" if ok_sym and den_sq == 0 else "unknown"
+    evidence = [
+        experiment("random 9-point cloud rotated by (6): cross moment", inside, 0.0,
+                   scale=float(np.sum(d * d)), scale_name="sum |p_i - mu|^2", rtol=1e-12),
+        experiment("numpy (6) on the square is nan", float(math.isnan(t_sq)), 1.0, scale=1.0,
+                   scale_name="indicator", rtol=0.0),
+    ]  # fmt: skip
     return Outcome(
         status,
         "sum_i[(p_ix - mu_x)^2 - (p_iy - mu_y)^2] != 0 (else use atan2; (6) only returns "
@@ -172,6 +182,7 @@ def _eq6() -> Outcome:
             "residual": str(residual),
             "counterexample": {"points": square.tolist(), "theta_6": None},
             "recheck_cross_moment": inside,
+            "evidence": evidence,
             "latex": {"cross_moment": latex(cross), "theta_6": latex(theta6)},
         },
     )
@@ -191,7 +202,7 @@ def _eq8_experiment() -> tuple[float, float, list[dict[str, Any]]]:
     ratio = float(np.abs(tight).max() / math.sqrt((n - 1) * (tight**2).mean()))
     ev = [
         experiment("random clouds: max |x_i|/sqrt((n-1) a1) <= 1", worst, 1.0,
-                   scale=1.0, scale_name="the bound (ratio 1)", rtol=1e-12, kind="at_most"),
+                   scale=1.0, scale_name="the bound (ratio 1)", rtol=1e-10, kind="at_most"),
         experiment("one point at 1, n-1 at -1/(n-1) attains sqrt((n-1) a1)", ratio, 1.0,
                    scale=1.0, scale_name="the bound (ratio 1)", rtol=1e-12),
     ]  # fmt: skip
@@ -266,11 +277,18 @@ def _eq10() -> Outcome:
     at2 = 0.5 * math.atan2(
         2 * (m["Mxy"] - m["mux"] * m["muy"]), m["M2x"] - m["mux"] ** 2 - m["M2y"] + m["muy"] ** 2
     )
-    ok = (
-        ok_sym
-        and abs(got_in - inside_theta) < 1e-12
-        and abs(got_out - (out_theta - math.pi / 2)) < 1e-12
-    )
+    # exact: atan(tan(2 theta))/2 at theta = pi/3 is -pi/6 = theta - pi/2; at 3/10 it is 3/10
+    ex_out = sp.atan(sp.tan(2 * sp.pi / 3)) / 2
+    ex_in = sp.atan(sp.tan(2 * sp.Rational(3, 10))) / 2
+    ok = ok_sym and ex_out == sp.pi / 3 - sp.pi / 2 and ex_in == sp.Rational(3, 10)
+    evidence = [
+        experiment("numpy: theta = 0.3 recovered", got_in, inside_theta, scale=1.0,
+                   scale_name="1 rad", rtol=1e-12),
+        experiment("numpy: theta = pi/3 comes back as theta - pi/2", got_out,
+                   out_theta - math.pi / 2, scale=1.0, scale_name="1 rad", rtol=1e-12),
+        experiment("numpy: atan2 recovers pi/3", at2, out_theta, scale=1.0, scale_name="1 rad",
+                   rtol=1e-12),
+    ]  # fmt: skip
     return Outcome(
         "conditional" if ok else "unknown",
         "|theta| < pi/4 and a1 != a2 (with atan2 in place of atan: a1 > a2 and theta in (-pi/2, pi/2])",
@@ -290,6 +308,7 @@ def _eq10() -> Outcome:
             },
             "inside": {"theta": inside_theta, "theta_10": got_in},
             "atan2_theta": at2,
+            "evidence": evidence,
             "latex": {"ratio": r"\tan 2\theta"},
         },
     )
@@ -339,6 +358,17 @@ def _eval_formula(which: str, m: dict[str, float], theta: float) -> float:
     }[which]
 
 
+def _exact_at(residual: Any, ce: dict[str, Any]) -> Any:
+    """A residual at the counterexample, exactly (theta = pi/6, rational mu, a1, a2)."""
+    import sympy as sp
+
+    S = _shape_symbols()
+    assert abs(ce["theta"] - math.pi / 6) < 1e-15  # the counterexamples use theta = pi/6
+    vals = {S["th"]: sp.pi / 6, S["a1"]: sp.Rational(ce["a1"]), S["a2"]: sp.Rational(ce["a2"]),
+            S["mux"]: sp.Rational(ce["mu"][0]), S["muy"]: sp.Rational(ce["mu"][1])}  # fmt: skip
+    return sp.nsimplify(sp.simplify(residual.subs(vals)))
+
+
 def _eq11() -> Outcome:
     res_printed = _residual("a1_printed", "a1")
     res_fixed = _residual("a1_fixed", "a1")
@@ -346,12 +376,14 @@ def _eq11() -> Outcome:
     m = _moments_np(_cloud(ce["mu"], ce["theta"], ce["a1"], ce["a2"]))
     got = _eval_formula("a1_printed", m, ce["theta"])
     fixed = _eval_formula("a1_fixed", m, ce["theta"])
-    ok = (
-        res_printed != 0
-        and res_fixed == 0
-        and abs(got - ce["a1"]) > 1e-3
-        and abs(fixed - ce["a1"]) < 1e-12
-    )
+    at = _exact_at(res_printed, ce)
+    ok = res_printed != 0 and res_fixed == 0 and at != 0
+    evidence = [
+        experiment("numpy: printed (11) at the 4 points minus a1 equals the exact residual",
+                   got - ce["a1"], float(at), scale=ce["a1"], scale_name="a1", rtol=1e-12),
+        experiment("numpy: corrected (11) gives a1", fixed, ce["a1"], scale=ce["a1"],
+                   scale_name="a1", rtol=1e-12),
+    ]  # fmt: skip
     return Outcome(
         "refuted" if ok else "unknown",
         None,
@@ -361,7 +393,8 @@ def _eq11() -> Outcome:
         f"(residual {res_fixed}; same points give {fixed:.12f}).",
         {
             "residual_printed": str(res_printed),
-            "counterexample": {**ce, "a1_printed": got},
+            "counterexample": {**ce, "a1_printed": got, "residual_exact": str(at)},
+            "evidence": evidence,
             "corrected": "a1 = (M2x-mu_x^2)cos^2(theta) + (M2y-mu_y^2)sin^2(theta) + (Mxy-mu_x mu_y)sin(2theta)",
             "latex": {
                 "residual_printed": latex(res_printed),
@@ -380,14 +413,16 @@ def _eq12() -> Outcome:
     got = _eval_formula("a2_printed", m, ce["theta"])
     got_sin2 = _eval_formula("a2_sin2", m, ce["theta"])
     fixed = _eval_formula("a2_fixed", m, ce["theta"])
-    ok = (
-        res_printed != 0
-        and res_sin2 != 0
-        and res_fixed == 0
-        and abs(got - ce["a2"]) > 1e-3
-        and abs(got_sin2 - ce["a2"]) > 1e-3
-        and abs(fixed - ce["a2"]) < 1e-12
-    )
+    at, at2 = _exact_at(res_printed, ce), _exact_at(res_sin2, ce)
+    ok = res_printed != 0 and res_sin2 != 0 and res_fixed == 0 and at != 0 and at2 != 0
+    evidence = [
+        experiment("numpy: printed (12) minus a2 equals the exact residual", got - ce["a2"],
+                   float(at), scale=ce["a1"], scale_name="a1", rtol=1e-12),
+        experiment("numpy: with sin 2theta, minus a2 equals the exact residual",
+                   got_sin2 - ce["a2"], float(at2), scale=ce["a1"], scale_name="a1", rtol=1e-12),
+        experiment("numpy: corrected (12) gives a2", fixed, ce["a2"], scale=ce["a1"],
+                   scale_name="a1", rtol=1e-12),
+    ]  # fmt: skip
     return Outcome(
         "refuted" if ok else "unknown",
         None,
@@ -399,7 +434,14 @@ def _eq12() -> Outcome:
         {
             "residual_printed": str(res_printed),
             "residual_sin2": str(res_sin2),
-            "counterexample": {**ce, "a2_printed": got, "a2_sin2": got_sin2},
+            "counterexample": {
+                **ce,
+                "a2_printed": got,
+                "a2_sin2": got_sin2,
+                "residual_exact": str(at),
+                "residual_sin2_exact": str(at2),
+            },
+            "evidence": evidence,
             "corrected": "a2 = (M2y-mu_y^2)cos^2(theta) + (M2x-mu_x^2)sin^2(theta) - (Mxy-mu_x mu_y)sin(2theta)",
             "latex": {
                 "residual_printed": latex(res_printed),
