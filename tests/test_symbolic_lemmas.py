@@ -97,7 +97,7 @@ def test_no_numeric_experiment_can_move_a_status(monkeypatch) -> None:
         (numeric, "psi_dot_formula"),
         (numeric, "claimed_bound"),
         (numeric, "psi"),
-        (obl_consensus, "_rk4"),
+        (obl_consensus, "rk4_integrate"),
         (obl_consensus, "expm_mul"),
     ]:
         monkeypatch.setattr(mod, name, shifted(getattr(mod, name)))
