@@ -240,8 +240,11 @@ def test_falsification_climbs_into_a_violating_corner() -> None:
     u = u.copy()
     u[:3] = 0.9  # start far from the violating corner
     u[3:8] = 0.0  # Gamma = 0.2 I
-    res = fz.search(c.raw, c.campaign, s, disc, mapper=serial, method="de", budget=30, x0=u)
+    seen: list[int] = []
+    res = fz.search(c.raw, c.campaign, s, disc, mapper=serial, method="de", budget=30, x0=u,
+                    on_batch=seen.append)  # fmt: skip
     assert res["first_violation"] is not None, res
+    assert sum(seen) >= res["evaluations"] and len(seen) >= 1  # the progress callback
     assert res["violation"]["outcome"] == "fail"
     assert res["dimensions"] == 3
 
@@ -294,7 +297,7 @@ def test_replay_reproduces_bit_for_bit_and_detects_tampering(tmp_path: Path, cap
 # --------------------------------------------------------------------------- Dask: run, kill, resume
 
 
-def test_local_cluster_campaign_cli(tmp_path: Path) -> None:
+def test_local_cluster_campaign_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "c.toml"
     doc = copy.deepcopy(FAILING)
     doc["campaign"].update(
@@ -307,6 +310,7 @@ def test_local_cluster_campaign_cli(tmp_path: Path) -> None:
     code = cli_main(args)
     res = json.loads(out.read_text())
     assert code == 1 and res["verdict"] == "fail"
+    assert capsys.readouterr().out.splitlines()[-1].startswith("FAIL: campaign-trials fail")
     data = res["checks"][0]["data"]
     assert data["counts"]["fail"] == 3
     cex = data["counterexamples"][0]

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from .._io import write_json
+from .._progress import enabled as progress_enabled
 from ..errors import ConfigError
 from ..verdict import EXIT_CODES, Check, Result
 from .db import CampaignDB
@@ -51,6 +52,7 @@ __all__ = [
     "replay",
     "replay_main",
     "run_campaign",
+    "verdict_line",
 ]
 
 
@@ -72,7 +74,7 @@ def cli_main(args: Any) -> int:
         scheduler=args.scheduler,
         resume=args.resume,
         falsify=args.falsify,
-        progress=not args.no_progress,
+        progress=not args.no_progress and progress_enabled(json=args.json),
     )
     result = res.result()
     c = res.counts
@@ -97,7 +99,15 @@ def cli_main(args: Any) -> int:
             print(f"  random sampling: first failing trial was number {fz['random_first_failure']}")
     if args.json:
         write_json(args.json, result.to_dict())
+    print(verdict_line(result))
     return result.exit_code
+
+
+def verdict_line(result: Result) -> str:
+    """The campaign's last line: ``FAIL: ...`` / ``PASS: ...`` / ``INCONCLUSIVE: ...`` and why."""
+    parts = [f"{c.id} {c.status}" + (f" ({c.detail})" if c.status != "pass" else "")
+             for c in result.checks]  # fmt: skip
+    return f"{result.verdict.upper()}: " + "; ".join(parts)
 
 
 @dataclass(frozen=True)

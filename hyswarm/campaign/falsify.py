@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -49,12 +49,14 @@ def search(
     seed: int = 0,
     x0: Sequence[float] | np.ndarray | None = None,
     batch: int = 8,
+    on_batch: Callable[[int], Any] | None = None,
 ) -> dict[str, Any]:
     """Search ``u`` for a violation; returns the search record (JSON-ready).
 
     Keys: ``method``, ``objective``, ``evaluations``, ``first_violation`` (the
     1-based number of the first violating simulation, or ``None``),
     ``best_objective``, ``dimensions``, and ``violation`` (the violating record).
+    ``on_batch(k)`` is called after each batch of ``k`` simulations (the progress display).
     """
     layout = _spec.blocks(spec, disc)
     d_full = sum(s for _, s in layout)
@@ -84,6 +86,8 @@ def search(
         recs = mapper(
             _trials.trial_with_u, [(base_raw, spec_dict, disc_dict, row.tolist()) for row in full]
         )
+        if on_batch is not None:
+            on_batch(len(recs))
         vals = []
         for rec in recs:
             v = _trials.objective_value(rec, spec.objective)
@@ -136,7 +140,14 @@ def search(
 
 
 def falsify_campaign(
-    store: CampaignDB, cid: int, spec: _spec.CampaignSpec, config: Config, seed: int, mapper: Any
+    store: CampaignDB,
+    cid: int,
+    spec: _spec.CampaignSpec,
+    config: Config,
+    seed: int,
+    mapper: Any,
+    *,
+    on_batch: Callable[[int], Any] | None = None,
 ) -> dict[str, Any]:
     """Run the DE search from the campaign's random trial closest to a violation; store it."""
     rows = store.trials(cid, kind="random")
@@ -156,6 +167,7 @@ def falsify_campaign(
         method="de",
         seed=seed,
         x0=u,
+        on_batch=on_batch,
     )
     res["template_trial_index"] = index
     first_random = next(

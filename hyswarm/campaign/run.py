@@ -290,13 +290,21 @@ def run_campaign(
             wall = time.perf_counter() - t0
             mapper = client_mapper(c)
             fz = None
-            if falsify:
-                from .falsify import falsify_campaign
+            from .._progress import Progress
 
-                fz = falsify_campaign(store, cid, spec, config, seed, mapper)
-            from .shrink import shrink_failures
+            later = (["falsification search"] if falsify else []) + ["shrinking failures"]
+            with Progress("campaign", later, on=progress and falsify) as pg:
+                if falsify:
+                    from .falsify import falsify_campaign
 
-            cex = shrink_failures(store, cid, spec, base_raw, mapper)
+                    with pg.stage("falsification search", total=spec.falsify_budget,
+                                  unit="sim") as bar:  # fmt: skip
+                        fz = falsify_campaign(store, cid, spec, config, seed, mapper,
+                                              on_batch=bar.update)  # fmt: skip
+                from .shrink import shrink_failures
+
+                with pg.stage("shrinking failures"):
+                    cex = shrink_failures(store, cid, spec, base_raw, mapper)
         rows = store.trials(cid, kind="random")
         res = CampaignResult(
             campaign_id=cid,

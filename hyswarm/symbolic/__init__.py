@@ -35,6 +35,29 @@ EXIT_OK = 0
 EXIT_UNDECIDED = 3
 
 
+def _audit_with_progress(only: Any, budget_s: float, json: Any) -> list[Any]:
+    """``run_audit(only)`` one obligation at a time, with a stage per paper section and a bar
+    over its obligations on a terminal (:mod:`hyswarm._progress`); same results, same order."""
+    from .._progress import Progress, enabled
+    from .audit import _select
+
+    selected = _select(only)  # raises ConfigError for an unknown id before any work
+    sections = list(dict.fromkeys(sp.section for sp in selected))
+    out: list[Any] = []
+    with Progress("prove", sections, on=enabled(json=json)) as pg:
+        for sec in sections:
+            mine = [sp for sp in selected if sp.section == sec]
+            with pg.stage(sec, total=len(mine), unit="obligation") as bar:
+                for sp in mine:
+                    bar.set_postfix_str(sp.id)
+                    out += run_audit([sp.id], budget_s=budget_s)
+                    bar.update(1)
+        unknown = sum(o.status == "unknown" for o in out)
+        pg.close(final=f"{len(out)} obligations, {unknown} unknown")
+    by_id = {o.id: o for o in out}
+    return [by_id[sp.id] for sp in selected]
+
+
 def cli_main(args: Any) -> int:
     """``hyswarm prove [--json PATH] [--only ID ...] [--latex DIR] [--budget S]``.
 
@@ -50,7 +73,7 @@ def cli_main(args: Any) -> int:
     budget = getattr(args, "budget", None)
     budget_s = 60.0 if budget is None else float(budget)
     t0 = time.perf_counter()
-    obligations = run_audit(only, budget_s=budget_s)
+    obligations = _audit_with_progress(only, budget_s, getattr(args, "json", None))
     wall = time.perf_counter() - t0
     print(format_table(obligations))
     print(f"wall time: {wall:.1f} s")

@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 
 from .. import __version__, graphs
+from .._progress import NULL, Progress
+from .._progress import enabled as progress_enabled
 from ..config import Config, load_config
 from ..errors import ConfigError
 from ..report.gainset import gain_set
@@ -136,11 +138,11 @@ def _audit(config: Config, settings: Settings) -> list[Check]:
     return audit_checks(config, obligations)
 
 
-def _simulate(config: Config, settings: Settings) -> tuple[Any, list[Check]]:
+def _simulate(config: Config, settings: Settings, bar: bool = False) -> tuple[Any, list[Check]]:
     from ..simulate import simulate
     from ..trace import trace_checks
 
-    tr = simulate(config, progress=False, max_step=settings.max_step,
+    tr = simulate(config, progress=bar, max_step=settings.max_step,
                   check_halving=settings.check_halving)  # fmt: skip
     return tr, list(trace_checks(tr, config))
 
@@ -195,7 +197,18 @@ def report_meta(config: Config, settings: Settings, L0: Any) -> dict[str, Any]:
     }
 
 
-def run(config: Config, *, quick: bool = False, settings: Settings | None = None) -> Validation:
+STAGES = ("gain conditions", "certificates", "proof obligations", "simulation", "tracking",
+          "perturbed starts")  # fmt: skip
+"""The stages of :func:`run`, as the progress display names them."""
+
+
+def run(
+    config: Config,
+    *,
+    quick: bool = False,
+    settings: Settings | None = None,
+    progress: Progress | None = None,
+) -> Validation:
     """Run every check of the validation on ``config``; see the module docstring.
 
     Parameters
@@ -206,6 +219,8 @@ def run(config: Config, *, quick: bool = False, settings: Settings | None = None
         Smaller perturbation batch and audit budget (ignored when ``settings`` is given).
     settings : Settings, keyword-only
         Full control over the run.
+    progress : hyswarm._progress.Progress, keyword-only
+        Stage display on a terminal (default: silent); its stages are :data:`STAGES`.
 
     Returns
     -------
@@ -213,29 +228,37 @@ def run(config: Config, *, quick: bool = False, settings: Settings | None = None
         The :class:`~hyswarm.verdict.Result` (checks and ``meta``) and the scenario's trace.
     """
     s = settings if settings is not None else Settings.for_mode(quick)
+    pg = progress if progress is not None else NULL
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     checks: list[Check] = []
-    checks += structural_checks(config)
-    L0 = initial_laplacian(config)
-    certs: list[Check] = _timed(timings, "certificates", _certificates, config)
+    with pg.stage("gain conditions"):
+        checks += structural_checks(config)
+        L0 = initial_laplacian(config)
+    with pg.stage("certificates"):
+        certs: list[Check] = _timed(timings, "certificates", _certificates, config)
     if not any(c.id.startswith("reference.realisable") for c in certs):
         checks.append(realisability_check(config))
     checks.append(graph_check(config, L0))
     checks += certs
-    checks += _timed(timings, "audit", _audit, config, s)
+    with pg.stage("proof obligations"):
+        checks += _timed(timings, "audit", _audit, config, s)
     trace = None
     try:
-        trace, sim_checks = _timed(timings, "simulation", _simulate, config, s)
+        with pg.stage("simulation"):
+            trace, sim_checks = _timed(timings, "simulation", _simulate, config, s, pg.on)
         checks += sim_checks
     except ConfigError:
         raise
     except Exception as exc:  # the simulator failing is a finding, never a pass
         checks.append(_missing("sim.run", "simulation of the scenario", "the simulation", exc))
-    checks.append(_timed(timings, "tracking", tracking_check, config, trace, tol=s.tracking_tol))
+    with pg.stage("tracking"):
+        checks.append(_timed(timings, "tracking", tracking_check, config, trace,
+                             tol=s.tracking_tol))  # fmt: skip
     if s.perturbations > 0:
         try:
-            batch, _ = _timed(timings, "perturbed", perturbation_check, config, s)
+            with pg.stage("perturbed starts"):  # one batched simulation (simulate_batch)
+                batch, _ = _timed(timings, "perturbed", perturbation_check, config, s)
             checks.append(batch)
         except Exception as exc:
             checks.append(_missing("perturbed.batch", "perturbed initial conditions",
@@ -309,7 +332,11 @@ def cli_main(args: Any) -> int:
     cert_dir = getattr(args, "certificates", None)
     if cert_dir and Path(cert_dir).exists() and not Path(cert_dir).is_dir():
         raise ConfigError("--certificates", f"{cert_dir!r} exists and is not a directory")
-    v = run(config, quick=bool(getattr(args, "quick", False)))
+    quick = bool(getattr(args, "quick", False))
+    stages = STAGES if Settings.for_mode(quick).perturbations > 0 else STAGES[:-1]
+    with Progress("validate", stages, on=progress_enabled(json=args.json)) as pg:
+        v = run(config, quick=quick, progress=pg)
+        pg.close(final=f"{v.result.verdict.upper()} in {v.timings.get('total', 0):.1f} s")
     res = v.result
     if getattr(args, "rigorous", False) or cert_dir:
         from ..certificates.portable import rigorous, write_certificates
