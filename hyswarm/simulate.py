@@ -804,9 +804,8 @@ def cli_main(args: Any) -> int:
         from .report import trace_report_meta
 
         # `hyswarm report TRACE.npz` shows these checks and the gain set
-        trace.meta["checks"] = [c.to_dict() for c in checks]
-        trace.meta["report"] = trace_report_meta(config)
-        trace.save(args.out)
+        rep = {"checks": [c.to_dict() for c in checks], "meta": trace_report_meta(config)}
+        replace(trace, report=rep).save(args.out)
     if getattr(args, "json", None):
         _io.write_json(args.json, {**s, **result.to_dict()})
     return result.exit_code

@@ -205,6 +205,9 @@ class Trace:
     """Original sample count when the arrays were thinned for a report."""
     safety: Mapping[str, Any] | None = None
     """:func:`hyswarm.safety.assess_trace` of the run (distances between samples), when computed."""
+    report: Mapping[str, Any] | None = None
+    """What ``hyswarm report TRACE.npz`` shows besides the arrays: ``checks`` (the run's own
+    checks) and ``meta`` (gain set, obstacles, graph); stored by ``hyswarm simulate --out``."""
 
     @property
     def n(self) -> int:
@@ -275,7 +278,8 @@ class Trace:
         header = {"config_name": self.config_name, "wall_s": self.wall_s,
                   "run": self.run.to_dict(), "analysis": self.analysis.to_dict(),
                   "thinned_from": self.thinned_from,
-                  "safety": dict(self.safety) if self.safety is not None else None}  # fmt: skip
+                  "safety": dict(self.safety) if self.safety is not None else None,
+                  "report": dict(self.report) if self.report is not None else None}  # fmt: skip
         np.savez_compressed(
             buf,
             events=events_to_array(self.events),
@@ -308,6 +312,7 @@ class Trace:
             analysis=PsiAnalysis.from_dict(header.get("analysis", old)),
             thinned_from=header.get("thinned_from", old.get("thinned_from")),
             safety=header.get("safety", old.get("safety")),
+            report=header.get("report"),
         )
 
 

@@ -91,7 +91,10 @@ def _prove(monkeypatch: pytest.MonkeyPatch, tty: bool, *extra: str) -> tuple[str
     return out.getvalue(), err.getvalue(), code
 
 
-def test_prove_shows_progress_on_a_terminal_only(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_prove_shows_progress_on_a_terminal_only(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Any
+) -> None:
+    monkeypatch.chdir(tmp_path)  # `--json -` below must not leave a file behind
     out, err, code = _prove(monkeypatch, True)
     assert code == 0 and "prove [1/1] section6" in err and "obligation" in err
     assert "2 obligations, 0 unknown" in err

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .._io import atomic_write_bytes, atomic_write_text
+from .._io import atomic_write_bytes, atomic_write_text, to_json
 from ..errors import ConfigError
 from ..verdict import EVIDENCE, STATUSES, Check, Result, combine
 from . import figures as _figures
@@ -56,8 +56,6 @@ def _as_dict(result: Any) -> dict[str, Any]:
     else:
         d = dict(result)
     # JSON round trip: numpy values become plain numbers, NaN/inf become null
-    from .._io import to_json
-
     d = json.loads(to_json(d))
     d.setdefault("checks", [])
     d.setdefault("meta", {})
@@ -153,17 +151,17 @@ def report_content(result: Any, trace: Any | None) -> dict[str, Any]:
     Returns a dict with ``title, verdict, summary, advice, gains, checks, certificates,
     facts, notes, details, figures`` (the figures as ``(name, caption, png)``; the checks
     sorted failures first).  A bare trace (``result`` None) shows the checks stored in it
-    by ``hyswarm simulate`` (``trace.meta["checks"]``).
+    by ``hyswarm simulate --out`` (``trace.report``).
     """
     d = _as_dict(result)
     if result is None and trace is not None:
-        tm = getattr(trace, "meta", None) or {}
+        tm = getattr(trace, "report", None) or {}
         stored = tm.get("checks")
         if isinstance(stored, list) and stored:
             d["checks"] = [dict(c) for c in stored if isinstance(c, Mapping)]
             d["verdict"] = combine(str(c.get("status")) for c in d["checks"])
-        if isinstance(tm.get("report"), Mapping):
-            d["meta"] = dict(tm["report"])
+        if isinstance(tm.get("meta"), Mapping):
+            d["meta"] = json.loads(to_json(tm["meta"]))
     meta: dict[str, Any] = d.get("meta") or {}
     checks: list[dict[str, Any]] = sort_checks(list(d.get("checks") or []))
     title = str(meta.get("name") or getattr(trace, "config_name", None) or "scenario")
@@ -225,8 +223,8 @@ def report_content(result: Any, trace: Any | None) -> dict[str, Any]:
 def trace_report_meta(config: Any) -> dict[str, Any]:
     """What a report of a bare trace needs from its config (gain set, obstacles, graph...).
 
-    ``hyswarm simulate --out`` stores it in the trace (``meta["report"]``) with the
-    simulation's checks (``meta["checks"]``), so ``hyswarm report TRACE.npz`` shows both.
+    ``hyswarm simulate --out`` stores it in the trace (``Trace.report["meta"]``) with the
+    simulation's checks (``Trace.report["checks"]``), so ``hyswarm report TRACE.npz`` shows both.
     """
     from ..validate import Settings, report_meta
     from ..validate.checks import initial_laplacian
