@@ -336,7 +336,7 @@ def cli_main(args: Any) -> int:
     stages = STAGES if Settings.for_mode(quick).perturbations > 0 else STAGES[:-1]
     with Progress("validate", stages, on=progress_enabled(json=args.json)) as pg:
         v = run(config, quick=quick, progress=pg)
-        pg.close(final=f"{v.result.verdict.upper()} in {v.timings.get('total', 0):.1f} s")
+        pg.close(final=f"checks done in {v.timings.get('total', 0):.1f} s")
     res = v.result
     if getattr(args, "rigorous", False) or cert_dir:
         from ..certificates.portable import rigorous, write_certificates
