@@ -54,6 +54,27 @@ def _rename_dummies(expr: Any, m: Any) -> Any:
     return expr.replace(lambda s: isinstance(s, sp.Sum) and len(s.limits) == 1, rename)
 
 
+def _sum_terms_zero(expr: Any) -> Any:
+    """Add the bodies of single-index sums with the same limits (after renaming the dummies) and
+    expand: a cheap, exact replacement for ``simplify`` on these linear combinations of sums."""
+    import sympy as sp
+
+    groups: dict[Any, Any] = {}
+    rest = sp.Integer(0)
+    for term in sp.Add.make_args(sp.expand(expr)):
+        coeff, core = term.as_independent(sp.Sum, as_Add=False)
+        if isinstance(core, sp.Sum) and len(core.limits) == 1:
+            groups[core.limits] = groups.get(core.limits, 0) + coeff * core.function
+        else:
+            rest += term
+    out = rest
+    for lim, body in groups.items():
+        body = sp.expand(body)
+        if body != 0:
+            out += sp.Sum(body, *lim)
+    return out
+
+
 @functools.cache
 def _syms() -> dict[str, Any]:
     import sympy as sp
@@ -90,10 +111,10 @@ def _column_sum(*, symmetric: bool = True) -> Lemma:
 
     col = sp.Sum(lap(i, j), (i, 1, n)).doit()
     col = sp.refine(col, sp.Q.ge(j, 1) & sp.Q.le(j, n))
-    col0 = sp.simplify(_rename_dummies(col, m))
+    col0 = _sum_terms_zero(_rename_dummies(col, m))
     row = sp.Sum(lap(i, j), (j, 1, n)).doit()
     row = sp.refine(row, sp.Q.ge(i, 1) & sp.Q.le(i, n))
-    row0 = sp.simplify(_rename_dummies(row, m))
+    row0 = _sum_terms_zero(_rename_dummies(row, m))
     return Lemma(
         "laplacian.sums",
         "1^T L = 0 and L 1 = 0 for every n and every symmetric weight a_ij (L = D - A)",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -90,6 +91,7 @@ def _eq22_brake() -> Outcome:
     )
 
 
+@functools.cache
 def _mode_identity() -> tuple[Any, Any, Any]:
     import sympy as sp
 
@@ -206,7 +208,8 @@ def _switched_evidence(inside: dict[str, float]) -> list[dict[str, Any]]:
     ]  # fmt: skip
 
 
-def _eq19_symbolic() -> tuple[bool, list[str]]:
+@functools.cache
+def _eq19_symbolic() -> tuple[bool, tuple[str, ...]]:
     """The symbolic part of eq19.condition that (23), (24) and the switching claim inherit."""
     from .lemmas import laplacian_lemmas
 
@@ -214,7 +217,7 @@ def _eq19_symbolic() -> tuple[bool, list[str]]:
     cf = laplacian_lemmas()["laplacian.courant_fischer"]
     thr = _threshold_derivation()
     ok = agent_ok and cf.ok and thr["ok"]
-    return ok, [f"eq19.condition per-agent identity remainder {rem}", cf.statement, *thr["steps"]]
+    return ok, (f"eq19.condition per-agent identity remainder {rem}", cf.statement, *thr["steps"])
 
 
 def _eq23() -> Outcome:

@@ -256,6 +256,7 @@ SWITCHED_CONDITION = (
 )
 
 
+@functools.cache
 def _threshold_derivation() -> dict[str, Any]:
     """Exact threshold of the (19) condition: Schur complement, its dependence on eps, its limit."""
     import sympy as sp
@@ -291,6 +292,7 @@ def _threshold_derivation() -> dict[str, Any]:
     }
 
 
+@functools.cache
 def _per_agent_identity() -> tuple[bool, Any]:
     """Per-agent summand of Psidot + W + sum z^T Q z (gamma = 0, f* constant, sum e = 0).
 
