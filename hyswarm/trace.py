@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _io, safety, target
+from . import _io, _repr, safety, target
 from .hybrid import Event, chattering, events_from_array, events_to_array, mode_events
 from .verdict import Check
 
@@ -212,6 +212,16 @@ class Trace:
     @property
     def n(self) -> int:
         return int(self.p.shape[1])
+
+    def __repr__(self) -> str:  # one line: n, T, t range, status (never the arrays)
+        return _repr.trace_repr(self)
+
+    def _repr_html_(self) -> str:
+        return _repr.trace_html(self)
+
+    def to_xarray(self) -> Any:
+        """The trace as an ``xarray.Dataset`` (needs the extra: ``pip install 'hyswarm[xarray]'``)."""
+        return _repr.trace_to_xarray(self)
 
     @property
     def switches(self) -> int:

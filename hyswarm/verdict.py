@@ -113,6 +113,16 @@ class Result:
     def exit_code(self) -> int:
         return EXIT_CODES[self.verdict]
 
+    def __repr__(self) -> str:  # one line: verdict, counts, the failing ids
+        from ._repr import result_repr
+
+        return result_repr(self)
+
+    def _repr_html_(self) -> str:
+        from ._repr import result_html
+
+        return result_html(self)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "verdict": self.verdict,
