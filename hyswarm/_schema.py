@@ -458,3 +458,120 @@ def limit(path: str) -> tuple[float, str] | None:
     if k is None or k.limit is None:
         return None
     return LIMITS[k.limit]
+
+
+# ----------------------------------------------------------------------------- the reference
+
+_VARIANT_DOC = {
+    ("swarm.initial", "random"): 'kind = "random"',
+    ("swarm.initial", "explicit"): 'kind = "explicit"',
+    ("network", "radius"): 'topology = "radius"',
+    ("network", "explicit"): 'topology = "explicit"',
+    ("network", "random-graph"): 'topology = "tree" or "erdos_renyi"',
+    ("network", "erdos_renyi"): 'topology = "erdos_renyi"',
+    ("avoidance.obstacles[]", "circle"): 'kind = "circle"',
+    ("avoidance.obstacles[]", "polygon"): 'kind = "polygon"',
+    ("reference.waypoints[]", "shape"): "shape form",
+    ("reference.waypoints[]", "moments"): "moment form (`f` given)",
+}
+
+
+def _toml(value: Any) -> str:
+    if value is REQUIRED:
+        return "**required**"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, float):
+        return "inf" if value == float("inf") else repr(value)
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + " }"
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return str(value)
+
+
+def _sci(x: float) -> str:
+    """``1e6`` for 1e+06: the form a TOML file would use."""
+    return f"{x:.0e}".replace("e+0", "e").replace("e+", "e")
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+REFERENCE_COMMAND = "python -m hyswarm.config --reference > docs/scenario-reference.md"
+
+
+def render_reference() -> str:
+    """``docs/scenario-reference.md``: every key of :data:`SCHEMA`, section by section."""
+    from . import config
+
+    out = [
+        "# Scenario-file reference",
+        "",
+        "<!-- Generated from hyswarm/_schema.py; do not edit. Regenerate with",
+        f"     {REFERENCE_COMMAND}",
+        "     tests/test_config.py fails when this file and the schema differ. -->",
+        "",
+        "A scenario is a TOML file (`hyswarm validate FILE`, `hyswarm.load_config(FILE)`). "
+        "Every key is listed below with its type, default, unit, the paper's symbol, its range "
+        "and its meaning. A key that is not listed is an error, and so is a value out of range "
+        "or of the wrong type: exit status 2 with one line naming the dotted key "
+        "(`gains.Gamma: ...`). Symbols are explained in the README's glossary.",
+        "",
+        "## Ranges",
+        "",
+        "Every number of a key with a range must lie within it in magnitude; the bounds are "
+        "physical or numerical, not arbitrary.",
+        "",
+        "| range | bound | why |",
+        "|---|---|---|",
+    ]
+    for name, (bound, why) in LIMITS.items():
+        out.append(f"| {name} | {_sci(bound)} | {_cell(why)} |")
+    out += [
+        f"| steps | {_sci(MAX_STEPS)} | `sim.t_end / sim.max_step` may not exceed it "
+        "(a 20-agent run takes ~0.4 ms a step, so the budget is about an hour) |",
+        "",
+    ]
+    for section, about in SECTIONS.items():
+        keys = [k for k in SCHEMA if k.section == section]
+        title = "Top level" if not section else f"`[{section}]`"
+        if section.endswith("[]"):
+            title = f"Each item of `{section[:-2]}`"
+        out += [f"## {title}", "", about, ""]
+        if section == "campaign":
+            out += _campaign_keys()
+            continue
+        if not keys:
+            continue
+        out += [
+            "| key | type | default | unit | symbol | range | when | meaning |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for k in keys:
+            default = k.default_doc if k.default_doc else _toml(k.default)
+            meaning = k.meaning
+            if k.choices:
+                names = getattr(config, k.choices)
+                meaning += " One of: " + ", ".join(f"`{c}`" for c in names) + "."
+            rng = f"{k.limit} (≤ {_sci(LIMITS[k.limit][0])})" if k.limit else ""
+            when = _VARIANT_DOC.get((section, k.variant), k.variant or "")
+            cells = [f"`{k.name}`", k.type, default, k.unit, k.symbol, rng, when, meaning]
+            out.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+        out.append("")
+    return "\n".join(out).rstrip("\n") + "\n"
+
+
+def _campaign_keys() -> list[str]:
+    from .campaign import spec
+
+    keys = ", ".join(f"`{k}`" for k in spec._KEYS)
+    return [
+        f"Keys: {keys}. A number fixes a value and `[lo, hi]` draws it uniformly per trial; "
+        "their meanings and defaults are in the docstring of `hyswarm/campaign/spec.py`, and "
+        "`sims/campaign_small.toml` is an example.",
+        "",
+    ]

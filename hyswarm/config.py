@@ -696,3 +696,23 @@ def load_config(path: str | Path) -> Config:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("config", f"malformed TOML in {str(p)!r}: {exc}") from None
     return config_from_dict(data, source=str(p))
+
+
+def _main(argv: list[str] | None = None) -> int:
+    """``python -m hyswarm.config --reference``: print the scenario-file reference (Markdown)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m hyswarm.config")
+    parser.add_argument(
+        "--reference", action="store_true", help="print docs/scenario-reference.md (generated)"
+    )
+    args = parser.parse_args(argv)
+    if not args.reference:
+        parser.print_help()
+        return 2
+    print(_schema.render_reference(), end="")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(_main())

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -365,3 +366,119 @@ def test_step_budget_names_the_option() -> None:
     with pytest.raises(ConfigError) as info:
         check_step_budget(MAX_STEPS * 0.01 * (1 + 1e-9), 0.01, "--t-end")
     assert info.value.field == "--t-end" and "budget" in str(info.value)
+
+
+# --------------------------------------------------------------------------- the reference
+
+
+REGENERATE = (
+    "docs/scenario-reference.md is generated from hyswarm/_schema.py: declare new keys there "
+    "and regenerate with `python -m hyswarm.config --reference > docs/scenario-reference.md`"
+)
+
+# one scenario per variant the parser distinguishes, so that every branch registers its keys
+_VARIANTS = [
+    BASE,
+    BASE.replace(
+        'initial = { kind = "explicit", positions = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]] }',
+        'initial = { kind = "random", box = [-3.0, 3.0], seed = 2, min_separation = 0.1 }',
+    ),
+    BASE.replace('topology = "path"', 'topology = "radius"\nradius = 3.0'),
+    BASE.replace('topology = "path"', 'topology = "explicit"\nedges = [[0, 1], [1, 2], [2, 3]]'),
+    BASE.replace('topology = "path"', 'topology = "erdos_renyi"\nseed = 3\nedge_probability = 0.5'),
+    BASE.replace(
+        "{ t = 0.0, mu = [0.0, 0.0], a1 = 1.0, a2 = 1.0, theta = 0.0 }",
+        "{ t = 0.0, f = [0.0, 0.0, 1.0, 0.0, 1.0] }",
+    ),
+    BASE
+    + AVOID.replace(
+        '{ kind = "circle", center = [5.0, 5.0], radius = 1.0 }',
+        '{ kind = "polygon", vertices = [[5, 5], [7, 5], [7, 7], [5, 7]] }',
+    ),
+    BASE + "\n[deployment]\ncontrol_period = 0.02\n",
+]
+
+
+def test_reference_is_generated_from_the_schema() -> None:
+    from hyswarm._schema import render_reference
+
+    committed = (ROOT / "docs" / "scenario-reference.md").read_text(encoding="utf-8")
+    assert committed == render_reference(), REGENERATE
+
+
+def test_every_key_the_parser_accepts_is_in_the_reference() -> None:
+    from hyswarm import _schema
+
+    for text in _VARIANTS:
+        config_from_dict(tomllib.loads(text))
+    for path in sorted((ROOT / "sims").rglob("*.toml")):
+        try:
+            hyswarm.load_config(path)
+        except ConfigError:
+            pass  # a deliberately bad example still registers the keys it got past
+    declared = {k.path for k in _schema.SCHEMA}
+    undeclared = sorted(_schema.accepted_keys() - declared)
+    assert not undeclared, f"accepted by the parser but not declared: {undeclared}. {REGENERATE}"
+    # and each declared key is rendered in its own section's table
+    doc = (ROOT / "docs" / "scenario-reference.md").read_text(encoding="utf-8")
+    for k in _schema.SCHEMA:
+        title = "## Top level" if not k.section else None
+        if k.section.endswith("[]"):
+            title = f"## Each item of `{k.section[:-2]}`"
+        elif k.section:
+            title = f"## `[{k.section}]`"
+        assert title is not None and title in doc, (k.path, REGENERATE)
+        block = doc.split(title, 1)[1].split("\n## ", 1)[0]
+        assert f"| `{k.name}` |" in block, (k.path, REGENERATE)
+
+
+def test_reference_documents_the_names_users_must_choose_from() -> None:
+    from hyswarm import config
+
+    doc = (ROOT / "docs" / "scenario-reference.md").read_text(encoding="utf-8")
+    for name in (*config.TOPOLOGIES, *config.ESTIMATORS, *config.INITIAL_KINDS, "polygon"):
+        assert f"`{name}`" in doc, name
+
+
+def test_schema_defaults_are_the_parsers_defaults() -> None:
+    # an optional key written out at its documented default must change nothing
+    from hyswarm import _schema
+    from hyswarm.deployment.config import parse_deployment
+
+    def spelled(section: str) -> dict[str, object]:
+        return {
+            k.name: k.default
+            for k in _schema.SCHEMA
+            if k.section == section and k.default is not _schema.REQUIRED and k.default is not None
+        }
+
+    assert parse_deployment(spelled("deployment")) == parse_deployment({})
+    doc = tomllib.loads(BASE + AVOID)
+    full = tomllib.loads(BASE + AVOID)
+    for section in ("sim", "avoidance", "estimator"):
+        full[section] = {**spelled(section), **full[section]}
+    a, b = config_from_dict(doc), config_from_dict(full)
+    assert a.sim == b.sim
+    assert a.avoidance is not None and b.avoidance is not None
+    assert replace(a.avoidance, obstacles=()) == replace(b.avoidance, obstacles=())
+    assert (a.estimator.kind, a.estimator.gamma, a.estimator.alpha) == (
+        b.estimator.kind,
+        b.estimator.gamma,
+        b.estimator.alpha,
+    )
+
+
+def test_reference_command_writes_the_reference() -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "hyswarm.config", "--reference"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == (ROOT / "docs" / "scenario-reference.md").read_text(encoding="utf-8")
+    assert "RuntimeWarning" not in proc.stderr
