@@ -558,7 +558,7 @@ def render_reference() -> str:
                 names = getattr(config, k.choices)
                 meaning += " One of: " + ", ".join(f"`{c}`" for c in names) + "."
             rng = f"{k.limit} (≤ {_sci(LIMITS[k.limit][0])})" if k.limit else ""
-            when = _VARIANT_DOC.get((section, k.variant), k.variant or "")
+            when = _VARIANT_DOC.get((section, k.variant or ""), k.variant or "")
             cells = [f"`{k.name}`", k.type, default, k.unit, k.symbol, rng, when, meaning]
             out.append("| " + " | ".join(_cell(c) for c in cells) + " |")
         out.append("")
