@@ -249,3 +249,46 @@ def test_help_imports_nothing_heavy() -> None:
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "[]"
+
+
+# --------------------------------------------------------------------------- README walk-through
+
+
+def _walkthrough_toml() -> str:
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("### Write your own scenario", 1)[1]
+    return section.split("```toml\n", 1)[1].split("```", 1)[0]
+
+
+@pytest.mark.slow
+def test_readme_walkthrough_scenario_passes_validate_quick(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    cfg = tmp_path / "my_swarm.toml"
+    cfg.write_text(_walkthrough_toml())
+    out = tmp_path / "v.json"
+    code, _, err = run(["validate", str(cfg), "--quick", "--json", str(out)], capsys)
+    result = json.loads(out.read_text())
+    failing = [c["id"] for c in result["checks"] if c["status"] in ("fail", "inconclusive")]
+    assert code == 0 and result["verdict"] == "pass", (failing, err)
+    ids = {c["id"] for c in result["checks"]}
+    assert {"gains.psi_decrease", "sim.collision", "sim.clearance", "perturbed.batch"} <= ids
+
+
+def test_readme_walkthrough_just_below_the_delta_it_derives_fails(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the README derives Delta >= diag(1, 1, 0, 0, 0) from (19); 0.9 must not pass
+    text = _walkthrough_toml()
+    old = "Delta = [2.0, 2.0, 0.0, 0.0, 0.0]"
+    assert old in text
+    cfg = tmp_path / "below.toml"
+    cfg.write_text(text.replace(old, "Delta = [0.9, 0.9, 0.0, 0.0, 0.0]"))
+    out = tmp_path / "c.json"
+    code, _, _ = run(["check", str(cfg), "--json", str(out)], capsys)
+    import json
+
+    status = {c["id"]: c["status"] for c in json.loads(out.read_text())["checks"]}
+    assert code == 1 and status["gains.psi_decrease"] == "fail"
