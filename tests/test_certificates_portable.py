@@ -166,3 +166,64 @@ def test_every_certificate_pass_is_a_proof(name: str) -> None:
     assert passes and all(c.is_proof for c in passes), [
         (c.id, c.evidence) for c in passes if not c.is_proof
     ]
+
+
+TINY = """
+name = "tiny"
+[swarm]
+n = 4
+initial = { kind = "random", box = [-1.0, 1.0], seed = 2, min_separation = 0.3 }
+[network]
+topology = "complete"
+[estimator]
+kind = "pi"
+gamma = 0.0
+[gains]
+B = 2.0
+Delta = 0.0
+Gamma = 2.0
+nu = 1.0
+[reference]
+waypoints = [{ t = 0.0, mu = [0.0, 0.0], a1 = 0.5, a2 = 0.3, theta = 0.0 }]
+[sim]
+t_end = 2.0
+max_step = 0.01
+"""
+
+
+def test_validate_rigorous_writes_certificates_that_verify(tmp_path: Path) -> None:
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+    out, certs = tmp_path / "out.json", tmp_path / "certs"
+    r = subprocess.run(
+        [sys.executable, "-m", "hyswarm", "validate", "--quick", "--rigorous",
+         "--certificates", str(certs), "--json", str(out), str(cfg)],
+        capture_output=True, text=True, cwd=ROOT, check=False,
+    )  # fmt: skip
+    assert r.returncode in (0, 1, 3), r.stderr
+    res = json.loads(out.read_text())
+    assert res["meta"]["rigorous"] is True
+    ids = set(res["meta"]["certificate_ids"])
+    cert_checks = [c for c in res["checks"] if c["id"] in ids]
+    # Gamma = (1+nu)I, Delta = 0: the boundary design is proved, under --rigorous too
+    (psi,) = [c for c in cert_checks if c["id"] == "gains.psi_decrease"]
+    assert (psi["status"], psi["evidence"]) == ("pass", "exact")
+    assert all(c["evidence"] in ("exact", "interval") for c in cert_checks if c["status"] == "pass")
+    files = [Path(p) for p in res["meta"]["certificate_files"]]
+    assert {p.name for p in files} >= {"gains.psi_decrease.json", "spectral.lambda2.json"}
+    for p in files:
+        verify_file(p, config=cfg)
+    assert "proofs)" in r.stdout.splitlines()[-1]
+
+
+def test_validate_certificates_dir_that_is_a_file_is_bad_input(tmp_path: Path) -> None:
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = subprocess.run(
+        [sys.executable, "-m", "hyswarm", "validate", "--quick", "--certificates", str(blocker),
+         str(cfg)],
+        capture_output=True, text=True, cwd=ROOT, check=False,
+    )  # fmt: skip
+    assert r.returncode == 2 and "--certificates" in r.stderr
