@@ -47,7 +47,9 @@ def test_every_sims_config_with_a_proof_writes_files_that_verify(
             assert "verified" not in verify_file(f, config=src)  # returns the claim
             kinds.add(json.loads(f.read_text())["kind"])
     # every kind of certificate is exercised by the shipped scenarios
-    assert kinds >= {"psi_decrease", "lambda2", "lambda_max", "covariance", "lyapunov"}
+    assert kinds >= {
+        "psi_decrease", "lambda2", "lambda_max", "covariance", "lyapunov", "estimator_modes"
+    }  # fmt: skip
 
 
 def test_certificate_is_bound_to_its_config(written: dict[str, list[Path]]) -> None:
@@ -78,6 +80,8 @@ def _corrupt(path: Path, tmp: Path, edit) -> Path:  # type: ignore[no-untyped-de
         ("reference.realisable_2.json", lambda c: c["data"]["f"].__setitem__(4, "289"), "D"),
         ("avoidance.cqlf.json",
          lambda c: c["data"]["A"][0][3].__setitem__(3, "10"), "L D L^T"),
+        ("estimator.modes_lyapunov.json",
+         lambda c: c["data"].__setitem__("lam2_lower", "0"), "must be > 0"),
     ],
 )  # fmt: skip
 def test_corrupted_entry_is_rejected_with_exit_1(

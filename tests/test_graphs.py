@@ -342,3 +342,17 @@ def test_lambda2_lower_bound_on_weighted_graphs() -> None:
             assert 0 < lb <= ev[1] + 1e-12 * ev[-1]
         else:
             assert lb == 0.0
+
+
+def test_graph_check_near_cut_is_not_reported_disconnected() -> None:
+    from types import SimpleNamespace
+
+    from hyswarm.validate.checks import graph_check
+
+    cfg = SimpleNamespace(network=SimpleNamespace(topology="explicit", radius=None))
+    weak = graph_check(cfg, _two_cliques(100, 1e-14))  # type: ignore[arg-type]
+    assert weak.status == "inconclusive" and "DISCONNECTED" not in weak.detail
+    cut = graph_check(cfg, _two_cliques(100, 0.0))  # type: ignore[arg-type]
+    assert cut.status == "fail" and "DISCONNECTED" in cut.detail
+    ok = graph_check(cfg, _two_cliques(100, 1.0))  # type: ignore[arg-type]
+    assert ok.status == "pass"

@@ -187,12 +187,26 @@ def _mode_evidence(checks: list[Check], kind: str, est: Any, c2: Check) -> list[
         hurwitz = hurwitz and est.alpha > 0
     for c in checks:
         if c.id.endswith("modes_lyapunov") and c.status == "pass" and hurwitz:
+            from fractions import Fraction
+
+            from ..rigorous.exact import decimal_fraction
+
             c = replace(
                 c,
                 evidence=c2.evidence,
                 detail=c.detail + "; proved for every lambda > 0 (closed-form Hurwitz test) "
                 "given the proved lambda2 bound",
             )
+            c.data["certificate"] = {
+                "kind": "estimator_modes",
+                "claim": "every error mode lambda >= lam2_lower of the estimator is Hurwitz",
+                "data": {
+                    "estimator": kind,
+                    "alpha": str(decimal_fraction(est.alpha)),
+                    "gamma": str(decimal_fraction(est.gamma)),
+                    "lam2_lower": str(Fraction(float(c2.data["t"]))),
+                },
+            }
         elif c.id.endswith("modes_hinf") and c.status == "pass":
             c = replace(c, status="info", detail=c.detail + " (figures; not a verdict)")
         out.append(c)

@@ -493,6 +493,9 @@ def gain_condition_check(
         assert ex.eps is not None
         ev = weakest(["exact", lam2_evidence])
         data["certificate"] = psi_certificate(ex)
+        data["certificate"]["lam2_source"] = note or (
+            "spectral.lambda2 (the fixed graph's certified bound; see its own certificate)"
+        )
         margin = res.margin if res.margin is not None and res.margin > 0 else 0.0
         return replace(
             make_check(

@@ -23,6 +23,10 @@ trusted):
     an integer Laplacian and τ: :math:`\tau I - L \succ 0`.
 ``covariance``
     a waypoint's moments :math:`f^*`: its covariance is PSD (:math:`\succ 0` if ``strict``).
+``estimator_modes``
+    estimator kind, α, γ and a λ2 lower bound: every error mode :math:`\lambda \ge \lambda_2`
+    is Hurwitz by its closed form (:math:`-\lambda`, :math:`-(\gamma+\lambda)`, or trace
+    :math:`-2\alpha\kappa` and determinant :math:`\alpha^2\kappa`, :math:`\kappa = \lambda/(1+\lambda)`).
 ``lyapunov``
     :math:`P`, a positive diagonal :math:`D` and matrices :math:`A_k`, with
     :math:`\tilde A_k = D^{-1}A_kD`: :math:`P \succ 0` and
@@ -272,6 +276,27 @@ def verify(cert: dict[str, Any]) -> str:
             f"P > 0 and A_k^T P + P A_k < 0 for {len(mats)} matrices, and for every matrix "
             f"within {rho} (2-norm) of them"
         )
+    if kind == "estimator_modes":
+        est = d.get("estimator")
+        lam2 = _q(d.get("lam2_lower"), "data.lam2_lower")
+        if lam2 <= 0:
+            raise CertificateError(f"data.lam2_lower = {lam2}: must be > 0")
+        if est == "pi":
+            gam = _q(d.get("gamma"), "data.gamma")
+            if gam < 0:
+                raise CertificateError(f"data.gamma = {gam}: must be >= 0")
+            what = f"A = -(gamma + lambda) <= -{gam + lam2} < 0"
+        elif est == "dynamic":
+            what = f"A = -lambda <= -{lam2} < 0"
+        elif est == "ramp":
+            alpha = _q(d.get("alpha"), "data.alpha")
+            if alpha <= 0:
+                raise CertificateError(f"data.alpha = {alpha}: must be > 0")
+            k2 = lam2 / (1 + lam2)
+            what = f"trace -2 alpha kappa <= {-2 * alpha * k2} < 0, det alpha^2 kappa >= {alpha * alpha * k2} > 0"
+        else:
+            raise CertificateError(f"data.estimator: unknown estimator {est!r}")
+        return f"every error mode (lambda >= {lam2}) of estimator {est} is Hurwitz: {what}"
     raise CertificateError(f"kind: unknown certificate kind {kind!r}")
 
 

@@ -172,13 +172,21 @@ def graph_check(config: Config, L: Any) -> Check:
     connected = bool(graphs.is_connected(L))
     net = config.network
     what = net.topology + (f" (radius {net.radius:g})" if net.radius is not None else "")
+    # connectivity is decided on the edge set; a lambda2 of a connected graph below the
+    # tolerance (a near-cut, e.g. a bridge of weight 1e-12) is not "disconnected": inconclusive
+    ok = (lam2 > LAMBDA2_TOL or None) if connected else False
     return make(
         "graph.initial",
         "communication graph connected at t = 0 (lambda2 > 0)",
-        connected and lam2 > LAMBDA2_TOL,
+        ok,
         lam2,
         f"{what}: lambda2 = {lam2:.4g}"
-        + ("" if connected else ", graph DISCONNECTED: estimates cannot reach consensus"),
+        + ("" if connected else ", graph DISCONNECTED: estimates cannot reach consensus")
+        + (
+            f", connected (edge set) but lambda2 below {LAMBDA2_TOL:g}: consensus is that slow"
+            if ok is None
+            else ""
+        ),
     )
 
 
