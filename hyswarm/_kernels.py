@@ -9,6 +9,8 @@ exactly the pairs it sees alone.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -98,3 +100,23 @@ def min_distance_runs(p: Array, n: int, K: int) -> Array:
         r = P[k][j] - P[k]
         out[k] = float(np.min(np.hypot(r[:, 0], r[:, 1])))
     return out
+
+
+# --------------------------------------------------------------------------------- compiled RHS
+#
+# Law (16) and the estimators (17)/(13)/(14) as numba kernels over agent rows, with the
+# Laplacian in CSR form (diagonal included).  hyswarm.controller.control_law and
+# hyswarm.consensus are the reference formulas; tests/test_simulate.py checks the kernels
+# against them.  Compiled once per machine (``cache=True`` writes to __pycache__).
+
+_NUMBA: Any = None
+
+
+def _jit() -> Any:
+    """The compiled kernels (imported lazily: numba costs ~0.3 s to import)."""
+    global _NUMBA
+    if _NUMBA is None:
+        from . import _numba_kernels
+
+        _NUMBA = _numba_kernels
+    return _NUMBA

@@ -58,20 +58,39 @@ def _signed(ok: NDArray[np.bool_], marg: Array) -> Array:
 
 
 def full_selection(model: ClosedLoop, y: Array, hybrid: Hybrid) -> Selection:
-    """Shell test of every agent (pairs within each run only)."""
+    """Shell test of every agent (pairs within each run only).
+
+    Only agents that can have a candidate in the (enlarged) shell are evaluated: those
+    avoiding now, those within ``r_out`` of an obstacle (signed distance) and those with
+    another agent within ``r_out``.  Every other agent has no candidate with a negative
+    guard (``g >= d - r_out > 0``), so it is in N with no target, exactly what
+    :func:`~hyswarm.avoidance.select` gives it.
+    """
     shell = model.shell
     assert shell is not None
     p, v = y[:, 0:2], y[:, 2:4]
     av = model.avoidance
+    N = model.N
     pairs = (
         _kernels.near_pairs(p, None, shell.r_out, model.n, model.K)
         if av.agents_as_obstacles
-        else None
+        else np.zeros((0, 2), np.int64)
     )
+    near = (hybrid.mode != 0) | (hybrid.target >= 0)
+    if model.obstacles.k:
+        near |= model.obstacles.clearance(p) <= shell.r_out
+    if pairs.size:
+        near[pairs[:, 0]] = True
+    idx = np.flatnonzero(near)
+    if idx.size == 0:
+        nan = np.full(N, np.nan)
+        return Selection(np.zeros(N, np.int8), np.full(N, -1, np.int64), nan, nan.copy(),
+                         np.full(N, np.inf))  # fmt: skip
     c = candidates(p, v, radius=shell.r_out, alpha=shell.alpha_s, obstacles=model.obstacles,
                    agents_as_obstacles=av.agents_as_obstacles, pairs=pairs,
+                   agents=None if idx.size == N else idx,
                    alpha_held=shell.alpha_out, held_target=hybrid.target)  # fmt: skip
-    return select(c, model.N, shell, hybrid.mode, hybrid.target)
+    return select(c, N, shell, hybrid.mode, hybrid.target)
 
 
 def _pairs_for(model: ClosedLoop, y0: Array, y1: Array, agents: IntArray, h: float) -> IntArray:

@@ -32,10 +32,10 @@ Hybrid state (:class:`Hybrid`, frozen)
 
     * ``accel_hold`` (N, 2): a zero-order-held acceleration used *instead of*
       the law and avoidance forces (the sampled controller's last output);
-    * ``coupling``: the operator the estimator applies where the model applies
-      the Laplacian, ``coupling @ u`` with ``u`` (N, k); a stage with delayed or
-      lost neighbour messages passes ``u -> D u_i - A u_seen`` here (see
-      :meth:`Graph.coupling_with`).
+    * ``seen`` (N, w'): the neighbours' estimator values *as received* (delayed or
+      lost messages: the last value that arrived), used in every Laplacian product
+      of the estimator, ``(L u)_i = L_ii u_i + sum_{j != i} L_ij seen_j``; ``w' = 5``
+      (the estimates ``x``) for (17) and (13), ``10`` (``x, ẋ``) for (14).
 
 Graph providers (:class:`FixedGraph`, :class:`RadiusGraph`) build the block-diagonal
 graph of a batch and, for radius graphs, detect its changes incrementally
@@ -46,6 +46,7 @@ only when an edge changes.
 from __future__ import annotations
 
 import enum
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -55,6 +56,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from . import consensus, controller, moments
+from ._kernels import _jit
 from .avoidance import ObstacleSet, Selection, Shell, avoidance_acceleration
 from .errors import ConfigError
 
@@ -118,22 +120,6 @@ class Graph:
     def max_degree(self) -> float:
         return float(self.degree.max()) if self.degree.size else 0.0
 
-    def coupling_with(self, u_seen: Array) -> _Coupling:
-        """Operator ``u -> D u - A u_seen``: the Laplacian with neighbours' values as received."""
-        return _Coupling(self, np.asarray(u_seen, dtype=float))
-
-
-@dataclass(frozen=True)
-class _Coupling:
-    graph: Graph
-    seen: Array
-
-    def __matmul__(self, u: Array) -> Array:
-        g = self.graph
-        d = g.degree.reshape((-1,) + (1,) * (u.ndim - 1))
-        seen = self.seen[:, : u.shape[1]] if u.ndim == 2 else self.seen
-        return np.asarray(d * u - (d * seen - g.L @ seen))
-
 
 @dataclass(frozen=True)
 class Blend:
@@ -154,10 +140,11 @@ class Hybrid:
     graph: Graph
     blend: Blend | None = None
     accel_hold: Array | None = None
-    coupling: Any = None
+    seen: Array | None = None
 
-    @property
+    @functools.cached_property
     def active(self) -> IntArray:
+        """Agents with an avoidance target (computed once per hybrid value)."""
         return np.flatnonzero(self.target >= 0)
 
     def with_selection(self, mode: NDArray[np.int8], target: IntArray) -> Hybrid:
@@ -179,6 +166,10 @@ class RadiusGraph:
     """The communication-radius graph ``|p_i - p_j| <= radius`` within each run."""
 
     radius: float
+
+
+_NO_DELTA = np.zeros((0, 5, 5))
+_KIND = {"pi": 0, "dynamic": 1, "ramp": 2}
 
 
 def _tile(arrs: Sequence[Array]) -> Array:
@@ -216,6 +207,7 @@ class ClosedLoop:
     """(N, 5) initial w of (17)."""
     run_of: IntArray = field(repr=False)
     _same_reference: bool = field(repr=False, default=True)
+    _memo: dict[Any, Array] = field(repr=False, default_factory=dict, compare=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -264,6 +256,11 @@ class ClosedLoop:
             run_of=run_of,
             _same_reference=same,
         )  # fmt: skip
+
+    @functools.cached_property
+    def _constant(self) -> tuple[tuple[tuple[float, float], Array], ...]:
+        ref = self.references[0]
+        return tuple(((a, b), np.asarray(ref.f_star(a))) for a, b in ref.constant_intervals())
 
     @property
     def N(self) -> int:
@@ -326,11 +323,57 @@ class ClosedLoop:
 
     # ------------------------------------------------------------------ reference
     def f_star_runs(self, t: Any) -> Array:
-        """f*(t) of every run, (K, 5); ``t`` scalar or (K,)."""
+        """f*(t) of every run, (K, 5); ``t`` scalar or (K,) (:meth:`Reference.f_star`).
+
+        Memoised on the last few times (:meth:`prefetch` fills the memo with a step's three
+        stage times in one vectorised call); the memo only caches a pure function.
+        """
+        key = self._key(t)
+        hit = self._memo.get(key)
+        if hit is not None:
+            return hit
         tt = np.broadcast_to(np.asarray(t, dtype=float), (self.K,))
+        out = self._f_star_times(tt[None])[0]
+        self._remember(key, out)
+        return out
+
+    def _key(self, t: Any) -> Any:
+        if self.K == 1:
+            return float(t) if np.ndim(t) == 0 else float(np.asarray(t).reshape(-1)[0])
+        return np.broadcast_to(np.asarray(t, dtype=float), (self.K,)).tobytes()
+
+    def _f_star_times(self, tt: Array) -> Array:
+        """f* at times ``tt`` (m, K) of every run, (m, K, 5).
+
+        Inside one constant-f* interval the value is the interval's (the reference's linear
+        interpolation between equal waypoints returns them exactly).
+        """
         if self._same_reference:
+            lo, hi = float(np.min(tt)), float(np.max(tt))
+            for (a, b), val in self._constant:
+                if a <= lo and hi <= b:
+                    return np.broadcast_to(val, tt.shape + (5,))
             return np.asarray(self.references[0].f_star(tt))
-        return np.stack([np.asarray(r.f_star(tt[k])) for k, r in enumerate(self.references)])
+        return np.stack([np.asarray(r.f_star(tt[:, k])) for k, r in enumerate(self.references)],
+                        axis=1)  # fmt: skip
+
+    def _remember(self, key: Any, value: Array) -> None:
+        memo = self._memo
+        if len(memo) >= 12:
+            memo.pop(next(iter(memo)))
+        value.setflags(write=False)
+        memo[key] = value
+
+    def prefetch(self, t: Any, h: Any) -> None:
+        """Evaluate f* at a step's stage times ``t, t + h/2, t + h`` at once (into the memo)."""
+        tt = np.broadcast_to(np.asarray(t, dtype=float), (self.K,))
+        hh = np.broadcast_to(np.asarray(h, dtype=float), (self.K,))
+        times = np.stack([tt, tt + 0.5 * hh, tt + hh])
+        vals = self._f_star_times(times)
+        for m in range(3):
+            key = self._key(times[m])
+            if key not in self._memo:
+                self._remember(key, np.ascontiguousarray(vals[m]))
 
     def f_star(self, t: Any) -> Array:
         """Each agent's reference f*(t) of its run, (N, 5)."""
@@ -338,54 +381,76 @@ class ClosedLoop:
         return fs[self.run_of] if self.K > 1 else np.broadcast_to(fs[0], (self.N, 5))
 
     # ------------------------------------------------------------------ dynamics
-    def accel(self, t: Any, y: Array, hybrid: Hybrid, jac: Array | None = None) -> Array:
-        """Acceleration of every agent: law (16) plus the avoidance forces of (21)."""
-        if hybrid.accel_hold is not None:
-            return np.array(hybrid.accel_hold, dtype=float)
-        p, v = y[:, 0:2], y[:, 2:4]
-        J = moments.dphi(p) if jac is None else jac
-        G = self.Gamma[0] if self.K == 1 else self.Gamma_agent
-        a = controller.control_law(p, v, self.estimates(y), self.f_star(t), self.B, G, self.Delta,
-                                   jac=J)  # fmt: skip
+    def _avoidance(self, y: Array, hybrid: Hybrid, a: Array) -> None:
+        """Add the avoidance forces of (21) (and a scheduled blend) to ``a`` in place."""
         act = hybrid.active
+        bl = hybrid.blend
+        if not act.size and bl is None:
+            return
+        p, v = y[:, 0:2], y[:, 2:4]
         av = self.avoidance
+        kw = {"k_gyro": av.k_gyro, "k_brake": av.k_brake}
         if act.size:
             a += avoidance_acceleration(p, v, hybrid.mode, hybrid.target, self.obstacles,
-                                        k_gyro=av.k_gyro, k_brake=av.k_brake, active=act)  # fmt: skip
-        bl = hybrid.blend
+                                        active=act, **kw)  # fmt: skip
         if bl is not None and bl.agents.size:
             mode = hybrid.mode.copy()
             target = hybrid.target.copy()
             mode[bl.agents], target[bl.agents] = bl.mode, bl.target
-            kw = {"k_gyro": av.k_gyro, "k_brake": av.k_brake}
             old = avoidance_acceleration(p, v, hybrid.mode, hybrid.target, self.obstacles,
                                          active=bl.agents[hybrid.target[bl.agents] >= 0], **kw)  # fmt: skip
             new = avoidance_acceleration(p, v, mode, target, self.obstacles,
                                          active=bl.agents[bl.target >= 0], **kw)  # fmt: skip
             a[bl.agents] += bl.theta[:, None] * (new[bl.agents] - old[bl.agents])
+
+    def _law(self, t: Any, y: Array) -> tuple[Array, Array]:
+        """Estimates (N, 5) and the law-(16) accelerations (N, 2) (compiled kernel)."""
+        N = y.shape[0]
+        x = np.empty((N, 5))
+        a = np.empty((N, 2))
+        fs = self.f_star_runs(t)
+        if self.K > 1:
+            fs = fs[self.run_of]
+        G = self.Gamma if self.K == 1 else self.Gamma_agent
+        D = self.Delta if self.Delta is not None else _NO_DELTA
+        _jit().law(y, fs, self.B, G, D, _KIND[self.kind.value], x, a)
+        return x, a
+
+    def accel(self, t: Any, y: Array, hybrid: Hybrid) -> Array:
+        """Acceleration of every agent: law (16) plus the avoidance forces of (21)."""
+        if hybrid.accel_hold is not None:
+            return np.array(hybrid.accel_hold, dtype=float)
+        _, a = self._law(t, y)
+        self._avoidance(y, hybrid, a)
         return a
 
     def rhs(self, t: Any, y: Array, hybrid: Hybrid) -> Array:
-        """``dy/dt`` with ``hybrid`` held (see the module docstring for the estimators)."""
-        p, v = y[:, 0:2], y[:, 2:4]
-        jac = moments.dphi(p)
-        a = self.accel(t, y, hybrid, jac)
-        Lop = hybrid.graph.L if hybrid.coupling is None else hybrid.coupling
+        """``dy/dt`` with ``hybrid`` held (see the module docstring for the estimators).
+
+        Law (16) and the estimator run as compiled kernels (:mod:`hyswarm._numba_kernels`;
+        :func:`hyswarm.controller.control_law` and :mod:`hyswarm.consensus` are the
+        reference formulas they are tested against); the avoidance forces are added in numpy
+        for the avoiding agents only; (14)'s ``(I + L) ẍ = b`` is solved with the graph's LU.
+        """
+        x, a = self._law(t, y)
+        if hybrid.accel_hold is not None:
+            a = np.array(hybrid.accel_hold, dtype=float)
+        else:
+            self._avoidance(y, hybrid, a)
         out = np.empty_like(y)
-        out[:, 0:2] = v
+        out[:, 0:2] = y[:, 2:4]
         out[:, 2:4] = a
-        if self.kind is EstimatorKind.PI:  # (17): w' = -gamma w - L x
-            w = y[:, 4:9]
-            out[:, 4:9] = consensus.pi_rhs(w, Lop, self.estimates(y) - w, gamma=self.gamma)
-        elif self.kind is EstimatorKind.DYNAMIC:  # (13): x' = -L x + Dphi(p) v
-            out[:, 4:9] = consensus.dynamic_rhs(y[:, 4:9], Lop, np.einsum("nkj,nj->nk", jac, v))
-        else:  # (14): (I + L) x'' = -2 alpha L x' - alpha^2 L x + z''
-            x, xd = y[:, 4:9], y[:, 9:14]
-            zdd = np.einsum("nkj,nj->nk", jac, a) + moments.hessian_terms(v)
-            b = consensus.ramp_rhs_b(x, xd, Lop, zdd, alpha=self.alpha)
+        L = hybrid.graph.L
+        kind = _KIND[self.kind.value]
+        if hybrid.seen is not None:
+            seen = hybrid.seen
+        else:
+            seen = y[:, 4:14] if self.kind is EstimatorKind.RAMP else x
+        _jit().estimator(y, x, a, seen, L.indptr, L.indices, L.data, self.gamma, self.alpha,
+                         kind, out)  # fmt: skip
+        if self.kind is EstimatorKind.RAMP:
             assert hybrid.graph.ramp is not None
-            out[:, 4:9] = xd
-            out[:, 9:14] = hybrid.graph.ramp.solve_factored(b)
+            out[:, 9:14] = hybrid.graph.ramp.solve_factored(out[:, 9:14])
         return out
 
     def stage_rhs(self, t: Any, y: Array, hybrid: Hybrid) -> Array:

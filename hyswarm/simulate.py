@@ -104,7 +104,6 @@ from .errors import ConfigError
 from .events import locate_batch, locate_exact, scheduled_step
 from .hybrid import Event, cause_of, chattering
 from .model import ClosedLoop, FixedGraph, Hybrid
-from .safety import assess_trace
 from .solver import hermite, illinois, rk4_stable_step, rk4_step
 from .trace import PsiAnalysis, RunInfo, RunStatus, Trace, psi_rise, psi_tolerance, trace_checks
 from .verdict import Result
@@ -355,6 +354,8 @@ def _stop_nonfinite(y1: Array, y: Array, t: Array, hs: Array, live: NDArray[np.b
                     n: int) -> Array:  # fmt: skip
     """Stop the runs whose new state is not finite (in place: ``y1`` rows back to ``y``)."""
     K = live.size
+    if float(np.abs(y1).max()) <= DIVERGED:  # nan fails the comparison too
+        return y1
     with np.errstate(invalid="ignore"):
         fine = np.abs(y1) <= DIVERGED  # False for nan and inf too
     fin = fine.reshape(K, -1).all(axis=1)
@@ -428,6 +429,7 @@ def _integrate(
         while not done.all():
             live = ~done
             hs = np.where(live, np.minimum(h, t_end - t), 0.0)
+            model.prefetch(t, hs)
             k1 = model.rhs(t, y, hyb)
             y1 = rk4_step(rhs, t, y, hs, k1=k1, stages=(hyb,) * 4, rows=run)
             nfev += 4
@@ -711,8 +713,7 @@ def simulate_batch(
     traces = _run_batch(cfgs, P0, V0, np.full(K, te), s, h)
     traces = [replace(tr, analysis=_analysis(tr, c, c.reference.constant_intervals(te)))
               for tr, c in zip(traces, cfgs, strict=True)]  # fmt: skip
-    # distances between samples (hyswarm.safety)
-    traces = [replace(tr, safety=assess_trace(tr, c)) for tr, c in zip(traces, cfgs, strict=True)]
+
     if s.check_halving:
         traces = _halving(traces, cfgs, P0.reshape(K, -1, 2), V0.reshape(K, -1, 2), s)
     return traces

@@ -680,3 +680,46 @@ def load_paper():
     from hyswarm.config import load_config
 
     return load_config("sims/paper_fig4_7_certified.toml")
+
+
+@pytest.mark.parametrize("kind", ["pi", "dynamic", "ramp"])
+def test_compiled_estimators_match_hyswarm_consensus(kind):
+    """The kernels of (17), (13), (14) against the reference formulas of hyswarm.consensus."""
+    from hyswarm import consensus
+    from hyswarm.model import ClosedLoop
+
+    rng = np.random.default_rng(31)
+    n = 6
+    est = {"kind": kind, "pi": {"gamma": 0.4}, "ramp": {"alpha": 0.7}}.get(kind, {}) | {"kind": kind}
+    if kind == "pi":
+        est["w0"] = rng.normal(size=(n, 5)).tolist()
+    cfg = config_from_dict(_raw(n, rng.uniform(-2, 2, (n, 2)).tolist(), rng.normal(size=(n, 2)).tolist(),
+                                topology="cycle", estimator=est))  # fmt: skip
+    m = ClosedLoop.from_configs([cfg])
+    y = m.initial_state(cfg.swarm.p0, cfg.swarm.v0)
+    y[:, 4:] += rng.normal(scale=0.3, size=y[:, 4:].shape)
+    h = m.initial_hybrid(y)
+    d = m.rhs(0.7, y, h)
+    L = graphs.laplacian(cfg.network.edges, n=n)
+    p, v = y[:, 0:2], y[:, 2:4]
+    x = m.estimates(y)
+    a = controller.control_law(p, v, x, cfg.reference.f_star(0.7), cfg.gains.B, cfg.gains.Gamma)
+    np.testing.assert_allclose(d[:, 2:4], a, rtol=1e-13, atol=1e-13)
+    if kind == "pi":
+        want = consensus.pi_rhs(y[:, 4:9], L, moments.phi(p), gamma=0.4)
+        np.testing.assert_allclose(d[:, 4:9], want, rtol=1e-13, atol=1e-13)
+    elif kind == "dynamic":
+        want = consensus.dynamic_rhs(y[:, 4:9], L, np.einsum("nkj,nj->nk", moments.dphi(p), v))
+        np.testing.assert_allclose(d[:, 4:9], want, rtol=1e-13, atol=1e-13)
+    else:
+        zdd = moments.phi_ddot(p, v, a)
+        want = consensus.ramp_accel(y[:, 4:9], y[:, 9:14], L, zdd, alpha=0.7)
+        np.testing.assert_allclose(d[:, 4:9], y[:, 9:14], rtol=0, atol=0)
+        np.testing.assert_allclose(d[:, 9:14], want, rtol=1e-12, atol=1e-12)
+    # delayed neighbour values (deployment's history buffer) enter only the coupling terms
+    import dataclasses
+
+    seen = (y[:, 4:14] if kind == "ramp" else x) + 0.5
+    d2 = m.rhs(0.7, y, dataclasses.replace(h, seen=seen))
+    np.testing.assert_array_equal(d2[:, 0:4], d[:, 0:4])
+    assert not np.allclose(d2[:, 4:], d[:, 4:])
