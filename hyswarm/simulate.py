@@ -104,6 +104,7 @@ from .errors import ConfigError
 from .events import locate_batch, locate_exact, scheduled_step
 from .hybrid import Event, cause_of, chattering
 from .model import ClosedLoop, FixedGraph, Hybrid
+from .safety import assess_trace
 from .solver import hermite, illinois, rk4_stable_step, rk4_step
 from .trace import PsiAnalysis, RunInfo, RunStatus, Trace, psi_rise, psi_tolerance, trace_checks
 from .verdict import Result
@@ -173,6 +174,10 @@ class Settings:
     stiffness : {"auto", "refuse"}
         A requested step above the predicted stable step is reduced (``auto``)
         or refused with a ConfigError naming the largest stable ``sim.max_step``.
+    assess_safety : bool
+        Store :func:`hyswarm.safety.assess_trace` (minimum distances between samples, on
+        every step's interpolant) in ``Trace.safety`` so that the summary reports them;
+        ``False`` leaves it to :func:`trace_checks`, which computes it when needed.
     """
 
     t_end: float | None = None
@@ -185,6 +190,7 @@ class Settings:
     lambda2_max_n: int = 2000
     event_location: str = "auto"
     stiffness: str = "auto"
+    assess_safety: bool = True
 
     def checked(self) -> Settings:
         """``self`` after validating every field (ConfigError naming it)."""
@@ -713,7 +719,8 @@ def simulate_batch(
     traces = _run_batch(cfgs, P0, V0, np.full(K, te), s, h)
     traces = [replace(tr, analysis=_analysis(tr, c, c.reference.constant_intervals(te)))
               for tr, c in zip(traces, cfgs, strict=True)]  # fmt: skip
-
+    if s.assess_safety:  # distances between samples (hyswarm.safety)
+        traces = [replace(tr, safety=assess_trace(tr, c)) for tr, c in zip(traces, cfgs, strict=True)]
     if s.check_halving:
         traces = _halving(traces, cfgs, P0.reshape(K, -1, 2), V0.reshape(K, -1, 2), s)
     return traces
