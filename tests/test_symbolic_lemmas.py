@@ -12,6 +12,7 @@ def test_every_laplacian_lemma_is_derived() -> None:
     lem = lemmas.laplacian_lemmas()
     assert set(lem) == {
         "laplacian.sums",
+        "laplacian.row",
         "laplacian.quadratic_form",
         "laplacian.courant_fischer",
         "laplacian.disagreement",

@@ -128,6 +128,25 @@ def _column_sum(*, symmetric: bool = True) -> Lemma:
     )
 
 
+def _row_form() -> Lemma:
+    """(L y)_i = sum_j a_ij (y_i - y_j): the neighbour-difference form of every row, every n."""
+    import sympy as sp
+
+    S = _syms()
+    n, i, j, m = S["n"], S["i"], S["j"], S["m"]
+    y = sp.Function("y", real=True)
+    row = sp.Sum(S["lap"](i, j) * y(j), (j, 1, n)).doit()
+    row = sp.refine(row, sp.Q.ge(i, 1) & sp.Q.le(i, n))
+    rem = _sum_terms_zero(_rename_dummies(row - sp.Sum(S["a"](i, j) * (y(i) - y(j)), (j, 1, n)), m))
+    return Lemma(
+        "laplacian.row",
+        "(L y)_i = sum_j a_ij (y_i - y_j) for every n (the per-agent neighbour sum)",
+        rem == 0,
+        (f"sum_j L_ij y_j = {row}", f"minus sum_j a_ij (y_i - y_j): {rem}"),
+        {"row": r"(Ly)_i=\sum_ja_{ij}(y_i-y_j)"},
+    )
+
+
 def _quadratic_form() -> Lemma:
     import sympy as sp
 
@@ -256,7 +275,7 @@ def _disagreement() -> Lemma:
 @functools.cache
 def laplacian_lemmas() -> dict[str, Lemma]:
     """The Laplacian lemmas (derived once per process)."""
-    out = [_column_sum(), _quadratic_form(), _courant_fischer(), _disagreement()]
+    out = [_column_sum(), _row_form(), _quadratic_form(), _courant_fischer(), _disagreement()]
     return {lem.name: lem for lem in out}
 
 

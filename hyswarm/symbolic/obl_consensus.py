@@ -255,16 +255,35 @@ def _eq14_derivation() -> Outcome:
     # mean mode: 1^T (I+L) xdd = 1^T zdd  => (x - z) mean is affine in t
     mean_res = sp.expand(sum(network) - sum(d2) + sum(Zv.diff(t, 2)))
     ok = ok and mean_res == 0
+    # every n: the s-domain identity with L an n x n MatrixSymbol, and the row form of L
+    from .lemmas import laplacian_lemmas
+
+    nn = sp.Symbol("n", integer=True, positive=True)
+    Lm, Id = sp.MatrixSymbol("L", nn, nn), sp.Identity(nn)
+    G_ = s**2 / (s + alpha) ** 2
+    gen = sp.simplify(
+        sp.expand((s + alpha) ** 2 * (G_ * Id + Lm) - (s**2 * Id + (s + alpha) ** 2 * Lm))
+    )
+    lem = laplacian_lemmas()
+    ok = ok and gen.doit() == sp.ZeroMatrix(nn, nn)
+    ok = ok and lem["laplacian.row"].ok and lem["laplacian.sums"].ok
     return Outcome(
         "proved" if ok else "unknown",
         None,
-        "Multiplying (G I + L)X = G Z by (s+alpha)^2 gives (s^2 I + (s+alpha)^2 L)X = s^2 Z, i.e. "
-        "(I+L) xdd = -2 alpha L xd - alpha^2 L x + zdd; row i is (14) with |N_i| = deg(i) (sympy, "
-        "generic weighted 3-node graph; for weighted graphs |N_i| is the weighted degree). (14) is "
+        "Multiplying (G I + L)X = G Z by (s+alpha)^2 gives (s^2 I + (s+alpha)^2 L)X = s^2 Z (sympy, "
+        "L an n x n MatrixSymbol, every n), i.e. (I+L) xdd = -2 alpha L xd - alpha^2 L x + zdd; "
+        "(L y)_i = sum_j a_ij (y_i - y_j) for every n, so row i is (14) with |N_i| = deg(i) (also "
+        "expanded on a generic weighted 3-node graph; for weighted graphs |N_i| is the weighted "
+        "degree); 1^T L = 0 makes the rows sum to sum(xdd) = sum(zdd). (14) is "
         "implicit in xdd (neighbours' xdd), and the transfer function assumes zero initial "
         "conditions: summing the rows, sum(xdd) = sum(zdd), so the mean error is affine in t.",
-        {"latex": {"network_form": r"(I+L)\ddot x = -2\alpha L\dot x - \alpha^2 L x + \ddot z"}},
-    )
+        {
+            "lemmas": ["laplacian.row", "laplacian.sums"],
+            "steps": [f"(s+alpha)^2 (G I + L) - (s^2 I + (s+alpha)^2 L) = {gen.doit()}",
+                      *lem["laplacian.row"].steps],
+            "latex": {"network_form": r"(I+L)\ddot x = -2\alpha L\dot x - \alpha^2 L x + \ddot z"},
+        },
+    )  # fmt: skip
 
 
 def _eq14_input() -> Outcome:
