@@ -240,6 +240,10 @@ def test_nonfinite_run_gets_the_largest_stable_step() -> None:
     h = RK4_REAL_STABILITY / 1354.0  # B + Delta on the first moments: 4 + 1350
     assert a.settings["sim.max_step"] <= STEP_SAFETY * h and a.settings["sim.max_step"] > 0.4 * h
     assert "t = 0.076" in a.problem
+    # the simulator's own prediction (sim.step) is used when it is the smaller bound
+    step = {"sim.step": _chk("sim.step", "info", stable_step=1e-4)}
+    c2 = advise(c, AdviceContext(gains=g, checks=step))
+    assert c2.settings["sim.max_step"] == 5e-5 and "<= 0.0001 s" in c2.problem
     # a step already inside the bound: the stiffness is elsewhere, quarter the step
     b = advise(c, AdviceContext(gains=_gains(max_step=0.001)))
     assert b.settings == {"sim.max_step": 0.0002}

@@ -212,8 +212,13 @@ def _positions(ctx: AdviceContext) -> np.ndarray:
 
 
 def _step_for(delta: Any, ctx: AdviceContext) -> tuple[float, float]:
-    """(RK4 bound of the damping term at ``delta``, suggested max_step)."""
+    """(largest stable RK4 step with ``delta``, suggested max_step): the damping term's bound
+    and, when the result has one, the simulator's own prediction (``sim.step``)."""
     h = rk4_stable_step(_largest_B(ctx.gains), delta, _positions(ctx))
+    sim = _data(ctx.checks.get("sim.step") or {})
+    hs = sim.get("stable_step")
+    if isinstance(hs, int | float) and not isinstance(hs, bool) and 0 < hs < h:
+        h = float(hs)
     return h, nice_floor(STEP_SAFETY * h) if math.isfinite(h) else math.inf
 
 
@@ -227,8 +232,8 @@ def _delta_settings(ctx: AdviceContext, threshold: np.ndarray) -> tuple[dict[str
         if math.isfinite(h) and float(cur) > STEP_SAFETY * h:
             settings["sim.max_step"] = step
             note = (
-                f" (this Δ makes the damping of law (16) stiff: RK4 is stable only for "
-                f"max_step <= {_f(h, 's')} over the positions of this run)"
+                f" (with that Δ the damping of law (16) is stiff: RK4 is stable only for "
+                f"max_step <= {_f(h, 's')} at the positions of this run)"
             )
     return settings, note
 
@@ -457,8 +462,8 @@ def _finite(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, str]:
     h, step = _step_for(delta, ctx)
     if math.isfinite(h) and float(cur) > STEP_SAFETY * h:
         return (
-            problem[:-1] + f"; RK4 on the damping of law (16) is stable only for max_step <= "
-            f"{_f(h, 's')} here (max_step = {_f(cur, 's')}).",
+            problem[:-1] + f"; RK4 is stable only for max_step <= {_f(h, 's')} here (the "
+            f"damping of law (16) and the simulator's stiffness bound; max_step = {_f(cur, 's')}).",
             {"sim.max_step": step},
             "",
         )

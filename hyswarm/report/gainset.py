@@ -24,6 +24,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import solver
+from ..solver import RK4_REAL_STABILITY
+
 __all__ = [
     "RK4_REAL_STABILITY",
     "compact",
@@ -34,8 +37,6 @@ __all__ = [
     "rk4_stable_step",
 ]
 
-RK4_REAL_STABILITY = 2.785293563405282
-"""Where the real axis leaves classical RK4's stability region: ``|R(-x)| = 1`` at this ``x``."""
 
 _GROUP_RTOL = 1e-12
 """Two agents' gains are grouped when equal up to this fraction of the gain's size."""
@@ -172,6 +173,10 @@ def damping_spectral_radius(B: Any, Delta: Any, positions: ArrayLike) -> float:
 
 
 def rk4_stable_step(B: Any, Delta: Any, positions: ArrayLike) -> float:
-    """Largest RK4 step stable on the damping of law (16) at ``positions`` (module docstring)."""
-    rho = damping_spectral_radius(B, Delta, positions)
-    return math.inf if rho <= 0 else RK4_REAL_STABILITY / rho
+    """Largest RK4 step stable on the damping of law (16) at ``positions`` (module docstring).
+
+    The simulator's own prediction (:meth:`hyswarm.model.ClosedLoop.fastest_linear_rate`,
+    the ``sim.step`` check) bounds the consensus and ``|B_i|`` rates but not the
+    position-dependent Δ term; this adds it, with the same :func:`hyswarm.solver.rk4_stable_step`.
+    """
+    return float(solver.rk4_stable_step(damping_spectral_radius(B, Delta, positions)))
