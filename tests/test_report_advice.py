@@ -276,6 +276,25 @@ def test_final_target_rule() -> None:
     assert a.settings == {"sim.t_end": 32.0}  # 21 + max(10, 10.5) = 31.5, rounded up
     b = advise(_chk("sim.target", detail="centre 1.2 m off"), AdviceContext(gains=_gains()))
     assert b.settings == {"sim.t_end": 45.0} and "centre 1.2 m off" in b.problem
+    # hyswarm.target's data: the component that misses gets 4x its Gamma weight
+    tol = {"center_m": 0.1, "axes_rtol": 0.05, "theta_rad": 0.05}
+    shape = _chk("sim.target-reached", errors={"center_m": 0.03, "a1_rel": 0.0005, "a2_rel": 0.442,
+                                               "theta_rad": None}, tolerances=tol)  # fmt: skip
+    a = advise(shape, AdviceContext(gains=_gains()))
+    assert a.settings == {"gains.Gamma": [40.0, 40.0, 0.2, 0.2, 0.2]} and "a2 44.2% off" in a.problem
+    centre = _chk("sim.target-reached", errors={"center_m": 0.5, "a1_rel": 0.0, "a2_rel": 0.0},
+                  tolerances=tol)  # fmt: skip
+    full = [[2.0, 1.0, 0, 0, 0], [1.0, 2.0, 0, 0, 0]] + [[0, 0, 1.0, 0, 0], [0, 0, 0, 1.0, 0],
+                                                         [0, 0, 0, 0, 1.0]]  # fmt: skip
+    c = advise(centre, AdviceContext(gains=_gains(Gamma=full)))
+    new = np.asarray(c.settings["gains.Gamma"])
+    np.testing.assert_allclose(new[:2, :2], 4.0 * np.asarray(full)[:2, :2])
+    np.testing.assert_allclose(new[2:, 2:], np.eye(3))
+    assert np.linalg.eigvalsh(new).min() > 0
+    # inside every tolerance: no Gamma change (falls back to the run length)
+    inside = _chk("sim.target-reached", errors={"center_m": 0.05, "a1_rel": 0.01, "a2_rel": 0.04},
+                  tolerances=tol)  # fmt: skip
+    assert "gains.Gamma" not in advise(inside, AdviceContext(gains=_gains())).settings
 
 
 def test_connectivity_rule() -> None:

@@ -475,6 +475,27 @@ def _finite(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, str]:
     )
 
 
+GAMMA_BOOST = 4.0
+"""Suggested factor on the Γ weights of the shape components that miss the target."""
+
+
+def _boost_gamma(gamma: Any, components: Sequence[int]) -> Any:
+    """``S Γ S`` with ``S = diag(s)``, ``s = √GAMMA_BOOST`` on ``components`` (stays PD)."""
+    g = np.asarray(gamma, dtype=float)
+    m = g * np.eye(5) if g.ndim == 0 else (np.diag(g) if g.ndim == 1 else g)
+    sc = np.ones(5)
+    sc[list(components)] = math.sqrt(GAMMA_BOOST)
+    out = compact(sc[:, None] * m * sc[None, :])
+    return out if not isinstance(out, list) else json_round(out)
+
+
+def json_round(v: Any) -> Any:
+    """Values to 4 significant digits (a gain an engineer would type)."""
+    if isinstance(v, list):
+        return [json_round(x) for x in v]
+    return float(f"{float(v):.4g}")
+
+
 def _final_target(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, str]:
     g = ctx.gains
     t_end = g.get("t_end")
@@ -484,6 +505,36 @@ def _final_target(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, 
             f"The run ends {_f(float(t_end) - float(last), 's')} after the reference stops, too "
             "soon to judge whether the formation is reached.",
             {"sim.t_end": round_up(float(last) + max(10.0, 0.5 * float(last)), 2)},
+            "",
+        )
+    d = _data(c)
+    err = d.get("errors") if isinstance(d.get("errors"), Mapping) else {}
+    tol = d.get("tolerances") if isinstance(d.get("tolerances"), Mapping) else {}
+    assert isinstance(err, Mapping) and isinstance(tol, Mapping)
+
+    def over(e: str, t: str) -> bool:
+        x, y = err.get(e), tol.get(t)
+        return isinstance(x, int | float) and isinstance(y, int | float) and x > y
+
+    comps: list[int] = []
+    missed: list[str] = []
+    if over("center_m", "center_m"):
+        comps += [0, 1]
+        missed.append(f"centre {_f(err['center_m'], 'm')} off (tolerance {_f(tol['center_m'], 'm')})")
+    for k in ("a1", "a2"):
+        if over(f"{k}_rel", "axes_rtol"):
+            missed.append(f"{k} {100 * float(err[f'{k}_rel']):.3g}% off")
+    if any(m.startswith(("a1", "a2")) for m in missed) or over("theta_rad", "theta_rad"):
+        comps += [2, 3, 4]
+        if over("theta_rad", "theta_rad"):
+            missed.append(f"θ {_f(err['theta_rad'], 'rad')} off")
+    gamma = g.get("Gamma")
+    if comps and gamma is not None:
+        which = "centre" if comps == [0, 1] else ("shape" if comps == [2, 3, 4] else "all")
+        return (
+            f"The swarm settles away from the target formation ({'; '.join(missed)}): the "
+            f"potential's {which} weights are too small for the gradient to pull it there.",
+            {"gains.Gamma": _boost_gamma(gamma, comps)},
             "",
         )
     settings = {}
