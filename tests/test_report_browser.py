@@ -203,3 +203,39 @@ def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> No
     assert all(n >= 0.9 * info["body"] for n in info["natural"]), info["natural"]
     assert info["external"] == 0
     assert png.startswith(b"\x89PNG") and len(png) > 50_000
+
+
+def test_make_reports_redraws_and_screenshots(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`python sims/make_reports.py --redraw` redraws from JSON and screenshots both reports."""
+    import importlib.util
+
+    from hyswarm._io import write_json
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("make_reports", root / "sims" / "make_reports.py")
+    assert spec is not None and spec.loader is not None
+    mr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mr)
+    cfg = config_from_dict(copy.deepcopy(RAW))
+    tr = simulate(cfg, check_halving=False)
+    meta = report_meta(cfg, Settings(), initial_laplacian(cfg))
+    tr.save(tmp_path / "t.trace.npz")
+    good = Result((Check("a", "fine", "pass", 1.0, "ok", {}, "exact"),), dict(meta))
+    bad = Result(tuple(trace_checks(tr, cfg)) + (Check("b", "bad", "fail", -1.0, "no"),),
+                 dict(meta))  # fmt: skip
+    for name, res in ((mr.SCREENSHOTS["report_failing"], bad),
+                      (mr.SCREENSHOTS["report_passing"], good)):  # fmt: skip
+        d = res.to_dict()
+        d["meta"]["trace"] = "t.trace.npz"
+        write_json(tmp_path / f"{name}.json", d)
+    monkeypatch.chdir(tmp_path)
+    assert mr.main(["--redraw", "--out", str(tmp_path), *mr.SCREENSHOTS.values()]) == 0
+    for stem, name in mr.SCREENSHOTS.items():
+        html = (tmp_path / f"{name}.html").read_text()
+        assert ('id="verdict">FAIL<' in html) == (stem == "report_failing")
+        png = (tmp_path / "screenshots" / f"{stem}.png").read_bytes()
+        assert png.startswith(b"\x89PNG") and len(png) > 20_000
+        width = int.from_bytes(png[16:20], "big")
+        assert width == mr.SHOT_SIZE[0]
