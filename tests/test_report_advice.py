@@ -342,3 +342,24 @@ def test_advise_all_orders_fail_then_inconclusive_and_skips_passes() -> None:
     checks = [_chk("a", "pass"), _chk("b", "inconclusive"), _chk("c", "fail"), _chk("d", "info")]
     assert [a.check_id for a in advise_all(checks)] == ["c", "b"]
     assert math.isfinite(round_up(1.0))
+
+
+def test_shell_guards_rule_gives_a_step_from_the_sweep() -> None:
+    c = _chk("sim.shell-guards", status="inconclusive", margin=None, count=6, sweep_m=0.0655)
+    a = advise(c, AdviceContext(gains=_gains()))
+    h = a.settings["sim.max_step"]
+    assert h * 0.0655 / 0.01 <= 0.25 * 0.05  # new sweep (speed x h) within a quarter radius
+    assert h > 0.4 * 0.01 * 0.25 * 0.05 / 0.0655 and "6 detection-shell" in a.problem
+    slow = advise(dict(c, data={"sweep_m": 1e-4}), AdviceContext(gains=_gains()))
+    assert slow.settings["sim.max_step"] == 0.005  # never more than half the current step
+
+
+def test_perturbed_rule_uses_the_nominal_checks_data() -> None:
+    tol = {"center_m": 0.1, "axes_rtol": 0.05, "theta_rad": 0.05}
+    nominal = _chk("sim.target-reached", errors={"center_m": 0.0, "a1_rel": 0.5, "a2_rel": 0.0},
+                   tolerances=tol)  # fmt: skip
+    runs = [{"seed": 0, "checks": [["sim.target-reached", "fail", -3.0, "not reached"]]}]
+    adv = advise_all([nominal, _chk("perturbed.batch", runs=runs)], AdviceContext(gains=_gains()))
+    assert adv[1].settings == adv[0].settings == {"gains.Gamma": [40.0, 40.0, 0.2, 0.2, 0.2]}
+    alone = advise(_chk("perturbed.batch", runs=runs), AdviceContext(gains=_gains()))
+    assert "gains.Gamma" not in alone.settings  # no data: only the run-length fallback

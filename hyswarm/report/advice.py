@@ -574,11 +574,41 @@ def _perturbed(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, str
         return f"From perturbed starts: {c.get('detail', '')}", {}, "see the perturbed runs"
     settings: dict[str, Any] = {}
     for cid, (_, sub) in failing.items():
+        main = ctx.checks.get(cid)  # the same check on the nominal run carries its data
+        if main is not None and main.get("status") == "fail" and _data(main):
+            sub = main
         rule = _rule_for(cid)
         if rule is not None and rule is not _perturbed:
             settings.update(rule(sub, ctx)[1])
     names = ", ".join(f"{cid} (seed {seed})" for cid, (seed, _) in failing.items())
     return f"From perturbed initial conditions these checks fail: {names}.", settings, ""
+
+
+SWEEP_FRACTION = 0.25
+"""Suggested ``max_step``: the distance an agent covers in one step at most this × the safety radius."""
+
+
+def _shell_guards(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, str]:
+    d = _data(c)
+    cur = ctx.gains.get("max_step")
+    av = ctx.gains.get("avoidance") or {}
+    sweep = d.get("sweep_m")
+    n = d.get("count")
+    problem = (
+        f"{n if isinstance(n, int) else 'Some'} detection-shell entries happen inside one "
+        "integration step without a mode switch: the run does not simulate the automaton "
+        "faithfully, so its pass/fail says little."
+    )
+    scale = float(av.get("safety_radius") or 0.0) or float(av.get("r_s") or 0.0)
+    if isinstance(sweep, int | float) and sweep > 0 and cur is not None and scale > 0:
+        h = float(cur) * SWEEP_FRACTION * scale / float(sweep)
+        return (
+            problem[:-1] + f" (an agent moves up to {_f(sweep, 'm')} per step, against a safety "
+            f"radius of {_f(scale, 'm')}).",
+            {"sim.max_step": nice_floor(min(h, 0.5 * float(cur)))},
+            "",
+        )
+    return problem, {"sim.max_step": nice_floor(float(cur) / 4)} if cur else {}, ""
 
 
 def _deploy_key(cid: str) -> str:
@@ -625,6 +655,7 @@ RULES: dict[str, Rule] = {
     "sim.collision": _collision,
     "sim.clearance": _clearance,
     "sim.finite": _finite,
+    "sim.shell-guards": _shell_guards,
     "sim.final-xi": _final_target,
     "sim.target": _final_target,
     "sim.connectivity": _connectivity,
