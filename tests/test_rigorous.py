@@ -133,3 +133,19 @@ def test_audit_delta0_decides_gamma_equals_one_plus_nu_exactly(
         "sim": {"t_end": 1.0, "max_step": 0.01},
     })  # fmt: skip
     assert relied_on(cfg, "eq19.delta0")[0] is relied
+
+
+@given(int_sym(), st.integers(-40, 40), st.integers(1, 7))
+def test_bareiss_inertia_matches_rational_elimination(a: np.ndarray, p: int, q: int) -> None:
+    from hyswarm.rigorous.exact import inertia_integer_scaled
+
+    got = inertia_integer_scaled(a.tolist(), p, q)
+    tau = Fraction(p, q)
+    want = inertia([[Fraction(int(a[i, j])) - (tau if i == j else 0) for j in range(len(a))]
+                    for i in range(len(a))])  # fmt: skip
+    if got is None:  # only when a leading principal minor is exactly zero
+        shifted = [[Fraction(int(a[i, j])) - (tau if i == j else 0) for j in range(len(a))]
+                   for i in range(len(a))]  # fmt: skip
+        assert any(inertia([r[:k] for r in shifted[:k]])[1] > 0 for k in range(1, len(a) + 1))
+    else:
+        assert got == want

@@ -113,7 +113,10 @@ def _live_basis(deltas: Array, m: Array, *, rtol: float = 1e-12) -> Array:
     Along a direction ``y`` with ``Δ_i y = 0`` for all i and ``M y = 0`` the quadratic form
     of :math:`Q_i` is identically zero whatever ``e`` is, so such directions cannot affect
     the sign; removing them keeps exact structural zeros (``Δ = 0`` with
-    ``Γ = (1+ν)I``) from being misread as a zero margin.
+    ``Γ = (1+ν)I``) from being misread as a zero margin.  The relative cut ``rtol`` can also
+    drop a *tiny but real* ``M`` (Γ = 2.0000000000001 I, ν = 1: issue 12.5), so this only
+    shapes the floating-point proposal of ε; the verdict is the exact re-check
+    (:func:`.rigorous_checks.psi_exact`) of the full, unreduced :math:`Q_i`.
     """
     stack = np.concatenate([*deltas, m], axis=0)
     u, sv, vt = np.linalg.svd(stack)

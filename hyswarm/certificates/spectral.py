@@ -597,7 +597,7 @@ def exact_lambda2_bound(L: Any, t: float) -> tuple[Any, bool] | None:
     docstring).  Returns ``(tau, proved)``, or ``None`` when ``L`` is not integer-valued or
     too large for exact arithmetic (``EXACT_INERTIA_MAX``).
     """
-    from ..rigorous.exact import inertia, rational_below
+    from ..rigorous.exact import inertia, inertia_integer_scaled, rational_below
 
     n = _dense(L).shape[0] if not sp.issparse(L) else L.shape[0]
     if n > EXACT_INERTIA_MAX or t <= 0:
@@ -608,8 +608,11 @@ def exact_lambda2_bound(L: Any, t: float) -> tuple[Any, bool] | None:
     tau = rational_below(t)
     if tau <= 0:
         return None
-    a = [[li[i][j] - (tau if i == j else 0) for j in range(n)] for i in range(n)]
-    neg, zero, _ = inertia(a)
+    fast = inertia_integer_scaled(li, tau.numerator, tau.denominator)
+    if fast is None:  # a zero leading minor: elimination with pivoting in rationals
+        a = [[li[i][j] - (tau if i == j else 0) for j in range(n)] for i in range(n)]
+        fast = inertia(a)
+    neg, zero, _ = fast
     return tau, bool(neg == 1 and zero == 0)
 
 
@@ -627,7 +630,7 @@ def exact_lambda_max_bound(L: Any, t: float) -> tuple[Any, bool] | None:
     (small integer Laplacians): :math:`\tau I - L \succ 0` by exact :math:`LDL^T`."""
     from fractions import Fraction
 
-    from ..rigorous.exact import ldl_psd
+    from ..rigorous.exact import inertia_integer_scaled, ldl_psd
 
     n = L.shape[0]
     if n > EXACT_INERTIA_MAX or t <= 0:
@@ -636,6 +639,11 @@ def exact_lambda_max_bound(L: Any, t: float) -> tuple[Any, bool] | None:
     if li is None:
         return None
     tau = -rational_below_neg(t)
+    # tau I - L > 0  <=>  inertia of (-L) - (-tau) I is (0, 0, n)
+    neg_l = [[-x for x in row] for row in li]
+    fast = inertia_integer_scaled(neg_l, -tau.numerator, tau.denominator)
+    if fast is not None:
+        return tau, fast == (0, 0, n)
     a = [[(tau if i == j else Fraction(0)) - li[i][j] for j in range(n)] for i in range(n)]
     return tau, ldl_psd(a).definite
 

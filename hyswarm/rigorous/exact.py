@@ -285,3 +285,40 @@ def inertia(a_in: Any) -> tuple[int, int, int]:
             for j in idx:
                 w[i][j] -= (ci[i] * cj[j] + cj[i] * ci[j]) / b
     return neg, zero, pos
+
+
+def inertia_integer_scaled(
+    a_int: Sequence[Sequence[int]], p: int, q: int
+) -> tuple[int, int, int] | None:
+    r"""Inertia of :math:`A - (p/q)I` for an integer matrix ``A`` by fraction-free elimination.
+
+    Works on the integer matrix :math:`qA - pI` (same inertia, :math:`q > 0`) with Bareiss'
+    algorithm: the pivots are the leading principal minors :math:`D_k` exactly, and when none
+    is zero Jacobi's rule gives the number of negative eigenvalues as the number of sign
+    changes in :math:`1, D_1, \dots, D_n` (no zero eigenvalue since :math:`D_n \ne 0`).
+    Returns ``None`` when some :math:`D_k = 0` (the caller falls back to :func:`inertia`).
+    Python integers only: much faster than :class:`~fractions.Fraction` elimination.
+    """
+    if q <= 0:
+        raise ValueError("q must be > 0")
+    n = len(a_int)
+    m = [[q * int(a_int[i][j]) - (p if i == j else 0) for j in range(n)] for i in range(n)]
+    prev = 1
+    neg = 0
+    sign_prev = 1
+    for k in range(n):
+        piv = m[k][k]
+        if piv == 0:
+            return None
+        s = 1 if piv > 0 else -1
+        if s != sign_prev:
+            neg += 1
+        sign_prev = s
+        rk = m[k]
+        for i in range(k + 1, n):
+            ri = m[i]
+            aik = ri[k]
+            for j in range(k + 1, n):
+                ri[j] = (piv * ri[j] - aik * rk[j]) // prev
+        prev = piv
+    return neg, 0, n - neg
