@@ -45,7 +45,7 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
-from .exact import decimal_fraction, fraction, inertia, ldl_psd
+from .exact import decimal_fraction, fraction, inertia, inertia_integer_scaled, ldl_psd
 
 __all__ = [
     "FORMAT",
@@ -239,8 +239,14 @@ def verify(cert: dict[str, Any]) -> str:
             ):
                 raise CertificateError(f"data.L: row {i} is not that of a Laplacian")
         tau = _q(d.get("tau"), "data.tau")
+        integer = all(x.denominator == 1 for row in lap for x in row)
         if kind == "lambda2":
-            neg, zero, _ = inertia(_shifted(lap, tau, 1))
+            got = (
+                inertia_integer_scaled([[int(x) for x in r] for r in lap], tau.numerator,
+                                       tau.denominator)
+                if integer else None
+            )  # fmt: skip
+            neg, zero, _ = got if got is not None else inertia(_shifted(lap, tau, 1))
             if (neg, zero) != (1, 0):
                 raise CertificateError(
                     f"data: inertia of L - tau I has {neg} negative and {zero} zero "
