@@ -62,7 +62,7 @@ OUTPUT_OPTIONS: dict[str, tuple[str, str]] = {
 # subcommand-specific outputs (``db`` is an input of ``replay``, an output of ``campaign``)
 _COMMAND_OUTPUTS: dict[str, dict[str, tuple[str, str]]] = {"campaign": {"db": ("--db", "file")}}
 # destinations that name input files, which no output may overwrite
-_INPUTS = ("config", "result", "db", "configs", "a", "b", "file", "certificate")
+_INPUTS = ("config", "result", "db", "configs", "a", "b", "file", "files", "certificate")
 
 
 class _Parser(argparse.ArgumentParser):

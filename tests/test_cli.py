@@ -125,6 +125,9 @@ def _no_work(monkeypatch: pytest.MonkeyPatch) -> list[str]:
         (["report", "/proc/r.json"], "--html"),  # the default output RESULT.html
         (["campaign", "{cfg}", "--trials", "2", "--db", "/proc/c.sqlite"], "--db"),
         (["replay", "{tmp}/c.sqlite", "1", "--report", "/proc/x.html"], "--report"),
+        (["validate", "{cfg}", "--certificates", "{cfg}"], "--certificates"),  # dir is a file
+        (["compare", "{cfg}", "{cfg}", "--json", "{cfg}"], "--json"),
+        (["replay", "{tmp}/r.json", "1", "--toml", "{tmp}/r.json"], "--toml"),
     ],
     ids=lambda a: " ".join(a) if isinstance(a, list) else a,
 )
