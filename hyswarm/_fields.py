@@ -89,7 +89,9 @@ def check_limit(magnitude: float, path: str) -> None:
     lim = _schema.limit(path)
     if lim is not None and magnitude > lim[0]:
         raise ConfigError(
-            path, f"expected magnitude <= {lim[0]:g} ({lim[1]}), got a value of {magnitude:.6g}"
+            path,
+            f"expected |value| <= {_schema.sci(lim[0])} ({lim[1]}; see docs/scenario-reference.md), "
+            f"got {magnitude:.6g}",
         )
 
 

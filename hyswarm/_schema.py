@@ -492,7 +492,7 @@ def _toml(value: Any) -> str:
     return str(value)
 
 
-def _sci(x: float) -> str:
+def sci(x: float) -> str:
     """``1e6`` for 1e+06: the form a TOML file would use."""
     return f"{x:.0e}".replace("e+0", "e").replace("e+", "e")
 
@@ -530,9 +530,9 @@ def render_reference() -> str:
         "|---|---|---|",
     ]
     for name, (bound, why) in LIMITS.items():
-        out.append(f"| {name} | {_sci(bound)} | {_cell(why)} |")
+        out.append(f"| {name} | {sci(bound)} | {_cell(why)} |")
     out += [
-        f"| steps | {_sci(MAX_STEPS)} | `sim.t_end / sim.max_step` may not exceed it "
+        f"| steps | {sci(MAX_STEPS)} | `sim.t_end / sim.max_step` may not exceed it "
         "(a 20-agent run takes ~0.4 ms a step, so the budget is about an hour) |",
         "",
     ]
@@ -557,7 +557,7 @@ def render_reference() -> str:
             if k.choices:
                 names = getattr(config, k.choices)
                 meaning += " One of: " + ", ".join(f"`{c}`" for c in names) + "."
-            rng = f"{k.limit} (≤ {_sci(LIMITS[k.limit][0])})" if k.limit else ""
+            rng = f"{k.limit} (≤ {sci(LIMITS[k.limit][0])})" if k.limit else ""
             when = _VARIANT_DOC.get((section, k.variant or ""), k.variant or "")
             cells = [f"`{k.name}`", k.type, default, k.unit, k.symbol, rng, when, meaning]
             out.append("| " + " | ".join(_cell(c) for c in cells) + " |")
