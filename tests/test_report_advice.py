@@ -363,3 +363,20 @@ def test_perturbed_rule_uses_the_nominal_checks_data() -> None:
     assert adv[1].settings == adv[0].settings == {"gains.Gamma": [40.0, 40.0, 0.2, 0.2, 0.2]}
     alone = advise(_chk("perturbed.batch", runs=runs), AdviceContext(gains=_gains()))
     assert "gains.Gamma" not in alone.settings  # no data: only the run-length fallback
+
+
+@pytest.mark.parametrize("gamma", [[40.0, 40.0, 0.05, 0.05, 0.05], [1.0, 1.0, 1.0, 1.0, 1.0], 5.0])
+def test_advised_delta_passes_the_gain_condition(gamma: Any) -> None:
+    """The Δ the box advises makes gains.psi_decrease pass; 0.9 × the threshold does not."""
+    from hyswarm.certificates.gain_condition import delta_threshold as exact, gain_condition
+
+    lam2, nu = 20.0, 1.0
+    g = np.asarray(gamma, dtype=float) * (np.eye(5) if np.ndim(gamma) == 0 else 1)
+    g = np.diag(g) if g.ndim == 1 else g
+    thr = exact(g, lam2, nu)
+    c = _chk("gains.psi_decrease", delta_threshold=thr.tolist())
+    a = advise(c, AdviceContext(gains=_gains(Gamma=compact(g), nu=nu)))
+    delta = np.asarray(a.settings["gains.Delta"], dtype=float)
+    delta = delta * np.eye(5) if delta.ndim == 0 else (np.diag(delta) if delta.ndim == 1 else delta)
+    assert gain_condition(delta, g, lam2, nu=nu).status == "pass"
+    assert gain_condition(0.9 * thr, g, lam2, nu=nu).status != "pass"
