@@ -325,6 +325,13 @@ def test_deployment_rule_in_seconds() -> None:
     assert b.settings == {"deployment.actuation_delay": 0.005}
     c = advise(_chk("x.comm_delay", margin=-1.0, limit_s=-0.5), AdviceContext())
     assert c.settings == {} and "reduce" in c.change
+    # hyswarm.deployment's data: "bound" and "value" in seconds
+    d = advise(_chk("deployment.sample_period", margin=-0.02, bound=0.03, value=0.05),
+               AdviceContext())  # fmt: skip
+    assert d.settings == {"deployment.control_period": 0.02} and "(0.05 s)" in d.problem
+    z = advise(_chk("deployment.actuation_delay", margin=-0.01, bound=0.0, value=0.01),
+               AdviceContext())  # fmt: skip
+    assert z.settings == {} and "not tolerated" in z.problem
 
 
 def test_unknown_and_malformed_checks_never_raise() -> None:
@@ -381,3 +388,9 @@ def test_advised_delta_passes_the_gain_condition(gamma: Any) -> None:
     delta = delta * np.eye(5) if delta.ndim == 0 else (np.diag(delta) if delta.ndim == 1 else delta)
     assert gain_condition(delta, g, lam2, nu=nu).status == "pass"
     assert gain_condition(0.9 * thr, g, lam2, nu=nu).status != "pass"
+
+
+def test_cqlf_rule_doubles_the_braking() -> None:
+    a = advise(_chk("avoidance.cqlf"), AdviceContext(gains=_gains()))
+    assert a.settings == {"avoidance.k_brake": 2.0} and "(21)" in a.problem
+    assert advise(_chk("avoidance.cqlf"), AdviceContext(gains=_gains(avoidance=None))).settings == {}

@@ -584,6 +584,21 @@ def _perturbed(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, str
     return f"From perturbed initial conditions these checks fail: {names}.", settings, ""
 
 
+def _cqlf(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, str]:
+    av = ctx.gains.get("avoidance") or {}
+    problem = (
+        "No common quadratic Lyapunov function was found for the linearised N/TLB/TRB loops "
+        "(21): switching between avoidance modes may be unstable near the target formation."
+    )
+    if not av:
+        return problem, {}, "check the [avoidance] gains"
+    return (
+        problem[:-1] + "; more braking damps every avoidance mode.",
+        {"avoidance.k_brake": round_up(2.0 * float(av.get("k_brake", 1.0)), 2)},
+        "",
+    )
+
+
 SWEEP_FRACTION = 0.25
 """Suggested ``max_step``: the distance an agent covers in one step at most this × the safety radius."""
 
@@ -623,13 +638,15 @@ def _deployment(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, st
     cid = str(c.get("id", ""))
     key = _deploy_key(cid)
     dep = ctx.gains.get("deployment") or {}
-    cur = dep.get(key.split(".", 1)[1])
-    if isinstance(cur, Sequence) and cur:
+    d = _data(c)
+    cur = _first(d, "value", "value_s")
+    if cur is None:
+        cur = dep.get(key.split(".", 1)[1])
+    if isinstance(cur, Sequence) and not isinstance(cur, str) and cur:
         cur = max(float(x) for x in cur)
     m = c.get("margin")
     what = key.split(".", 1)[1].replace("_", " ")
-    d = _data(c)
-    limit = _first(d, "limit", "limit_s", "max", "max_s", "bound_s")
+    limit = _first(d, "bound", "bound_s", "limit", "limit_s", "max", "max_s")
     if limit is None and isinstance(cur, int | float) and isinstance(m, int | float):
         limit = float(cur) + float(m)
     if isinstance(limit, int | float) and limit > 0:
@@ -656,6 +673,7 @@ RULES: dict[str, Rule] = {
     "sim.clearance": _clearance,
     "sim.finite": _finite,
     "sim.shell-guards": _shell_guards,
+    "avoidance.cqlf": _cqlf,
     "sim.final-xi": _final_target,
     "sim.target": _final_target,
     "sim.connectivity": _connectivity,
