@@ -652,7 +652,9 @@ def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> C
     reference = _reference(top.get("reference", required=True))
     sim = _sim(top.get("sim", required=True))
     deployment = (
-        parse_deployment(top.get("deployment"), t_end=sim.t_end) if top.has("deployment") else None
+        parse_deployment(top.get("deployment"), t_end=sim.t_end, estimator=estimator.kind)
+        if top.has("deployment")
+        else None
     )
     campaign = top.get("campaign", None)
     if campaign is not None and not isinstance(campaign, Mapping):

@@ -716,6 +716,23 @@ def simulate_batch(
     h = float(cfgs[0].sim.max_step if s.max_step is None else s.max_step)
     K = len(cfgs)
     check_step_budget(te, h, "sim.t_end" if s.t_end is None else "t_end")
+    deployed = [c.deployment is not None and not c.deployment.trivial for c in cfgs]
+    if any(deployed):  # [deployment]: sampled, delayed, lossy, saturated (hyswarm.deployment)
+        from .deployment.sim import simulate_deployment
+
+        if not all(deployed):
+            raise ConfigError("deployment", "runs of a batch must all have a [deployment] "
+                              "section or all be idealised")  # fmt: skip
+        dtraces = [simulate_deployment(c, t_end=te, max_step=h, p0=P0.reshape(K, -1, 2)[k],
+                                       v0=V0.reshape(K, -1, 2)[k], record_every=s.record_every)
+                   for k, c in enumerate(cfgs)]  # fmt: skip
+        out = []
+        for tr, c in zip(dtraces, cfgs, strict=True):
+            an = _analysis(tr, c, c.reference.constant_intervals(te))
+            if an.increase_max > an.tolerance:  # exact per period: a rise is not integration error
+                an = replace(an, survives_halving=True)
+            out.append(replace(tr, analysis=an, safety=assess_trace(tr, c)))
+        return out
     traces = _run_batch(cfgs, P0, V0, np.full(K, te), s, h)
     traces = [replace(tr, analysis=_analysis(tr, c, c.reference.constant_intervals(te)))
               for tr, c in zip(traces, cfgs, strict=True)]  # fmt: skip

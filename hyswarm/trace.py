@@ -208,6 +208,9 @@ class Trace:
     report: Mapping[str, Any] | None = None
     """What ``hyswarm report TRACE.npz`` shows besides the arrays: ``checks`` (the run's own
     checks) and ``meta`` (gain set, obstacles, graph); stored by ``hyswarm simulate --out``."""
+    deployment: Mapping[str, Any] | None = None
+    """The ``[deployment]`` run's facts (:mod:`hyswarm.deployment.sim`): the section, the period,
+    message counts and the estimate-error series; ``None`` for the idealised model."""
 
     @property
     def n(self) -> int:
@@ -239,6 +242,8 @@ class Trace:
             d["safety"] = dict(self.safety)
         if self.thinned_from is not None:
             d["thinned_from"] = self.thinned_from
+        if self.deployment is not None:
+            d["deployment"] = dict(self.deployment)
         return d
 
     def summary(self) -> dict[str, Any]:
@@ -289,7 +294,8 @@ class Trace:
                   "run": self.run.to_dict(), "analysis": self.analysis.to_dict(),
                   "thinned_from": self.thinned_from,
                   "safety": dict(self.safety) if self.safety is not None else None,
-                  "report": dict(self.report) if self.report is not None else None}  # fmt: skip
+                  "report": dict(self.report) if self.report is not None else None,
+                  "deployment": dict(self.deployment) if self.deployment is not None else None}  # fmt: skip
         np.savez_compressed(
             buf,
             events=events_to_array(self.events),
@@ -323,6 +329,7 @@ class Trace:
             thinned_from=header.get("thinned_from", old.get("thinned_from")),
             safety=header.get("safety", old.get("safety")),
             report=header.get("report"),
+            deployment=header.get("deployment"),
         )
 
 

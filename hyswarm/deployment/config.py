@@ -96,11 +96,14 @@ def _seconds(value: Any, path: str) -> float:
     return x
 
 
-def parse_deployment(data: Any, *, t_end: float | None = None) -> Deployment:
+def parse_deployment(
+    data: Any, *, t_end: float | None = None, estimator: str | None = None
+) -> Deployment:
     """Validate the ``[deployment]`` table ``data`` into a :class:`Deployment`.
 
     ``t_end`` (``sim.t_end``) bounds ``control_period``: a period longer than the run
-    is rejected.
+    is rejected.  ``estimator`` (``estimator.kind``): the deployed loop is simulated for (17)
+    and (13); (14) needs its neighbours' accelerations within a period and is refused.
 
     Raises
     ------
@@ -149,4 +152,11 @@ def parse_deployment(data: Any, *, t_end: float | None = None) -> Deployment:
             f"expected a non-negative standard deviation in metres, got {noise!r}",
         )
     seed = integer(sec.get("seed", 0), "deployment.seed", minimum=0)
-    return Deployment(period, act, comm, loss, amax, noise, seed)
+    dep = Deployment(period, act, comm, loss, amax, noise, seed)
+    if estimator == "ramp" and not dep.trivial:
+        raise ConfigError(
+            "deployment",
+            "not available with estimator.kind = 'ramp' (14): a sampled agent cannot solve "
+            "(I+L)x'' = ... with its neighbours' accelerations; use 'pi' (17) or 'dynamic' (13)",
+        )
+    return dep

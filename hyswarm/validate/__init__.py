@@ -138,6 +138,21 @@ def _audit(config: Config, settings: Settings) -> list[Check]:
     return audit_checks(config, obligations)
 
 
+def _deployment(config: Config, checks: list[Check], trace: Any, settings: Settings) -> list[Check]:
+    """The ``deployment.*`` rows (:mod:`hyswarm.deployment`): margins for every config (about
+    the idealised run's end), and the deployment simulation when ``[deployment]`` is set."""
+    from ..deployment.checks import validate_checks
+
+    return validate_checks(config, checks, trace, max_step=settings.max_step)
+
+
+def _idealised(config: Config) -> Config:
+    """The config without its ``[deployment]`` section: what the paper's claims are about."""
+    import dataclasses
+
+    return config if config.deployment is None else dataclasses.replace(config, deployment=None)
+
+
 def _simulate(config: Config, settings: Settings, bar: bool = False) -> tuple[Any, list[Check]]:
     from ..simulate import simulate
     from ..trace import trace_checks
@@ -198,7 +213,7 @@ def report_meta(config: Config, settings: Settings, L0: Any) -> dict[str, Any]:
 
 
 STAGES = ("gain conditions", "certificates", "proof obligations", "simulation", "tracking",
-          "perturbed starts")  # fmt: skip
+          "deployment margins", "perturbed starts")  # fmt: skip
 """The stages of :func:`run`, as the progress display names them."""
 
 
@@ -246,7 +261,7 @@ def run(
     trace = None
     try:
         with pg.stage("simulation"):
-            trace, sim_checks = _timed(timings, "simulation", _simulate, config, s, pg.on)
+            trace, sim_checks = _timed(timings, "simulation", _simulate, _idealised(config), s, pg.on)
         checks += sim_checks
     except ConfigError:
         raise
@@ -255,10 +270,12 @@ def run(
     with pg.stage("tracking"):
         checks.append(_timed(timings, "tracking", tracking_check, config, trace,
                              tol=s.tracking_tol))  # fmt: skip
+    with pg.stage("deployment margins"):
+        checks += _timed(timings, "deployment", _deployment, config, checks, trace, s)
     if s.perturbations > 0:
         try:
             with pg.stage("perturbed starts"):  # one batched simulation (simulate_batch)
-                batch, _ = _timed(timings, "perturbed", perturbation_check, config, s)
+                batch, _ = _timed(timings, "perturbed", perturbation_check, _idealised(config), s)
             checks.append(batch)
         except Exception as exc:
             checks.append(_missing("perturbed.batch", "perturbed initial conditions",

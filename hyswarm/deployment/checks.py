@@ -1,0 +1,393 @@
+r"""The ``deployment.*`` checks of ``hyswarm validate``: margins, saturation region, simulation.
+
+Every config gets the margin rows (``[deployment]`` absent is the same as every value at zero):
+
+=============================  ================================================================
+``deployment.linearisation``   the equilibrium the margins are taken about, and whether the
+                               delay-free loop is Hurwitz there (info)
+``deployment.sample_period``   bound :math:`T^*` (s) on ``control_period``; margin
+                               :math:`T^* - T`
+``deployment.actuation_delay`` bound on ``actuation_delay``; margin = bound − value
+``deployment.comm_delay``      bound on ``comm_delay`` (its upper end); ``inf`` = none found
+``deployment.saturation``      a level set :math:`\Psi \le c` on which :math:`|u_i| \le`
+                               ``accel_max``, in m/s and metres
+=============================  ================================================================
+
+A row whose value is zero (or ``accel_max = inf``) is ``info``: there is nothing to bound, the
+bound is reported.  Otherwise ``pass`` when the value is below its bound by more than
+:data:`BOUNDARY_RTOL` of the bound, ``fail`` when above by more, ``inconclusive`` in between
+(the bound is taken about one equilibrium of a manifold of them and found by a scan).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..verdict import Check, Status
+from . import margins as mg
+from .config import Deployment
+from .linear import Linearisation, linearise
+
+__all__ = [
+    "BOUNDARY_RTOL",
+    "MARGIN_MAX_N",
+    "deployment_of",
+    "margin_checks",
+    "saturation_region",
+    "sim_checks",
+    "validate_checks",
+]
+
+BOUNDARY_RTOL = 0.02
+"""A value within this fraction of its bound is inconclusive (neither side is certain)."""
+MARGIN_MAX_N = 40
+"""Margins are computed up to this many agents (dense 7n-state linearisation)."""
+SAMPLED_DIM_MAX = mg.SAMPLED_DIM_MAX
+
+
+def deployment_of(config: Any) -> Deployment:
+    d = getattr(config, "deployment", None)
+    return d if d is not None else Deployment()
+
+
+def _supported(config: Any) -> str | None:
+    est = config.estimator
+    if est.kind == "ramp":
+        return "estimator (14): the margins are derived for (17) and (13)"
+    if est.kind == "pi" and est.gamma > 0:
+        return "estimator (17) with gamma > 0: the equilibrium is biased; margins derived for gamma = 0"
+    return None
+
+
+def _status(value: float, bound: float, *, zero_is_info: bool = True) -> Status:
+    if zero_is_info and value == 0.0:
+        return "info"
+    if math.isinf(bound):
+        return "pass"
+    if value < bound * (1 - BOUNDARY_RTOL):
+        return "pass"
+    if value > bound * (1 + BOUNDARY_RTOL):
+        return "fail"
+    return "inconclusive"
+
+
+def _fmt(x: float) -> str:
+    return "inf" if math.isinf(x) else f"{x:.6g}"
+
+
+def saturation_region(config: Any, accel_max: float) -> dict[str, Any]:
+    r"""The largest :math:`c` with :math:`|u_i| \le a_{max}` for every agent on :math:`\{\Psi \le c\}`.
+
+    On the level set: :math:`|v_i| \le \sqrt c`, :math:`|e_i| \le \sqrt{c/(1+\nu)}`,
+    :math:`(f-f^*)^T\Gamma(f-f^*) \le c/n`, so :math:`|\Gamma(f - f^*)| \le \sqrt{\gamma_{max}c/n}`
+    and :math:`|f - f^*| \le \sqrt{c/(n\gamma_{min})}`; every position obeys
+    :math:`|p_i|^2 \le n(M_{2x} + M_{2y}) \le n(M^*_{2x} + M^*_{2y} + \sqrt2|f - f^*|) = R^2` and
+    :math:`\|D\phi(p)\| \le j = \sqrt{1 + 4R^2}`.  Then (16) gives
+    :math:`|u_i| \le \sqrt c\,[\|B_i\| + \|\Delta_i\|j^2 + j(\|\Gamma\|/\sqrt{1+\nu} + \sqrt{\gamma_{max}/n})]`,
+    increasing in :math:`c`; the largest admissible :math:`c` is found by bisection.
+    """
+    g = config.gains
+    n = config.n
+    f_star = np.asarray(config.reference.waypoints[-1].f, dtype=float)
+    gw = np.linalg.eigvalsh(np.asarray(g.Gamma))
+    gmin, gmax = float(gw[0]), float(gw[-1])
+    b = float(np.max(np.linalg.norm(np.asarray(g.B), 2, axis=(1, 2))))
+    dl = float(np.max(np.linalg.norm(np.asarray(g.Delta), 2, axis=(1, 2))))
+    nu = float(g.nu)
+
+    def parts(c: float) -> tuple[float, float, float]:
+        df = math.sqrt(c / (n * gmin))
+        r2 = n * (f_star[2] + f_star[4] + math.sqrt(2.0) * df)
+        j = math.sqrt(1.0 + 4.0 * r2)
+        k = b + dl * j * j + j * (gmax / math.sqrt(1.0 + nu) + math.sqrt(gmax / n))
+        return math.sqrt(c) * k, df, math.sqrt(r2)
+
+    lo, hi = 0.0, 1.0
+    while parts(hi)[0] <= accel_max and hi < 1e300:
+        lo, hi = hi, hi * 4.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if parts(mid)[0] <= accel_max:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-12 * hi:
+            break
+    c = lo
+    u, df, R = parts(c)
+    return {"c": c, "speed_max": math.sqrt(c), "centre_error_max": df, "radius_max": R,
+            "estimate_error_max": math.sqrt(c / (1.0 + nu)), "u_bound": u,
+            "accel_max": accel_max}  # fmt: skip
+
+
+def _psi0(config: Any) -> float:
+    from .. import controller, moments
+
+    p0 = np.asarray(config.swarm.p0, dtype=float)
+    v0 = np.asarray(config.swarm.v0, dtype=float)
+    f = moments.swarm_moments(p0)
+    est = config.estimator
+    x0 = np.asarray(est.w0) + moments.phi(p0) if est.kind == "pi" else moments.phi(p0)
+    fs = np.asarray(config.reference.f_star(0.0), dtype=float)
+    return float(controller.psi(v0, x0, f, fs, config.gains.Gamma, config.gains.nu))
+
+
+def saturation_check(config: Any, dep: Deployment, *, psi_decreases: bool | None) -> Check:
+    cid, title = "deployment.saturation", "actuator saturation stays inactive (level set of Psi)"
+    if math.isinf(dep.accel_max):
+        return Check(cid, title, "info", None, "accel_max = inf: no saturation",
+                     evidence="exact")  # fmt: skip
+    reg = saturation_region(config, dep.accel_max)
+    psi0 = _psi0(config)
+    constant = len(config.reference.constant_intervals(config.sim.t_end)) == 1 and (
+        config.reference.constant_intervals(config.sim.t_end)[0][0] == 0.0
+    )
+    where = (f"|u_i| <= {dep.accel_max:g} m/s^2 on Psi <= {reg['c']:.4g}: every |v_i| <= "
+             f"{reg['speed_max']:.4g} m/s, |mu - mu*| <= {reg['centre_error_max']:.4g} m, "
+             f"|p_i| <= {reg['radius_max']:.4g} m")  # fmt: skip
+    data = {**reg, "psi0": psi0, "reference_constant": constant, "psi_decreases": psi_decreases}
+    if constant and psi_decreases and psi0 <= reg["c"]:
+        return Check(cid, title, "pass", reg["c"] - psi0,
+                     f"{where}; Psi(0) = {psi0:.4g} <= c and Psi cannot rise (gains.psi_decrease, "
+                     "constant f*): the limit is never reached", data, "floating-point")  # fmt: skip
+    why = []
+    if not constant:
+        why.append("f* moves (Psi may rise during ramps)")
+    if not psi_decreases:
+        why.append("Psi-decrease is not certified for these gains")
+    if psi0 > reg["c"]:
+        why.append(f"Psi(0) = {psi0:.4g} starts outside the set")
+    return Check(cid, title, "info", None,
+                 f"{where}; not invariant here: {'; '.join(why)} (the simulation shows what the "
+                 "saturated loop does)", data, "floating-point")  # fmt: skip
+
+
+def _equilibria(config: Any, trace: Any) -> list[tuple[str, Any]]:
+    """The equilibria the margins are taken about: the idealised run's end, if it settled,
+    and the affine image of the start (:func:`~.linear.target_configuration`)."""
+    out: list[tuple[str, Any]] = []
+    if trace is not None and trace.meta.get("status") == "completed" and trace.t.size:
+        scale = max(float(np.max(np.abs(np.asarray(config.reference.waypoints[-1].f)))), 1.0)
+        v_end = float(np.max(np.abs(trace.v[-1])))
+        if float(trace.xi[-1]) <= 1e-6 * scale**2 and v_end <= 1e-3:
+            out.append(("the idealised run's last sample", np.asarray(trace.p[-1])))
+    try:
+        from .linear import target_configuration
+
+        out.append(("the affine image of the start", target_configuration(config)))
+    except ValueError:
+        pass
+    return out
+
+
+def _linearisations(config: Any, trace: Any) -> tuple[list[tuple[str, Linearisation]], Check]:
+    cid, title = "deployment.linearisation", "linearisation about the target (margins' model)"
+    why = _supported(config)
+    if why is not None:
+        return [], Check(cid, title, "info", None, f"margins not computed: {why}",
+                         evidence="exact")  # fmt: skip
+    if config.n > MARGIN_MAX_N:
+        return [], Check(cid, title, "info", None,
+                         f"margins not computed for n = {config.n} > {MARGIN_MAX_N} (dense "
+                         "7n-state linearisation)", evidence="exact")  # fmt: skip
+    eqs = _equilibria(config, trace)
+    if not eqs:
+        return [], Check(cid, title, "info", None, "margins not computed: no equilibrium (the "
+                         "start is collinear and the idealised run did not settle)",
+                         evidence="exact")  # fmt: skip
+    lins: list[tuple[str, Linearisation]] = []
+    rows = []
+    worst = -math.inf
+    for label, p in eqs:
+        lin = linearise(config, p)
+        ev = np.linalg.eigvals(lin.continuous())
+        rmax = float(np.max(ev.real))
+        scale = float(np.max(np.abs(ev)))
+        worst = max(worst, rmax)
+        rows.append({"at": label, "p_eq": lin.p_eq.tolist(), "rightmost_real": rmax,
+                     "fastest": scale, "hurwitz": bool(rmax < -1e-9 * scale)})  # fmt: skip
+        if rmax < -1e-9 * scale:
+            lins.append((label, lin))
+    n_states = 7 * config.n
+    detail = (f"about f(p) = f*, v = 0, x_i = f* at {' and '.join(r['at'] for r in rows)}: "
+              f"{n_states} states (v, x), rightmost eigenvalue real part {worst:.4g} 1/s; the "
+              "equilibria form a manifold and the margins vary along it: each bound is the "
+              "smaller of the two")  # fmt: skip
+    if len(lins) < len(rows):
+        detail += " — not Hurwitz at some equilibrium: every margin is 0"
+        lins = []
+    return lins, Check(cid, title, "info", worst, detail, {"equilibria": rows},
+                       "floating-point")  # fmt: skip
+
+
+def margin_checks(config: Any, trace: Any = None, *, psi_decreases: bool | None = None) -> list[Check]:
+    """Every ``deployment.*`` margin row for ``config`` (see the module docstring).
+
+    ``trace``: the idealised run, whose last sample (if settled) is one of the equilibria.
+    """
+    dep = deployment_of(config)
+    lins, lin_check = _linearisations(config, trace)
+    out = [lin_check]
+    T, ta, tc = dep.control_period, dep.actuation_delay, dep.comm_delay_max
+    rows = (
+        ("deployment.sample_period", "sample-period margin (zero-order hold)", "control_period", T),
+        ("deployment.actuation_delay", "actuation-delay margin", "actuation_delay", ta),
+        ("deployment.comm_delay", "communication-delay margin", "comm_delay", tc),
+    )
+    if not lins:
+        unstable = "not Hurwitz" in lin_check.detail
+        for cid, title, key, value in rows:
+            if unstable:
+                st: Status = "info" if value == 0 else "fail"
+                out.append(Check(cid, title, st, -value, f"{key} = {value:g} s; bound 0 s: the "
+                                 "delay-free loop is not Hurwitz at the target",
+                                 {"bound": 0.0, "value": value}, "floating-point"))  # fmt: skip
+            else:
+                st = "info" if value == 0 else "inconclusive"
+                out.append(Check(cid, title, st, None, f"{key} = {value:g} s; "
+                                 f"{lin_check.detail}", {"value": value}, "exact"))  # fmt: skip
+        out.append(saturation_check(config, dep, psi_decreases=psi_decreases))
+        return out
+    n = config.n
+    # sample period, with the configured delays inside the one-period map
+    dim = 7 * n
+    if T > 0:
+        m = math.ceil(tc / T - 1e-9) if tc > 0 else 0
+        dim += (math.ceil(ta / T) + 1) * 2 * n + m * 5 * n
+    if dim <= SAMPLED_DIM_MAX:
+        pms = [(lab, mg.sample_period_margin(lin, act_delay=ta, comm_delay=tc)) for lab, lin in lins]
+        lab, pm = min(pms, key=lambda x: x[1].bound)
+        st = _status(T, pm.bound)
+        with_d = f" with actuation_delay {ta:g} s and comm_delay {tc:g} s" if (ta or tc) else ""
+        if pm.data.get("periods_below_start_not_scanned"):
+            with_d += f" (periods scanned from {pm.data['scan_start']:.3g} s)"
+        out.append(Check(
+            rows[0][0], rows[0][1], st, pm.bound - T,
+            f"control_period = {T:g} s; the zero-order-hold loop{with_d} is stable for periods "
+            f"below {_fmt(pm.bound)} s at {lab} (spectral radius {pm.rho_lo:.9f} at the bound, "
+            f"{pm.rho_hi:.9f} at {_fmt(pm.hi)} s)",
+            {"bound": pm.bound, "value": T, "at": lab, "bracket": [pm.lo, pm.hi],
+             "rho": [pm.rho_lo, pm.rho_hi], "evaluations": pm.scanned,
+             "bounds": {lb: x.bound for lb, x in pms}, **pm.data}, "sampled"))  # fmt: skip
+    else:
+        out.append(Check(rows[0][0], rows[0][1], "inconclusive", None,
+                         f"the one-period map with these delays would have {dim} states "
+                         f"(> {SAMPLED_DIM_MAX}); not computed", {"value": T}, "exact"))  # fmt: skip
+    ams = [(lab, mg.actuation_delay_margin(lin, period=T)) for lab, lin in lins]
+    out.append(_delay_check(rows[1], ta, ams, T))
+    cms = [(lab, mg.comm_delay_margin(lin, period=T, points=_points(n))) for lab, lin in lins]
+    out.append(_delay_check(rows[2], tc, cms, T))
+    out.append(saturation_check(config, dep, psi_decreases=psi_decreases))
+    return out
+
+
+def _points(n: int) -> int:
+    return int(min(mg.OMEGA_GRID, max(300, 2.0e9 / (10.0 * (5 * n) ** 3))))
+
+
+def _delay_check(
+    row: tuple[str, str, str, float], value: float, ms: list[tuple[str, mg.DelayMargin]], T: float
+) -> Check:
+    cid, title, key, _ = row
+    lab, m = min(ms, key=lambda x: x[1].bound)
+    st = _status(value, m.bound)
+    lower = bool(m.data.get("lower_bound_only"))
+    if lower and st == "fail":  # beyond what the map could hold: not decided
+        st = "inconclusive"
+    data: dict[str, Any] = {"bound": m.bound, "infinite": math.isinf(m.bound), "value": value,
+                            "at": lab, "bounds": {lb: x.bound for lb, x in ms},
+                            "omega_max": m.omega_max, "crossings": m.crossings[:20], **m.data}  # fmt: skip
+    if T > 0:
+        how = f"with control_period {T:g} s (one-period map with the delay held in registers)"
+        if lower:
+            how += "; a lower bound: no loss of stability up to the longest delay scanned"
+    elif math.isinf(m.bound):
+        how = (f"no crossing frequency: no eigenvalue of the loop G(i w) reaches modulus 1 on "
+               f"(0, {m.omega_max:.4g}] rad/s (scanned), and |G(i w)| < 1 above (proved): stable "
+               "for every constant delay")  # fmt: skip
+    else:
+        how = (f"first crossing at w = {m.omega:.6g} rad/s ({len(m.crossings)} crossing "
+               f"frequencies below {m.omega_max:.4g} rad/s)")  # fmt: skip
+    margin = math.inf if math.isinf(m.bound) else m.bound - value
+    return Check(cid, title, st, None if math.isinf(margin) else margin,
+                 f"{key} = {value:g} s; every mode stays stable for delays below "
+                 f"{_fmt(m.bound)} s at {lab}: {how}", data, "sampled")  # fmt: skip
+
+
+def sim_checks(config: Any, trace: Any) -> list[Check]:
+    """Rows of the deployment simulation: it ran to the end, finite; where it settles; the
+    estimate error over time (series in ``data``); collisions."""
+    from ..trace import XI_TOL
+
+    dep = deployment_of(config)
+    m = {**trace.meta, **dict(trace.deployment or {})}
+    out: list[Check] = []
+    done = m.get("status") == "completed"
+    out.append(Check("deployment.sim.finite", "deployment simulation ran to the end, finite",
+                     "pass" if done else "fail", None,
+                     (f"t = {float(trace.t[-1]):.6g} s reached, period {m.get('period'):g} s, "
+                      f"{m.get('messages_lost', 0)} of {m.get('messages_sent', 0)} messages lost")
+                     if done else f"{m.get('status')}: {m.get('message')}", {}, "simulation"))  # fmt: skip
+    err = m.get("estimate_error", {})
+    ts = np.asarray(err.get("t", []))
+    emax = np.asarray(err.get("max", []))
+    emean = np.asarray(err.get("mean", []))
+    keep = np.unique(np.linspace(0, max(ts.size - 1, 0), min(ts.size, 400)).round().astype(int))
+    f = trace.f
+    mean_x = trace.x.mean(axis=1)
+    drift = np.linalg.norm(mean_x - f, axis=1)
+    out.append(Check("deployment.sim.estimate-error", "estimate error over time (deployment)",
+                     "info", None,
+                     f"max_i |x_i - f| at the end {emax[-1]:.4g}, largest {np.nanmax(emax):.4g}; "
+                     f"|mean_i x_i - f| (the mean tracking of (17)) at the end {drift[-1]:.4g}"
+                     if ts.size else "no samples",
+                     {"t": ts[keep].tolist(), "max": emax[keep].tolist(), "mean": emean[keep].tolist(),
+                      "mean_drift": drift[keep].tolist(), "packet_loss": dep.packet_loss},
+                     "simulation"))  # fmt: skip
+    xi_end = float(trace.xi[-1])
+    intervals = config.reference.constant_intervals(float(trace.t[-1]))
+    settled_for = float(trace.t[-1]) - intervals[-1][0] if intervals else 0.0
+    vmax = float(np.max(np.hypot(trace.v[-1][:, 0], trace.v[-1][:, 1])))
+    if not done:
+        st: Status = "fail"
+    elif settled_for < 5.0:
+        st = "inconclusive"
+    else:
+        st = "pass" if xi_end <= XI_TOL else "fail"
+    out.append(Check("deployment.sim.settles", "the deployed loop settles at the target",
+                     st, XI_TOL - xi_end,
+                     f"final Xi = {xi_end:.4g} (tolerance {XI_TOL:g}), largest speed at the end "
+                     f"{vmax:.4g} m/s", {"xi": [float(trace.t[-1]), xi_end]}, "simulation"))  # fmt: skip
+    safety = config.avoidance.safety_radius if config.avoidance is not None else 0.0
+    dmin = float(np.min(trace.min_distance))
+    out.append(Check("deployment.sim.collision", "no collision in the deployment simulation",
+                     "pass" if dmin > safety else "fail", dmin - safety,
+                     f"min inter-agent distance {dmin:.4g} m (safety radius {safety:g} m)", {},
+                     "simulation"))  # fmt: skip
+    return out
+
+
+def validate_checks(config: Any, checks: list[Any], trace: Any = None, *,
+                    max_step: float | None = None) -> list[Check]:  # fmt: skip
+    """The ``deployment.*`` rows of ``hyswarm validate`` (hook in :mod:`hyswarm.validate`).
+
+    Margins for every config (about the idealised ``trace``'s end and the affine image of the
+    start); with a non-idealised ``[deployment]`` section also the deployment simulation.
+    """
+    psi = next((c.status == "pass" for c in checks if c.id == "gains.psi_decrease"), None)
+    out = margin_checks(config, trace, psi_decreases=psi)
+    dep = deployment_of(config)
+    if not dep.trivial:
+        from ..simulate import simulate
+
+        try:
+            tr = simulate(config, max_step=max_step, check_halving=False)
+            out += sim_checks(config, tr)
+        except Exception as exc:  # a failing simulator is a finding, never a pass
+            out.append(Check("deployment.sim.finite", "deployment simulation", "inconclusive",
+                             None, f"the deployment simulation failed: {type(exc).__name__}: {exc}",
+                             {}, "simulation"))  # fmt: skip
+    return out
