@@ -127,7 +127,7 @@ class Linearisation:
 
     def laplacian_kron(self) -> Array:
         L = np.diag(self.deg) - self.adj
-        return np.kron(L, np.eye(5))
+        return np.asarray(np.kron(L, np.eye(5)), dtype=float)
 
     def continuous(self) -> Array:
         """The delay-free closed loop ``A`` (7n×7n) in ``(δv, δx)``."""

@@ -156,8 +156,8 @@ def _unit_crossings(loop: Any, omega_lo: float, omega_hi: float, points: int) ->
     out: list[dict[str, float]] = []
     chunk = 64
     mods = []
-    for a in range(0, len(w), chunk):
-        G = loop(w[a : a + chunk])
+    for c0 in range(0, len(w), chunk):
+        G = loop(w[c0 : c0 + chunk])
         mods.append(np.sort(np.abs(np.linalg.eigvals(G)), axis=1))
     m = np.concatenate(mods)  # (W, k) sorted moduli
     count = np.sum(m > 1.0, axis=1)
@@ -179,16 +179,17 @@ def _unit_crossings(loop: Any, omega_lo: float, omega_hi: float, points: int) ->
         # pair eigenvalues by sorted log-modulus; every sign change of a branch is a crossing
         sa, sb = np.sort(la), np.sort(lb)
         for j in np.flatnonzero(np.sign(sa) != np.sign(sb)):
-            lo, hi = a, b
+            wl: float = a
+            wh: float = b
             target_lo = np.sign(sa[j])
-            while hi - lo > 1e-12 * hi:
-                mid = 0.5 * (lo + hi)
+            while wh - wl > 1e-12 * wh:
+                mid = 0.5 * (wl + wh)
                 lm = np.sort(g_at(mid)[1])
                 if np.sign(lm[j]) == target_lo:
-                    lo = mid
+                    wl = mid
                 else:
-                    hi = mid
-            om = 0.5 * (lo + hi)
+                    wh = mid
+            om = 0.5 * (wl + wh)
             mu, lm = g_at(om)
             k = int(np.argmin(np.abs(lm)))
             phase = float(np.angle(mu[k])) % (2 * math.pi)
