@@ -9,8 +9,10 @@ One period :math:`T` (``control_period``; with ``control_period = 0`` the step
    with probability ``packet_loss`` and otherwise arrives ``comm_delay`` later (``[lo, hi]``:
    uniform per message).  A receiver uses, at its samples, the newest value (by send time)
    among those arrived, and keeps it while later ones are lost or late; a message is used at
-   the first sample at or after its arrival, so a delay ``d`` acts as ``ceil(d/T)`` periods;
-   a neighbour nothing has been received from yet is left out of the sum;
+   the first sample at or after its arrival, so a delay ``d`` acts as ``ceil(d/T)`` periods.
+   The swarm rests before ``t = 0``: every receiver starts holding its neighbours' ``x(0)``
+   (the history of the delay equation); a link of a radius graph that appears later is left
+   out of the sum until its first message arrives;
 3. compute (16) with the avoidance mode chosen at the sample (:func:`hyswarm.avoidance.select`
    on the measured positions), saturate it in norm to ``accel_max``, and apply it
    ``actuation_delay`` later, held until the next command applies (zero-order hold; before the
@@ -49,6 +51,10 @@ __all__ = ["simulate_deployment"]
 Array = NDArray[np.float64]
 
 
+NONE = -(2**62)
+"""Send stamp of a link that has received nothing (the history before t = 0 has stamp -1)."""
+
+
 class _Links:
     """Directed links ``j -> i`` with the receiver's held value and in-flight messages."""
 
@@ -57,7 +63,7 @@ class _Links:
         self.slots = slots
         self.keys = np.zeros(0, dtype=np.int64)
         self.held = np.zeros((0, 5))
-        self.stamp = np.zeros(0, dtype=np.int64)  # send index of the held value, -1 none
+        self.stamp = np.zeros(0, dtype=np.int64)  # send index of the held value; NONE: nothing
         self.p_val = np.zeros((slots, 0, 5))
         self.p_arr = np.zeros((slots, 0), dtype=np.int64)  # arrival index, -1 empty
         self.p_stamp = np.zeros((slots, 0), dtype=np.int64)
@@ -76,10 +82,10 @@ class _Links:
         keys = np.unique(np.concatenate([e[:, 0] * self.n + e[:, 1], e[:, 1] * self.n + e[:, 0]]))
         m = keys.size
         held = np.zeros((m, 5))
-        stamp = np.full(m, -1, dtype=np.int64)
+        stamp = np.full(m, NONE, dtype=np.int64)
         p_val = np.zeros((self.slots, m, 5))
         p_arr = np.full((self.slots, m), -1, dtype=np.int64)
-        p_stamp = np.full((self.slots, m), -1, dtype=np.int64)
+        p_stamp = np.full((self.slots, m), NONE, dtype=np.int64)
         if self.keys.size and m:
             pos = np.searchsorted(self.keys, keys)
             pos = np.minimum(pos, self.keys.size - 1)
@@ -119,7 +125,7 @@ class _Links:
 
     def sums(self) -> tuple[Array, Array]:
         """Per receiver: number of neighbours with a value ``d_i`` and the sum of their values."""
-        have = self.stamp >= 0
+        have = self.stamp > NONE
         r = self.recv[have]
         d = np.bincount(r, minlength=self.n).astype(float)
         s = np.zeros((self.n, 5))
@@ -193,6 +199,7 @@ def simulate_deployment(
     links = _Links(n, slots)
     edges = graphs.radius_edges(p, net.radius) if radius_graph else np.asarray(net.edges)
     links.set_edges(edges)
+    history = True  # the swarm rests before t = 0: receivers hold their neighbours' x(0)
     mode = np.zeros(n, dtype=np.int8)
     target = np.full(n, -1, dtype=np.int64)
     noise = dep.position_noise
@@ -268,6 +275,10 @@ def simulate_deployment(
                 lag = np.zeros(m_links, dtype=np.int64)
             sent += m_links
             lost_total += int(lost.sum())
+            if history:
+                links.held[:] = x[links.send]
+                links.stamp[:] = -1
+                history = False
             links.exchange(k, x, lost, lag)
             deg, nsum = links.sums()
             # command (16) + avoidance at the sample, saturated

@@ -1,0 +1,297 @@
+"""Margins of the linearised loop (hyswarm.deployment.linear / .margins / .checks).
+
+The done-when of issue 15: on a 12-agent complete graph with (17), a control_period or an
+actuation_delay 10% above the reported bound makes the loop leave its equilibrium (the
+simulated state grows) and the check fail; 10% below, it settles back and the check passes.
+The communication-delay margin of this loop is infinite (no crossing frequency), and the
+simulation with a long delay settles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+import hyswarm
+from hyswarm import moments
+from hyswarm.config import config_from_dict
+from hyswarm.deployment import Deployment, linear
+from hyswarm.deployment import margins as mg
+from hyswarm.deployment.checks import margin_checks, saturation_region
+
+TXT = """
+name = "dep12"
+[swarm]
+n = 12
+initial = { kind = "random", box = [-3.0, 3.0], seed = 2, min_separation = 0.5 }
+[network]
+topology = "complete"
+[estimator]
+kind = "pi"
+[gains]
+B = 2.0
+Gamma = [4.0, 4.0, 1.0, 1.0, 1.0]
+nu = 1.0
+[reference]
+waypoints = [{ t = 0.0, mu = [1.0, 0.5], a1 = 2.0, a2 = 1.0, theta = 0.3 }]
+[sim]
+t_end = 20.0
+max_step = 0.002
+"""
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return config_from_dict(tomllib.loads(TXT))
+
+
+@pytest.fixture(scope="module")
+def lin(cfg):
+    return linear.linearise(cfg)
+
+
+@pytest.fixture(scope="module")
+def rows(cfg):
+    return {c.id: c for c in margin_checks(cfg)}
+
+
+def _with(cfg, **kw):
+    return dataclasses.replace(cfg, deployment=Deployment(**kw))
+
+
+# ----------------------------------------------------------------------------- the model
+
+
+def test_target_configuration_has_the_target_moments(cfg):
+    p = linear.target_configuration(cfg)
+    np.testing.assert_allclose(
+        moments.swarm_moments(p), cfg.reference.waypoints[-1].f, rtol=1e-12, atol=1e-12
+    )
+
+
+def _full_jacobian(cfg, p_eq, h=1e-6):
+    """Central differences of the nonlinear (v, x) right-hand side of (16)+(17) at the target."""
+    from hyswarm import controller
+
+    n = cfg.n
+    g = cfg.gains
+    fs = np.asarray(cfg.reference.waypoints[-1].f)
+    L = np.asarray(linear.linearise(cfg, p_eq).laplacian_kron())
+
+    def rhs(z):
+        # z = (dp, dv, dx): positions enter through J(p) in (16) and the x-dynamics
+        p = p_eq + z[: 2 * n].reshape(n, 2)
+        v = z[2 * n : 4 * n].reshape(n, 2)
+        x = fs + z[4 * n :].reshape(n, 5)
+        a = controller.control_law(p, v, x, fs, g.B, g.Gamma, g.Delta)
+        xd = np.einsum("nkj,nj->nk", moments.dphi(p), v).ravel() - L @ (x - fs).ravel()
+        return np.concatenate([v.ravel(), a.ravel(), xd])
+
+    N = 9 * n
+    Jm = np.zeros((N, N))
+    for k in range(N):
+        e = np.zeros(N)
+        e[k] = h
+        Jm[:, k] = (rhs(e) - rhs(-e)) / (2 * h)
+    return Jm
+
+
+def test_reduced_linearisation_is_the_jacobian_of_the_nonlinear_loop(cfg, lin):
+    n = cfg.n
+    Jm = _full_jacobian(cfg, lin.p_eq)
+    # positions do not feed back at the target: their columns vanish outside dp' = v
+    np.testing.assert_allclose(Jm[2 * n :, : 2 * n], 0.0, atol=1e-6)
+    np.testing.assert_allclose(Jm[2 * n :, 2 * n :], lin.continuous(), rtol=1e-6, atol=1e-6)
+
+
+def test_per_mode_model_matches_the_full_linearisation_for_a_homogeneous_swarm(lin):
+    """Every agent with the same J and gains: the spectrum is the union of the 7-state modes."""
+    n = lin.n
+    J = np.broadcast_to(lin.J[0], lin.J.shape).copy()
+    Kv = np.broadcast_to(lin.Kv[0], lin.Kv.shape).copy()
+    Kx = np.broadcast_to(lin.Kx[0], lin.Kx.shape).copy()
+    hom = dataclasses.replace(lin, J=J, Kv=Kv, Kx=Kx)
+    full = np.sort_complex(np.linalg.eigvals(hom.continuous()))
+    per = np.concatenate([np.linalg.eigvals(linear.mode_matrix(Kv[0], Kx[0], J[0], lam))
+                          for lam in lin.lam])  # fmt: skip
+    assert per.size == full.size == 7 * n
+    d = np.abs(full[:, None] - per[None, :]).min(axis=1)
+    assert d.max() < 1e-8 * np.abs(full).max()
+
+
+def test_per_mode_model_does_not_describe_a_real_formation(lin):
+    """Distinct positions couple the modes: using agent 0's J for all is visibly wrong."""
+    full = np.linalg.eigvals(lin.continuous())
+    per = np.concatenate([np.linalg.eigvals(linear.mode_matrix(lin.Kv[0], lin.Kx[0], lin.J[0], lam))
+                          for lam in lin.lam])  # fmt: skip
+    d = np.abs(full[:, None] - per[None, :]).min(axis=1)
+    assert d.max() > 1e-2 * np.abs(full).max()
+
+
+def test_sampled_matrix_tends_to_the_continuous_loop(lin):
+    A = lin.continuous()
+    for T in (1e-3, 1e-4):
+        Phi = linear.sampled_matrix(lin, T)
+        np.testing.assert_allclose((Phi - np.eye(A.shape[0])) / T, A, atol=5 * T * np.abs(A).max() ** 2)
+
+
+# ----------------------------------------------------------------------------- margins
+
+
+def test_actuation_margin_agrees_with_an_independent_discretisation(lin):
+    """The crossing-frequency margin against the one-period map with a small period
+    (a discretisation of the delay equation, no frequency analysis)."""
+    m = mg.actuation_delay_margin(lin)
+    assert math.isfinite(m.bound) and m.omega is not None
+    # at the crossing the phase condition holds: e^{-i w tau} mu = 1
+    G = lin.actuation_loop(np.array([m.omega]))[0]
+    mu = np.linalg.eigvals(G)
+    assert np.min(np.abs(np.exp(-1j * m.omega * m.bound) * mu - 1.0)) < 1e-6
+    for f, inside in ((0.9, True), (1.1, False)):
+        rho = mg.spectral_radius(linear.sampled_matrix(lin, 0.005, act_delay=f * m.bound))
+        assert (rho < 1.0) is inside, (f, rho)
+
+
+def test_comm_margin_is_infinite_here_and_the_magnitude_condition_has_no_root(lin):
+    m = mg.comm_delay_margin(lin, points=800)
+    assert math.isinf(m.bound) and not m.crossings
+    # above omega_max the norm bound proves |G| < 1; below it, the scan: spot-check
+    w = np.geomspace(1e-3, m.omega_max, 50)
+    rho = np.abs(np.linalg.eigvals(lin.comm_loop(w))).max(axis=1)
+    assert np.all(rho < 1.0)
+    G = lin.comm_loop(np.array([m.omega_max * 1.0001, 10 * m.omega_max]))
+    assert np.all(np.linalg.norm(G, 2, axis=(1, 2)) < 1.0)
+
+
+def test_period_bound_brackets_the_loss_of_stability(lin):
+    pm = mg.sample_period_margin(lin)
+    assert pm.rho_lo < 1.0 <= pm.rho_hi
+    assert pm.hi - pm.lo <= 2e-6 * pm.hi
+    assert mg.spectral_radius(linear.sampled_matrix(lin, 0.9 * pm.bound)) < 1.0
+    assert mg.spectral_radius(linear.sampled_matrix(lin, 1.1 * pm.bound)) > 1.0
+
+
+# ----------------------------------------------------------------------------- done-when
+
+
+def _perturbed_run(cfg, p_eq, dep, *, t_end, eps=1e-4, mode=None):
+    """Nonlinear deployment simulation from the equilibrium plus the least stable mode."""
+    lin = linear.linearise(cfg, p_eq)
+    if dep.control_period > 0:
+        M = linear.sampled_matrix(lin, dep.control_period)
+    else:
+        M = lin.continuous()
+    w, V = np.linalg.eig(M)
+    k = int(np.argmax(np.abs(w) if dep.control_period > 0 else w.real))
+    vec = np.real(V[: 7 * cfg.n, k] if mode is None else mode)
+    vec = vec / np.abs(vec).max()
+    n = cfg.n
+    dv = vec[: 2 * n].reshape(n, 2)
+    dx = vec[2 * n : 7 * n].reshape(n, 5)
+    fs = np.asarray(cfg.reference.waypoints[-1].f)
+    raw = dict(cfg.raw)
+    raw["swarm"] = {"n": n, "initial": {"kind": "explicit", "positions": p_eq.tolist(),
+                                         "velocities": (eps * dv).tolist()}}  # fmt: skip
+    raw["estimator"] = {"kind": "pi", "w0": (fs - moments.phi(p_eq) + eps * dx).tolist()}
+    raw["deployment"] = {k: v for k, v in dep.to_dict().items() if k != "accel_max"}
+    c = config_from_dict(raw)
+    tr = hyswarm.simulate(c, t_end=t_end, check_halving=False)
+    dev = np.abs(tr.v).reshape(len(tr.t), -1).max(axis=1)
+    return tr, dev
+
+
+@pytest.mark.parametrize("factor", [0.9, 1.1])
+def test_sample_period_margin_agrees_with_simulation(cfg, rows, factor):
+    row = rows["deployment.sample_period"]
+    bound = row.data["bound"]
+    at = next(e for e in margin_checks(cfg)[0].data["equilibria"] if e["at"] == row.data["at"])
+    dep = Deployment(control_period=factor * bound)
+    tr, dev = _perturbed_run(cfg, np.array(at["p_eq"]), dep, t_end=30.0)
+    grown = dev[-1] / dev[0]
+    st = {c.id: c for c in margin_checks(_with(cfg, control_period=factor * bound))}
+    if factor < 1:
+        assert grown < 1e-2 and st["deployment.sample_period"].status == "pass"
+    else:
+        assert grown > 1e2 and st["deployment.sample_period"].status == "fail"
+        assert st["deployment.sample_period"].margin < 0
+
+
+@pytest.mark.parametrize("factor", [0.9, 1.1])
+def test_actuation_delay_margin_agrees_with_simulation(cfg, rows, factor):
+    row = rows["deployment.actuation_delay"]
+    bound = row.data["bound"]
+    at = next(e for e in margin_checks(cfg)[0].data["equilibria"] if e["at"] == row.data["at"])
+    dep = Deployment(actuation_delay=factor * bound)
+    tr, dev = _perturbed_run(cfg, np.array(at["p_eq"]), dep, t_end=25.0)
+    grown = dev[-1] / np.max(dev[: len(dev) // 10])
+    status = {c.id: c.status for c in margin_checks(_with(cfg, actuation_delay=factor * bound))}
+    if factor < 1:
+        assert grown < 1e-1 and status["deployment.actuation_delay"] == "pass"
+    else:
+        assert grown > 10 and status["deployment.actuation_delay"] == "fail"
+
+
+def test_long_comm_delay_settles_where_the_margin_is_infinite(cfg, rows):
+    row = rows["deployment.comm_delay"]
+    assert row.data["infinite"] and row.margin is None
+    assert "stable for every constant delay" in row.detail
+    at = next(e for e in margin_checks(cfg)[0].data["equilibria"] if e["at"] == row.data["at"])
+    tr, dev = _perturbed_run(cfg, np.array(at["p_eq"]), Deployment(comm_delay=(1.0, 1.0)),
+                             t_end=30.0, eps=1e-3)  # fmt: skip
+    third = len(dev) // 3
+    assert dev[-1] < 0.2 * dev.max() and dev[-1] < 0.7 * dev[2 * third]  # decays, no growth
+    status = {c.id: c.status for c in margin_checks(_with(cfg, comm_delay=(1.0, 1.0)))}
+    assert status["deployment.comm_delay"] == "pass"
+
+
+def test_rows_without_deployment_are_info_and_name_their_bound(rows):
+    for cid in ("deployment.sample_period", "deployment.actuation_delay", "deployment.comm_delay"):
+        assert rows[cid].status == "info"
+        assert rows[cid].evidence == "sampled"
+        assert "bound" in rows[cid].data
+    assert rows["deployment.sample_period"].margin == pytest.approx(rows["deployment.sample_period"].data["bound"])
+
+
+def test_value_at_the_bound_is_inconclusive(cfg, rows):
+    bound = rows["deployment.sample_period"].data["bound"]
+    st = {c.id: c.status for c in margin_checks(_with(cfg, control_period=bound))}
+    assert st["deployment.sample_period"] == "inconclusive"
+
+
+# ----------------------------------------------------------------------------- saturation
+
+
+def test_saturation_region_bounds_the_command(cfg):
+    """Sample states on the level set's bounding box and check |u_i| <= accel_max."""
+    from hyswarm import controller
+
+    reg = saturation_region(cfg, 4.0)
+    assert reg["u_bound"] <= 4.0 * (1 + 1e-9)
+    c = reg["c"]
+    rng = np.random.default_rng(0)
+    fs = np.asarray(cfg.reference.waypoints[-1].f)
+    p_eq = linear.target_configuration(cfg)
+    worst = 0.0
+    for _ in range(200):
+        v = rng.normal(size=(cfg.n, 2))
+        v *= math.sqrt(c) / np.linalg.norm(v) * rng.uniform(0, 1)
+        e = rng.normal(size=(cfg.n, 5))
+        e *= math.sqrt(c / 2.0) / np.linalg.norm(e) * rng.uniform(0, 1)
+        x = moments.swarm_moments(p_eq) + e
+        u = controller.control_law(p_eq, v, x, fs, cfg.gains.B, cfg.gains.Gamma)
+        worst = max(worst, float(np.max(np.hypot(u[:, 0], u[:, 1]))))
+    assert worst <= 4.0
+    # the bound is increasing in c: just beyond the region it exceeds the limit
+    assert saturation_region(cfg, 4.0 * 1.5)["c"] > c
+
+
+def test_saturation_row(cfg):
+    st = {c.id: c for c in margin_checks(_with(cfg, accel_max=4.0))}["deployment.saturation"]
+    assert st.status in ("info", "pass")
+    assert "m/s" in st.detail and " m" in st.detail
+    inf_row = {c.id: c for c in margin_checks(cfg)}["deployment.saturation"]
+    assert inf_row.status == "info" and "inf" in inf_row.detail
