@@ -377,8 +377,11 @@ def validate_checks(config: Any, checks: list[Any], trace: Any = None, *,
     Margins for every config (about the idealised ``trace``'s end and the affine image of the
     start); with a non-idealised ``[deployment]`` section also the deployment simulation.
     """
+    from .audit import audit_rows
+
     psi = next((c.status == "pass" for c in checks if c.id == "gains.psi_decrease"), None)
     out = margin_checks(config, trace, psi_decreases=psi)
+    out += audit_rows(config, {c.id: c for c in out})
     dep = deployment_of(config)
     if not dep.trivial:
         from ..simulate import simulate
