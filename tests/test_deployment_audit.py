@@ -49,11 +49,10 @@ def test_mean_drift_identity():
 
 def test_rows_report_status_and_condition():
     import tomllib
+    from pathlib import Path
 
     from hyswarm.config import config_from_dict
     from hyswarm.deployment.checks import margin_checks
-
-    from pathlib import Path
 
     txt = (Path(__file__).resolve().parents[1] / "sims/examples/deployment.toml").read_text()
     cfg = config_from_dict(tomllib.loads(txt))
