@@ -267,7 +267,7 @@ def test_cli_json_verdict_and_trace(tmp_path: Path) -> None:
     # info rows (claims not relied on) are counted apart and never decide the verdict
     info = [c for c in doc["checks"] if c["status"] == "info"]
     assert info and all(
-        c["id"].startswith("audit.")
+        c["id"].startswith(("audit.", "deployment."))
         or c["id"] in ("sim.final-xi", "sim.moment-conditioning", "sim.step")
         for c in info
     )
