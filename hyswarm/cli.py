@@ -44,6 +44,8 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("hyswarm.campaign", "replay_main"),
     "compare": ("hyswarm.compare", "cli_main"),
     "verify-certificate": ("hyswarm.rigorous.certificate", "cli_main"),
+    "tune": ("hyswarm.tune", "cli_main"),
+    "sweep": ("hyswarm.sweep", "cli_main"),
 }
 
 # argparse destination -> (option as the user wrote it, "file" | "dir"): every option that names
@@ -164,6 +166,25 @@ def _design_parsers(sub: Any) -> None:
     cm.add_argument("b", metavar="B.toml", help="candidate scenario (its verdict is the exit code)")
     cm.add_argument("--json", metavar="PATH", help="write the comparison as JSON")
     cm.add_argument("--quick", action="store_true", help="validate both with --quick")
+
+    tu = sub.add_parser("tune", help="synthesise a gain set that passes validate, or say what blocks it")
+    tu.add_argument("config", help="scenario TOML file")
+    tu.add_argument("--out", metavar="NEW.toml", required=True, help="the tuned scenario (written only on pass)")
+    tu.add_argument("--objective", default="min-gain", help="min-gain (default) or max-margin")
+    tu.add_argument("--fix", metavar="KEYS", help="comma-separated gains to hold: Delta, Gamma, nu")
+    tu.add_argument("--quick", action="store_true", help="quick validations (shorter runs and batch)")
+    tu.add_argument("--budget", type=float, default=600.0, metavar="SECONDS",
+                    help="wall-time budget of the avoidance-gain search (default 600)")  # fmt: skip
+
+    sw = sub.add_parser("sweep", help="margins and verdicts over a grid of config values (Dask)")
+    sw.add_argument("config", help="scenario TOML file")
+    sw.add_argument("--vary", metavar="KEY=LO:HI:N", action="append", required=True,
+                    help="dotted config key and grid, e.g. gains.Delta=0:20:11 (once or twice)")
+    sw.add_argument("--mode", default="quick", choices=("certificates", "quick", "full"),
+                    help="per point: certificates only, validate --quick (default) or validate")
+    sw.add_argument("--workers", type=int, default=2, help="local Dask workers (default 2)")
+    sw.add_argument("--report", metavar="OUT.html", help="self-contained HTML report")
+    sw.add_argument("--json", metavar="PATH", help="write the grid's verdicts and margins as JSON")
 
 
 def _fail(message: str) -> int:

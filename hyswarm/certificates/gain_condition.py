@@ -53,6 +53,7 @@ __all__ = [
     "gain_condition_check",
     "minimal_delta",
     "psi_block",
+    "psi_block_expr",
     "psi_counterexample",
     "psi_dot_fd",
 ]
@@ -69,6 +70,15 @@ def psi_block(Delta: ArrayLike, Gamma: ArrayLike, nu: float, lam2: float, eps: f
     except ImportError:  # pragma: no cover - sibling module missing
         return _own_block(Delta, Gamma, nu, lam2, eps)
     return np.asarray(psi_condition_matrix(Delta, Gamma, nu, lam2, eps), dtype=float)
+
+
+def psi_block_expr(Delta: Any, Gamma: Any, nu: Any, lam2: Any, eta: Any) -> Any:
+    """:math:`Q_i` as a cvxpy expression, for synthesis (``hyswarm tune``): any of ``Delta``,
+    ``Gamma``, ``nu`` and ``eta`` :math:`= \\nu\\epsilon` may be a cvxpy variable; Q is affine in
+    all of them jointly.  Same block layout as :func:`psi_block` (tested against it)."""
+    m = (1 + nu) * np.eye(5) - Gamma
+    c = 2 * (1 + nu) * lam2 - eta
+    return cp.bmat([[2 * Delta, -m.T], [-m, c * np.eye(5)]])
 
 
 def _own_block(Delta: ArrayLike, Gamma: ArrayLike, nu: float, lam2: float, eps: float) -> Array:

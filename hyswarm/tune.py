@@ -1,0 +1,776 @@
+r"""``hyswarm tune CONFIG --out NEW.toml``: a gain set that passes ``validate``, or the reason none can.
+
+Four stages, each reported as it runs:
+
+1. **Blockers** (no search).  Checks no gain of the family (Δ, Γ, ν, the avoidance gains,
+   ``sim.max_step``) can change: a disconnected network (``graph.initial``: the estimator
+   error is not damped, so (19) cannot hold), an unrealisable reference
+   (``reference.realisable``), an estimator whose Ψ-decrease condition is not derived
+   (``estimator.kind = "ramp"`` or ``gamma > 0``: ``gains.psi_decrease`` is inconclusive for
+   every gain), a non-zero ``sum w(0)`` (``estimator.mean_mode``).  Tune says which, exits 1.
+2. **Ψ-decrease synthesis** (an SDP, cvxpy + Clarabel).  The per-agent condition of
+   :mod:`hyswarm.certificates.gain_condition`,
+
+   .. math:: Q = \begin{bmatrix}2\Delta & -M^T\\ -M & (2(1+\nu)\lambda_2 - \nu\epsilon)I\end{bmatrix}
+             \succeq 0,\qquad M = (1+\nu)I - \Gamma,
+
+   built by :func:`~hyswarm.certificates.gain_condition.psi_block_expr`, is affine in
+   :math:`(\Delta, \Gamma, \nu, \nu\epsilon)` jointly.  It is imposed at
+   :math:`\lambda_2/(1+m)` instead of the certified bound :math:`\lambda_2` (the one
+   ``validate`` uses): the certificate survives the algebraic connectivity dropping by the
+   factor :math:`1+m` (``margin``, default ``m = 0.25``).  ``--objective min-gain`` (default)
+   minimises the gain change measured against the current loop,
+
+   .. math:: J = \frac{\operatorname{tr}(W\Delta)}{c_{ref}} + \frac{\operatorname{tr}(W(\Gamma^+ + \Gamma^-))}{k_{ref}},
+             \quad \Gamma = \Gamma_0 + \Gamma^+ - \Gamma^-,\ \Gamma^\pm \succeq 0,
+
+   with :math:`W` the mean of :math:`D\phi(p)D\phi(p)^T` over the corners
+   :math:`(\pm R_x, \pm R_y)` of the region the swarm visits (start positions and the
+   reference's 2-sigma extent), so that :math:`\operatorname{tr}(W\Delta)` is the added damping
+   :math:`\operatorname{tr}(D\phi^T\Delta D\phi)` [1/s] there and
+   :math:`\operatorname{tr}(W\Gamma)` the stiffness [1/s²]; :math:`k_{ref} = \operatorname{tr}(W\Gamma_0)/2`
+   and :math:`c_{ref} = 2\sqrt{k_{ref}}` (critical damping) make both terms dimensionless.
+   Γ stays above half its smallest eigenvalue.  ``--objective max-margin`` then maximises
+   :math:`m` at the chosen ν with :math:`J` at most :data:`MAX_MARGIN_COST` times the
+   min-gain optimum.  ``--fix Delta,Gamma,nu`` holds any of them.  The result is rounded
+   (Δ up, 4 significant digits) and re-checked with
+   :func:`~hyswarm.certificates.gain_condition.gain_condition` at the written ν, the re-check
+   ``validate`` runs; a re-check that does not pass is *inconclusive* (exit 3).
+3. **Stable step.**  A large Δ makes the loop stiff (Δ = 1350 on the centre rows puts a
+   real eigenvalue near −1350/s; RK4's real stability interval is 2.785/|λ|, so
+   ``max_step = 0.01`` diverges).  :func:`stable_step` takes the eigenvalues of the
+   closed-loop Jacobian (finite differences of the simulator's own right-hand side, avoidance
+   off) at the start and at the start formation moved to every waypoint, and halves
+   ``sim.max_step`` until :math:`|R(1.25\,h\lambda)| \le 1` for RK4's stability polynomial
+   :math:`R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24` and every mode with :math:`|h\lambda| > 0.1`
+   (1.25: room for the state dependence).  A changed step is said.
+4. **Validation and the avoidance search.**  The candidate is validated
+   (:func:`hyswarm.validate.run`; ``--quick`` shortens it).  If it passes, ``--out`` is
+   written (only then) and the TOML diff printed.  If collision, clearance, chattering, the
+   simulated Ψ or the perturbed batch fail, :func:`avoidance_search` climbs over ``k_brake``,
+   ``r_s``, ``hysteresis_r``, ``hysteresis_deg``, ``alpha_s_deg``, ``k_gyro`` and
+   ``max_step`` (first-improvement moves from :data:`MOVES`, each judged by a simulation of the
+   scenario and, once the nominal start passes, by :data:`SEARCH_PERTURBED` perturbed starts of
+   :func:`hyswarm.validate.perturbed_initial_conditions`), within ``--budget`` seconds of
+   wall time (default :data:`DEFAULT_BUDGET_S`).  Other failing checks are outside the
+   family and are named as the blocker.
+
+Nothing outside ``gains.Delta``, ``gains.Gamma``, ``gains.nu``, the avoidance gains and
+``sim.max_step`` changes (:data:`TUNABLE`; asserted before writing).  Exit status: 0 the new
+gain set passes ``validate``; 1 none found (the blocking check is named); 2 bad input;
+3 inconclusive (a solver, a re-check or the final validation was inconclusive, or the budget
+ran out with an inconclusive best).
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _toml
+from .config import Config, config_from_dict, load_config
+from .errors import ConfigError
+from .verdict import EXIT_CODES, Check, Result
+
+__all__ = [
+    "DEFAULT_BUDGET_S",
+    "MOVES",
+    "TUNABLE",
+    "Synthesis",
+    "TuneResult",
+    "avoidance_search",
+    "blockers",
+    "cli_main",
+    "stable_step",
+    "synthesize",
+    "tune",
+]
+
+Array = NDArray[np.float64]
+
+TUNABLE = (
+    "gains.Delta",
+    "gains.Gamma",
+    "gains.nu",
+    "avoidance.k_gyro",
+    "avoidance.k_brake",
+    "avoidance.r_s",
+    "avoidance.alpha_s_deg",
+    "avoidance.hysteresis_r",
+    "avoidance.hysteresis_deg",
+    "sim.max_step",
+)
+"""The only keys ``hyswarm tune`` may change."""
+FIXABLE = ("Delta", "Gamma", "nu")
+DEFAULT_MARGIN = 0.25
+"""λ2 robustness of the synthesised certificate: it holds with λ2 / (1 + margin)."""
+MAX_MARGIN_COST = 4.0
+"""``max-margin``: the gain change may be this many times the min-gain optimum."""
+DEFAULT_BUDGET_S = 600.0
+"""Wall-time budget of the avoidance search, seconds (counted from the search's start; a
+validation already started is finished)."""
+SEARCH_PERTURBED = 2
+"""Perturbed starts a search candidate must pass (after the nominal start) before validation."""
+NU_MIN = 0.1
+"""Smallest ν the synthesis picks: (19) guarantees the estimator decay ν ε |e|², which
+vanishes with ν (and so does the re-checked margin)."""
+RK4_SAFETY = 1.25
+"""The step must keep ``RK4_SAFETY * h * lambda`` inside RK4's stability region."""
+RK4_REAL_INTERVAL = 2.785
+"""RK4's stability interval on the negative real axis, |h lambda| <= 2.785 (for messages)."""
+MIN_STEP = 1e-4
+"""Below this step tune gives up on the step (the loop is too stiff to simulate)."""
+
+AVOIDANCE_CHECKS = ("sim.collision", "sim.clearance", "sim.chattering", "perturbed.batch",
+                    "sim.psi-decrease", "sim.finite")  # fmt: skip
+"""Failing checks the avoidance/step search may fix."""
+GAIN_CHECKS = ("gains.psi_decrease", "audit.eq19.delta0")
+"""Failing checks the Ψ-decrease synthesis fixes."""
+
+MOVES: tuple[tuple[str, str, float], ...] = (
+    ("hysteresis_deg", "atleast", 20.0),
+    ("hysteresis_r", "atleast", 0.25),
+    ("k_brake", "times", 2.0),
+    ("r_s", "times", 1.25),
+    ("k_brake", "times", 4.0),
+    ("alpha_s_deg", "times", 1.5),
+    ("k_gyro", "times", 0.5),
+    ("k_gyro", "times", 2.0),
+    ("max_step", "times", 0.5),
+    ("r_s", "times", 1.5),
+    ("hysteresis_deg", "times", 2.0),
+    ("hysteresis_r", "times", 2.0),
+)
+"""Search moves, tried in this order from the current best: ``times`` multiplies the value,
+``atleast`` raises it to at least the number (and then doubles it if it already was)."""
+
+
+# ----------------------------------------------------------------------------- stage 1
+
+
+def _fail_check(id: str, detail: str) -> Check:
+    return Check(id, id, "fail", None, detail)
+
+
+def blockers(config: Config, certs: Sequence[Check]) -> list[tuple[str, str]]:
+    """``[(check id, why no gain of the family can pass)]`` from the config and its certificates."""
+    from .validate.checks import graph_check, initial_laplacian
+
+    out: list[tuple[str, str]] = []
+    g = graph_check(config, initial_laplacian(config))
+    if g.status == "fail":
+        out.append(("graph.initial", f"{g.detail}; (19) needs lambda2 > 0, which no gain changes"))
+    by = {c.id: c for c in certs}
+    for c in certs:
+        if c.id.startswith("reference.realisable") and c.status == "fail":
+            out.append((c.id, f"{c.detail}: the reference is not a formation any gain can reach"))
+    mm = by.get("estimator.mean_mode")
+    if mm is not None and mm.status == "fail":
+        out.append(("estimator.mean_mode", f"{mm.detail}; set estimator.w0 with zero sum"))
+    est = config.estimator
+    if est.kind == "ramp":
+        out.append(("gains.psi_decrease", "(19) is derived for estimators (17)/(13), not the "
+                    "ramp estimator (14): inconclusive for every gain"))  # fmt: skip
+    elif est.kind == "pi" and est.gamma != 0.0:
+        out.append(("gains.psi_decrease", f"estimator.gamma = {est.gamma:g} > 0: (19) is derived "
+                    "for gamma = 0, inconclusive for every gain"))  # fmt: skip
+    psi = by.get("gains.psi_decrease")
+    if psi is not None and not out and float(psi.data.get("lam2_lower", 0.0) or 0.0) <= 0:
+        out.append(("gains.psi_decrease", "no positive lambda2 bound: the estimator error is "
+                    "not damped, so no gain satisfies (19)"))  # fmt: skip
+    return out
+
+
+# ----------------------------------------------------------------------------- stage 2
+
+
+@dataclass(frozen=True)
+class Synthesis:
+    """A synthesised gain set: Δ, Γ (5×5), ν, the λ2 margin, the cost and the re-check."""
+
+    Delta: Array
+    Gamma: Array
+    nu: float
+    margin: float
+    cost: float
+    lam2: float
+    recheck: Any
+    """:class:`~hyswarm.certificates.gain_condition.GainResult` at the written (rounded) values."""
+    status: str
+    detail: str
+
+
+def region_weights(config: Config) -> tuple[Array, float, float]:
+    """``(W, R_x, R_y)``: mean of Dφ Dφᵀ over the corners of the region the swarm visits."""
+    from .moments import dphi
+
+    p0 = np.asarray(config.swarm.p0, dtype=float)
+    ext = np.abs(p0).max(axis=0)
+    for w in config.reference.waypoints:
+        s = 2.0 * math.sqrt(max(w.a1, w.a2, 0.0))
+        ext = np.maximum(ext, np.abs(np.asarray(w.mu)) + s)
+    rx, ry = float(ext[0]), float(ext[1])
+    corners = np.array([[rx, ry], [rx, -ry], [-rx, ry], [-rx, -ry]])
+    d = dphi(corners)  # (4, 5, 2)
+    return np.einsum("kij,klj->il", d, d) / 4.0, rx, ry
+
+
+def _round_up(x: Array, digits: int = 4) -> Array:
+    out = np.zeros_like(x)
+    nz = x > 0
+    e = np.floor(np.log10(x[nz])) - (digits - 1)
+    out[nz] = np.ceil(x[nz] / 10.0**e) * 10.0**e
+    return out
+
+
+def _round(x: Array, digits: int = 6) -> Array:
+    return np.array([float(f"{v:.{digits}g}") for v in np.ravel(x)]).reshape(np.shape(x))
+
+
+def synthesize(
+    config: Config,
+    lam2: float,
+    *,
+    objective: str = "min-gain",
+    fix: Sequence[str] = (),
+    margin: float = DEFAULT_MARGIN,
+) -> Synthesis:
+    """Stage 2 of the module docstring: Δ (and Γ, ν unless fixed) satisfying (19) with a margin."""
+    from .certificates._sdp import EPS, solve, sym
+    from .certificates.gain_condition import NU_MAX, gain_condition, psi_block_expr
+
+    g = config.gains
+    G0 = sym(g.Gamma)
+    D0 = sym(np.asarray(g.Delta)[0])
+    diag = bool(np.allclose(G0, np.diag(np.diag(G0)), rtol=0, atol=0)) and bool(
+        np.allclose(D0, np.diag(np.diag(D0)), rtol=0, atol=0)
+    )
+    W, _, _ = region_weights(config)
+    k_ref = max(float(np.trace(W @ G0)) / 2.0, 1e-12)
+    c_ref = 2.0 * math.sqrt(k_ref)
+    gmin = 0.5 * float(np.linalg.eigvalsh(G0)[0])
+
+    def mat() -> Any:
+        return cp.diag(cp.Variable(5, nonneg=True)) if diag else cp.Variable((5, 5), PSD=True)
+
+    def problem(nu_fixed: float | None, s_var: bool, cost_cap: float | None) -> tuple[Any, ...]:
+        Dv: Any = D0 if "Delta" in fix else mat()
+        if "Gamma" in fix:
+            Gv: Any = G0
+            gp = gm = None
+        else:
+            gp, gm = mat(), mat()
+            Gv = G0 + gp - gm
+        nuv: Any = (float(g.nu) if "nu" in fix else None) if nu_fixed is None else nu_fixed
+        nu_var = None
+        if nuv is None:
+            nu_var = cp.Variable()
+            nuv = nu_var
+        eta = cp.Variable()
+        s: Any = cp.Variable() if s_var else 1.0 / (1.0 + margin)
+        # lam2 * s is affine in s at fixed nu (max-margin fixes nu), so Q stays an LMI
+        q = psi_block_expr(Dv, Gv, nuv, lam2 * s, eta)
+        cons: list[Any] = [eta >= EPS * nuv]
+        if s_var:
+            cons += [s >= 1e-3, s <= 1.0]
+        cons.append(0.5 * (q + q.T) >> 0)
+        if nu_var is not None:
+            cons += [nu_var >= NU_MIN, nu_var <= NU_MAX]
+        if gp is not None:
+            cons.append(Gv >> gmin * np.eye(5))
+        cost: Any = 0.0
+        if not isinstance(Dv, np.ndarray):
+            cost = cost + cp.trace(W @ Dv) / c_ref
+        if gp is not None:
+            cost = cost + cp.trace(W @ (gp + gm)) / k_ref
+        if cost_cap is not None:
+            cons.append(cost <= cost_cap)
+        obj = cp.Minimize(s) if s_var else cp.Minimize(cost)
+        info = solve(cp.Problem(obj, cons))
+        return info, Dv, Gv, nuv, s, cost
+
+    info, Dv, Gv, nuv, s, cost = problem(None, False, None)
+    if not info.ok:
+        return Synthesis(D0, G0, float(g.nu), margin, math.nan, lam2, None, "inconclusive",
+                         f"synthesis SDP: solver status {info.status}")  # fmt: skip
+
+    def val(x: Any) -> Any:
+        return x if isinstance(x, np.ndarray | float | int) else np.asarray(x.value, dtype=float)
+
+    nu_out = float(val(nuv))
+    cost_min = float(val(cost)) if not isinstance(cost, float) else 0.0
+    m_out = margin
+    if objective == "max-margin":
+        cap = MAX_MARGIN_COST * cost_min if cost_min > 0 else None
+        info2, _, Gv2, _, s2, cost2 = problem(nu_out, True, cap)
+        if info2.ok:
+            Gv, cost = Gv2, cost2
+            m_out = 1.0 / float(val(s2)) - 1.0
+        else:
+            return Synthesis(D0, G0, nu_out, margin, cost_min, lam2, None, "inconclusive",
+                             f"max-margin SDP: solver status {info2.status}")  # fmt: skip
+    G = sym(val(Gv))
+    # written values: nu and Gamma to 6 significant digits, Gamma entries within 1e-3
+    # (relative) of 1 + nu snapped to it (M = 0 there, an exact structural zero), then Delta
+    # from the closed form M^T M / (2c) at the synthesis lambda2 -- the least Delta in the
+    # Loewner order for this (Gamma, nu) -- rounded up (which only helps Q)
+    if "nu" not in fix:
+        nu_out = float(_round(np.array(nu_out)))
+    if "Gamma" not in fix:
+        G = np.diag(_round(np.diag(G))) if diag else sym(_round(G))
+        if diag:
+            gd = np.diag(G).copy()
+            gd[np.abs(gd - (1 + nu_out)) <= 1e-3 * (1 + nu_out)] = 1 + nu_out
+            G = np.diag(gd)
+    if "Delta" in fix:
+        D = D0
+    else:
+        M = (1 + nu_out) * np.eye(5) - G
+        c_eff = 2 * (1 + nu_out) * lam2 / (1 + m_out) - nu_out * EPS
+        D = sym(M.T @ M) / (2 * c_eff)
+        if diag:
+            D = np.diag(_round_up(np.maximum(np.diag(D), 0.0)))
+        else:
+            w, v = np.linalg.eigh(D)
+            D = _round(sym(v @ np.diag(_round_up(np.maximum(w, 0.0))) @ v.T), 8)
+    rc = gain_condition(D, G, lam2, nu=nu_out)
+    cost_val = float(val(cost)) if not isinstance(cost, float) else 0.0
+    status = "pass" if rc.status == "pass" else "inconclusive"
+    detail = (
+        f"Q >= {rc.margin:.3g} I at nu = {nu_out:g} (lambda2 >= {lam2:.4g}; synthesised at "
+        f"lambda2/{1 + m_out:.3g}), gain change J = {cost_val:.3g}"
+        if rc.margin is not None
+        else f"re-check {rc.status}"
+    )
+    return Synthesis(D, G, nu_out, m_out, cost_val, lam2, rc, status, detail)
+
+
+# ----------------------------------------------------------------------------- stage 3
+
+
+def _rk4_amplification(z: Any) -> Any:
+    return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+
+
+def closed_loop_eigenvalues(config: Config) -> Array:
+    """Eigenvalues of the closed loop's Jacobian (avoidance off) at the start and at the start
+    formation moved to every waypoint's centre (finite differences of the simulator's rhs)."""
+    from . import graphs
+    from .simulate import _Model
+
+    model = _Model(config)
+    p0 = np.asarray(config.swarm.p0, dtype=float)
+    centre = p0.mean(axis=0)
+    states = [(0.0, p0)] + [(w.t, p0 - centre + np.asarray(w.mu)) for w in config.reference.waypoints]
+    eigs = []
+    for t, p in states:
+        if config.network.topology == "radius":
+            assert config.network.radius is not None
+            model.set_graph(graphs.radius_edges(p, config.network.radius))
+        else:
+            assert config.network.edges is not None
+            model.set_graph(np.asarray(config.network.edges))
+        s0 = model.initial_estimator(p, np.zeros_like(p))
+        y0 = model.pack(p, np.zeros_like(p), s0)
+        f0 = model.rhs(t, y0)
+        d = y0.size
+        jac = np.empty((d, d))
+        hs = 1e-6 * np.maximum(1.0, np.abs(y0))
+        for k in range(d):  # central differences, O(h^2)
+            e = np.zeros(d)
+            e[k] = hs[k]
+            jac[:, k] = (model.rhs(t, y0 + e) - model.rhs(t, y0 - e)) / (2 * hs[k])
+        del f0
+        eigs.append(np.linalg.eigvals(jac))
+    return np.concatenate(eigs)
+
+
+def stable_step(config: Config) -> tuple[float, float, str]:
+    """``(h, rho, why)``: the largest ``sim.max_step / 2^k`` stable for RK4 (module docstring)."""
+    lam = closed_loop_eigenvalues(config)
+    rho = float(np.max(np.abs(lam)))
+    h = float(config.sim.max_step)
+    h0 = h
+    while h >= MIN_STEP:
+        z = RK4_SAFETY * h * lam
+        big = np.abs(h * lam) > 0.1
+        if not np.any(big) or float(np.max(_rk4_amplification(z[big]))) <= 1.0:
+            break
+        h *= 0.5
+    if h == h0:
+        why = f"max_step = {h0:g} s is RK4-stable: fastest mode |lambda| = {rho:.4g} /s"
+    else:
+        why = (f"max_step {h0:g} -> {h:g} s: the fastest closed-loop mode has |lambda| = "
+               f"{rho:.4g} /s (RK4 is stable on the real axis only for h |lambda| <= "
+               f"{RK4_REAL_INTERVAL}; {RK4_SAFETY}x room kept)")  # fmt: skip
+    return h, rho, why
+
+
+# ----------------------------------------------------------------------------- stage 4
+
+
+def _with(raw: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
+    doc = copy.deepcopy(raw)
+    for k, v in changes.items():
+        _toml.set_dotted(doc, k, v)
+    return doc
+
+
+def _avoid_values(doc: dict[str, Any]) -> dict[str, float]:
+    av = doc.get("avoidance", {})
+    return {
+        "k_gyro": float(av.get("k_gyro", 1.0)),
+        "k_brake": float(av.get("k_brake", 1.0)),
+        "r_s": float(av["r_s"]),
+        "alpha_s_deg": float(av["alpha_s_deg"]),
+        "hysteresis_r": float(av.get("hysteresis_r", 0.0)),
+        "hysteresis_deg": float(av.get("hysteresis_deg", 0.0)),
+        "max_step": float(doc.get("sim", {}).get("max_step", 0.01)),
+    }
+
+
+def _apply_move(vals: dict[str, float], move: tuple[str, str, float]) -> dict[str, float] | None:
+    key, how, x = move
+    new = dict(vals)
+    cur = vals[key]
+    if how == "times":
+        new[key] = cur * x
+    else:
+        new[key] = x if cur < x else 2.0 * cur
+    if key == "alpha_s_deg":
+        new[key] = min(new[key], 180.0 - new["hysteresis_deg"])
+    if key == "hysteresis_deg":
+        new[key] = min(new[key], 180.0 - new["alpha_s_deg"])
+    new[key] = float(f"{new[key]:.6g}")
+    return None if new[key] == cur else new
+
+
+def _doc_of(raw: dict[str, Any], vals: dict[str, float]) -> dict[str, Any]:
+    ch = {f"avoidance.{k}": v for k, v in vals.items() if k != "max_step"}
+    ch["sim.max_step"] = vals["max_step"]
+    return _with(raw, ch)
+
+
+_SCORED = ("sim.collision", "sim.clearance", "sim.chattering", "sim.finite", "sim.psi-decrease")
+
+
+def _score_run(config: Config, p0: Any = None, v0: Any = None, t_end: float | None = None
+               ) -> tuple[int, float, list[str]]:  # fmt: skip
+    """``(non-passing checks, worst distance margin in metres, their ids)`` of one run."""
+    from .simulate import simulate, trace_checks
+
+    try:
+        tr = simulate(config, p0=p0, v0=v0, t_end=t_end, progress=False, check_halving=True)
+    except ConfigError:
+        raise
+    except Exception as exc:  # a failing run is a bad candidate
+        return len(_SCORED), -math.inf, [f"sim.run ({type(exc).__name__})"]
+    cks = {c.id: c for c in trace_checks(tr, config)}
+    bad = [i for i in _SCORED if i in cks and cks[i].status in ("fail", "inconclusive")]
+    m = [cks[i].margin for i in ("sim.collision", "sim.clearance") if i in cks]
+    worst = min((x for x in m if x is not None), default=math.inf)
+    return len(bad), float(worst), bad
+
+
+@dataclass
+class SearchLog:
+    evaluations: int = 0
+    lines: list[str] = field(default_factory=list)
+
+
+def avoidance_search(
+    config: Config,
+    *,
+    budget_s: float,
+    quick: bool,
+    accept: Callable[[dict[str, Any]], bool],
+    say: Callable[[str], None],
+    t0: float | None = None,
+) -> tuple[dict[str, Any] | None, SearchLog]:
+    """First-improvement climb over :data:`MOVES` (module docstring, stage 4).
+
+    ``accept(doc)`` runs the final validation of a candidate that passed the nominal and
+    perturbed runs; the first accepted document is returned (``None`` when the budget runs
+    out or no move improves).
+    """
+    from .validate import Settings, perturbed_initial_conditions
+    from .validate.batch import perturb_horizon
+
+    start = time.monotonic() if t0 is None else t0
+    log = SearchLog()
+    raw = dict(config.raw)
+    if "avoidance" not in raw:
+        return None, log
+    settings = Settings.for_mode(quick)
+    horizon = perturb_horizon(config, settings)
+
+    def over() -> bool:
+        return time.monotonic() - start > budget_s
+
+    def score(vals: dict[str, float]) -> tuple[tuple[int, float], Config | None]:
+        try:
+            cfg = config_from_dict(_doc_of(raw, vals), source=config.source)
+        except ConfigError:
+            return (10**6, -math.inf), None
+        log.evaluations += 1
+        nbad, worst, bad = _score_run(cfg)
+        say(f"  search {log.evaluations}: {_fmt_vals(vals)} -> "
+            f"{'nominal start passes' if not nbad else 'fails ' + ', '.join(bad)}")  # fmt: skip
+        return (nbad, -worst), cfg
+
+    cur = _avoid_values(raw)
+    best, cfg = score(cur)
+    tried: set[tuple[float, ...]] = {tuple(cur.values())}
+    rejected: set[tuple[float, ...]] = set()
+    while not over():
+        improved = False
+        if best[0] == 0 and cfg is not None and tuple(cur.values()) not in rejected:
+            ok = True
+            for k in range(SEARCH_PERTURBED):
+                if over():
+                    return None, log
+                p, v, _ = perturbed_initial_conditions(cfg, k, settings)
+                log.evaluations += 1
+                nbad, _, bad = _score_run(cfg, p0=p, v0=v, t_end=horizon)
+                if nbad:
+                    say(f"  perturbed start {k} fails {', '.join(bad)}")
+                    ok = False
+                    break
+            if ok:
+                doc = _doc_of(raw, cur)
+                if accept(doc):
+                    return doc, log
+            rejected.add(tuple(cur.values()))
+            best = (1, best[1])  # look for a better candidate from here
+        for mv in MOVES:
+            if over():
+                break
+            new = _apply_move(cur, mv)
+            if new is None or tuple(new.values()) in tried:
+                continue
+            tried.add(tuple(new.values()))
+            sc, c2 = score(new)
+            if sc < best or (sc[0] == 0 and best[0] > 0):
+                cur, best, cfg, improved = new, sc, c2, True
+                break
+        if not improved and not (best[0] == 0 and tuple(cur.values()) not in rejected):
+            say("  search: no move improves on the best candidate")
+            return None, log
+    return None, log
+
+
+def _fmt_vals(v: dict[str, float]) -> str:
+    return ", ".join(f"{k}={x:g}" for k, x in v.items())
+
+
+# ----------------------------------------------------------------------------- driver
+
+
+@dataclass
+class TuneResult:
+    """What ``tune`` did: the final status, the new document (when one passed), the messages."""
+
+    status: str
+    """``pass``, ``fail`` (none found / blocked) or ``inconclusive``."""
+    doc: dict[str, Any] | None
+    blocking: list[tuple[str, str]]
+    messages: list[str]
+    result: Result | None = None
+    base_raw: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES[self.status]
+
+    def diff(self) -> str:
+        """Unified diff of the old and new TOML (the tuned keys only ever change)."""
+        if self.doc is None:
+            return ""
+        a = _toml.dumps(self.base_raw).splitlines(keepends=True)
+        b = _toml.dumps(self.doc).splitlines(keepends=True)
+        return "".join(difflib.unified_diff(a, b, "old.toml", "new.toml", n=0))
+
+
+def _gains_changes(syn: Synthesis, diag: bool, fix: Sequence[str]) -> dict[str, Any]:
+    ch: dict[str, Any] = {}
+    if "Delta" not in fix:
+        ch["gains.Delta"] = np.diag(syn.Delta).tolist() if diag else syn.Delta.tolist()
+    if "Gamma" not in fix:
+        ch["gains.Gamma"] = np.diag(syn.Gamma).tolist() if diag else syn.Gamma.tolist()
+    if "nu" not in fix:
+        ch["gains.nu"] = syn.nu
+    return ch
+
+
+def _validate(doc: dict[str, Any], source: str | None, quick: bool) -> tuple[Result, Config]:
+    from .validate import run
+
+    cfg = config_from_dict(doc, source=source)
+    return run(cfg, quick=quick).result, cfg
+
+
+def _failing(res: Result) -> list[Check]:
+    return [c for c in res.checks if c.status in ("fail", "inconclusive")]
+
+
+def tune(
+    config: Config,
+    *,
+    objective: str = "min-gain",
+    fix: Sequence[str] = (),
+    quick: bool = False,
+    budget_s: float = DEFAULT_BUDGET_S,
+    say: Callable[[str], None] = lambda s: None,
+) -> TuneResult:
+    """Run the four stages of the module docstring on ``config``; see :class:`TuneResult`."""
+    from .certificates import run_checks
+
+    msgs: list[str] = []
+
+    def note(s: str) -> None:
+        msgs.append(s)
+        say(s)
+
+    base = copy.deepcopy(dict(config.raw))
+    certs = run_checks(config)
+    blocks = blockers(config, certs)
+    if blocks:
+        for cid, why in blocks:
+            note(f"blocked by {cid}: {why}")
+        return TuneResult("fail", None, blocks, msgs, None, base)
+    psi = next(c for c in certs if c.id == "gains.psi_decrease")
+    lam2 = float(psi.data["lam2_lower"])
+    # stage 2: the gain condition
+    changes: dict[str, Any] = {}
+    if psi.status == "pass" and objective == "min-gain":
+        note(f"Psi-decrease (19) already holds: {psi.detail}")
+    else:
+        syn = synthesize(config, lam2, objective=objective, fix=fix)
+        if syn.status != "pass":
+            note(f"synthesis inconclusive: {syn.detail}")
+            return TuneResult("inconclusive", None, [("gains.psi_decrease", syn.detail)], msgs,
+                              None, base)  # fmt: skip
+        diag = bool(np.count_nonzero(syn.Gamma - np.diag(np.diag(syn.Gamma))) == 0) and bool(
+            np.count_nonzero(syn.Delta - np.diag(np.diag(syn.Delta))) == 0
+        )
+        changes = _gains_changes(syn, diag, fix)
+        note(f"Psi-decrease synthesis ({objective}): {syn.detail}")
+    doc = _with(base, changes)
+    try:
+        cfg = config_from_dict(doc, source=config.source)
+    except ConfigError as exc:  # pragma: no cover - the SDP keeps Gamma > 0, Delta >= 0
+        note(f"synthesised gains rejected: {exc}")
+        return TuneResult("inconclusive", None, [], msgs, None, base)
+    # stage 3: the step
+    h, rho, why = stable_step(cfg)
+    note(why)
+    if h < MIN_STEP:
+        return TuneResult("fail", None, [("sim.finite", why)], msgs, None, base)
+    if h != cfg.sim.max_step:
+        doc = _with(doc, {"sim.max_step": h})
+    # stage 4: validate, then search the avoidance gains
+    note(f"validating the candidate ({'quick' if quick else 'full'})...")
+    res, cfg = _validate(doc, config.source, quick)
+    note(f"  validate: {res.verdict} ({res.summary_line()})")
+    final: tuple[str, dict[str, Any] | None, Result] = (res.verdict, doc, res)
+    if res.verdict != "pass":
+        bad = _failing(res)
+        outside = [c for c in bad if c.id not in AVOIDANCE_CHECKS]
+        if outside:
+            blocks = [(c.id, c.detail) for c in outside]
+            for cid, d in blocks:
+                note(f"blocked by {cid} (outside the tuned family): {d}")
+            status = "fail" if any(c.status == "fail" for c in outside) else "inconclusive"
+            return TuneResult(status, None, blocks, msgs, res, base)
+        if cfg.avoidance is None:
+            blocks = [(c.id, c.detail) for c in bad]
+            for cid, d in blocks:
+                note(f"blocked by {cid}: {d} (no [avoidance] section to tune)")
+            return TuneResult("fail", None, blocks, msgs, res, base)
+        note(f"searching the avoidance gains for {', '.join(c.id for c in bad)} "
+             f"(budget {budget_s:g} s)")  # fmt: skip
+        holder: dict[str, Any] = {}
+
+        def accept(d: dict[str, Any]) -> bool:
+            note("  candidate passes the nominal and perturbed starts; validating...")
+            r, _ = _validate(d, config.source, quick)
+            note(f"  validate: {r.verdict} ({r.summary_line()})")
+            holder["res"] = r
+            return r.verdict == "pass"
+
+        found, log = avoidance_search(cfg, budget_s=budget_s, quick=quick, accept=accept,
+                                      say=note)  # fmt: skip
+        if found is None:
+            r = holder.get("res", res)
+            worst = _failing(r)
+            blocks = [(c.id, c.detail) for c in worst]
+            note(f"no passing avoidance gains within {budget_s:g} s ({log.evaluations} runs); "
+                 f"blocking: {', '.join(c.id for c in worst)}")  # fmt: skip
+            status = "fail" if any(c.status == "fail" for c in worst) else "inconclusive"
+            return TuneResult(status, None, blocks, msgs, r, base)
+        final = ("pass", found, holder["res"])
+    status, doc_f, res_f = final
+    assert doc_f is not None
+    changed = {d["key"].split("[")[0] for d in _toml.key_diff(base, doc_f)}
+    assert changed <= set(TUNABLE), changed - set(TUNABLE)
+    return TuneResult(status, doc_f, [], msgs, res_f, base)
+
+
+def _parse_fix(text: str | None) -> tuple[str, ...]:
+    if not text:
+        return ()
+    out = []
+    for k in text.split(","):
+        k = k.strip().removeprefix("gains.")
+        if k not in FIXABLE:
+            raise ConfigError("--fix", f"expected keys from {', '.join(FIXABLE)}, got {k!r}")
+        out.append(k)
+    return tuple(out)
+
+
+def cli_main(args: Any) -> int:
+    """``hyswarm tune CONFIG --out NEW.toml [--objective ...] [--fix KEYS] [--quick] [--budget S]``."""
+    import sys
+
+    from ._io import atomic_write_text
+
+    config = load_config(args.config)
+    fix = _parse_fix(getattr(args, "fix", None))
+    if args.objective not in ("min-gain", "max-margin"):
+        raise ConfigError("--objective", f"expected min-gain or max-margin, got {args.objective!r}")
+    budget = float(getattr(args, "budget", DEFAULT_BUDGET_S))
+    if not (math.isfinite(budget) and budget > 0):
+        raise ConfigError("--budget", f"expected a positive number of seconds, got {budget!r}")
+    out = Path(args.out)
+    if out.resolve() == Path(args.config).resolve():
+        raise ConfigError("--out", f"output {args.out!r} would overwrite the config")
+    if out.exists() and out.is_dir():
+        raise ConfigError("--out", f"{args.out!r} is a directory")
+
+    def say(s: str) -> None:
+        print(s, flush=True)
+
+    res = tune(config, objective=args.objective, fix=fix, quick=bool(args.quick),
+               budget_s=budget, say=say)  # fmt: skip
+    if res.status == "pass" and res.doc is not None:
+        changed = [d["key"] for d in _toml.key_diff(res.base_raw, res.doc)]
+        header = (f"Tuned by `hyswarm tune {args.config}` ({args.objective}); changed: "
+                  f"{', '.join(changed) or 'nothing'}.\nhyswarm validate passes this file.")  # fmt: skip
+        atomic_write_text(out, _toml.dumps(res.doc, header=header))
+        print(res.diff(), end="")
+        print(f"tune: pass, written to {args.out}")
+    else:
+        why = "; ".join(f"{cid}" for cid, _ in res.blocking) or "see above"
+        print(f"tune: {res.status} ({'no passing gain set found' if res.status == 'fail' else 'inconclusive'}; "
+              f"blocking: {why}); {args.out} not written", file=sys.stderr)  # fmt: skip
+    return res.exit_code

@@ -1,0 +1,157 @@
+"""hyswarm tune: Psi-decrease synthesis, the stable step, blockers, and the shipped examples."""
+
+from __future__ import annotations
+
+import copy
+import json
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hyswarm import _toml, load_config
+from hyswarm.certificates import run_checks
+from hyswarm.certificates.gain_condition import gain_condition, psi_block, psi_block_expr
+from hyswarm.cli import main
+from hyswarm.config import config_from_dict
+from hyswarm.simulate import simulate
+from hyswarm.tune import RK4_REAL_INTERVAL, TUNABLE, stable_step, synthesize
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER = REPO / "sims" / "paper_fig4_7.toml"
+CYCLE = REPO / "sims" / "examples" / "cycle12.toml"
+
+TINY: dict[str, Any] = {
+    "name": "tiny",
+    "swarm": {"n": 4, "initial": {"kind": "random", "box": [-2.0, 2.0], "seed": 3,
+                                  "min_separation": 0.5}},
+    "network": {"topology": "complete"},
+    "estimator": {"kind": "pi"},
+    "gains": {"B": 2.0, "Delta": 0.0, "Gamma": [3.0, 3.0, 2.5, 2.5, 2.5], "nu": 1.0},
+    "reference": {"waypoints": [{"t": 0.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0,
+                                 "theta": 0.0}]},
+    "sim": {"t_end": 8.0, "max_step": 0.02},
+}  # fmt: skip
+
+
+def _lam2(cfg) -> float:
+    return float(next(c for c in run_checks(cfg) if c.id == "gains.psi_decrease").data["lam2_lower"])
+
+
+def test_psi_block_expr_is_psi_block() -> None:
+    rng = np.random.default_rng(0)
+    a = rng.standard_normal((5, 5))
+    d, g = a @ a.T, np.diag(rng.uniform(0.5, 3.0, 5))
+    expr = psi_block_expr(d, g, 0.7, 1.3, 0.7 * 0.2).value
+    np.testing.assert_allclose(expr, psi_block(d, g, 0.7, 1.3, 0.2), rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize("fix", [(), ("Gamma", "nu"), ("Gamma",)], ids=str)
+@pytest.mark.parametrize("objective", ["min-gain", "max-margin"])
+def test_synthesis_passes_the_recheck_and_the_boundary_does_not(fix, objective) -> None:
+    cfg = load_config(PAPER)
+    lam2 = _lam2(cfg)
+    s = synthesize(cfg, lam2, objective=objective, fix=fix)
+    assert s.status == "pass"
+    # independent re-check, at the certified lambda2 and the written nu
+    assert gain_condition(s.Delta, s.Gamma, lam2, nu=s.nu).status == "pass"
+    if "Gamma" in fix:
+        np.testing.assert_array_equal(s.Gamma, np.asarray(cfg.gains.Gamma))
+    if "nu" in fix:
+        assert s.nu == cfg.gains.nu
+    # just beyond the boundary: the least Delta at the certified lambda2 is M^T M / (4 (1+nu) lam2)
+    # (eps -> 0); 2% below it on the live rows the condition must not hold
+    m = (1 + s.nu) * np.eye(5) - s.Gamma
+    dmin = m.T @ m / (4 * (1 + s.nu) * lam2)
+    assert np.all(np.diag(s.Delta) >= np.diag(dmin) * (1 + s.margin) * (1 - 1e-9))
+    assert gain_condition(0.98 * dmin, s.Gamma, lam2, nu=s.nu).status != "pass"
+
+
+def test_synthesis_with_everything_fixed_keeps_the_gains() -> None:
+    cfg = load_config(PAPER)
+    s = synthesize(cfg, _lam2(cfg), fix=("Gamma", "nu", "Delta"))
+    np.testing.assert_array_equal(s.Delta, np.zeros((5, 5)))
+    assert s.status == "inconclusive"  # Delta = 0 with Gamma != (1+nu) I cannot pass
+
+
+def test_stiff_delta_gets_a_stable_step() -> None:
+    """Issue 14: Delta = diag(1350, 1350, 0, 0, 0) with max_step = 0.01 diverges."""
+    doc = copy.deepcopy(dict(load_config(PAPER).raw))
+    doc["gains"].update(Delta=[1350.0, 1350.0, 0.0, 0.0, 0.0], Gamma=[40.0, 40.0, 2.0, 2.0, 2.0])
+    cfg = config_from_dict(doc)
+    h, rho, why = stable_step(cfg)
+    assert rho >= 1350.0 and h < 0.01 and "max_step 0.01 ->" in why
+    assert h * rho <= RK4_REAL_INTERVAL  # inside RK4's real stability interval
+    assert h > RK4_REAL_INTERVAL / rho / 4  # halving stops at the first stable step
+    fast = simulate(cfg, t_end=0.3, max_step=h, check_halving=False)
+    slow = simulate(cfg, t_end=0.3, check_halving=False)
+    assert fast.meta["status"] == "completed" and np.all(np.isfinite(fast.psi))
+    assert slow.meta["status"] == "nonfinite"  # the step tune replaces
+
+
+def _run_tune(tmp_path: Path, doc: dict[str, Any], *extra: str) -> tuple[int, Path, str]:
+    src = tmp_path / "in.toml"
+    src.write_text(_toml.dumps(doc))
+    out = tmp_path / "out.toml"
+    rc = main(["tune", str(src), "--out", str(out), "--quick", *extra])
+    return rc, out, str(src)
+
+
+def test_disconnected_network_is_blocked_without_search(tmp_path: Path, capsys) -> None:
+    doc = copy.deepcopy(TINY)
+    doc["network"] = {"topology": "explicit", "edges": [[0, 1], [2, 3]]}
+    rc, out, _ = _run_tune(tmp_path, doc)
+    text = capsys.readouterr()
+    assert rc == 1 and not out.exists()
+    assert "blocked by graph.initial" in text.out and "validating" not in text.out
+    assert "graph.initial" in text.err
+
+
+def test_ramp_estimator_is_blocked(tmp_path: Path, capsys) -> None:
+    doc = copy.deepcopy(TINY)
+    doc["estimator"] = {"kind": "ramp", "alpha": 1.0}
+    rc, out, _ = _run_tune(tmp_path, doc)
+    assert rc == 1 and not out.exists()
+    assert "blocked by gains.psi_decrease" in capsys.readouterr().out
+
+
+def test_tiny_tune_passes_and_changes_only_gains(tmp_path: Path, capsys) -> None:
+    rc, out, src = _run_tune(tmp_path, TINY, "--fix", "Gamma,nu")
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    new = tomllib.loads(out.read_text())
+    diff = _toml.key_diff(tomllib.loads(Path(src).read_text()), new)
+    assert [d["key"] for d in diff] == ["gains.Delta"]
+    assert new["gains"]["Gamma"] == TINY["gains"]["Gamma"] and new["gains"]["nu"] == 1.0
+    assert "-Delta = 0.0" in text and "+Delta = [" in text  # the TOML diff is printed
+    res = tmp_path / "v.json"
+    assert main(["validate", str(out), "--quick", "--json", str(res)]) == 0
+    assert json.loads(res.read_text())["verdict"] == "pass"
+
+
+def test_bad_arguments_are_bad_input(tmp_path: Path) -> None:
+    src = tmp_path / "in.toml"
+    src.write_text(_toml.dumps(TINY))
+    out = str(tmp_path / "o.toml")
+    assert main(["tune", str(src), "--out", out, "--fix", "B"]) == 2
+    assert main(["tune", str(src), "--out", out, "--objective", "fastest"]) == 2
+    assert main(["tune", str(src), "--out", str(src)]) == 2
+    assert main(["tune", str(src), "--out", out, "--budget", "-1"]) == 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", [PAPER, CYCLE], ids=lambda p: p.stem)
+def test_shipped_example_tunes_to_a_passing_gain_set(path: Path, tmp_path: Path, capsys) -> None:
+    """The paper's own gains (and the 12-agent cycle) fail validate; tune fixes them."""
+    out = tmp_path / "tuned.toml"
+    rc = main(["tune", str(path), "--out", str(out), "--quick", "--budget", "240"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "validate: pass" in text and "+++ new.toml" in text
+    old, new = tomllib.loads(path.read_text()), tomllib.loads(out.read_text())
+    changed = {d["key"] for d in _toml.key_diff(old, new)}
+    assert changed and changed <= set(TUNABLE)
+    psi = next(c for c in run_checks(load_config(out)) if c.id == "gains.psi_decrease")
+    assert psi.status == "pass" and psi.margin > 0
