@@ -30,10 +30,13 @@ Four stages, each reported as it runs:
    :math:`\operatorname{tr}(D\phi^T\Delta D\phi)` [1/s] there and
    :math:`\operatorname{tr}(W\Gamma)` the stiffness [1/s²]; :math:`k_{ref} = \operatorname{tr}(W\Gamma_0)/2`
    and :math:`c_{ref} = 2\sqrt{k_{ref}}` (critical damping) make both terms dimensionless.
-   Γ stays above half its smallest eigenvalue.  ``--objective max-margin`` then maximises
-   :math:`m` at the chosen ν with :math:`J` at most :data:`MAX_MARGIN_COST` times the
-   min-gain optimum.  ``--fix Delta,Gamma,nu`` holds any of them.  The result is rounded
-   (Δ up, 4 significant digits) and re-checked with
+   Γ stays above half its smallest eigenvalue and ν in [:data:`NU_MIN`, 10³] (ν does not
+   enter law (16), only Ψ).  ``--objective max-margin`` then maximises :math:`m` at the
+   chosen ν with :math:`J` at most :data:`MAX_MARGIN_COST` times the min-gain optimum.
+   ``--fix Delta,Gamma,nu`` holds any of them.  The written Δ is the closed form
+   :math:`M^TM/(2c)` at the chosen (Γ, ν) and :math:`\lambda_2/(1+m)` -- the least Δ in the
+   Loewner order, which the SDP's Δ can only exceed -- rounded up to 4 significant digits
+   (Γ entries within 10⁻³ of 1 + ν are snapped to it: M = 0 there), and re-checked with
    :func:`~hyswarm.certificates.gain_condition.gain_condition` at the written ν, the re-check
    ``validate`` runs; a re-check that does not pass is *inconclusive* (exit 3).
 3. **Stable step.**  A large Δ makes the loop stiff (Δ = 1350 on the centre rows puts a
@@ -138,18 +141,16 @@ GAIN_CHECKS = ("gains.psi_decrease", "audit.eq19.delta0")
 """Failing checks the Ψ-decrease synthesis fixes."""
 
 MOVES: tuple[tuple[str, str, float], ...] = (
+    ("k_brake", "times", 2.0),
     ("hysteresis_deg", "atleast", 20.0),
     ("hysteresis_r", "atleast", 0.25),
-    ("k_brake", "times", 2.0),
     ("r_s", "times", 1.25),
-    ("k_brake", "times", 4.0),
-    ("alpha_s_deg", "times", 1.5),
-    ("k_gyro", "times", 0.5),
-    ("k_gyro", "times", 2.0),
     ("max_step", "times", 0.5),
+    ("k_gyro", "times", 0.5),
+    ("alpha_s_deg", "times", 1.5),
+    ("k_brake", "times", 4.0),
+    ("k_gyro", "times", 2.0),
     ("r_s", "times", 1.5),
-    ("hysteresis_deg", "times", 2.0),
-    ("hysteresis_r", "times", 2.0),
 )
 """Search moves, tried in this order from the current best: ``times`` multiplies the value,
 ``atleast`` raises it to at least the number (and then doubles it if it already was)."""
@@ -462,6 +463,8 @@ def _doc_of(raw: dict[str, Any], vals: dict[str, float]) -> dict[str, Any]:
 
 
 _SCORED = ("sim.collision", "sim.clearance", "sim.chattering", "sim.finite", "sim.psi-decrease")
+_WEIGHT = {"sim.finite": 3}
+"""A run that stops (non-finite state) counts as three failures: it hides the others."""
 
 
 def _score_run(config: Config, p0: Any = None, v0: Any = None, t_end: float | None = None
@@ -479,7 +482,7 @@ def _score_run(config: Config, p0: Any = None, v0: Any = None, t_end: float | No
     bad = [i for i in _SCORED if i in cks and cks[i].status in ("fail", "inconclusive")]
     m = [cks[i].margin for i in ("sim.collision", "sim.clearance") if i in cks]
     worst = min((x for x in m if x is not None), default=math.inf)
-    return len(bad), float(worst), bad
+    return sum(_WEIGHT.get(i, 1) for i in bad), float(worst), bad
 
 
 @dataclass
@@ -517,41 +520,42 @@ def avoidance_search(
     def over() -> bool:
         return time.monotonic() - start > budget_s
 
-    def score(vals: dict[str, float]) -> tuple[tuple[int, float], Config | None]:
+    def score(vals: dict[str, float]) -> tuple[int, float]:
+        """``(penalty, -worst distance margin)``: nominal failures weigh 10x the perturbed ones
+        (which only run once the nominal start passes); 0 = a candidate for validation."""
         try:
             cfg = config_from_dict(_doc_of(raw, vals), source=config.source)
         except ConfigError:
-            return (10**6, -math.inf), None
+            return (10**6, math.inf)
         log.evaluations += 1
         nbad, worst, bad = _score_run(cfg)
         say(f"  search {log.evaluations}: {_fmt_vals(vals)} -> "
             f"{'nominal start passes' if not nbad else 'fails ' + ', '.join(bad)}")  # fmt: skip
-        return (nbad, -worst), cfg
+        if nbad:
+            return (10 * (nbad + SEARCH_PERTURBED), -worst)
+        pen = 0
+        for k in range(SEARCH_PERTURBED):
+            if over():
+                return (10**6, math.inf)
+            p, v, _ = perturbed_initial_conditions(cfg, k, settings)
+            log.evaluations += 1
+            pb, w, bad = _score_run(cfg, p0=p, v0=v, t_end=horizon)
+            worst = min(worst, w)
+            if pb:
+                say(f"    perturbed start {k} fails {', '.join(bad)}")
+                pen += pb
+        return (pen, -worst)
 
     cur = _avoid_values(raw)
-    best, cfg = score(cur)
+    best = score(cur)
     tried: set[tuple[float, ...]] = {tuple(cur.values())}
-    rejected: set[tuple[float, ...]] = set()
     while not over():
-        improved = False
-        if best[0] == 0 and cfg is not None and tuple(cur.values()) not in rejected:
-            ok = True
-            for k in range(SEARCH_PERTURBED):
-                if over():
-                    return None, log
-                p, v, _ = perturbed_initial_conditions(cfg, k, settings)
-                log.evaluations += 1
-                nbad, _, bad = _score_run(cfg, p0=p, v0=v, t_end=horizon)
-                if nbad:
-                    say(f"  perturbed start {k} fails {', '.join(bad)}")
-                    ok = False
-                    break
-            if ok:
-                doc = _doc_of(raw, cur)
-                if accept(doc):
-                    return doc, log
-            rejected.add(tuple(cur.values()))
-            best = (1, best[1])  # look for a better candidate from here
+        if best[0] == 0:
+            doc = _doc_of(raw, cur)
+            if accept(doc):
+                return doc, log
+            best = (1, best[1])  # rejected by the validation: climb on from here
+        moved = False
         for mv in MOVES:
             if over():
                 break
@@ -559,13 +563,14 @@ def avoidance_search(
             if new is None or tuple(new.values()) in tried:
                 continue
             tried.add(tuple(new.values()))
-            sc, c2 = score(new)
-            if sc < best or (sc[0] == 0 and best[0] > 0):
-                cur, best, cfg, improved = new, sc, c2, True
+            sc = score(new)
+            if sc < best or sc[0] == 0:
+                cur, best, moved = new, sc, True
                 break
-        if not improved and not (best[0] == 0 and tuple(cur.values()) not in rejected):
-            say("  search: no move improves on the best candidate")
-            return None, log
+        if not moved:
+            if not over():
+                say("  search: no move improves on the best candidate")
+            break
     return None, log
 
 
@@ -650,6 +655,39 @@ def tune(
         return TuneResult("fail", None, blocks, msgs, None, base)
     psi = next(c for c in certs if c.id == "gains.psi_decrease")
     lam2 = float(psi.data["lam2_lower"])
+    variants = [tuple(fix)] + ([(*fix, "Gamma")] if "Gamma" not in fix else [])
+    out: TuneResult | None = None
+    for k, fx in enumerate(variants):
+        if k:
+            note(f"retrying with Gamma held at its configured value (--fix {','.join(fx)}): "
+                 "the free synthesis weakened the formation gains below what sim.final-xi needs")  # fmt: skip
+        out = _tune_variant(config, base, psi, lam2, objective, fx, quick, budget_s, note)
+        blocked = {cid for cid, _ in out.blocking}
+        if out.status == "pass" or not blocked or not blocked <= FALLBACK_CHECKS:
+            break
+    assert out is not None
+    out.messages = msgs
+    return out
+
+
+FALLBACK_CHECKS = frozenset({"sim.final-xi"})
+"""Blocking checks after which a free-Γ synthesis is retried with Γ held (performance, not
+safety: a smaller Γ converges more slowly)."""
+
+
+def _tune_variant(
+    config: Config,
+    base: dict[str, Any],
+    psi: Check,
+    lam2: float,
+    objective: str,
+    fix: Sequence[str],
+    quick: bool,
+    budget_s: float,
+    note: Callable[[str], None],
+) -> TuneResult:
+    """Stages 2-4 for one choice of the held gains."""
+    msgs: list[str] = []
     # stage 2: the gain condition
     changes: dict[str, Any] = {}
     if psi.status == "pass" and objective == "min-gain":

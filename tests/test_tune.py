@@ -155,3 +155,31 @@ def test_shipped_example_tunes_to_a_passing_gain_set(path: Path, tmp_path: Path,
     assert changed and changed <= set(TUNABLE)
     psi = next(c for c in run_checks(load_config(out)) if c.id == "gains.psi_decrease")
     assert psi.status == "pass" and psi.margin > 0
+
+
+def test_search_moves_respect_the_config_bounds() -> None:
+    from hyswarm.tune import _apply_move
+
+    vals = {"k_gyro": 1.0, "k_brake": 1.0, "r_s": 1.0, "alpha_s_deg": 150.0,
+            "hysteresis_r": 0.0, "hysteresis_deg": 20.0, "max_step": 0.01}  # fmt: skip
+    up = _apply_move(vals, ("alpha_s_deg", "times", 1.5))
+    assert up is not None and up["alpha_s_deg"] + up["hysteresis_deg"] == 180.0
+    assert _apply_move(up, ("alpha_s_deg", "times", 1.5)) is None  # already at the bound
+    h = _apply_move(vals, ("hysteresis_r", "atleast", 0.25))
+    assert h is not None and h["hysteresis_r"] == 0.25
+    h2 = _apply_move(h, ("hysteresis_r", "atleast", 0.25))
+    assert h2 is not None and h2["hysteresis_r"] == 0.5  # already there: doubled
+    assert _apply_move(vals, ("k_brake", "times", 2.0))["k_brake"] == 2.0  # type: ignore[index]
+
+
+def test_search_stops_at_its_budget() -> None:
+    from hyswarm.tune import avoidance_search
+
+    doc = copy.deepcopy(TINY)
+    doc["avoidance"] = {"r_s": 0.5, "alpha_s_deg": 30.0, "k_gyro": 1.0, "k_brake": 1.0,
+                        "obstacles": [{"kind": "circle", "center": [5.0, 5.0], "radius": 0.5}]}  # fmt: skip
+    cfg = config_from_dict(doc)
+    seen: list[str] = []
+    found, log = avoidance_search(cfg, budget_s=0.0, quick=True, accept=lambda d: True,
+                                  say=seen.append)  # fmt: skip
+    assert found is None and log.evaluations <= 1 + 2  # the starting point only
