@@ -83,6 +83,7 @@ from numpy.typing import NDArray
 from . import _toml
 from .config import Config, config_from_dict, load_config
 from .errors import ConfigError
+from .solver import RK4_REAL_STABILITY as RK4_REAL_INTERVAL
 from .verdict import EXIT_CODES, Check, Result
 
 __all__ = [
@@ -129,13 +130,11 @@ NU_MIN = 0.1
 vanishes with ν (and so does the re-checked margin)."""
 RK4_SAFETY = 1.25
 """The step must keep ``RK4_SAFETY * h * lambda`` inside RK4's stability region."""
-RK4_REAL_INTERVAL = 2.785
-"""RK4's stability interval on the negative real axis, |h lambda| <= 2.785 (for messages)."""
 MIN_STEP = 1e-4
 """Below this step tune gives up on the step (the loop is too stiff to simulate)."""
 
 AVOIDANCE_CHECKS = ("sim.collision", "sim.clearance", "sim.chattering", "perturbed.batch",
-                    "sim.psi-decrease", "sim.finite")  # fmt: skip
+                    "sim.psi-decrease", "sim.finite", "sim.shell-guards")  # fmt: skip
 """Failing checks the avoidance/step search may fix."""
 GAIN_CHECKS = ("gains.psi_decrease", "audit.eq19.delta0")
 """Failing checks the Ψ-decrease synthesis fixes."""
@@ -366,32 +365,29 @@ def _rk4_amplification(z: Any) -> Any:
 def closed_loop_eigenvalues(config: Config) -> Array:
     """Eigenvalues of the closed loop's Jacobian (avoidance off) at the start and at the start
     formation moved to every waypoint's centre (finite differences of the simulator's rhs)."""
-    from . import graphs
-    from .simulate import _Model
+    from .model import ClosedLoop, EstimatorKind, Graph, Hybrid
 
-    model = _Model(config)
+    model = ClosedLoop.from_configs([config])
+    N = model.N
     p0 = np.asarray(config.swarm.p0, dtype=float)
     centre = p0.mean(axis=0)
     states = [(0.0, p0)] + [(w.t, p0 - centre + np.asarray(w.mu)) for w in config.reference.waypoints]
     eigs = []
     for t, p in states:
-        if config.network.topology == "radius":
-            assert config.network.radius is not None
-            model.set_graph(graphs.radius_edges(p, config.network.radius))
-        else:
-            assert config.network.edges is not None
-            model.set_graph(np.asarray(config.network.edges))
-        s0 = model.initial_estimator(p, np.zeros_like(p))
-        y0 = model.pack(p, np.zeros_like(p), s0)
-        f0 = model.rhs(t, y0)
-        d = y0.size
+        graph = Graph.build(model.graph_edges(p), N, ramp=model.kind is EstimatorKind.RAMP)
+        hyb = Hybrid(np.zeros(N, np.int8), np.full(N, -1, np.int64), graph)  # every agent in N
+        y0 = model.initial_state(p, np.zeros_like(p))
+        shape = y0.shape
+        flat = y0.ravel()
+        d = flat.size
         jac = np.empty((d, d))
-        hs = 1e-6 * np.maximum(1.0, np.abs(y0))
+        hs = 1e-6 * np.maximum(1.0, np.abs(flat))
         for k in range(d):  # central differences, O(h^2)
             e = np.zeros(d)
             e[k] = hs[k]
-            jac[:, k] = (model.rhs(t, y0 + e) - model.rhs(t, y0 - e)) / (2 * hs[k])
-        del f0
+            fp = model.rhs(t, (flat + e).reshape(shape), hyb).ravel()
+            fm = model.rhs(t, (flat - e).reshape(shape), hyb).ravel()
+            jac[:, k] = (fp - fm) / (2 * hs[k])
         eigs.append(np.linalg.eigvals(jac))
     return np.concatenate(eigs)
 
@@ -413,7 +409,7 @@ def stable_step(config: Config) -> tuple[float, float, str]:
     else:
         why = (f"max_step {h0:g} -> {h:g} s: the fastest closed-loop mode has |lambda| = "
                f"{rho:.4g} /s (RK4 is stable on the real axis only for h |lambda| <= "
-               f"{RK4_REAL_INTERVAL}; {RK4_SAFETY}x room kept)")  # fmt: skip
+               f"{RK4_REAL_INTERVAL:.4g}; {RK4_SAFETY}x room kept)")  # fmt: skip
     return h, rho, why
 
 
@@ -462,7 +458,8 @@ def _doc_of(raw: dict[str, Any], vals: dict[str, float]) -> dict[str, Any]:
     return _with(raw, ch)
 
 
-_SCORED = ("sim.collision", "sim.clearance", "sim.chattering", "sim.finite", "sim.psi-decrease")
+_SCORED = ("sim.collision", "sim.clearance", "sim.chattering", "sim.finite", "sim.psi-decrease",
+           "sim.shell-guards")
 _WEIGHT = {"sim.finite": 3}
 """A run that stops (non-finite state) counts as three failures: it hides the others."""
 
@@ -660,7 +657,7 @@ def tune(
     for k, fx in enumerate(variants):
         if k:
             note(f"retrying with Gamma held at its configured value (--fix {','.join(fx)}): "
-                 "the free synthesis weakened the formation gains below what sim.final-xi needs")  # fmt: skip
+                 "the free synthesis weakened the formation gains below what reaching the target needs")  # fmt: skip
         out = _tune_variant(config, base, psi, lam2, objective, fx, quick, budget_s, note)
         blocked = {cid for cid, _ in out.blocking}
         if out.status == "pass" or not blocked or not blocked <= FALLBACK_CHECKS:
@@ -670,7 +667,7 @@ def tune(
     return out
 
 
-FALLBACK_CHECKS = frozenset({"sim.final-xi"})
+FALLBACK_CHECKS = frozenset({"sim.final-xi", "sim.target-reached"})
 """Blocking checks after which a free-Γ synthesis is retried with Γ held (performance, not
 safety: a smaller Γ converges more slowly)."""
 
