@@ -136,6 +136,8 @@ MIN_STEP = 1e-4
 AVOIDANCE_CHECKS = ("sim.collision", "sim.clearance", "sim.chattering", "perturbed.batch",
                     "sim.psi-decrease", "sim.finite", "sim.shell-guards")  # fmt: skip
 """Failing checks the avoidance/step search may fix."""
+RUN_DERIVED = ("estimator.tracking", "sim.target-reached", "sim.final-xi", "sim.connectivity")
+"""Checks computed from the simulated motion: not blockers while the run itself stops."""
 GAIN_CHECKS = ("gains.psi_decrease", "audit.eq19.delta0")
 """Failing checks the Ψ-decrease synthesis fixes."""
 
@@ -652,13 +654,30 @@ def tune(
         return TuneResult("fail", None, blocks, msgs, None, base)
     psi = next(c for c in certs if c.id == "gains.psi_decrease")
     lam2 = float(psi.data["lam2_lower"])
-    variants = [tuple(fix)] + ([(*fix, "Gamma")] if "Gamma" not in fix else [])
+    # variants: as asked; then (if the target is not reached) Gamma's weights below 1 + nu
+    # raised to it -- the cross term vanishes there and those moments converge faster; then
+    # Gamma held as configured
+    variants: list[tuple[tuple[str, ...], dict[str, Any], str]] = [(tuple(fix), {}, "")]
+    if "Gamma" not in fix:
+        nu0 = float(config.gains.nu)
+        g0 = np.asarray(config.gains.Gamma, dtype=float)
+        w, q = np.linalg.eigh(g0)
+        if np.any(w < 1 + nu0):
+            if np.count_nonzero(g0 - np.diag(np.diag(g0))) == 0:  # diagonal: entry by entry
+                g_val: Any = _round(np.maximum(np.diag(g0), 1 + nu0)).tolist()
+            else:
+                g_val = _round(q @ np.diag(np.maximum(w, 1 + nu0)) @ q.T).tolist()
+            variants.append(((*fix, "Gamma", "nu"), {"gains.Gamma": g_val, "gains.nu": nu0},
+                             f"retrying with Gamma's weights below 1 + nu = {1 + nu0:g} raised to "
+                             f"it (Gamma = {g_val}): the target was not reached"))  # fmt: skip
+        variants.append(((*fix, "Gamma"), {}, "retrying with Gamma held at its configured value"))
     out: TuneResult | None = None
-    for k, fx in enumerate(variants):
-        if k:
-            note(f"retrying with Gamma held at its configured value (--fix {','.join(fx)}): "
-                 "the free synthesis weakened the formation gains below what reaching the target needs")  # fmt: skip
-        out = _tune_variant(config, base, psi, lam2, objective, fx, quick, budget_s, note)
+    for fx, extra, why in variants:
+        if why:
+            note(why)
+        cfg_v = config if not extra else config_from_dict(_with(base, extra), source=config.source)
+        out = _tune_variant(cfg_v, base, psi if not extra else None, lam2, objective, fx, quick,
+                            budget_s, note, extra)  # fmt: skip
         blocked = {cid for cid, _ in out.blocking}
         if out.status == "pass" or not blocked or not blocked <= FALLBACK_CHECKS:
             break
@@ -668,26 +687,27 @@ def tune(
 
 
 FALLBACK_CHECKS = frozenset({"sim.final-xi", "sim.target-reached"})
-"""Blocking checks after which a free-Γ synthesis is retried with Γ held (performance, not
-safety: a smaller Γ converges more slowly)."""
+"""Blocking checks after which the synthesis is retried with Γ's weak weights raised to 1 + ν,
+then with Γ held (performance, not safety: a weak Γ converges slowly)."""
 
 
 def _tune_variant(
     config: Config,
     base: dict[str, Any],
-    psi: Check,
+    psi: Check | None,
     lam2: float,
     objective: str,
     fix: Sequence[str],
     quick: bool,
     budget_s: float,
     note: Callable[[str], None],
+    extra: dict[str, Any] | None = None,
 ) -> TuneResult:
-    """Stages 2-4 for one choice of the held gains."""
+    """Stages 2-4 for one choice of the held gains (``extra``: changes made before them)."""
     msgs: list[str] = []
     # stage 2: the gain condition
-    changes: dict[str, Any] = {}
-    if psi.status == "pass" and objective == "min-gain":
+    changes: dict[str, Any] = dict(extra or {})
+    if psi is not None and psi.status == "pass" and objective == "min-gain":
         note(f"Psi-decrease (19) already holds: {psi.detail}")
     else:
         syn = synthesize(config, lam2, objective=objective, fix=fix)
@@ -698,7 +718,7 @@ def _tune_variant(
         diag = bool(np.count_nonzero(syn.Gamma - np.diag(np.diag(syn.Gamma))) == 0) and bool(
             np.count_nonzero(syn.Delta - np.diag(np.diag(syn.Delta))) == 0
         )
-        changes = _gains_changes(syn, diag, fix)
+        changes.update(_gains_changes(syn, diag, fix))
         note(f"Psi-decrease synthesis ({objective}): {syn.detail}")
     doc = _with(base, changes)
     try:
@@ -721,6 +741,8 @@ def _tune_variant(
     if res.verdict != "pass":
         bad = _failing(res)
         outside = [c for c in bad if c.id not in AVOIDANCE_CHECKS]
+        if any(c.id == "sim.finite" for c in bad):  # the run stopped: what it derived is moot
+            outside = [c for c in outside if c.id not in RUN_DERIVED]
         if outside:
             blocks = [(c.id, c.detail) for c in outside]
             for cid, d in blocks:
