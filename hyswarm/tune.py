@@ -548,6 +548,7 @@ def avoidance_search(
     cur = _avoid_values(raw)
     best = score(cur)
     tried: set[tuple[float, ...]] = {tuple(cur.values())}
+    nxt = 0
     while not over():
         if best[0] == 0:
             doc = _doc_of(raw, cur)
@@ -555,9 +556,10 @@ def avoidance_search(
                 return doc, log
             best = (1, best[1])  # rejected by the validation: climb on from here
         moved = False
-        for mv in MOVES:
+        for j in range(len(MOVES)):  # round robin: after a move, the next parameter goes first
             if over():
                 break
+            mv = MOVES[(nxt + j) % len(MOVES)]
             new = _apply_move(cur, mv)
             if new is None or tuple(new.values()) in tried:
                 continue
@@ -565,6 +567,7 @@ def avoidance_search(
             sc = score(new)
             if sc < best or sc[0] == 0:
                 cur, best, moved = new, sc, True
+                nxt = (nxt + j + 1) % len(MOVES)
                 break
         if not moved:
             if not over():
@@ -743,6 +746,15 @@ def _tune_variant(
         outside = [c for c in bad if c.id not in AVOIDANCE_CHECKS]
         if any(c.id == "sim.finite" for c in bad):  # the run stopped: what it derived is moot
             outside = [c for c in outside if c.id not in RUN_DERIVED]
+        # an obligation the audit left undecided (its time budget) is no gain's doing: it is
+        # reported, and the final validation's verdict (inconclusive) says so
+        undecided = [c for c in outside if c.id.startswith("audit.") and c.status == "inconclusive"]
+        for c in undecided:
+            note(f"  {c.id} inconclusive ({c.detail}): not a gain question, carried on")
+        outside = [c for c in outside if c not in undecided]
+        if not outside and not any(c.id in AVOIDANCE_CHECKS for c in bad):
+            return TuneResult("inconclusive", None, [(c.id, c.detail) for c in undecided], msgs,
+                              res, base)  # fmt: skip
         if outside:
             blocks = [(c.id, c.detail) for c in outside]
             for cid, d in blocks:
@@ -763,7 +775,9 @@ def _tune_variant(
             r, _ = _validate(d, config.source, quick)
             note(f"  validate: {r.verdict} ({r.summary_line()})")
             holder["res"] = r
-            return r.verdict == "pass"
+            rest = [c for c in _failing(r)
+                    if not (c.id.startswith("audit.") and c.status == "inconclusive")]  # fmt: skip
+            return not rest  # pass, or inconclusive only by an undecided obligation
 
         found, log = avoidance_search(cfg, budget_s=budget_s, quick=quick, accept=accept,
                                       say=note)  # fmt: skip
@@ -775,12 +789,13 @@ def _tune_variant(
                  f"blocking: {', '.join(c.id for c in worst)}")  # fmt: skip
             status = "fail" if any(c.status == "fail" for c in worst) else "inconclusive"
             return TuneResult(status, None, blocks, msgs, r, base)
-        final = ("pass", found, holder["res"])
+        final = (holder["res"].verdict, found, holder["res"])
     status, doc_f, res_f = final
     assert doc_f is not None
     changed = {d["key"].split("[")[0] for d in _toml.key_diff(base, doc_f)}
     assert changed <= set(TUNABLE), changed - set(TUNABLE)
-    return TuneResult(status, doc_f, [], msgs, res_f, base)
+    blocks = [] if status == "pass" else [(c.id, c.detail) for c in _failing(res_f)]
+    return TuneResult(status, doc_f, blocks, msgs, res_f, base)
 
 
 def _parse_fix(text: str | None) -> tuple[str, ...]:
@@ -827,6 +842,8 @@ def cli_main(args: Any) -> int:
         print(res.diff(), end="")
         print(f"tune: pass, written to {args.out}")
     else:
+        if res.doc is not None:
+            print(res.diff(), end="")
         why = "; ".join(f"{cid}" for cid, _ in res.blocking) or "see above"
         print(f"tune: {res.status} ({'no passing gain set found' if res.status == 'fail' else 'inconclusive'}; "
               f"blocking: {why}); {args.out} not written", file=sys.stderr)  # fmt: skip
