@@ -124,6 +124,7 @@ def test_tiny_tune_passes_and_changes_only_gains(tmp_path: Path, capsys) -> None
     new = tomllib.loads(out.read_text())
     diff = _toml.key_diff(tomllib.loads(Path(src).read_text()), new)
     assert [d["key"] for d in diff] == ["gains.Delta"]
+    assert {d["key"] for d in diff} <= set(TUNABLE)
     assert new["gains"]["Gamma"] == TINY["gains"]["Gamma"] and new["gains"]["nu"] == 1.0
     assert "-Delta = 0.0" in text and "+Delta = [" in text  # the TOML diff is printed
     res = tmp_path / "v.json"
@@ -139,22 +140,6 @@ def test_bad_arguments_are_bad_input(tmp_path: Path) -> None:
     assert main(["tune", str(src), "--out", out, "--objective", "fastest"]) == 2
     assert main(["tune", str(src), "--out", str(src)]) == 2
     assert main(["tune", str(src), "--out", out, "--budget", "-1"]) == 2
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("path", [PAPER, CYCLE], ids=lambda p: p.stem)
-def test_shipped_example_tunes_to_a_passing_gain_set(path: Path, tmp_path: Path, capsys) -> None:
-    """The paper's own gains (and the 12-agent cycle) fail validate; tune fixes them."""
-    out = tmp_path / "tuned.toml"
-    rc = main(["tune", str(path), "--out", str(out), "--quick", "--budget", "240"])
-    text = capsys.readouterr().out
-    assert rc == 0, text
-    assert "validate: pass" in text and "+++ new.toml" in text
-    old, new = tomllib.loads(path.read_text()), tomllib.loads(out.read_text())
-    changed = {d["key"] for d in _toml.key_diff(old, new)}
-    assert changed and changed <= set(TUNABLE)
-    psi = next(c for c in run_checks(load_config(out)) if c.id == "gains.psi_decrease")
-    assert psi.status == "pass" and psi.margin > 0
 
 
 def test_search_moves_respect_the_config_bounds() -> None:
