@@ -195,3 +195,23 @@ def test_bad_budget_is_bad_input(budget) -> None:
 
 def test_single_id_string_is_accepted() -> None:
     assert [o.id for o in run_audit("eq22.skew")] == ["eq22.skew"]
+
+
+def test_readme_audit_summary_matches_the_audit() -> None:
+    import re
+    from collections import Counter
+
+    text = " ".join((ROOT / "README.md").read_text().split())
+    m = re.search(
+        r"decides (\d+) obligations: (\d+) \*proved\*, (\d+) \*conditional\* .*? and (\d+) \*refuted\*",
+        text,
+    )
+    assert m, "README: the audit summary sentence is missing"
+    counts = Counter(EXPECTED.values())
+    assert [int(g) for g in m.groups()] == [
+        len(EXPECTED), counts["proved"], counts["conditional"], counts["refuted"]
+    ]  # fmt: skip
+    # the conditions as derived (issue 12): the weakest (19) threshold, switching, Barbalat
+    assert "`Δ_i ⪰ MᵀM/(4(1+ν)λ2)`" in text
+    assert "λ2 the smallest over the graphs visited, and Γ ≻ 0" in text
+    assert "Barbalat's lemma then gives v → 0, E → 0 and ∇Ξ → 0 under arbitrary switching" in text

@@ -162,3 +162,14 @@ def test_condition_text_states_the_exact_threshold() -> None:
     assert "M^T M/(4(1+nu) lambda2)" in CONDITION and "eps -> 0" in CONDITION
     for needle in ("Gamma > 0", "smallest algebraic connectivity over the graphs visited"):
         assert needle in SWITCHED_CONDITION and needle not in CONDITION
+
+
+def test_certificate_threshold_agrees_with_the_derived_one() -> None:
+    # hyswarm.certificates.gain_condition keeps its own copy (argument order lam2, nu)
+    from hyswarm.certificates.gain_condition import delta_threshold as cert_threshold
+    from hyswarm.symbolic.conditions import delta_threshold
+
+    for seed in range(3):
+        G, nu, lam2 = _gamma(seed), 0.3 + seed, 0.7 + seed
+        ref = delta_threshold(G, nu, lam2)
+        np.testing.assert_allclose(cert_threshold(G, lam2, nu), ref, rtol=1e-12, atol=0)

@@ -1,5 +1,7 @@
 """Section 4 of the audit against hyswarm's own estimators: which references leave (14) an error."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -7,6 +9,7 @@ from hyswarm import moments
 from hyswarm.consensus import run_estimator
 from hyswarm.symbolic.obl_consensus import parabola_sources
 
+README = Path(__file__).resolve().parents[1] / "README.md"
 N = 4
 L = N * np.eye(N) - np.ones((N, N))  # complete graph, lambda_k = 4 (fast transients)
 R0 = np.array([[1.0, 0.5], [-0.5, 1.0], [-1.0, -0.25], [0.5, -1.25]])
@@ -59,6 +62,10 @@ def test_rigid_translation_leaves_no_error_but_expansion_leaves_the_parabola_err
     assert np.abs(pred).max() > 1e-3
     # transients decay as exp(-alpha lambda t/(1+lambda)) = e^-30 by t = 25
     np.testing.assert_allclose(e_ex, pred, rtol=0, atol=1e-6 * np.abs(pred).max())
+    # and the README says so (it once gave "a ramping centre's second moments" as the example)
+    readme = " ".join(README.read_text().split())
+    assert "ramping centre's second moments" not in readme
+    assert "its t² term sits in the mean mode and the error goes to 0" in readme
 
 
 def test_switching_growth_of_14_is_a_lower_bound_and_needs_dwell_times_scaled_by_one_over_alpha():
@@ -99,3 +106,6 @@ def test_switching_growth_of_14_is_a_lower_bound_and_needs_dwell_times_scaled_by
         assert rho(alpha, cex["tau_i"] / alpha, cex["tau_j"] / alpha) == pytest.approx(r1, rel=1e-9)
         # ... but the same dwell times with another alpha decay: not "whatever alpha"
         assert rho(alpha, cex["tau_i"], cex["tau_j"]) < 1.0
+    readme = " ".join(README.read_text().split())
+    assert "whatever α" not in readme
+    assert "by at least 1.70 per period" in readme and "dwell times scale as 1/α" in readme
