@@ -58,7 +58,8 @@ def experiment(
     ``kind`` is ``"equal"`` (``|measured - predicted| <= rtol*scale``), ``"at_most"``
     (``measured <= predicted + rtol*scale``) or ``"at_least"`` (``measured >= predicted -
     rtol*scale``).  ``scale`` is the size of the quantity (named by ``scale_name``), so the
-    tolerance is relative.  An experiment that does not agree is listed by the runner in
+    tolerance is relative (a negative ``rtol`` demands a clearance: a strict inequality that
+    round-off cannot fake).  An experiment that does not agree is listed by the runner in
     ``data["discrepancies"]``: a bug in the derivation or in the experiment, and a failing test.
     """
     m, p, sc = float(measured), float(predicted), abs(float(scale))
