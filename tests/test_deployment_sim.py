@@ -177,3 +177,17 @@ def test_thirty_percent_loss_on_a_50_agent_radius_swarm_runs_to_the_end():
     k = len(e0) // 4
     assert np.mean(e1[k:]) > np.mean(e0[k:])
     assert math.isfinite(float(np.max(e1)))
+
+
+def test_example_fails_on_settling_because_of_the_message_delay():
+    """sims/examples/deployment.toml: margins pass, but delayed messages break (17)'s mean
+    tracking and the swarm settles off target; without the delay it settles."""
+    from pathlib import Path
+
+    cfg = hyswarm.load_config(Path(__file__).resolve().parents[1] / "sims/examples/deployment.toml")
+    rows = {c.id: c for c in sim_checks(cfg, hyswarm.simulate(cfg, check_halving=False))}
+    assert rows["deployment.sim.settles"].status == "fail"
+    assert rows["deployment.sim.estimate-error"].data["mean_drift"][-1] > 0.5
+    no_delay = dataclasses.replace(cfg, deployment=dataclasses.replace(cfg.deployment, comm_delay=(0.0, 0.0)))
+    rows = {c.id: c for c in sim_checks(no_delay, hyswarm.simulate(no_delay, check_halving=False))}
+    assert rows["deployment.sim.settles"].status == "pass"

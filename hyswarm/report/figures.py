@@ -752,4 +752,7 @@ def render_all(
     m = fig_margins(checks)
     if m is not None:
         figs.append(m)
+    from ..deployment.figure import deployment_figures  # estimate error under delay/loss
+
+    figs += deployment_figures(checks)
     return figs
