@@ -356,3 +356,24 @@ def test_graph_check_near_cut_is_not_reported_disconnected() -> None:
     assert cut.status == "fail" and "DISCONNECTED" in cut.detail
     ok = graph_check(cfg, _two_cliques(100, 1.0))  # type: ignore[arg-type]
     assert ok.status == "pass"
+
+
+def test_certificates_never_call_a_connected_near_cut_disconnected() -> None:
+    # issue 12.5: two K_100 joined by 1e-14; the estimator's per-mode check used to count two
+    # "zero" eigenvalues and report the graph disconnected
+    import hyswarm.certificates as certs
+
+    lap = _two_cliques(100, 1e-14)
+    eig = np.linalg.eigvalsh(lap.toarray())
+    assert np.sum(np.abs(eig) <= 1e-9 * eig[-1]) == 2  # what a float spectrum shows
+    checks = certs.per_mode_checks(
+        "pi",
+        np.concatenate([[0.0], np.maximum(eig[1:], graphs.lambda2_lower_bound(lap))]),
+        connected=graphs.is_connected(lap),
+    )
+    assert checks[0].status == "pass" and "disconnected" not in checks[0].detail
+    # the same path run_checks takes, compared with a truly cut graph
+    cut = _two_cliques(100, 0.0)
+    ev = np.linalg.eigvalsh(cut.toarray())
+    got = certs.per_mode_checks("pi", ev, connected=graphs.is_connected(cut))[0]
+    assert got.status == "fail" and "disconnected" in got.detail

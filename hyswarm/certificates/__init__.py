@@ -170,6 +170,12 @@ def avoidance_checks(config: Any, *, eps: float = EPS) -> list[Check]:
     return out
 
 
+def _connected(lap: Any) -> bool:
+    from ..graphs import is_connected
+
+    return bool(lap.shape[0] <= 1 or is_connected(lap))
+
+
 def _mode_evidence(checks: list[Check], kind: str, est: Any, c2: Check) -> list[Check]:
     r"""Evidence of the per-mode checks: an exact argument when lambda2 > 0 is proved.
 
@@ -228,6 +234,12 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
     kind = est.kind if est.kind in ("pi", "dynamic", "ramp") else "pi"
     if n <= DENSE_SPECTRUM_MAX:
         eig = np.linalg.eigvalsh(lap.toarray())
+        from ..graphs import is_connected, lambda2_lower_bound
+
+        if n > 1 and is_connected(lap):
+            # connectivity is decided on the edge set, never by the sign of a float eigenvalue:
+            # a near-cut's lambda2 below round-off is raised to its proved lower bound
+            eig = np.concatenate([[0.0], np.maximum(eig[1:], lambda2_lower_bound(lap))])
     else:
         from ..graphs import is_connected
 
@@ -247,6 +259,7 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
                 gamma=est.gamma,
                 eps=eps,
                 interval=n > DENSE_SPECTRUM_MAX,
+                connected=_connected(lap),
             ),
             kind,
             est,

@@ -227,6 +227,7 @@ def per_mode_checks(
     max_modes: int = MAX_MODES,
     interval: bool = False,
     id_prefix: str = "estimator",
+    connected: bool | None = None,
 ) -> list[Check]:
     """Lyapunov LMI per non-zero Laplacian mode + H-infinity / steady-error figures.
 
@@ -235,11 +236,20 @@ def per_mode_checks(
     ``interval=True`` says the values are only bounds (smallest non-zero and largest
     eigenvalue): every mode in between is then covered by one common P at the two ends,
     which is exact because the realisations are affine in kappa (monotone in lambda).
+    ``connected`` (decided combinatorially by the caller) overrides the float test for zero
+    eigenvalues: ``True`` means exactly one zero mode whatever the rounding of the others.
     Returns two checks: ``{id_prefix}.modes_lyapunov`` and ``{id_prefix}.modes_hinf``.
     """
     lam = np.asarray(eigenvalues, dtype=float)
     scale = max(1.0, float(np.max(np.abs(lam)))) if lam.size else 1.0
-    zero = np.abs(lam) <= 1e-9 * scale
+    if connected is None:
+        zero = np.abs(lam) <= 1e-9 * scale
+    else:
+        # connectivity decided on the edge set: exactly one zero (the mean mode) if
+        # connected; a tiny positive lambda2 is a slow mode, not a missing edge
+        order = np.argsort(lam)
+        zero = np.zeros(lam.shape, dtype=bool)
+        zero[order[: 1 if connected else max(2, int(np.sum(np.abs(lam) <= 1e-9 * scale)))]] = True
     extra_zero = int(zero.sum()) - 1
     modes = _distinct(lam[~zero])
     checks: list[Check] = []
