@@ -64,3 +64,52 @@ def test_rows_report_status_and_condition():
     cond = out["deployment.audit.psi_sampled"].data["condition"]
     assert f"{rows['deployment.sample_period'].data['bound']:.6g}" in cond
     assert all(c.status == "info" for c in out.values())
+
+
+def _random_lin(seed, topology, n=7, bad=False):
+    import dataclasses
+    import tomllib
+
+    from hyswarm import testing
+    from hyswarm.config import config_from_dict
+    from hyswarm.deployment import linear
+
+    rng = np.random.default_rng(seed)
+    q = testing.orthogonal_from(rng.standard_normal((5, 5)))
+    G = q @ np.diag(rng.uniform(0.3, 5.0, 5)) @ q.T
+    B = np.diag(rng.uniform(0.3, 3.0, 2)) + rng.uniform(-2, 2) * np.array([[0.0, -1.0], [1.0, 0.0]])
+    txt = f"""
+[swarm]
+n = {n}
+initial = {{ kind = "random", box = [-3.0, 3.0], seed = {seed}, min_separation = 0.3 }}
+[network]
+topology = "{topology}"
+[gains]
+B = {B.tolist()}
+Delta = {rng.uniform(0, 1):.3f}
+Gamma = {G.tolist()}
+[reference]
+waypoints = [{{ t = 0.0, mu = [{rng.uniform(-2, 2):.3f}, 0.5], a1 = 2.0, a2 = 0.7, theta = 0.4 }}]
+[sim]
+t_end = 1.0
+"""
+    lin = linear.linearise(config_from_dict(tomllib.loads(txt)))
+    if bad:  # a damping whose symmetric part is indefinite: outside the theorem's hypotheses
+        lin = dataclasses.replace(lin, Kv=lin.Kv - 3.0 * np.eye(2))
+    return lin
+
+
+def test_comm_loop_spectral_radius_below_one_for_random_gain_sets_and_graphs():
+    w = np.geomspace(1e-3, 1e3, 400)
+    for seed in range(6):
+        for topology in ("path", "star", "complete"):
+            lin = _random_lin(seed, topology)
+            rho = np.abs(np.linalg.eigvals(lin.comm_loop(w))).max(axis=1)
+            assert rho.max() < 1.0, (seed, topology, rho.max())
+
+
+def test_comm_loop_bound_fails_without_positive_real_damping():
+    w = np.geomspace(1e-3, 1e3, 400)
+    worst = max(np.abs(np.linalg.eigvals(_random_lin(s, "path", bad=True).comm_loop(w))).max()
+                for s in range(3))  # fmt: skip
+    assert worst > 1.0

@@ -251,7 +251,7 @@ def test_long_comm_delay_settles_where_the_margin_is_infinite(cfg, rows):
 def test_rows_without_deployment_are_info_and_name_their_bound(rows):
     for cid in ("deployment.sample_period", "deployment.actuation_delay", "deployment.comm_delay"):
         assert rows[cid].status == "info"
-        assert rows[cid].evidence == "sampled"
+        assert rows[cid].evidence == ("exact" if cid.endswith("comm_delay") else "sampled")
         assert "bound" in rows[cid].data
     assert rows["deployment.sample_period"].margin == pytest.approx(rows["deployment.sample_period"].data["bound"])
 

@@ -13,6 +13,11 @@ condition or the counterexample); the margin and simulation rows bear the verdic
     hence nonsingular.  Per Laplacian mode of a :math:`d`-regular graph the magnitude condition
     :math:`|i\omega + d|^2 = (d - \lambda)^2` is :math:`\omega^2 = \lambda(\lambda - 2d)`, which
     sympy shows has no nonzero real root for :math:`0 < \lambda \le 2d` (decided exactly).
+``comm_delay_independent``
+    The linearised loop (16) + (17) (:math:`\gamma = 0`) or (13) is stable for every constant
+    communication delay.  **Proved** (row text): each agent's own loop is positive real in the
+    :math:`\Gamma^{1/2}`-weighted norm, so :math:`d_i\|H_i(i\omega)\| < 1` for
+    :math:`\omega > 0`, and the normalised adjacency has norm :math:`\le 1`.
 ``mean_tracking``
     (17) tracks the mean (:math:`\sum_i w_i` invariant).  **Refuted** with delayed or lost
     messages: :math:`\frac{d}{dt}\sum_i w_i = -\sum_j d_j\,(x_j(t) - x_j(t-\tau))` (sympy, exact),
@@ -95,6 +100,21 @@ def audit_rows(config: Any, rows: dict[str, Check]) -> list[Check]:
         "(|s + d_i| > d_i); per mode of a d-regular graph |P(iw)|^2 = |Q(iw)|^2 reads "
         f"{pr['omega_squared'][0] if pr['omega_squared'] else '?'} = omega^2 <= 0 for "
         "0 < lambda <= 2d (sympy): no crossing frequency.", "exact", {"sympy": pr},
+    ))  # fmt: skip
+    out.append(_row(
+        "comm_delay_independent",
+        "the loop (16) + (17) (gamma = 0) or (13), linearised at the target, is stable for every "
+        "constant communication delay (own value current)",
+        "proved", "every agent has a neighbour; B_i + B_i^T > 0, Gamma > 0, Delta_i >= 0 (the "
+        "config's validation)",
+        "det(sI - A0 - e^{-s tau} A1) = det(sI - A0) det(I - e^{-s tau} (A x I5) H(s)). In the "
+        "Gamma^1/2-weighted norm H_i(iw)^-1 = (d_i + iw) I + Gamma^1/2 J_i (iw + K^v_i)^-1 J_i^T "
+        "Gamma^1/2, whose Hermitian part is >= d_i I (K^v_i has a positive-definite symmetric "
+        "part, so (iw + K^v_i)^-1 is positive real); for w > 0, |<y, H_i^-1 y>| > d_i |y|^2 "
+        "(if J_i^T y = 0 the imaginary part is w|y|^2), so d_i |H_i(iw)| < 1. The normalised "
+        "adjacency has norm <= 1, hence rho(G_c(iw)) < 1: no crossing frequency. Checked "
+        "numerically on random gain sets and graphs in the tests; with a symmetric part of K^v "
+        "that is not positive definite the bound fails.", "exact",
     ))  # fmt: skip
     mi = mean_drift_identity()
     relied = dep is not None and (dep.comm_delay_max > 0 or dep.packet_loss > 0)

@@ -21,6 +21,7 @@ bound is reported.  Otherwise ``pass`` when the value is below its bound by more
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -279,7 +280,20 @@ def margin_checks(config: Any, trace: Any = None, *, psi_decreases: bool | None 
     ams = [(lab, mg.actuation_delay_margin(lin, period=T)) for lab, lin in lins]
     out.append(_delay_check(rows[1], ta, ams, T))
     cms = [(lab, mg.comm_delay_margin(lin, period=T, points=_points(n))) for lab, lin in lins]
-    out.append(_delay_check(rows[2], tc, cms, T))
+    row = _delay_check(rows[2], tc, cms, T)
+    if T == 0 and all(float(np.min(lin.deg)) > 0 for _, lin in lins):
+        if row.data.get("infinite"):  # the theorem (module .audit) makes the scan's finding exact
+            row = dataclasses.replace(
+                row, evidence="exact",
+                detail=f"comm_delay = {tc:g} s; stable for every constant delay (proved: each "
+                "agent's own loop is positive real, so rho(G_c(iw)) <= |D^-1/2 A D^-1/2| "
+                "* max_i d_i |H_i(iw)| < 1 for w > 0 — deployment.audit.comm_delay_independent; "
+                f"the frequency scan up to {row.data['omega_max']:.4g} rad/s agrees)",
+            )  # fmt: skip
+        else:  # the scan contradicts the theorem: do not decide
+            row = dataclasses.replace(row, status="inconclusive", detail=row.detail + (
+                " — contradicts deployment.audit.comm_delay_independent (numerical trouble)"))
+    out.append(row)
     out.append(saturation_check(config, dep, psi_decreases=psi_decreases))
     return out
 

@@ -21,7 +21,8 @@ Delays (continuous control)
     The delay margin is the smallest :math:`\tau > 0` over all crossings (the delay-free loop
     being Hurwitz, the first crossing is where stability is lost), ``inf`` when there is no
     crossing — the claim "stable for every delay" then rests on the scan (evidence
-    ``sampled``); for consensus alone it is proved exactly (:mod:`.audit`).
+    ``sampled``); for the communication delay it is a theorem (:mod:`.audit`,
+    ``comm_delay_independent``), and the check says so with evidence ``exact``.
 
 Delays (sampled control)
     With ``control_period > 0`` the delays are part of the one-period map: the actuation-delay
