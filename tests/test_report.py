@@ -166,6 +166,14 @@ def _statuses_in_table(html: str, table: str = "checks") -> list[str]:
     return re.findall(r'<tr class="r-[a-z]+" data-status="([a-z]+)"', body)
 
 
+def test_advice_links_to_its_check_row(written: tuple) -> None:
+    html = written[0].read_text()
+    box = html[html.index('id="advice"') : html.index("</section>")]
+    links = re.findall(r'<a href="#([^"]+)">', box)
+    assert links and all(html.count(f'id="{a}"') == 1 for a in links)
+    assert all(html.index(f'id="{a}"') > html.index('<table id="checks">') for a in links)
+
+
 def test_failures_come_first(written: tuple, case: tuple) -> None:
     """The evil check fails but is appended after passing ones: the table must lift it."""
     result, _ = case
@@ -185,7 +193,7 @@ def test_summary_evidence_advice_and_gains(written: tuple, case: tuple) -> None:
     summary = re.search(r'<p class="summary" id="summary">([^<]*)</p>', html)
     assert summary is not None and summary.group(1) == result.summary_line()
     # evidence column: every row shows its check's evidence
-    rows = re.findall(r'data-status="[a-z]+"><td class="s-[a-z]+">[a-z]+</td>'
+    rows = re.findall(r'data-status="[a-z]+"(?: id="[^"]+")?><td class="s-[a-z]+">[a-z]+</td>'
                       r'<td class="evidence">([a-z-]+)</td><td><code>([^<]+)</code>', html)  # fmt: skip
     ev = {c.id: c.evidence for c in result.checks}
     assert len(rows) >= len(result.checks) and all(ev[i] == e for e, i in rows if i in ev)

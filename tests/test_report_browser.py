@@ -165,7 +165,7 @@ def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> No
             "natural: Array.from(document.images).map(i => i.naturalWidth), "
             "external: Array.from(document.querySelectorAll('[src],[href]'))"
             ".map(e => e.getAttribute('src') || e.getAttribute('href'))"
-            ".filter(u => !u.startsWith('data:')).length})"
+            ".filter(u => !u.startsWith('data:') && !u.startsWith('#')).length})"
         )
         res = dt.call("Runtime.evaluate", sid, expression=probe, returnByValue=True)
         info = json.loads(res["result"]["value"])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -62,12 +63,18 @@ def fmt_margin(m: Any) -> str:
         return str(m)
 
 
-def _check_rows(checks: Sequence[Mapping[str, Any]]) -> str:
+def _anchor(check_id: Any) -> str:
+    """The element id of a check's row in the check table (letters, digits, ``-``, ``_``, ``.``)."""
+    return "check-" + re.sub(r"[^A-Za-z0-9_.-]", "_", str(check_id))
+
+
+def _check_rows(checks: Sequence[Mapping[str, Any]], *, anchors: bool = False) -> str:
     rows = []
     for c in checks:
         st = str(c.get("status", ""))
+        rid = f' id="{_anchor(c.get("id", ""))}"' if anchors else ""
         rows.append(
-            f'<tr class="r-{_e(st)}" data-status="{_e(st)}">'
+            f'<tr class="r-{_e(st)}" data-status="{_e(st)}"{rid}>'
             f'<td class="s-{_e(st)}">{_e(st)}</td>'
             f'<td class="evidence">{_e(c.get("evidence") or "—")}</td>'
             f"<td><code>{_e(c.get('id', ''))}</code></td>"
@@ -97,7 +104,7 @@ def _advice_box(verdict: str | None, advice: Sequence[Advice]) -> str:
     for a in advice:
         items.append(
             f'<li data-check="{_e(a.check_id)}"><span class="s-{_e(a.status)}">{_e(a.status)}</span> '
-            f"<code>{_e(a.check_id)}</code>: {_e(a.problem)}"
+            f'<a href="#{_anchor(a.check_id)}"><code>{_e(a.check_id)}</code></a>: {_e(a.problem)}'
             f'<span class="change">change: {_e(a.change)}</span></li>'
         )
     return (
@@ -189,7 +196,7 @@ def render_html(
             "the verdict). Evidence: what a status rests on (exact or interval arithmetic is a "
             "proof; floating-point, sampled and simulation are not).</p>",
             f'<table id="checks">{_CHECK_HEAD}<tbody>',
-            _check_rows(checks),
+            _check_rows(checks, anchors=True),
             "</tbody></table>",
         ]
     if facts:
