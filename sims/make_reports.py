@@ -31,6 +31,7 @@ SCENARIOS = {  # paths relative to the repository root (the script runs from the
     "paper_fig4_7_certified": Path("sims/paper_fig4_7_certified.toml"),
     "formation_pass": Path("sims/formation_pass.toml"),
     "paper_fig1_2": Path("sims/paper_fig1_2.toml"),
+    "deployment": Path("sims/examples/deployment.toml"),
 }
 SCREENSHOTS = {"report_failing": "paper_fig4_7", "report_passing": "formation_pass"}
 """Screenshot file stem -> the scenario whose HTML report it shows."""

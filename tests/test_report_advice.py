@@ -394,3 +394,15 @@ def test_cqlf_rule_doubles_the_braking() -> None:
     a = advise(_chk("avoidance.cqlf"), AdviceContext(gains=_gains()))
     assert a.settings == {"avoidance.k_brake": 2.0} and "(21)" in a.problem
     assert advise(_chk("avoidance.cqlf"), AdviceContext(gains=_gains(avoidance=None))).settings == {}
+
+
+def test_deployed_run_rule_removes_the_lossy_links() -> None:
+    g = _gains(deployment={"control_period": 0.05, "comm_delay": [0.01, 0.04], "packet_loss": 0.1})
+    c = _chk("deployment.sim.settles", detail="final Xi = 2.018 (tolerance 0.05)")
+    a = advise(c, AdviceContext(gains=g))
+    assert a.settings == {"deployment.comm_delay": 0.0, "deployment.packet_loss": 0.0}
+    assert "estimator.gamma > 0" in a.change and "final Xi = 2.018" in a.problem
+    ideal = _gains(deployment={"control_period": 0.05, "comm_delay": 0.0})
+    assert advise(c, AdviceContext(gains=ideal)).settings == {}
+    col = advise(_chk("deployment.sim.collision", margin=-0.02), AdviceContext(gains=g))
+    assert col.settings == {"avoidance.k_brake": 2.0}  # the collision rule, not the lossy links

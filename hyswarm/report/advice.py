@@ -520,7 +520,9 @@ def _final_target(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, 
     missed: list[str] = []
     if over("center_m", "center_m"):
         comps += [0, 1]
-        missed.append(f"centre {_f(err['center_m'], 'm')} off (tolerance {_f(tol['center_m'], 'm')})")
+        missed.append(
+            f"centre {_f(err['center_m'], 'm')} off (tolerance {_f(tol['center_m'], 'm')})"
+        )
     for k in ("a1", "a2"):
         if over(f"{k}_rel", "axes_rtol"):
             missed.append(f"{k} {100 * float(err[f'{k}_rel']):.3g}% off")
@@ -599,6 +601,31 @@ def _cqlf(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, str]:
     )
 
 
+def _deployed_run(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, str]:
+    dep = ctx.gains.get("deployment") or {}
+    lossy = {k: 0.0 for k in ("comm_delay", "packet_loss") if _nonzero(dep.get(k))}
+    problem = (
+        f"The deployed loop ({'; '.join(f'{k} = {format_value(dep[k])}' for k in lossy) or 'as configured'}) "
+        f"does not behave like the idealised one: {c.get('detail', '')}".rstrip(".")
+        + "."
+    )
+    if lossy:
+        return (
+            problem[:-1] + "; delayed or lost messages make the estimates' sum drift, so the "
+            "mean no longer tracks f (17).",
+            {f"deployment.{k}": v for k, v in lossy.items()},
+            _kv({f"deployment.{k}": v for k, v in lossy.items()})
+            + " (synchronous, reliable messages), or estimator.gamma > 0 to forget the drift",
+        )
+    return problem, {}, "reduce deployment.control_period and the delays, then re-validate"
+
+
+def _nonzero(v: Any) -> bool:
+    if isinstance(v, Sequence) and not isinstance(v, str):
+        return any(_nonzero(x) for x in v)
+    return isinstance(v, int | float) and not isinstance(v, bool) and v != 0
+
+
 SWEEP_FRACTION = 0.25
 """Suggested ``max_step``: the distance an agent covers in one step at most this × the safety radius."""
 
@@ -674,6 +701,9 @@ RULES: dict[str, Rule] = {
     "sim.finite": _finite,
     "sim.shell-guards": _shell_guards,
     "avoidance.cqlf": _cqlf,
+    "deployment.sim.": _deployed_run,
+    "deployment.sim.collision": _collision,
+    "deployment.sim.clearance": _clearance,
     "sim.final-xi": _final_target,
     "sim.target": _final_target,
     "sim.connectivity": _connectivity,
