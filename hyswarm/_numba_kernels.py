@@ -110,12 +110,25 @@ def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  #
             out[i, 12] += py * axi + px * ayi + 2.0 * vx * vy
             out[i, 13] += 2.0 * py * ayi + 2.0 * vy * vy
             continue
-        for k in range(5):
-            s = 0.0
-            for q in range(indptr[i], indptr[i + 1]):
-                j = indices[q]
-                s += data[q] * (x[i, k] if j == i else seen[j, k])
-            out[i, 4 + k] = -s
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        s3 = 0.0
+        s4 = 0.0
+        for q in range(indptr[i], indptr[i + 1]):
+            j = indices[q]
+            w = data[q]
+            u = x if j == i else seen
+            s0 += w * u[j, 0]
+            s1 += w * u[j, 1]
+            s2 += w * u[j, 2]
+            s3 += w * u[j, 3]
+            s4 += w * u[j, 4]
+        out[i, 4] = -s0
+        out[i, 5] = -s1
+        out[i, 6] = -s2
+        out[i, 7] = -s3
+        out[i, 8] = -s4
         if kind == PI:
             g = gamma[i, 0]
             for k in range(5):

@@ -132,6 +132,11 @@ HALVING_SHRINKS = 0.25
 EVENTS_PER_AGENT = 2000
 """Default mode-switch budget per agent (``max_events = EVENTS_PER_AGENT * n`` per run)."""
 
+GRAPH_EVENTS_PER_AGENT = 20
+"""Default number of radius-graph link changes logged as events per agent (``max_graph_events
+= GRAPH_EVENTS_PER_AGENT * n`` per run); every change is counted in ``Trace.run.graph_changes``
+and acts on the estimator whether logged or not."""
+
 STABLE_FRACTION = 0.9
 """``stiffness="auto"`` integrates with this fraction of the largest stable step."""
 
@@ -165,7 +170,7 @@ class Settings:
         run; default ``EVENTS_PER_AGENT * n``.
     max_graph_events : int, optional
         Radius-graph link changes logged individually per run (all are counted);
-        default ``EVENTS_PER_AGENT * n``.
+        default ``GRAPH_EVENTS_PER_AGENT * n``.
     lambda2_max_n : int
         Largest ``n`` for which λ2 is computed at each graph change; above it
         only connectivity is recorded (``0`` disconnected, ``nan`` connected).
@@ -273,6 +278,17 @@ class _RadiusTracker:
         ch = np.flatnonzero(new != self.on)
         self.on = new
         return self.cand[ch], new[ch]
+
+
+def _log_budget(pr_run: IntArray, logged: IntArray, budget: int) -> IntArray:
+    """Indices of the changes to log: each run's first ones until it has logged ``budget``."""
+    order = np.argsort(pr_run, kind="stable")
+    runs = pr_run[order]
+    first = np.searchsorted(runs, runs, side="left")
+    rank = np.arange(runs.size) - first
+    keep = rank < np.maximum(budget - logged[runs], 0)
+    np.add.at(logged, runs[keep], 1)
+    return np.sort(order[keep])
 
 
 def _link_times(y0: Array, y1: Array, k0: Array, k1: Array, h: Array, pairs: IntArray,
@@ -395,7 +411,7 @@ def _integrate(
         settings.event_location == "auto" and n > BATCH_MIN_N
     )
     max_events = EVENTS_PER_AGENT * n if settings.max_events is None else settings.max_events
-    max_graph = EVENTS_PER_AGENT * n if settings.max_graph_events is None else settings.max_graph_events
+    max_graph = GRAPH_EVENTS_PER_AGENT * n if settings.max_graph_events is None else settings.max_graph_events
     events: list[list[Event]] = [[] for _ in range(K)]
     n_mode = np.zeros(K, np.int64)
     n_graph = np.zeros(K, np.int64)
@@ -499,22 +515,19 @@ def _integrate(
                 assert radius is not None
                 pr, on = tracker.step(y[:, 0:2], y1[:, 0:2])
                 if pr.size:
-                    k_end = model.rhs(t + hs, y1, hyb)
-                    nfev += 1
-                    frac = _link_times(y, y1, k1, k_end, hs[run], pr, radius, tol)
                     pr_run = run[pr[:, 0]]
                     np.add.at(n_graph, pr_run, 1)
-                    for k in np.unique(pr_run).tolist():
-                        sel_k = np.flatnonzero(pr_run == k)
-                        room = max(0, max_graph - int(n_graph_logged[k]))
-                        sel_k = sel_k[:room]
-                        n_graph_logged[k] += sel_k.size
-                        base = k * n
-                        for q in sel_k.tolist():
-                            o = bool(on[q])
-                            events[k].append(Event(float(t[k] + frac[q]), int(pr[q, 0]) - base,
-                                                   0 if o else 1, 1 if o else 0, "graph",
-                                                   int(pr[q, 1]) - base))  # fmt: skip
+                    log = _log_budget(pr_run, n_graph_logged, max_graph)
+                    if log.size:  # located on the step's dense output, logged per run
+                        k_end = model.rhs(t + hs, y1, hyb)
+                        nfev += 1
+                        lp = pr[log]
+                        frac = _link_times(y, y1, k1, k_end, hs[run], lp, radius, tol)
+                        te = t[pr_run[log]] + frac
+                        for q, (i, j) in enumerate(lp.tolist()):
+                            o = bool(on[log[q]])
+                            events[i // n].append(Event(float(te[q]), i % n, 0 if o else 1,
+                                                        1 if o else 0, "graph", j % n))  # fmt: skip
                     hyb = model.regraph(hyb, tracker.edges())
                     run_version[np.unique(pr_run)] += 1
             t = t + hs
@@ -522,7 +535,7 @@ def _integrate(
             if bar is not None:
                 bar.update(float(np.min(np.where(live, hs, np.inf))) if live.any() else 0.0)
             over = live & (n_mode > max_events)
-            for k in np.flatnonzero(over):
+            for k in np.flatnonzero(over).tolist():
                 status[k] = RunStatus.EVENT_BUDGET
                 message[k] = (f"more than max_events = {max_events} mode switches by "
                               f"t = {t[k]:.9g} (Zeno-like?)")  # fmt: skip

@@ -1,215 +1,215 @@
-"""Benchmark: agent-steps per second of hyswarm.simulate vs a dense all-pairs baseline.
+"""Benchmark: hyswarm.simulate against a plain vectorised numpy RK4 of the same ODE.
 
-Scenario (same for both): ``n`` agents on a jittered square lattice (spacing
-1, constant density), moving (random initial velocities; the reference is the
-initial moments, second-moment gain scaled with the swarm's size so that the
-per-agent activity does not depend on ``n``), radius communication graph (radius 1.6), PI
-estimator (17), law (16), avoidance on with agents as obstacles (``r_s`` 0.8)
-and one circular obstacle.  Each implementation runs a few RK4 steps of
-``h = 0.01``.
+The baseline (written here, measured in the same run) integrates law (16) with the PI
+estimator (17) on the *fixed initial* sparse graph (scipy CSR), f* evaluated once per stage
+time in one vectorised call before the loop, no events, no recording, no avoidance: the
+cheapest honest implementation of the same closed loop in numpy.  hyswarm does more work per
+step (radius graph maintained and its changes located, guards, events, recording).
 
-The baseline, written here, is a straightforward dense vectorised
-implementation: every step it forms all ``n^2`` pairwise distances (in row
-blocks, to bound memory) to build the radius graph and to find each agent's
-nearest in-shell neighbour, and applies the Laplacian by dense block products.
-It does no event location, so it does *less* work per step than hyswarm (whose
-steps include root-finding of every mode switch and located graph events).
+Cases (issue 11):
 
-Printed: agent-steps/s for both at n = 20, 1,000, 10,000, the speed-up, and
-hyswarm's growth of cost per agent-step from 1,000 to 10,000 agents.
-Targets (issue 4): speed-up >= 10 at 10,000 agents; growth < 1.5.
+``grid``   1,024 agents on a jittered 32 x 32 grid (spacing 1 m, jitter 0.15 m), radius graph
+           (1.3 m, just above connectivity) maintained every step, exact estimates at t = 0,
+           random velocities up to 0.5 m/s, 200 steps of 0.01 s.  Target: >= 3x the baseline.
+``paper``  sims/paper_fig4_7_certified.toml (20 agents, complete graph, avoidance with exact
+           event location, 60 s = 6,000 steps) against the baseline on the same 20 agents
+           without avoidance.  Target: >= 10x.
+``large``  10^5 agents on a unit grid moving at up to 2 m/s, radius 1.2 m (edges change every
+           step), 100 steps; peak memory and cost per agent-step against 10^3 agents of the same
+           construction.  Targets: completes, < 4 GB, within 1.5x.
 
-Run: ``python sims/bench/bench_simulate.py [--quick]`` (a couple of minutes).
+Times are best-of-N CPU seconds (``time.process_time``) and wall seconds; the machine this
+ran on is shared, so wall times are noisy and CPU times are the figure to compare.
+``hyswarm.simulate`` runs with ``check_halving=False, assess_safety=False`` (the safety
+assessment between samples belongs to the checks, not the integrator) and records only the
+end points for ``grid`` and ``large`` (``record_every`` = the horizon).
+
+Run: ``python sims/bench/bench_simulate.py [--case grid|paper|large|compile] [--repeat N]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
-from hyswarm import moments
-from hyswarm.config import config_from_dict
+from hyswarm import graphs, moments
+from hyswarm.config import config_from_dict, load_config
 from hyswarm.simulate import simulate
 
-H = 0.01
-RADIUS = 1.6
-R_S = 0.8
-ALPHA_S = np.radians(40.0)
-K_GYRO, K_BRAKE = 1.0, 0.5
+ROOT = Path(__file__).resolve().parents[2]
 
 
-def scenario(n: int, seed: int = 0):
+def grid_config(side: int, *, radius: float, vmax: float, jitter: float = 0.15, seed: int = 0,
+                t_end: float = 2.0, h: float = 0.01):  # fmt: skip
+    """Jittered ``side x side`` grid, exact estimates at t = 0 (w0 = f - phi(p0)), f* = f(p0)."""
     rng = np.random.default_rng(seed)
-    side = int(np.ceil(np.sqrt(n)))
-    g = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n]
-    p0 = g + rng.uniform(-0.2, 0.2, size=(n, 2)) - side / 2
-    v0 = rng.normal(scale=0.3, size=(n, 2))
+    g = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2).astype(float)
+    p0 = g + rng.uniform(-jitter, jitter, size=g.shape) - side / 2
+    v0 = rng.uniform(-vmax, vmax, size=g.shape)
     f0 = moments.swarm_moments(p0)
-    mu = f0[:2]
     c = moments.covariance(f0)
-    # second-moment forces grow like x^2: scale their gain with the swarm's size so every n
-    # sees the same per-agent activity (f* = the initial moments: the motion comes from v0)
-    g2 = 0.1 * (10.0 / side) ** 2
     raw = {
-        "name": f"bench{n}",
-        "swarm": {
-            "n": n,
-            "initial": {"kind": "explicit", "positions": p0.tolist(), "velocities": v0.tolist()},
-        },  # fmt: skip
-        "network": {"topology": "radius", "radius": RADIUS},
-        "estimator": {"kind": "pi", "gamma": 0.0},
-        "gains": {"B": 0.5, "Delta": 0.0, "Gamma": [1.0, 1.0, g2, g2, g2], "nu": 1.0},
-        "avoidance": {
-            "r_s": R_S,
-            "alpha_s_deg": float(np.degrees(ALPHA_S)),
-            "k_gyro": K_GYRO,
-            "k_brake": K_BRAKE,
-            "agents_as_obstacles": True,
-            "hysteresis_deg": 10.0,
-            "obstacles": [{"kind": "circle", "center": [side / 2 + 3.0, 0.0], "radius": 1.0}],
-        },  # fmt: skip
-        "reference": {
-            "waypoints": [
-                {
-                    "t": 0.0,
-                    "mu": mu.tolist(),
-                    "a1": float(c[0, 0]),
-                    "a2": float(c[1, 1]),
-                    "theta": 0.0,
-                }
-            ]
-        },  # fmt: skip
-        "sim": {"t_end": 1.0, "max_step": H},
-    }
+        "name": f"grid{side * side}",
+        "swarm": {"n": side * side,
+                  "initial": {"kind": "explicit", "positions": p0.tolist(), "velocities": v0.tolist()}},
+        "network": {"topology": "radius", "radius": radius},
+        "estimator": {"kind": "pi", "gamma": 0.0, "w0": (f0 - moments.phi(p0)).tolist()},
+        "gains": {"B": 0.2, "Delta": 0.0, "Gamma": [1.0, 1.0, 1e-3, 1e-3, 1e-3], "nu": 1.0},
+        "reference": {"waypoints": [{"t": 0.0, "mu": f0[:2].tolist(), "a1": float(c[0, 0]),
+                                     "a2": float(c[1, 1]), "theta": 0.0}]},
+        "sim": {"t_end": t_end, "max_step": h},
+    }  # fmt: skip
     return config_from_dict(raw)
 
 
-# ----------------------------------------------------------------------------- dense baseline
+def numpy_baseline(cfg, steps: int, h: float) -> np.ndarray:
+    """Plain vectorised numpy RK4 of (16)+(17) on the fixed initial graph (module docstring)."""
+    n = cfg.n
+    p0 = np.asarray(cfg.swarm.p0, float)
+    if cfg.network.topology == "radius":
+        edges = graphs.radius_edges(p0, cfg.network.radius)
+    else:
+        edges = np.asarray(cfg.network.edges)
+    L = sp.csr_array(graphs.laplacian(edges, n=n))
+    B = np.asarray(cfg.gains.B, float)
+    G = np.asarray(cfg.gains.Gamma, float)
+    D = np.asarray(cfg.gains.Delta, float)
+    has_d = bool(np.any(D))
+    gam = cfg.estimator.gamma
+    t = np.arange(steps) * h
+    fs_all = cfg.reference.f_star(np.stack([t, t + 0.5 * h, t + h], axis=1))  # (steps, 3, 5)
+
+    def rhs(y, fs):
+        p, v, w = y[:, 0:2], y[:, 2:4], y[:, 4:9]
+        x, y_, px, py = w.copy(), None, p[:, 0], p[:, 1]
+        x[:, 0] += px
+        x[:, 1] += py
+        x[:, 2] += px * px
+        x[:, 3] += px * py
+        x[:, 4] += py * py
+        J = np.zeros((n, 5, 2))
+        J[:, 0, 0] = 1.0
+        J[:, 1, 1] = 1.0
+        J[:, 2, 0] = 2 * px
+        J[:, 3, 0] = py
+        J[:, 3, 1] = px
+        J[:, 4, 1] = 2 * py
+        a = -np.einsum("nij,nj->ni", B, v) - np.einsum("nki,nk->ni", J, (x - fs) @ G.T)
+        if has_d:
+            jv = np.einsum("nkj,nj->nk", J, v)
+            a -= np.einsum("nki,nk->ni", J, np.einsum("nkl,nl->nk", D, jv))
+        out = np.empty_like(y)
+        out[:, 0:2] = v
+        out[:, 2:4] = a
+        out[:, 4:9] = -gam * w - L @ x
+        del y_
+        return out
+
+    y = np.concatenate([p0, np.asarray(cfg.swarm.v0, float), np.asarray(cfg.estimator.w0, float)],
+                       axis=1)  # fmt: skip
+    for k in range(steps):
+        f0, fm, f1 = fs_all[k]
+        k1 = rhs(y, f0)
+        k2 = rhs(y + 0.5 * h * k1, fm)
+        k3 = rhs(y + 0.5 * h * k2, fm)
+        k4 = rhs(y + h * k3, f1)
+        y = y + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return y
 
 
-class Dense:
-    """All-pairs dense implementation of the same closed loop (no event location)."""
-
-    def __init__(self, cfg, block: int = 1024):
-        self.cfg = cfg
-        self.n = cfg.n
-        self.block = block
-        self.B = np.asarray(cfg.gains.B)
-        self.G = np.asarray(cfg.gains.Gamma)
-        ob = cfg.avoidance.obstacles[0]
-        self.oc, self.orad = np.asarray(ob.center), ob.radius
-        self.fs = cfg.reference.f_star(0.0)
-
-    def adjacency(self, p):
-        """Dense radius adjacency (bool n x n) and nearest in-shell neighbour, from all pairs."""
-        n = self.n
-        A = np.zeros((n, n), dtype=bool)
-        best = np.full(n, np.inf)
-        tgt = np.full(n, -1)
-        for s in range(0, n, self.block):
-            e = min(n, s + self.block)
-            r = p[None, :, :] - p[s:e, None, :]  # (b, n, 2)
-            d = np.sqrt(np.einsum("bni,bni->bn", r, r))
-            blk = d <= RADIUS
-            blk[np.arange(e - s), np.arange(s, e)] = False
-            A[s:e] = blk
-            self._shell_block(s, e, r, d, best, tgt)
-        return A, best, tgt
-
-    def _shell_block(self, s, e, r, d, best, tgt):
-        v = self.v_cur[s:e, None, :]
-        cross = v[..., 0] * r[..., 1] - v[..., 1] * r[..., 0]
-        dot = np.einsum("bni,bni->bn", np.broadcast_to(v, r.shape), r)
-        ins = (d < R_S) & (np.abs(np.arctan2(cross, dot)) < ALPHA_S) & (d > 0)
-        dd = np.where(ins, d, np.inf)
-        j = np.argmin(dd, axis=1)
-        m = dd[np.arange(e - s), j]
-        best[s:e] = m
-        tgt[s:e] = np.where(np.isfinite(m), j, -1)
-
-    def rhs(self, y, A, deg, tgt, side):
-        n = self.n
-        p, v, w = y
-        x = w + moments.phi(p)
-        J = moments.dphi(p)
-        a = -np.einsum("nij,nj->ni", self.B, v) - np.einsum("nki,nk->ni", J, (x - self.fs) @ self.G)
-        act = tgt >= 0
-        if act.any():
-            rr = p[tgt[act]] - p[act]
-            d = np.maximum(np.hypot(rr[:, 0], rr[:, 1]), 1e-9)
-            va = v[act]
-            Jv = np.stack([-va[:, 1], va[:, 0]], 1)
-            a[act] += (side[act] * K_GYRO / d)[:, None] * Jv - (K_BRAKE / d)[:, None] * va
-        Ax = np.zeros_like(x)
-        for s in range(0, n, self.block):
-            e = min(n, s + self.block)
-            Ax[s:e] = A[s:e].astype(np.float64) @ x
-        dw = -(deg[:, None] * x - Ax)
-        return (v, a, dw)
-
-    def run(self, steps: int) -> float:
-        cfg = self.cfg
-        p = np.array(cfg.swarm.p0)
-        v = np.array(cfg.swarm.v0)
-        y = (p, v, np.zeros((self.n, 5)))
-
-        def axpy(a, k):
-            return tuple(yi + a * ki for yi, ki in zip(y, k, strict=True))
-
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            self.v_cur = y[1]
-            A, _, tgt = self.adjacency(y[0])
-            deg = A.sum(axis=1).astype(float)
-            side = np.ones(self.n)
-            k1 = self.rhs(y, A, deg, tgt, side)
-            k2 = self.rhs(axpy(0.5 * H, k1), A, deg, tgt, side)
-            k3 = self.rhs(axpy(0.5 * H, k2), A, deg, tgt, side)
-            k4 = self.rhs(axpy(H, k3), A, deg, tgt, side)
-            y = tuple(yi + (H / 6) * (a + 2 * b + 2 * c + d)
-                      for yi, a, b, c, d in zip(y, k1, k2, k3, k4, strict=True))  # fmt: skip
-        assert all(np.all(np.isfinite(yi)) for yi in y)
-        return time.perf_counter() - t0
+def _best(fn, repeat: int) -> tuple[float, float, object]:
+    cpu, wall, out = np.inf, np.inf, None
+    for _ in range(repeat):
+        c0, w0 = time.process_time(), time.perf_counter()
+        out = fn()
+        cpu = min(cpu, time.process_time() - c0)
+        wall = min(wall, time.perf_counter() - w0)
+    return cpu, wall, out
 
 
-def time_hyswarm(cfg, steps: int) -> tuple[float, dict]:
-    t0 = time.perf_counter()
-    tr = simulate(cfg, t_end=steps * H, check_halving=False, record_every=1e9, lambda2_max_n=0)
-    wall = time.perf_counter() - t0
-    s = tr.summary()
-    return wall, {"switches": s["switches"], "graph_events": s["graph_events"],
-                  "steps": tr.meta["steps"], "nfev": tr.meta["nfev"]}  # fmt: skip
+def case_grid(repeat: int) -> dict:
+    cfg = grid_config(32, radius=1.3, vmax=0.5)
+    steps, h = 200, 0.01
+    kw = {"t_end": steps * h, "check_halving": False, "assess_safety": False,
+          "record_every": steps * h}  # fmt: skip
+    simulate(cfg, **{**kw, "t_end": 2 * h})  # warm-up (compiled kernels loaded)
+    bc, bw, _ = _best(lambda: numpy_baseline(cfg, steps, h), repeat)
+    hc, hw, tr = _best(lambda: simulate(cfg, **kw), repeat)
+    return {"case": "grid", "n": cfg.n, "steps": steps, "baseline_cpu_s": bc, "baseline_wall_s": bw,
+            "hyswarm_cpu_s": hc, "hyswarm_wall_s": hw, "speedup_cpu": bc / hc,
+            "graph_changes": tr.run.graph_changes, "target": ">= 3"}  # fmt: skip
+
+
+def case_paper(repeat: int) -> dict:
+    cfg = load_config(ROOT / "sims" / "paper_fig4_7_certified.toml")
+    h = cfg.sim.max_step
+    steps = round(cfg.sim.t_end / h)
+    kw = {"check_halving": False, "assess_safety": False}
+    simulate(cfg, **{**kw, "t_end": 0.1})
+    bc, bw, _ = _best(lambda: numpy_baseline(cfg, steps, h), repeat)
+    hc, hw, tr = _best(lambda: simulate(cfg, **kw), repeat)
+    return {"case": "paper", "n": cfg.n, "steps": tr.run.steps, "switches": tr.switches,
+            "baseline_cpu_s": bc, "baseline_wall_s": bw, "hyswarm_cpu_s": hc, "hyswarm_wall_s": hw,
+            "speedup_cpu": bc / hc, "target": ">= 10"}  # fmt: skip
+
+
+def case_large(repeat: int) -> dict:
+    out = {"case": "large"}
+    steps, h = 100, 0.01
+    for side in (32, 316):
+        cfg = grid_config(side, radius=1.2, vmax=2.0, jitter=0.0, t_end=steps * h)
+        kw = {"t_end": steps * h, "check_halving": False, "assess_safety": False,
+              "record_every": steps * h, "lambda2_max_n": 0}  # fmt: skip
+        if side == 32:
+            simulate(cfg, **{**kw, "t_end": 2 * h})
+        c, w, tr = _best(lambda cfg=cfg, kw=kw: simulate(cfg, **kw), 1 if side > 100 else repeat)
+        out[f"n{cfg.n}"] = {"cpu_s": c, "wall_s": w, "us_per_agent_step": 1e6 * c / (cfg.n * steps),
+                            "graph_changes": tr.run.graph_changes, "status": tr.run.status.value}  # fmt: skip
+    out["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    small, big = out["n1024"], out["n99856"]
+    out["cost_ratio"] = big["us_per_agent_step"] / small["us_per_agent_step"]
+    out["target"] = "completes, < 4 GB, ratio <= 1.5"
+    return out
+
+
+def case_compile() -> dict:
+    """First-run compile cost: a fresh numba cache directory, then a second run reusing it."""
+    code = ("import time; t0 = time.perf_counter(); import hyswarm; from hyswarm.simulate import "
+            "simulate; cfg = hyswarm.load_config(%r); simulate(cfg, t_end=0.02, check_halving=False, "
+            "assess_safety=False); print(time.perf_counter() - t0)") % str(
+                ROOT / "sims" / "paper_fig4_7_certified.toml")  # fmt: skip
+    with tempfile.TemporaryDirectory() as d:
+        env = {**os.environ, "NUMBA_CACHE_DIR": d}
+        runs = [float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                     text=True, check=True).stdout) for _ in range(3)]  # fmt: skip
+    return {"case": "compile", "first_run_s": runs[0], "cached_runs_s": runs[1:],
+            "compile_cost_s": runs[0] - min(runs[1:])}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer steps (smoke run)")
-    args = ap.parse_args()
-    plan = {20: (200, 200), 1000: (40, 10), 10000: (10, 2)}
-    if args.quick:
-        plan = {20: (20, 20), 1000: (5, 2), 10000: (3, 1)}
-    rows = []
-    for n, (steps_h, steps_d) in plan.items():
-        cfg = scenario(n)
-        simulate(cfg, t_end=H, check_halving=False, record_every=1e9, lambda2_max_n=0)  # warm-up
-        wall_h, info = time_hyswarm(cfg, steps_h)
-        wall_d = Dense(cfg).run(steps_d)
-        rate_h = n * steps_h / wall_h
-        rate_d = n * steps_d / wall_d
-        rows.append((n, rate_h, rate_d, wall_h / (n * steps_h), info))
-        print(f"n={n:6d}  hyswarm {rate_h:12.0f} agent-steps/s ({steps_h} steps, "
-              f"{info['switches']} switches, {info['graph_events']} graph events, "
-              f"{info['nfev'] / max(info['steps'], 1):.1f} rhs/step)   dense {rate_d:12.0f} "
-              f"agent-steps/s ({steps_d} steps)   speed-up {rate_h / rate_d:7.1f}x", flush=True)  # fmt: skip
-    c = {n: cost for n, _, _, cost, _ in rows}
-    if 1000 in c and 10000 in c:
-        growth = c[10000] / c[1000]
-        print(f"cost per agent-step growth 1,000 -> 10,000: {growth:.2f}x (target < 1.5)")
-    big = [r for r in rows if r[0] == 10000]
-    if big:
-        print(f"speed-up at 10,000 agents: {big[0][1] / big[0][2]:.1f}x (target >= 10)")
+    ap.add_argument("--case", choices=["grid", "paper", "large", "compile", "all"], default="all")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", help="write the figures here")
+    a = ap.parse_args()
+    cases = ["compile", "grid", "paper", "large"] if a.case == "all" else [a.case]
+    res = []
+    for c in cases:
+        r = case_compile() if c == "compile" else globals()[f"case_{c}"](a.repeat)
+        print(json.dumps(r, indent=1))
+        res.append(r)
+    if a.json:
+        Path(a.json).write_text(json.dumps(res, indent=1))
 
 
 if __name__ == "__main__":
