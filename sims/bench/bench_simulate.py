@@ -184,10 +184,10 @@ def case_large(repeat: int) -> dict:
 
 def case_compile() -> dict:
     """First-run compile cost: a fresh numba cache directory, then a second run reusing it."""
+    scenario = str(ROOT / "sims" / "paper_fig4_7_certified.toml")
     code = ("import time; t0 = time.perf_counter(); import hyswarm; from hyswarm.simulate import "
-            "simulate; cfg = hyswarm.load_config(%r); simulate(cfg, t_end=0.02, check_halving=False, "
-            "assess_safety=False); print(time.perf_counter() - t0)") % str(
-                ROOT / "sims" / "paper_fig4_7_certified.toml")  # fmt: skip
+            f"simulate; cfg = hyswarm.load_config({scenario!r}); simulate(cfg, t_end=0.02, "
+            "check_halving=False, assess_safety=False); print(time.perf_counter() - t0)")  # fmt: skip
     with tempfile.TemporaryDirectory() as d:
         env = {**os.environ, "NUMBA_CACHE_DIR": d}
         runs = [float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
