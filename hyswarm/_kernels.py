@@ -59,26 +59,30 @@ def radius_pairs(p: Array, radius: float, n: int, K: int) -> IntArray:
     return np.ascontiguousarray(pr.reshape(-1, 2))
 
 
-def near_pairs(p: Array, agents: IntArray | None, radius: float, n: int, K: int) -> IntArray:
+def near_pairs(p: Array, agents: IntArray | None, radius: Any, n: int, K: int) -> IntArray:
     """Directed pairs ``(a, j)``, ``a`` in ``agents`` (all if ``None``), ``j != a`` in the same
-    run with ``|p_j - p_a| <= radius``."""
+    run with ``|p_j - p_a| <= radius`` (a scalar, or one radius per agent of ``agents``)."""
     if agents is None:
-        up = radius_pairs(p, radius, n, K)
+        up = radius_pairs(p, float(radius), n, K)
         if not up.size:
             return np.zeros((0, 2), np.int64)
         return np.concatenate([up, up[:, ::-1]])
     if agents.size == 0:
         return np.zeros((0, 2), np.int64)
-    q = _shifted(p, n, K, radius)
-    r = radius if K == 1 else radius + _slack(radius, p, K)
+    rad = np.broadcast_to(np.asarray(radius, dtype=float), agents.shape)
+    big = float(np.max(rad))
+    q = _shifted(p, n, K, big)
+    r = rad if K == 1 else rad + _slack(big, p, K)
     lists = cKDTree(q).query_ball_point(q[agents], r)
     lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
     dst = np.fromiter((j for x in lists for j in x), dtype=np.int64, count=int(lens.sum()))
     src = np.repeat(agents, lens)
+    rs = np.repeat(rad, lens)
     keep = dst != src
-    src, dst = src[keep], dst[keep]
+    src, dst, rs = src[keep], dst[keep], rs[keep]
     if K > 1 and src.size:
-        ok = _exact(p, src, dst, radius)
+        d = p[dst] - p[src]
+        ok = np.hypot(d[:, 0], d[:, 1]) <= rs
         src, dst = src[ok], dst[ok]
     return np.stack([src, dst], axis=1)
 
@@ -88,11 +92,10 @@ def min_distance_runs(p: Array, n: int, K: int) -> Array:
     if n < 2:
         return np.full(K, np.inf)
     P = p.reshape(K, n, 2)
-    if n <= 48:
-        d = P[:, :, None, :] - P[:, None, :, :]
-        dd = np.hypot(d[..., 0], d[..., 1])
-        iu = np.triu_indices(n, 1)
-        return np.asarray(dd[:, iu[0], iu[1]].min(axis=1))
+    if n <= 64:  # all pairs, compiled
+        out = np.empty(K)
+        _jit().min_pair_distance(np.ascontiguousarray(P), out)
+        return out
     out = np.empty(K)
     for k in range(K):
         dk, jk = cKDTree(P[k]).query(P[k], k=2)

@@ -139,3 +139,21 @@ def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  #
             out[i, 6] += 2.0 * px * vx
             out[i, 7] += py * vx + px * vy
             out[i, 8] += 2.0 * py * vy
+
+
+@njit(cache=True)
+def min_pair_distance(P, out):  # pragma: no cover - compiled
+    """``out[s] = min_{i<j} |P[s, i] - P[s, j]|`` over samples ``s`` of ``P`` (S, n, 2)."""
+    S, n = P.shape[0], P.shape[1]
+    for s in range(S):
+        best = np.inf
+        for i in range(n):
+            xi = P[s, i, 0]
+            yi = P[s, i, 1]
+            for j in range(i + 1, n):
+                dx = P[s, j, 0] - xi
+                dy = P[s, j, 1] - yi
+                d2 = dx * dx + dy * dy
+                if d2 < best:
+                    best = d2
+        out[s] = np.sqrt(best)

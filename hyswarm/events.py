@@ -93,13 +93,20 @@ def full_selection(model: ClosedLoop, y: Array, hybrid: Hybrid) -> Selection:
     return select(c, N, shell, hybrid.mode, hybrid.target)
 
 
-def _pairs_for(model: ClosedLoop, y0: Array, y1: Array, agents: IntArray, h: float) -> IntArray:
-    """Directed (agent, other) pairs that can come within the shell radius during the step."""
+def _pairs_for(model: ClosedLoop, y0: Array, y1: Array, agents: IntArray, h: Array) -> IntArray:
+    """Directed (agent, other) pairs that can come within the shell radius during the step.
+
+    The search margin is twice the largest displacement bound *of the agent's run* (``h`` per
+    run), so a run's candidates do not depend on the other runs of a batch.
+    """
     if not model.avoidance.agents_as_obstacles or agents.size == 0:
         return np.zeros((0, 2), dtype=np.int64)
     p0, v0, p1, v1 = y0[:, 0:2], y0[:, 2:4], y1[:, 0:2], y1[:, 2:4]
-    disp = np.hypot(*(p1 - p0).T) + h * np.hypot(*(v1 - v0).T)
-    margin = 2.0 * float(np.max(disp)) + 1e-9
+    run = model.run_of
+    disp = np.hypot(*(p1 - p0).T) + h[run] * np.hypot(*(v1 - v0).T)
+    per_run = np.zeros(model.K)
+    np.maximum.at(per_run, run, disp)
+    margin = 2.0 * per_run[run[agents]] + 1e-9
     assert model.shell is not None
     return _kernels.near_pairs(p1, agents, model.shell.r_out + margin, model.n, model.K)
 
@@ -133,7 +140,7 @@ def locate_exact(
     run = model.run_of
     runs = np.unique(run[changed])
     R = runs.size
-    pairs = _pairs_for(model, y, y1, changed, float(np.max(h)))
+    pairs = _pairs_for(model, y, y1, changed, h)
     crun = run[changed]
     slot = np.full(K, -1, dtype=np.int64)
     slot[runs] = np.arange(R)
@@ -238,7 +245,7 @@ def locate_batch(
     p0, v0, p1, v1 = y[:, 0:2], y[:, 2:4], y1[:, 0:2], y1[:, 2:4]
     a0, a1 = k1[:, 2:4], f1[:, 2:4]
     hs = h[run]
-    pairs = _pairs_for(model, y, y1, changed, float(np.max(h)))
+    pairs = _pairs_for(model, y, y1, changed, h)
     k = changed.size
     m = pairs.shape[0]
     pos = np.full(N, -1, dtype=np.int64)

@@ -172,6 +172,11 @@ _NO_DELTA = np.zeros((0, 5, 5))
 _KIND = {"pi": 0, "dynamic": 1, "ramp": 2}
 
 
+def _same_reference(a: Any, b: Any) -> bool:
+    """Two references with the same waypoint times and shapes (hence the same f*)."""
+    return bool(np.array_equal(a._t, b._t) and np.array_equal(a._shape, b._shape))
+
+
 def _tile(arrs: Sequence[Array]) -> Array:
     return np.ascontiguousarray(np.concatenate([np.asarray(a, dtype=float) for a in arrs]))
 
@@ -221,7 +226,7 @@ class ClosedLoop:
                 ("estimator.kind", c.estimator.kind, c0.estimator.kind),
                 ("network.topology", c.network.topology == "radius", c0.network.topology == "radius"),
                 ("network.radius", c.network.radius, c0.network.radius),
-                ("avoidance", c.avoidance, c0.avoidance),
+                ("avoidance", repr(c.avoidance), repr(c0.avoidance)),
             ):
                 if a != b:
                     raise ConfigError(what, f"batch run {k} has {a!r}, run 0 has {b!r}: runs of a "
@@ -238,7 +243,7 @@ class ClosedLoop:
                   for k, c in enumerate(configs)]  # fmt: skip
             provider = FixedGraph(np.concatenate(ed) if ed else np.zeros((0, 2), np.int64))
         refs = tuple(c.reference for c in configs)
-        same = all(r is refs[0] or r == refs[0] for r in refs[1:]) if K > 1 else True
+        same = all(r is refs[0] or _same_reference(r, refs[0]) for r in refs[1:])
         return cls(
             n=n, K=K, kind=kind,
             B=_tile([c.gains.B for c in configs]),
@@ -338,6 +343,8 @@ class ClosedLoop:
         return out
 
     def _key(self, t: Any) -> Any:
+        if isinstance(t, np.ndarray) and t.shape == (self.K,) and t.dtype == np.float64:
+            return float(t[0]) if self.K == 1 else t.tobytes()
         if self.K == 1:
             return float(t) if np.ndim(t) == 0 else float(np.asarray(t).reshape(-1)[0])
         return np.broadcast_to(np.asarray(t, dtype=float), (self.K,)).tobytes()
@@ -475,8 +482,8 @@ class ClosedLoop:
                          for k in range(K)])  # fmt: skip
 
     # ------------------------------------------------------------------ stiffness
-    def fastest_linear_rate(self, hybrid: Hybrid) -> float:
-        r"""Bound on the fastest linear decay rate of the closed loop (1/s).
+    def fastest_linear_rate(self, hybrid: Hybrid) -> Array:
+        r"""Bound on the fastest linear decay rate of each run's closed loop (1/s), (K,).
 
         Estimator (17): :math:`\gamma + \lambda_{max}(L)` with
         :math:`\lambda_{max}(L) \le 2 d_{max}` (Gershgorin; ``d_max`` the
@@ -486,10 +493,11 @@ class ClosedLoop:
         dependent terms (the Γ coupling through Dφ, the braking ``k_b/d``) are
         not bounded here.
         """
-        lam = 2.0 * hybrid.graph.max_degree
-        est = float(np.max(self.gamma)) + lam
+        K, n = self.K, self.n
+        deg = hybrid.graph.degree.reshape(K, n).max(axis=1)
+        est = self.gamma.reshape(K, n).max(axis=1) + 2.0 * deg
         if self.kind is EstimatorKind.RAMP:  # (1+l)s^2 + 2 a l s + a^2 l = 0 has |s| < alpha
-            est = float(np.max(self.alpha))
-        damp = float(np.max(np.linalg.norm(self.B, ord=2, axis=(1, 2)))) if self.N else 0.0
-        return max(est, damp, 0.0)
+            est = self.alpha.reshape(K, n).max(axis=1)
+        damp = np.linalg.norm(self.B, ord=2, axis=(1, 2)).reshape(K, n).max(axis=1)
+        return np.asarray(np.maximum(np.maximum(est, damp), 0.0))
 

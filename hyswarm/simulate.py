@@ -658,32 +658,34 @@ def _initial(configs: Sequence[Any], p0: Any, v0: Any) -> tuple[Array, Array]:
     return out[0], out[1]
 
 
-def _step_for(model: ClosedLoop, y0: Array, requested: float, settings: Settings) -> tuple[float, float, float]:
-    """``(step, largest stable step, rate)`` from the stiffness prediction (module docstring)."""
-    hyb = model.initial_hybrid(y0)
-    rate = model.fastest_linear_rate(hyb)
-    stable = rk4_stable_step(rate)
+def _run_batch(configs: Sequence[Any], p0: Array, v0: Array, t_end: Array, settings: Settings,
+               requested: Any, field: str = "sim.t_end") -> list[Trace]:  # fmt: skip
+    wall0 = time.perf_counter()
+    model = ClosedLoop.from_configs(configs)
+    y0 = model.initial_state(p0, v0)
+    req = np.broadcast_to(np.asarray(requested, dtype=float), (model.K,))
+    # each run's step depends on that run only, so a batch run equals its solo run
+    rate = model.fastest_linear_rate(model.initial_hybrid(y0))
+    stable = np.array([rk4_stable_step(float(r)) for r in rate])
+    h = np.array([_step_for_one(float(req[k]), float(stable[k]), float(rate[k]), settings)
+                  for k in range(model.K)])  # fmt: skip
+    worst = int(np.argmax(t_end / h))
+    check_step_budget(float(t_end[worst]), float(h[worst]), field)
+    rec, events, infos = _integrate(model, configs, y0, t_end=t_end, h=h, settings=settings)
+    infos = [replace(i, requested_step=float(req[k]), stable_step=float(stable[k]),
+                     stiffness_rate=float(rate[k])) for k, i in enumerate(infos)]  # fmt: skip
+    return _traces(model, configs, rec, events, infos, time.perf_counter() - wall0)
+
+
+def _step_for_one(requested: float, stable: float, rate: float, settings: Settings) -> float:
+    """The step of one run from the stiffness prediction (module docstring)."""
     if requested <= stable:
-        return requested, stable, rate
+        return requested
     if settings.stiffness == "refuse":
         raise ConfigError("sim.max_step", f"max_step = {requested:g} s exceeds RK4's stability limit "
                           f"on the fastest linear mode (rate <= {rate:.6g} 1/s: consensus gamma + "
                           f"2 d_max, damping |B|); the largest stable max_step is {stable:.6g} s")  # fmt: skip
-    return STABLE_FRACTION * stable, stable, rate
-
-
-def _run_batch(configs: Sequence[Any], p0: Array, v0: Array, t_end: Array, settings: Settings,
-               requested: float, field: str = "sim.t_end") -> list[Trace]:  # fmt: skip
-    wall0 = time.perf_counter()
-    model = ClosedLoop.from_configs(configs)
-    y0 = model.initial_state(p0, v0)
-    h, stable, rate = _step_for(model, y0, requested, settings)
-    check_step_budget(float(np.max(t_end)), h, field)
-    rec, events, infos = _integrate(model, configs, y0, t_end=t_end, h=np.full(model.K, h),
-                                    settings=settings)  # fmt: skip
-    infos = [replace(i, requested_step=requested, stable_step=stable, stiffness_rate=rate)
-             for i in infos]  # fmt: skip
-    return _traces(model, configs, rec, events, infos, time.perf_counter() - wall0)
+    return STABLE_FRACTION * stable
 
 
 def simulate_batch(
@@ -764,12 +766,12 @@ def _halving(traces: list[Trace], cfgs: Sequence[Any], P0: Array, V0: Array,
             and tr.run.status is RunStatus.COMPLETED]  # fmt: skip
     if not todo:
         return traces
-    h = traces[todo[0]].run.max_step
-    ends = np.array([min(traces[k].run.t_end, traces[k].analysis.interval[1] + h)  # type: ignore[index]
-                     for k in todo])  # fmt: skip
+    hs = np.array([traces[k].run.max_step for k in todo])
+    ends = np.array([min(traces[k].run.t_end, traces[k].analysis.interval[1] + hk)  # type: ignore[index]
+                     for k, hk in zip(todo, hs, strict=True)])  # fmt: skip
     sub = replace(s, record_every=None, progress=False, stiffness="auto")
     halves = _run_batch([cfgs[k] for k in todo], P0[todo].reshape(-1, 2), V0[todo].reshape(-1, 2),
-                        ends, sub, 0.5 * h)  # fmt: skip
+                        ends, sub, 0.5 * hs)  # fmt: skip
     out = list(traces)
     for k, half in zip(todo, halves, strict=True):
         an = traces[k].analysis

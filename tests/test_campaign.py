@@ -451,3 +451,25 @@ def test_psi_rate_max_is_scale_free_and_signed() -> None:
     bump = 3.0 * q + 0.5 * np.exp(-((t - 1.0) ** 2) / 0.01)  # max slope ~4.3 > 3 q(1) ~ 1.1: a rise
     assert rate(bump) > 0
     assert tr._psi_rate_max(SimpleNamespace(t=t, v=v, x=x, f=f, psi=q), [(5.0, 6.0)]) is None
+
+
+def test_batched_trials_equal_single_trials_bit_for_bit():
+    """A task's trials of equal shape integrate as one batch; each record is its solo record."""
+    from pathlib import Path
+
+    from hyswarm.campaign import spec as _spec
+    from hyswarm.campaign import trials as _trials
+    from hyswarm.config import load_config
+
+    base = load_config(Path(__file__).resolve().parents[1] / "sims" / "campaign_small.toml")
+    raw = dict(base.raw)
+    sp = _spec.parse_spec(dict(base.campaign), base)
+    params = [_spec.draw_trial(sp, base, 7, i)[2] for i in range(12)]
+    batch = _trials.evaluate_batch(raw, params, checks=sp.checks)
+    keys = {_trials._batch_key(_spec.build_config(raw, p)) for p in params}
+    assert len(keys) < len(params)  # some trials really shared a batch
+    for p, rec in zip(params, batch, strict=True):
+        solo = _trials.evaluate(raw, p, checks=sp.checks)
+        assert rec["figures"] == solo["figures"]
+        assert rec["outcome"] == solo["outcome"] and rec["failed"] == solo["failed"]
+        assert [c["margin"] for c in rec["checks"]] == [c["margin"] for c in solo["checks"]]

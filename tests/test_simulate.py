@@ -608,8 +608,9 @@ def test_batch_runs_equal_their_solo_runs():
         assert [(e.t, e.agent, e.cause) for e in batch[k].events] == [
             (e.t, e.agent, e.cause) for e in solo.events
         ]
-        assert batch[k].t.shape == solo.t.shape
-        np.testing.assert_allclose(batch[k].p, solo.p, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(batch[k].t, solo.t)  # bit for bit: nothing crosses runs
+        np.testing.assert_array_equal(batch[k].p, solo.p)
+        np.testing.assert_array_equal(batch[k].psi, solo.psi)
     # the runs really differ (the perturbation moved the switch)
     assert batch[0].events[0].t != batch[1].events[0].t
 

@@ -158,6 +158,11 @@ def _drawn(base_raw: dict[str, Any], spec_dict: dict[str, Any], seed: int, i: in
     return _spec.draw_trial(_spec.parse_spec(spec_dict, base), base, seed, i)[2]
 
 
+TRIALS_PER_TASK = 128
+"""Trials per Dask task (fewer when a campaign is small, so every worker gets work); trials of
+equal shape within a task integrate as one batch (:func:`hyswarm.campaign.trials.random_trials`)."""
+
+
 def _submit_all(
     client: Any,
     db: CampaignDB,
@@ -177,18 +182,20 @@ def _submit_all(
 
     nworkers = max(1, len(client.scheduler_info().get("workers", {})))
     window = max(4, 3 * nworkers)
-    queue = iter(todo)
+    size = max(1, min(TRIALS_PER_TASK, -(-len(todo) // (2 * nworkers))))
+    chunks = [todo[k : k + size] for k in range(0, len(todo), size)]
+    queue = iter(chunks)
     retries: dict[int, int] = {}
-    futures: dict[Any, int] = {}
+    futures: dict[Any, list[int]] = {}
     ac = as_completed()
 
-    def submit(i: int) -> None:
-        fut = client.submit(_trials.random_trial, base_raw, spec_dict, seed, i, pure=False)
-        futures[fut] = i
+    def submit(chunk: list[int]) -> None:
+        fut = client.submit(_trials.random_trials, base_raw, spec_dict, seed, chunk, pure=False)
+        futures[fut] = chunk
         ac.add(fut)
 
-    for i in queue:
-        submit(i)
+    for chunk in queue:
+        submit(chunk)
         if len(futures) >= window:
             break
     stored = 0
@@ -203,15 +210,16 @@ def _submit_all(
     bar.set_postfix(failures=failures)
     try:
         for fut in ac:
-            i = futures.pop(fut)
+            chunk = futures.pop(fut)
             try:
-                rec = fut.result()
+                recs = fut.result()
             except Exception as exc:  # a worker died too often (KilledWorker) or similar
-                retries[i] = retries.get(i, 0) + 1
-                if retries[i] <= 2:
-                    submit(i)
+                key = chunk[0]
+                retries[key] = retries.get(key, 0) + 1
+                if retries[key] <= 2:
+                    submit(chunk)
                     continue
-                rec = {
+                recs = [{
                     "params": _drawn(base_raw, spec_dict, seed, i),  # replayable all the same
                     "outcome": "inconclusive",
                     "failed": [],
@@ -219,11 +227,12 @@ def _submit_all(
                     "checks": [],
                     "error": f"task lost: {type(exc).__name__}: {exc}",
                     "wall_s": None,
-                }
-            if db.insert_trial(cid, "random", i, seed, rec) is not None:
-                stored += 1
-                failures += rec["outcome"] == "fail"
-            bar.update(1)
+                } for i in chunk]  # fmt: skip
+            for i, rec in zip(chunk, recs, strict=True):
+                if db.insert_trial(cid, "random", i, seed, rec) is not None:
+                    stored += 1
+                    failures += rec["outcome"] == "fail"
+                bar.update(1)
             bar.set_postfix(failures=failures)
             nxt = next(queue, None)
             if nxt is not None:

@@ -29,8 +29,10 @@ from . import spec as _spec
 
 __all__ = [
     "evaluate",
+    "evaluate_batch",
     "evaluate_task",
     "random_trial",
+    "random_trials",
     "trial_with_u",
     "objective_value",
     "FIGURES",
@@ -81,10 +83,9 @@ def _psi_rate_max(trace: Any, intervals: list[tuple[float, float]]) -> float | N
     return best if math.isfinite(best) else None
 
 
-def _run_simulator(config: Any) -> tuple[dict[str, Any], list[Check], Any]:
-    from ..simulate import simulate, trace_checks
+def _figures(config: Any, trace: Any) -> tuple[dict[str, Any], list[Check]]:
+    from ..simulate import trace_checks
 
-    trace = simulate(config, progress=False, check_halving=True)
     checks = list(trace_checks(trace, config))
     summary = trace.summary()
     figures = {
@@ -96,7 +97,88 @@ def _run_simulator(config: Any) -> tuple[dict[str, Any], list[Check], Any]:
         "switches": summary.get("switches"),
         "lambda2_min": summary.get("lambda2_min"),
     }
+    return figures, checks
+
+
+def _run_simulator(config: Any) -> tuple[dict[str, Any], list[Check], Any]:
+    from ..simulate import simulate
+
+    trace = simulate(config, progress=False, check_halving=True)
+    figures, checks = _figures(config, trace)
     return figures, checks, trace
+
+
+def _record(rec: dict[str, Any], figures: dict[str, Any], cks: list[Check],
+            checks: Sequence[str] | None) -> None:  # fmt: skip
+    deciding = [c for c in cks if checks is None or c.id in checks]
+    rec["outcome"] = combine(c.status for c in deciding) if deciding else "inconclusive"
+    rec["failed"] = sorted(c.id for c in deciding if c.status == "fail")
+    rec["figures"] = {k: _plain(figures.get(k)) for k in FIGURES}
+    rec["checks"] = [c.to_dict() for c in cks]
+    unknown = sorted(set(checks or ()) - {c.id for c in cks})
+    if unknown:
+        rec["outcome"] = "inconclusive"
+        rec["error"] = (
+            f"campaign.checks: no check named {', '.join(map(repr, unknown))} in this trial; "
+            f"its checks are {', '.join(c.id for c in cks)}"
+        )
+
+
+def _batch_key(config: Any) -> tuple[Any, ...]:
+    """Trials with equal keys integrate as one batch (:func:`hyswarm.simulate.simulate_batch`)."""
+    net = config.network
+    return (config.n, config.estimator.kind, net.topology == "radius",
+            net.radius if net.topology == "radius" else None, repr(config.avoidance),
+            config.sim.t_end, config.sim.max_step, repr(config.sim))  # fmt: skip
+
+
+def evaluate_batch(
+    base_raw: Mapping[str, Any],
+    params_list: Sequence[Mapping[str, Any]],
+    *,
+    checks: Sequence[str] | None = None,
+) -> list[dict[str, Any]]:
+    """:func:`evaluate` of several trials, those of equal shape integrated as one batch.
+
+    Each record equals the one :func:`evaluate` gives for its trial alone (a run of a batch
+    is its solo run bit for bit; ``wall_s`` is the group's wall time shared out), so a stored
+    trial replays exactly.  A group whose batch cannot be built falls back to single trials.
+    """
+    from ..simulate import simulate_batch
+
+    _single_thread()
+    recs: list[dict[str, Any]] = []
+    groups: dict[tuple[Any, ...], list[tuple[int, Any]]] = {}
+    for i, params in enumerate(params_list):
+        rec: dict[str, Any] = {"params": dict(params), "error": None, "figures": {}, "checks": []}
+        recs.append(rec)
+        try:
+            config = _spec.build_config(base_raw, params)
+        except ConfigError as exc:
+            rec.update(outcome="inconclusive", failed=[], error=f"invalid trial: {exc}", wall_s=0.0)
+            continue
+        groups.setdefault(_batch_key(config), []).append((i, config))
+    for members in groups.values():
+        t0 = time.perf_counter()
+        cfgs = [c for _, c in members]
+        try:
+            traces = simulate_batch(cfgs, progress=False, check_halving=True)
+        except Exception:  # one bad trial must not take its group down: run them alone
+            for i, _ in members:
+                recs[i] = evaluate(base_raw, params_list[i], checks=checks)
+            continue
+        share = (time.perf_counter() - t0) / len(members)
+        for (i, config), trace in zip(members, traces, strict=True):
+            t1 = time.perf_counter()
+            try:
+                figures, cks = _figures(config, trace)
+            except Exception as exc:  # a finding about this trial, not a crash
+                recs[i].update(outcome="inconclusive", failed=[],
+                               error=f"{type(exc).__name__}: {exc}")  # fmt: skip
+            else:
+                _record(recs[i], figures, cks, checks)
+            recs[i]["wall_s"] = share + time.perf_counter() - t1
+    return recs
 
 
 def evaluate(
@@ -124,18 +206,7 @@ def evaluate(
     except Exception as exc:  # a simulator failure is a finding about this trial, not a crash
         rec.update(outcome="inconclusive", failed=[], error=f"{type(exc).__name__}: {exc}")
     else:
-        deciding = [c for c in cks if checks is None or c.id in checks]
-        rec["outcome"] = combine(c.status for c in deciding) if deciding else "inconclusive"
-        rec["failed"] = sorted(c.id for c in deciding if c.status == "fail")
-        rec["figures"] = {k: _plain(figures.get(k)) for k in FIGURES}
-        rec["checks"] = [c.to_dict() for c in cks]
-        unknown = sorted(set(checks or ()) - {c.id for c in cks})
-        if unknown:
-            rec["outcome"] = "inconclusive"
-            rec["error"] = (
-                f"campaign.checks: no check named {', '.join(map(repr, unknown))} in this trial; "
-                f"its checks are {', '.join(c.id for c in cks)}"
-            )
+        _record(rec, figures, cks, checks)
         if keep_trace:
             rec.update(trace=trace, config=config, check_objects=cks)
     rec["wall_s"] = time.perf_counter() - t0
@@ -171,6 +242,22 @@ def random_trial(
     rec = evaluate(base_raw, params, checks=spec.checks)
     rec["index"] = index
     return rec
+
+
+def random_trials(
+    base_raw: Mapping[str, Any], spec_dict: Mapping[str, Any], seed: int, indices: Sequence[int]
+) -> list[dict[str, Any]]:
+    """Draw and evaluate the trials ``indices`` of the campaign ``seed`` as batches (a Dask
+    task carrying several trials: :func:`evaluate_batch`)."""
+    from ..config import config_from_dict
+
+    base = config_from_dict(base_raw)
+    spec = _spec.parse_spec(spec_dict, base)
+    params = [_spec.draw_trial(spec, base, seed, i)[2] for i in indices]
+    recs = evaluate_batch(base_raw, params, checks=spec.checks)
+    for i, rec in zip(indices, recs, strict=True):
+        rec["index"] = i
+    return recs
 
 
 def trial_with_u(
