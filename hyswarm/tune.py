@@ -136,6 +136,14 @@ MIN_STEP = 1e-4
 AVOIDANCE_CHECKS = ("sim.collision", "sim.clearance", "sim.chattering", "perturbed.batch",
                     "sim.psi-decrease", "sim.finite", "sim.shell-guards")  # fmt: skip
 """Failing checks the avoidance/step search may fix."""
+BLOCK_HINTS = {
+    "sim.target-reached": "; what would change it is outside the gains: a longer sim.t_end or a "
+    "target nearer the origin (raw moments are ill-conditioned far from it: "
+    "sim.moment-conditioning)",
+    "estimator.tracking": "; a slower reference, a better-connected network or another "
+    "estimator.kind (not a gain of law (16))",
+}
+"""What to change when a check outside the tuned family blocks."""
 RUN_DERIVED = ("estimator.tracking", "sim.target-reached", "sim.final-xi", "sim.connectivity")
 """Checks computed from the simulated motion: not blockers while the run itself stops."""
 GAIN_CHECKS = ("gains.psi_decrease", "audit.eq19.delta0")
@@ -758,7 +766,7 @@ def _tune_variant(
         if outside:
             blocks = [(c.id, c.detail) for c in outside]
             for cid, d in blocks:
-                note(f"blocked by {cid} (outside the tuned family): {d}")
+                note(f"blocked by {cid} (outside the tuned family): {d}" + BLOCK_HINTS.get(cid, ""))
             status = "fail" if any(c.status == "fail" for c in outside) else "inconclusive"
             return TuneResult(status, None, blocks, msgs, res, base)
         if cfg.avoidance is None:
@@ -766,7 +774,8 @@ def _tune_variant(
             for cid, d in blocks:
                 note(f"blocked by {cid}: {d} (no [avoidance] section to tune)")
             return TuneResult("fail", None, blocks, msgs, res, base)
-        note(f"searching the avoidance gains for {', '.join(c.id for c in bad)} "
+        note(f"searching the avoidance gains for "
+             f"{', '.join(c.id for c in bad if c.id in AVOIDANCE_CHECKS)} "
              f"(budget {budget_s:g} s)")  # fmt: skip
         holder: dict[str, Any] = {}
 
