@@ -60,9 +60,9 @@ Four stages, each reported as it runs:
 
 Nothing outside ``gains.Delta``, ``gains.Gamma``, ``gains.nu``, the avoidance gains and
 ``sim.max_step`` changes (:data:`TUNABLE`; asserted before writing).  Exit status: 0 the new
-gain set passes ``validate``; 1 none found (the blocking check is named); 2 bad input;
-3 inconclusive (a solver, a re-check or the final validation was inconclusive, or the budget
-ran out with an inconclusive best).
+gain set passes ``validate``; 1 none found (the blocking check is named: a blocker, or the
+search tried every move without a pass); 2 bad input; 3 inconclusive (a solver, a re-check or
+the final validation was inconclusive, or the search budget ran out).
 """
 
 from __future__ import annotations
@@ -496,6 +496,8 @@ def _score_run(config: Config, p0: Any = None, v0: Any = None, t_end: float | No
 class SearchLog:
     evaluations: int = 0
     lines: list[str] = field(default_factory=list)
+    exhausted: bool = False
+    """True when no move improved (the family was searched out), False when the budget ran out."""
 
 
 def avoidance_search(
@@ -580,6 +582,7 @@ def avoidance_search(
         if not moved:
             if not over():
                 say("  search: no move improves on the best candidate")
+                log.exhausted = True
             break
     return None, log
 
@@ -794,9 +797,12 @@ def _tune_variant(
             r = holder.get("res", res)
             worst = _failing(r)
             blocks = [(c.id, c.detail) for c in worst]
-            note(f"no passing avoidance gains within {budget_s:g} s ({log.evaluations} runs); "
+            why = "no move improves" if log.exhausted else f"the budget of {budget_s:g} s ran out"
+            note(f"no passing avoidance gains ({why}; {log.evaluations} runs); "
                  f"blocking: {', '.join(c.id for c in worst)}")  # fmt: skip
-            status = "fail" if any(c.status == "fail" for c in worst) else "inconclusive"
+            # a budget that runs out is inconclusive (DESIGN.md); a searched-out family fails
+            status = ("fail" if log.exhausted and any(c.status == "fail" for c in worst)
+                      else "inconclusive")  # fmt: skip
             return TuneResult(status, None, blocks, msgs, r, base)
         final = (holder["res"].verdict, found, holder["res"])
     status, doc_f, res_f = final

@@ -168,3 +168,4 @@ def test_search_stops_at_its_budget() -> None:
     found, log = avoidance_search(cfg, budget_s=0.0, quick=True, accept=lambda d: True,
                                   say=seen.append)  # fmt: skip
     assert found is None and log.evaluations <= 1 + 2  # the starting point only
+    assert not log.exhausted  # the budget ran out: tune reports inconclusive (exit 3), not fail
