@@ -724,3 +724,32 @@ def test_compiled_estimators_match_hyswarm_consensus(kind):
     d2 = m.rhs(0.7, y, dataclasses.replace(h, seen=seen))
     np.testing.assert_array_equal(d2[:, 0:4], d[:, 0:4])
     assert not np.allclose(d2[:, 4:], d[:, 4:])
+
+
+def test_verlet_tracker_matches_a_fresh_radius_graph_every_step():
+    """The incremental radius graph (Verlet list + link masks) equals graphs.radius_edges after
+    every step, including steps that force a rebuild and one that moves farther than the skin."""
+    from hyswarm.model import ClosedLoop
+    from hyswarm.simulate import SKIN, _RadiusTracker
+
+    rng = np.random.default_rng(17)
+    n, radius = 60, 1.0
+    p = rng.uniform(-3, 3, (n, 2))
+    raw = _raw(n, p.tolist(), np.zeros((n, 2)).tolist(), topology="radius", radius=radius)
+    model = ClosedLoop.from_configs([config_from_dict(raw)])
+    tr = _RadiusTracker(model, p)
+    edges = {tuple(e) for e in graphs.radius_edges(p, radius).tolist()}
+    assert {tuple(e) for e in tr.edges().tolist()} == edges
+    changes = 0
+    for step in range(80):
+        scale = 3.0 * SKIN * radius if step == 40 else 0.04  # step 40: beyond the skin
+        p1 = p + rng.normal(scale=scale, size=p.shape)
+        pr, on = tr.step(p, p1)
+        new = {tuple(e) for e in graphs.radius_edges(p1, radius).tolist()}
+        assert {tuple(e) for e in tr.edges().tolist()} == new
+        added = {tuple(e) for e, o in zip(pr.tolist(), on.tolist(), strict=True) if o}
+        removed = {tuple(e) for e, o in zip(pr.tolist(), on.tolist(), strict=True) if not o}
+        assert added == new - edges and removed == edges - new  # exactly the changes
+        changes += len(pr)
+        p, edges = p1, new
+    assert changes > 50 and tr.rebuilds > 2
