@@ -231,3 +231,45 @@ def test_validate_certificates_dir_that_is_a_file_is_bad_input(tmp_path: Path) -
         capture_output=True, text=True, cwd=ROOT, check=False,
     )  # fmt: skip
     assert r.returncode == 2 and "--certificates" in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("name", "edit"),
+    [
+        ("gains.psi_decrease.json", ("Gamma = [40.0, 40.0, 5.0, 5.0, 5.0]",
+                                     "Gamma = [400.0, 400.0, 50.0, 50.0, 50.0]")),
+        ("spectral.lambda2.json", ('topology = "complete"', 'topology = "cycle"')),
+        ("spectral.lambda_max.json", ('topology = "complete"', 'topology = "cycle"')),
+        ("reference.realisable_0.json", ("mu = [0.0, 0.0], a1 = 3.0", "mu = [0.0, 0.0], a1 = 3.5")),
+        ("estimator.modes_lyapunov.json", ('kind = "pi"', 'kind = "dynamic"')),
+    ],
+)  # fmt: skip
+def test_certificate_rebound_to_another_config_is_rejected(
+    written: dict[str, list[Path]], tmp_path: Path, name: str, edit: tuple[str, str]
+) -> None:
+    # forgery: formation_pass's certificate with config.sha256 rewritten to that of a config
+    # with 10x Gamma / a 20-cycle (lambda2 = 0.098, not > 19.99) / another waypoint / another
+    # estimator.  Main verified all five against the other config ("(19) holds", exit 0):
+    # the sha256 is written by whoever writes the file, so it binds nothing by itself.
+    import tomllib
+
+    from hyswarm.rigorous.certificate import config_sha256
+
+    text = (ROOT / "sims" / "formation_pass.toml").read_text()
+    assert edit[0] in text
+    other = tmp_path / "other.toml"
+    other.write_text(text.replace(edit[0], edit[1], 1))
+    src = next(p for p in written["formation_pass"] if p.name == name)
+    verify_file(src, config=ROOT / "sims" / "formation_pass.toml")  # the honest binding holds
+    cert = json.loads(src.read_text())
+    cert["config"]["sha256"] = config_sha256(tomllib.loads(other.read_text()))
+    forged = tmp_path / name
+    forged.write_text(json.dumps(cert))
+    with pytest.raises(CertificateError, match=r"data\.\w+: is not"):
+        verify_file(forged, config=other)
+    r = subprocess.run(
+        [sys.executable, "-m", "hyswarm", "verify-certificate", "--config", str(other),
+         str(forged)],
+        capture_output=True, text=True, cwd=ROOT, check=False,
+    )  # fmt: skip
+    assert r.returncode == 1 and r.stderr.startswith("REJECTED"), r.stderr

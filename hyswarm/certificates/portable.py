@@ -75,3 +75,73 @@ def write_certificates(checks: Iterable[Check], config: Any, directory: str | Pa
             dump(cert, p)
             paths.append(p)
     return paths
+
+
+def check_bound(cert: dict[str, Any], config_path: str | Path) -> None:
+    """The certificate's data are the numbers of the config at ``config_path``.
+
+    The SHA-256 in the file is written by whoever wrote the file; it binds nothing by itself.
+    So the subject of each claim is recomputed from the config (as ``validate`` builds it) and
+    compared exactly: Γ, ν and every Δ_i (``psi_decrease``), the initial graph's Laplacian
+    (``lambda2``, ``lambda_max``), the waypoint's moments (``covariance``), the estimator's
+    kind, α and γ (``estimator_modes``).  Raises :class:`CertificateError` naming the entry.
+    """
+    from .. import load_config
+    from ..rigorous.certificate import CertificateError
+    from ..rigorous.exact import decimal_fraction, fraction, matrix
+    from . import _initial_laplacian
+    from .spectral import integer_laplacian
+
+    from ..errors import ConfigError
+    from ..rigorous.certificate import CertificateReadError
+
+    try:
+        cfg = load_config(config_path)
+    except ConfigError as exc:
+        raise CertificateReadError(f"config {str(config_path)!r}: {exc}") from exc
+    kind, d = cert.get("kind"), cert.get("data") or {}
+
+    def q(x: Any) -> Any:
+        try:
+            return fraction(x)
+        except (TypeError, ValueError, ZeroDivisionError):
+            return None
+
+    def qm(a: Any) -> Any:
+        try:
+            return [[fraction(x) for x in r] for r in a]
+        except (TypeError, ValueError, ZeroDivisionError):
+            return None
+
+    if kind == "psi_decrease":
+        g = cfg.gains
+        if qm(d.get("Gamma")) != matrix(np.asarray(g.Gamma), decimal=True):
+            raise CertificateError(f"data.Gamma: is not gains.Gamma of {config_path}")
+        if q(d.get("nu")) != decimal_fraction(g.nu):
+            raise CertificateError(f"data.nu: is not gains.nu of {config_path}")
+        have = [qm(m) for m in d.get("Delta") or []]
+        for i, m in enumerate(np.asarray(g.Delta)):
+            if matrix(m, decimal=True) not in have:
+                raise CertificateError(
+                    f"data.Delta: gains.Delta of agent {i} in {config_path} is not among them"
+                )
+    elif kind in ("lambda2", "lambda_max"):
+        if qm(d.get("L")) != integer_laplacian(_initial_laplacian(cfg)):
+            raise CertificateError(
+                f"data.L: is not the Laplacian of the initial graph of {config_path}"
+            )
+    elif kind == "covariance":
+        f = [q(x) for x in d.get("f") or []]
+        wps = cfg.reference.waypoints
+        m = re.search(r"\[(\d+)\]$", str(cert.get("check", "")))
+        cand = [wps[int(m.group(1))]] if m and int(m.group(1)) < len(wps) else list(wps)
+        if not any(f == [fraction(x) for x in np.asarray(w.f, dtype=float)] for w in cand):
+            raise CertificateError(f"data.f: is not a waypoint's moments f* of {config_path}")
+    elif kind == "estimator_modes":
+        est = cfg.estimator
+        k = est.kind if est.kind in ("pi", "dynamic", "ramp") else "pi"
+        if d.get("estimator") != k:
+            raise CertificateError(f"data.estimator: is not estimator.kind of {config_path}")
+        for key in ("alpha", "gamma"):
+            if key in d and q(d[key]) != decimal_fraction(getattr(est, key)):
+                raise CertificateError(f"data.{key}: is not estimator.{key} of {config_path}")

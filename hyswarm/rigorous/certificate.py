@@ -335,6 +335,9 @@ def verify_file(path: str | Path, *, config: str | Path | None = None) -> str:
         got = cert.get("config", {}).get("sha256") if isinstance(cert.get("config"), dict) else None
         if got != want:
             raise CertificateError(f"config.sha256: certificate is about {got}, not {config}")
+        from ..certificates.portable import check_bound  # the sha256 alone binds nothing
+
+        check_bound(cert, config)
     what = verify(cert)
     cfg = cert.get("config", {}) if isinstance(cert.get("config"), dict) else {}
     return f"{cert.get('check', '?')}: {what} [config {cfg.get('name', '?')}, sha256 {str(cfg.get('sha256', '?'))[:12]}]"
