@@ -87,13 +87,11 @@ def check_bound(cert: dict[str, Any], config_path: str | Path) -> None:
     kind, α and γ (``estimator_modes``).  Raises :class:`CertificateError` naming the entry.
     """
     from .. import load_config
-    from ..rigorous.certificate import CertificateError
+    from ..errors import ConfigError
+    from ..rigorous.certificate import CertificateError, CertificateReadError
     from ..rigorous.exact import decimal_fraction, fraction, matrix
     from . import _initial_laplacian
     from .spectral import integer_laplacian
-
-    from ..errors import ConfigError
-    from ..rigorous.certificate import CertificateReadError
 
     try:
         cfg = load_config(config_path)
