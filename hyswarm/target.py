@@ -122,6 +122,12 @@ def shape_errors(
     e2 = np.abs(b2 - a2_t) / max(a2_t, floor)
     judged = (a1_t - a2_t) > axes_rtol * (a1_t + a2_t)
     d = np.mod(np.asarray(th) - th_t + 0.5 * np.pi, np.pi) - 0.5 * np.pi
+    if not judged and a1_t != a2_t:
+        # theta unjudged, yet the target is anisotropic: the axes must also hold in the
+        # target's own frame (a near-isotropic target turned by pi/2 has its axes swapped)
+        c, s2 = np.cos(d) ** 2, np.sin(d) ** 2
+        e1 = np.maximum(e1, np.abs(b1 * c + b2 * s2 - a1_t) / max(a1_t, floor))
+        e2 = np.maximum(e2, np.abs(b1 * s2 + b2 * c - a2_t) / max(a2_t, floor))
     eth = np.abs(d) if judged else np.full(np.shape(th), np.nan)
     return ShapeError(np.asarray(center), np.asarray(e1), np.asarray(e2), np.asarray(eth), judged)
 
@@ -187,7 +193,8 @@ def target_check(
     if err.theta_judged:
         parts.append(f"theta error {err.theta[-1]:.3g} rad (tol {tol.theta:g} rad)")
     else:
-        parts.append("theta not judged (target a1 = a2 within the axes tolerance)")
+        parts.append("theta not judged (target a1 = a2 within the axes tolerance)"
+                     + ("; axes errors taken in the target's frame" if a1_t != a2_t else ""))
     ok = err.within(tol)
     since = None
     if ok[-1]:

@@ -157,3 +157,24 @@ def test_a_small_gamma_no_longer_passes_a_swarm_that_never_moved():
     c = _check(f_start, cfg)
     assert c.status == "fail"
     assert c.data["errors"]["center_m"] == pytest.approx(17 * np.sqrt(2))
+
+
+def test_near_isotropic_target_turned_by_a_right_angle_does_not_pass():
+    # target (a1, a2) = (3, 2.72): (a1 - a2)/(a1 + a2) = 4.9% < 5%, so theta is not judged.
+    # Main passed the same ellipse turned by pi/2: along the target's major axis the reached
+    # variance is 2.72 against 3 (9.3% short), along its minor axis 3 against 2.72 (10.3%
+    # over), both beyond the 5% axes tolerance the unjudged theta was said to stay within.
+    raw = _raw()
+    raw["reference"]["waypoints"][-1].update(a1=3.0, a2=2.72, theta=0.0)
+    cfg = config_from_dict(raw)
+    turned = _check(_f([17.0, 17.0], np.pi / 2, 3.0, 2.72), cfg)
+    assert turned.data["theta_judged"] is False
+    assert turned.status == "fail"
+    assert turned.data["errors"]["a1_rel"] == pytest.approx(0.28 / 3.0)
+    assert turned.data["errors"]["a2_rel"] == pytest.approx(0.28 / 2.72)
+    # just inside: turned by 0.2 rad the target-frame variances are within 0.3%: pass
+    near = _check(_f([17.0, 17.0], 0.2, 3.0, 2.72), cfg)
+    assert near.status == "pass" and near.data["errors"]["a1_rel"] < 0.004
+    # an exactly isotropic target is unchanged: any orientation of a shape within tolerance
+    iso = _check(_f([17.0, 17.0], np.pi / 2, 3.05, 2.95), config_from_dict(_raw()))
+    assert iso.status == "pass" and iso.data["errors"]["a1_rel"] == pytest.approx(0.05 / 3)
