@@ -273,3 +273,29 @@ def test_certificate_rebound_to_another_config_is_rejected(
         capture_output=True, text=True, cwd=ROOT, check=False,
     )  # fmt: skip
     assert r.returncode == 1 and r.stderr.startswith("REJECTED"), r.stderr
+
+
+def test_psi_certificate_with_an_asymmetric_gamma_is_rejected(
+    written: dict[str, list[Path]],
+) -> None:
+    # forgery: Gamma[0][1] = 0.1, Gamma[1][0] = 0 in formation_pass's certificate (and in its
+    # config.gains copy), Q_i rebuilt and refactored exactly: Q_i is PSD and main verified
+    # "(19) holds", but Q_i is the matrix of dPsi/dt only for a symmetric Gamma
+    from fractions import Fraction
+
+    from hyswarm.rigorous.certificate import factor_payload, psi_matrix
+    from hyswarm.rigorous.exact import ldl_psd
+
+    src = next(p for p in written["formation_pass"] if p.name == "gains.psi_decrease.json")
+    cert = json.loads(src.read_text())
+    d = cert["data"]
+    d["Gamma"][0][1] = "1/10"
+    cert["config"]["gains"]["Gamma"][0][1] = 0.1
+    q = psi_matrix([[Fraction(x) for x in r] for r in d["Delta"][0]],
+                   [[Fraction(x) for x in r] for r in d["Gamma"]], Fraction(d["nu"]),
+                   Fraction(d["lam2_lower"]), Fraction(d["eps"]))  # fmt: skip
+    res = ldl_psd(q)
+    assert res.psd  # the forged Q_i is PSD: only the symmetry of Gamma can reject it
+    d["factors"] = [factor_payload(res)]
+    with pytest.raises(CertificateError, match="not symmetric"):
+        verify(cert)

@@ -213,6 +213,9 @@ def verify(cert: dict[str, Any]) -> str:
         raise CertificateError("data: missing")
     if kind == "psi_decrease":
         gamma = _qmat(d.get("Gamma"), "data.Gamma", (5, 5))
+        if any(gamma[i][j] != gamma[j][i] for i in range(5) for j in range(i)):
+            # Q_i is the matrix of dPsi/dt only for a symmetric Gamma (Xi = e^T Gamma e)
+            raise CertificateError("data.Gamma: not symmetric; (19) is derived for Gamma = Gamma^T")
         nu, lam2, eps = (_q(d.get(k), f"data.{k}") for k in ("nu", "lam2_lower", "eps"))
         if not (nu > 0 and lam2 > 0 and eps > 0):
             raise CertificateError("data: nu, lam2_lower and eps must be > 0")
