@@ -299,3 +299,41 @@ def test_psi_certificate_with_an_asymmetric_gamma_is_rejected(
     d["factors"] = [factor_payload(res)]
     with pytest.raises(CertificateError, match="not symmetric"):
         verify(cert)
+
+
+def test_psi_certificate_on_a_false_lambda2_premise_is_rejected(
+    written: dict[str, list[Path]], tmp_path: Path
+) -> None:
+    # forgery: formation_pass with Delta_mu = 1.0 (exact threshold M^TM/(4(1+nu)lambda2) =
+    # 35^2/400 = 3.06: (19) fails), certificate claiming lam2_lower = 1000 for its K20
+    # (lambda2 = 20); Q_i refactored exactly, PSD.  Main verified it against that config
+    # ("(19) holds", exit 0): the premise was never compared with the config's graph.
+    import tomllib
+    from fractions import Fraction
+
+    from hyswarm.rigorous.certificate import config_sha256, factor_payload, psi_matrix
+    from hyswarm.rigorous.exact import ldl_psd
+
+    text = (ROOT / "sims" / "formation_pass.toml").read_text()
+    old = "Delta = [3.83, 3.83, 0.0, 0.0, 0.0]"
+    assert old in text
+    other = tmp_path / "weak.toml"
+    other.write_text(text.replace(old, "Delta = [1.0, 1.0, 0.0, 0.0, 0.0]"))
+    src = next(p for p in written["formation_pass"] if p.name == "gains.psi_decrease.json")
+    cert = json.loads(src.read_text())
+    d = cert["data"]
+    dl = [[Fraction(int(i == j and i < 2)) for j in range(5)] for i in range(5)]
+    d["Delta"] = [[[str(x) for x in r] for r in dl]]
+    d["lam2_lower"] = "1000"
+    q = psi_matrix(dl, [[Fraction(x) for x in r] for r in d["Gamma"]], Fraction(d["nu"]),
+                   Fraction(1000), Fraction(d["eps"]))  # fmt: skip
+    res = ldl_psd(q)
+    assert res.psd
+    d["factors"] = [factor_payload(res)]
+    cert["config"]["gains"]["Delta"] = [[[float(x) for x in r] for r in dl]] * 20
+    cert["config"]["sha256"] = config_sha256(tomllib.loads(other.read_text()))
+    forged = tmp_path / "psi.json"
+    forged.write_text(json.dumps(cert))
+    verify(cert)  # self-consistent: Q_i >= 0 given lambda2 >= 1000
+    with pytest.raises(CertificateError, match="lam2_lower = 1000: not a lambda2 lower bound"):
+        verify_file(forged, config=other)

@@ -111,6 +111,8 @@ def check_bound(cert: dict[str, Any], config_path: str | Path) -> None:
         except (TypeError, ValueError, ZeroDivisionError):
             return None
 
+    if kind in ("psi_decrease", "estimator_modes"):
+        _check_lam2_premise(cfg, q(d.get("lam2_lower")), config_path)
     if kind == "psi_decrease":
         g = cfg.gains
         if qm(d.get("Gamma")) != matrix(np.asarray(g.Gamma), decimal=True):
@@ -143,3 +145,40 @@ def check_bound(cert: dict[str, Any], config_path: str | Path) -> None:
         for key in ("alpha", "gamma"):
             if key in d and q(d[key]) != decimal_fraction(getattr(est, key)):
                 raise CertificateError(f"data.{key}: is not estimator.{key} of {config_path}")
+
+
+def _check_lam2_premise(cfg: Any, lam2: Any, config_path: str | Path) -> None:
+    """The ``lam2_lower`` a claim is conditional on holds for the config's graph.
+
+    Radius networks: at most the bound of every connected graph on n agents (what the
+    claim uses, the graph changing as agents move).  Fixed integer graphs up to
+    ``EXACT_INERTIA_MAX`` agents: inertia of ``L - lam2 I`` is (1, 0, n-1), exactly, by
+    the verifier's own ``lambda2`` re-check.  Larger or weighted graphs: not re-checked
+    here (their ``spectral.lambda2`` check carries interval evidence, no portable file).
+    """
+    from ..rigorous.bounds import path_lambda2_lower
+    from ..rigorous.certificate import CertificateError, verify
+    from . import _initial_laplacian
+    from .spectral import EXACT_INERTIA_MAX, integer_laplacian
+
+    if lam2 is None:
+        raise CertificateError("data.lam2_lower: missing or not a rational")
+    n = int(cfg.swarm.n)
+    if cfg.network.topology == "radius":
+        if lam2 > path_lambda2_lower(n):
+            raise CertificateError(
+                f"data.lam2_lower = {lam2}: above 2(1-cos(pi/n)), the lambda2 bound of every "
+                f"connected graph on n = {n} agents (radius network of {config_path})"
+            )
+        return
+    li = integer_laplacian(_initial_laplacian(cfg))
+    if li is None or n > EXACT_INERTIA_MAX:
+        return
+    try:
+        verify({"format": FORMAT, "kind": "lambda2",
+                "data": {"L": [[str(x) for x in r] for r in li], "tau": str(lam2)}})  # fmt: skip
+    except CertificateError as exc:
+        raise CertificateError(
+            f"data.lam2_lower = {lam2}: not a lambda2 lower bound of the graph of "
+            f"{config_path} ({exc})"
+        ) from exc
