@@ -107,16 +107,27 @@ def _canonical(mu: ArrayLike, theta: float, a1: float, a2: float) -> tuple[Array
 
 
 def shape_errors(
-    f: ArrayLike, mu: ArrayLike, theta: float, a1: float, a2: float, *, axes_rtol: float
+    f: ArrayLike,
+    mu: ArrayLike,
+    theta: float,
+    a1: float,
+    a2: float,
+    *,
+    axes_rtol: float,
+    axis_floor: float = 0.0,
 ) -> ShapeError:
     """Errors of moments ``f (..., 5)`` against the target shape ``(mu, theta, a1, a2)``.
 
     Both are taken to the canonical form first, so that ``(θ + π/2, a2, a1)`` and
-    ``(θ + π, a1, a2)`` describe the same target.
+    ``(θ + π, a1, a2)`` describe the same target.  An axis error is relative to
+    ``max(a*, AXIS_SCALE_FLOOR (a1* + a2*), axis_floor)``: ``axis_floor`` (m², e.g. the
+    square of the centre tolerance) keeps a point target (``a1* = a2* = 0``) judgeable.
     """
     m_t, th_t, a1_t, a2_t = _canonical(mu, theta, a1, a2)
     m, th, b1, b2 = moments.shape_from_moments(np.asarray(f, dtype=float))
-    floor = AXIS_SCALE_FLOOR * (a1_t + a2_t)
+    floor = max(AXIS_SCALE_FLOOR * (a1_t + a2_t), axis_floor)
+    if floor <= 0.0:
+        raise ValueError("shape_errors: a point target (a1 = a2 = 0) needs axis_floor > 0")
     center = np.hypot(m[..., 0] - m_t[0], m[..., 1] - m_t[1])
     e1 = np.abs(b1 - a1_t) / max(a1_t, floor)
     e2 = np.abs(b2 - a2_t) / max(a2_t, floor)
@@ -165,7 +176,9 @@ def target_check(
     f = np.asarray(f, dtype=float)
     tol = Tolerances.from_config(config)
     wp = config.reference.waypoints[-1]
-    err = shape_errors(f, wp.mu, wp.theta, wp.a1, wp.a2, axes_rtol=tol.axes_rtol)
+    # a point target is judged on axes in units of the centre tolerance squared (m^2)
+    err = shape_errors(f, wp.mu, wp.theta, wp.a1, wp.a2, axes_rtol=tol.axes_rtol,
+                       axis_floor=tol.center**2)  # fmt: skip
     m_t, th_t, a1_t, a2_t = _canonical(wp.mu, wp.theta, wp.a1, wp.a2)
     title = "formation reached at the end of the run (empirical)"
     t_final = float(t[-1])

@@ -178,3 +178,19 @@ def test_near_isotropic_target_turned_by_a_right_angle_does_not_pass():
     # an exactly isotropic target is unchanged: any orientation of a shape within tolerance
     iso = _check(_f([17.0, 17.0], np.pi / 2, 3.05, 2.95), config_from_dict(_raw()))
     assert iso.status == "pass" and iso.data["errors"]["a1_rel"] == pytest.approx(0.05 / 3)
+
+
+def test_a_point_target_is_judged_in_units_of_the_centre_tolerance():
+    # a1* = a2* = 0 (all agents to one point): relative axis errors were 0/0 (nan, with a
+    # divide-by-zero warning); the axes are now judged against (centre tolerance)^2
+    raw = _raw()
+    raw["reference"]["waypoints"][-1].update(a1=0.0, a2=0.0)
+    cfg = config_from_dict(raw)
+    tol = cfg.sim.target_center_tol
+    with np.errstate(divide="raise", invalid="raise"):
+        tight = _check(_f([17.0, 17.0], 0.0, 0.04 * tol**2, 0.02 * tol**2), cfg)
+        loose = _check(_f([17.0, 17.0], 0.0, 0.06 * tol**2, 0.02 * tol**2), cfg)
+    assert tight.status == "pass" and tight.margin > 0
+    assert loose.status == "fail" and loose.margin < 0
+    with pytest.raises(ValueError, match="axis_floor"):
+        target.shape_errors(_f([0, 0], 0, 0, 0), [0, 0], 0.0, 0.0, 0.0, axes_rtol=0.05)
