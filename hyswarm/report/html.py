@@ -210,8 +210,10 @@ def render_html(
     if certificates:
         parts += [
             "<h2>Certificates and their margins</h2>",
-            "<p>Each certificate is re-checked with numpy (eigenvalues of the returned "
-            "matrices) independently of the solver status; the margin is that re-check.</p>",
+            "<p>Each certificate is re-checked independently of the solver status: in exact "
+            "rational or interval arithmetic where the evidence column says <em>exact</em> or "
+            "<em>interval</em> (a proof), in floating point otherwise; the margin is that "
+            "re-check.</p>",
             f'<table id="certificates">{_CHECK_HEAD}<tbody>',
             _check_rows(certificates),
             "</tbody></table>",

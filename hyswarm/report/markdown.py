@@ -93,8 +93,9 @@ def render_markdown(
         lines += [
             "## Certificates and their margins",
             "",
-            "Each certificate is re-checked with numpy independently of the solver status; the "
-            "margin is that re-check.",
+            "Each certificate is re-checked independently of the solver status: in exact "
+            "rational or interval arithmetic where the evidence says exact or interval (a "
+            "proof), in floating point otherwise; the margin is that re-check.",
             "",
             *_table(certificates),
             "",
