@@ -741,11 +741,20 @@ def simulate_batch(
         dtraces = [simulate_deployment(c, t_end=te, max_step=h, p0=P0.reshape(K, -1, 2)[k],
                                        v0=V0.reshape(K, -1, 2)[k], record_every=s.record_every)
                    for k, c in enumerate(cfgs)]  # fmt: skip
-        out = []
+        out: list[Trace] = []
         for tr, c in zip(dtraces, cfgs, strict=True):
             an = _analysis(tr, c, c.reference.constant_intervals(te))
-            if an.increase_max > an.tolerance:  # exact per period: a rise is not integration error
-                an = replace(an, survives_halving=True)
+            if an.increase_max > an.tolerance and an.interval is not None and an.where is not None:
+                if c.deployment.control_period > 0:  # the period is the model's: same run
+                    rh = an.increase_max
+                else:  # messages every max_step: re-run with half of it
+                    k = len(out)
+                    half = simulate_deployment(c, t_end=min(te, an.interval[1] + h), max_step=0.5 * h,
+                                               p0=P0.reshape(K, -1, 2)[k], v0=V0.reshape(K, -1, 2)[k])  # fmt: skip
+                    rh = max(psi_rise(half.t, half.psi, [(an.where[0], min(an.where[1], an.interval[1]))])[0], 0.0)
+                ratio = rh / an.increase_max
+                surv = True if ratio >= HALVING_SURVIVES else (False if ratio <= HALVING_SHRINKS else None)
+                an = replace(an, half_step=rh, ratio=ratio, survives_halving=surv)
             out.append(replace(tr, analysis=an, safety=assess_trace(tr, c)))
         return out
     traces = _run_batch(cfgs, P0, V0, np.full(K, te), s, h)

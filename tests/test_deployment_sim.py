@@ -180,14 +180,16 @@ def test_thirty_percent_loss_on_a_50_agent_radius_swarm_runs_to_the_end():
 
 
 def test_example_fails_on_settling_because_of_the_message_delay():
-    """sims/examples/deployment.toml: margins pass, but delayed messages break (17)'s mean
-    tracking and the swarm settles off target; without the delay it settles."""
+    """sims/examples/deployment.toml: margins pass, but delayed and lost messages break (17)'s
+    mean tracking and the swarm settles off target; with an ideal radio it settles."""
     from pathlib import Path
 
     cfg = hyswarm.load_config(Path(__file__).resolve().parents[1] / "sims/examples/deployment.toml")
     rows = {c.id: c for c in sim_checks(cfg, hyswarm.simulate(cfg, check_halving=False))}
     assert rows["deployment.sim.settles"].status == "fail"
     assert rows["deployment.sim.estimate-error"].data["mean_drift"][-1] > 0.5
-    no_delay = dataclasses.replace(cfg, deployment=dataclasses.replace(cfg.deployment, comm_delay=(0.0, 0.0)))
+    ideal_radio = dataclasses.replace(cfg.deployment, comm_delay=(0.0, 0.0), packet_loss=0.0)
+    no_delay = dataclasses.replace(cfg, deployment=ideal_radio)
     rows = {c.id: c for c in sim_checks(no_delay, hyswarm.simulate(no_delay, check_halving=False))}
     assert rows["deployment.sim.settles"].status == "pass"
+    assert rows["deployment.sim.estimate-error"].data["mean_drift"][-1] < 0.05

@@ -334,7 +334,6 @@ def _delay_check(
 def sim_checks(config: Any, trace: Any) -> list[Check]:
     """Rows of the deployment simulation: it ran to the end, finite; where it settles; the
     estimate error over time (series in ``data``); collisions."""
-    from ..trace import XI_TOL
 
     dep = deployment_of(config)
     m = {**trace.meta, **dict(trace.deployment or {})}
@@ -362,19 +361,21 @@ def sim_checks(config: Any, trace: Any) -> list[Check]:
                       "mean_drift": drift[keep].tolist(), "packet_loss": dep.packet_loss},
                      "simulation"))  # fmt: skip
     xi_end = float(trace.xi[-1])
-    intervals = config.reference.constant_intervals(float(trace.t[-1]))
-    settled_for = float(trace.t[-1]) - intervals[-1][0] if intervals else 0.0
     vmax = float(np.max(np.hypot(trace.v[-1][:, 0], trace.v[-1][:, 1])))
+    from ..trace import trace_checks
+
+    target = next((c for c in trace_checks(trace, config) if c.id == "sim.target-reached"), None)
     if not done:
         st: Status = "fail"
-    elif settled_for < 5.0:
-        st = "inconclusive"
+        why = "the run stopped"
+    elif target is None:
+        st, why = "inconclusive", "no target check"
     else:
-        st = "pass" if xi_end <= XI_TOL else "fail"
-    out.append(Check("deployment.sim.settles", "the deployed loop settles at the target",
-                     st, XI_TOL - xi_end,
-                     f"final Xi = {xi_end:.4g} (tolerance {XI_TOL:g}), largest speed at the end "
-                     f"{vmax:.4g} m/s", {"xi": [float(trace.t[-1]), xi_end]}, "simulation"))  # fmt: skip
+        st, why = target.status, target.detail
+    out.append(Check("deployment.sim.settles", "the deployed loop settles at the target (shape space)",
+                     st, None if target is None else target.margin,
+                     f"{why}; final Xi = {xi_end:.4g}, largest speed at the end {vmax:.4g} m/s",
+                     {"xi": [float(trace.t[-1]), xi_end]}, "simulation"))  # fmt: skip
     safety = config.avoidance.safety_radius if config.avoidance is not None else 0.0
     dmin = float(np.min(trace.min_distance))
     out.append(Check("deployment.sim.collision", "no collision in the deployment simulation",
