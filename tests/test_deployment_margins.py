@@ -295,3 +295,23 @@ def test_saturation_row(cfg):
     assert "m/s" in st.detail and " m" in st.detail
     inf_row = {c.id: c for c in margin_checks(cfg)}["deployment.saturation"]
     assert inf_row.status == "info" and "inf" in inf_row.detail
+
+
+@pytest.mark.parametrize("factor", [0.9, 1.1])
+def test_sampled_actuation_delay_margin_agrees_with_simulation(cfg, factor):
+    """With control_period > 0 the delay margin is that of the one-period map with the
+    delayed commands held in registers; the nonlinear sampled simulation agrees."""
+    T = 0.05
+    rows = {c.id: c for c in margin_checks(_with(cfg, control_period=T))}
+    row = rows["deployment.actuation_delay"]
+    bound = row.data["bound"]
+    assert 0 < bound < math.inf and not row.data.get("lower_bound_only")
+    at = next(e for e in rows["deployment.linearisation"].data["equilibria"] if e["at"] == row.data["at"])
+    tr, dev = _perturbed_run(cfg, np.array(at["p_eq"]),
+                             Deployment(control_period=T, actuation_delay=factor * bound), t_end=40.0)  # fmt: skip
+    status = {c.id: c.status for c in margin_checks(_with(cfg, control_period=T,
+                                                          actuation_delay=factor * bound))}  # fmt: skip
+    if factor < 1:
+        assert dev[-1] < 0.1 * dev.max() and status["deployment.actuation_delay"] == "pass"
+    else:
+        assert dev[-1] > 10 * dev[0] and status["deployment.actuation_delay"] == "fail"
