@@ -242,6 +242,7 @@ def test_validate_certificates_dir_that_is_a_file_is_bad_input(tmp_path: Path) -
         ("spectral.lambda_max.json", ('topology = "complete"', 'topology = "cycle"')),
         ("reference.realisable_0.json", ("mu = [0.0, 0.0], a1 = 3.0", "mu = [0.0, 0.0], a1 = 3.5")),
         ("estimator.modes_lyapunov.json", ('kind = "pi"', 'kind = "dynamic"')),
+        ("avoidance.cqlf.json", ("k_brake = 1.0", "k_brake = 0.001")),
     ],
 )  # fmt: skip
 def test_certificate_rebound_to_another_config_is_rejected(

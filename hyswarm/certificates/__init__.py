@@ -95,15 +95,10 @@ def _dphi(p: np.ndarray) -> np.ndarray:
     return np.asarray(dphi(p), dtype=float)
 
 
-def avoidance_checks(config: Any, *, eps: float = EPS) -> list[Check]:
-    """CQLF across the linearised N/TLB/TRB loops at the target formation's sample points.
-
-    Stiffness :math:`K = D\\phi(p)^T\\Gamma D\\phi(p)` (the gradient term of (16) with the
-    estimator state ``w`` frozen, so :math:`\\partial x_i/\\partial p_i = D\\phi(p_i)`), damping
-    :math:`B_i + D\\phi^T\\Delta_iD\\phi`, avoidance frozen at :math:`d \\in [d_{min}, r_s]` with
-    :math:`d_{min}` the safety radius (or half the minimum separation, or :math:`r_s/10`).
-    A grid over positions is evidence, not a proof between the sampled points.
-    """
+def avoidance_families(config: Any) -> tuple[float, list[tuple[int, int, Any, list[Any], list[str]]]]:
+    """``d_min`` and, per distinct ``(B_i, Delta_i)`` and target point, the vertex systems of
+    :func:`avoidance_checks` (``(i, k, p, systems, labels)``); also what
+    ``verify-certificate --config`` compares a ``lyapunov`` certificate's ``A_k`` with."""
     av = config.avoidance
     g = np.asarray(config.gains.Gamma, dtype=float)
     d_min = float(av.safety_radius) or 0.5 * float(config.swarm.min_separation) or 0.1 * av.r_s
@@ -114,10 +109,7 @@ def avoidance_checks(config: Any, *, eps: float = EPS) -> list[Check]:
     flat = np.concatenate([bs.reshape(len(bs), -1), ds.reshape(len(ds), -1)], axis=1)
     _, idx = np.unique(flat, axis=0, return_index=True)
     pts = _target_points(config)
-    out = []
-    results = []
-    certs: list[Any] = []
-    all_proved = True
+    fams = []
     for i in np.sort(idx):
         for k, p in enumerate(pts):
             dp = _dphi(p[None])[0]
@@ -130,14 +122,34 @@ def avoidance_checks(config: Any, *, eps: float = EPS) -> list[Check]:
                 r_s=av.r_s,
                 damping=dp.T @ ds[i] @ dp,
             )
-            res = cqlf_check(systems, id="avoidance.cqlf", title="", eps=eps, labels=labels)
-            proved = False
-            if res.status == "pass" and "P" in res.data:
-                proved, cert = lyapunov_exact(res.data["P"], systems)
-                if proved:
-                    certs.append(cert)
-            results.append((int(i), k, p, res))
-            all_proved = all_proved and proved
+            fams.append((int(i), k, p, systems, labels))
+    return d_min, fams
+
+
+def avoidance_checks(config: Any, *, eps: float = EPS) -> list[Check]:
+    """CQLF across the linearised N/TLB/TRB loops at the target formation's sample points.
+
+    Stiffness :math:`K = D\\phi(p)^T\\Gamma D\\phi(p)` (the gradient term of (16) with the
+    estimator state ``w`` frozen, so :math:`\\partial x_i/\\partial p_i = D\\phi(p_i)`), damping
+    :math:`B_i + D\\phi^T\\Delta_iD\\phi`, avoidance frozen at :math:`d \\in [d_{min}, r_s]` with
+    :math:`d_{min}` the safety radius (or half the minimum separation, or :math:`r_s/10`).
+    A grid over positions is evidence, not a proof between the sampled points.
+    """
+    av = config.avoidance
+    d_min, families = avoidance_families(config)
+    out = []
+    results = []
+    certs: list[Any] = []
+    all_proved = True
+    for i, k, p, systems, labels in families:
+        res = cqlf_check(systems, id="avoidance.cqlf", title="", eps=eps, labels=labels)
+        proved = False
+        if res.status == "pass" and "P" in res.data:
+            proved, cert = lyapunov_exact(res.data["P"], systems)
+            if proved:
+                certs.append(cert)
+        results.append((int(i), k, p, res))
+        all_proved = all_proved and proved
     statuses = [r.status for *_, r in results]
     status = combine(statuses)
     margins = [r.margin for *_, r in results if r.margin is not None]

@@ -84,7 +84,7 @@ def check_bound(cert: dict[str, Any], config_path: str | Path) -> None:
     So the subject of each claim is recomputed from the config (as ``validate`` builds it) and
     compared exactly: Γ, ν and every Δ_i (``psi_decrease``), the initial graph's Laplacian
     (``lambda2``, ``lambda_max``), the waypoint's moments (``covariance``), the estimator's
-    kind, α and γ (``estimator_modes``).  Raises :class:`CertificateError` naming the entry.
+    kind, α and γ (``estimator_modes``), the avoidance loops' vertex systems (``lyapunov``).  Raises :class:`CertificateError` naming the entry.
     """
     from .. import load_config
     from ..errors import ConfigError
@@ -137,6 +137,22 @@ def check_bound(cert: dict[str, Any], config_path: str | Path) -> None:
         cand = [wps[int(m.group(1))]] if m and int(m.group(1)) < len(wps) else list(wps)
         if not any(f == [fraction(x) for x in np.asarray(w.f, dtype=float)] for w in cand):
             raise CertificateError(f"data.f: is not a waypoint's moments f* of {config_path}")
+    elif kind == "lyapunov":
+        from . import avoidance_families
+        from .estimator_lmi import mode_matrix, universal_interval
+
+        have_a = [qm(a) for a in d.get("A") or []]
+        if str(cert.get("check", "")).startswith("avoidance."):
+            fams = [s for *_, s, _ in avoidance_families(cfg)[1]] if cfg.avoidance else []
+        else:  # the estimator's P (x) I switching certificate over [lam_lo, lam_hi]
+            est = cfg.estimator
+            k = est.kind if est.kind in ("pi", "dynamic", "ramp") else "pi"
+            fams = [[mode_matrix(k, lam, alpha=est.alpha, gamma=est.gamma)
+                     for lam in universal_interval(int(cfg.swarm.n))]]  # fmt: skip
+        if not any(have_a == [matrix(np.asarray(a)) for a in systems] for systems in fams):
+            raise CertificateError(
+                f"data.A: is not a family of linearised N/TLB/TRB loops of {config_path}"
+            )
     elif kind == "estimator_modes":
         est = cfg.estimator
         k = est.kind if est.kind in ("pi", "dynamic", "ramp") else "pi"
