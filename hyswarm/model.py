@@ -110,9 +110,12 @@ class Graph:
         cols = np.concatenate([e[:, 1], e[:, 0], np.arange(N)])
         deg = np.bincount(e.ravel(), minlength=N).astype(np.float64)
         data = np.concatenate([-w, -w, deg])
-        L = sp.csr_array((data, (rows, cols)), shape=(N, N))
-        L.sum_duplicates()
-        L.sort_indices()
+        # canonical CSR directly (edges are unique, so no duplicates): rows, then columns
+        order = np.argsort(rows * N + cols, kind="stable")
+        indptr = np.zeros(N + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=N), out=indptr[1:])
+        L = sp.csr_array((data[order], cols[order], indptr), shape=(N, N))
+        L.has_sorted_indices = True
         solver = consensus.RampSolver(L) if ramp else None
         return cls(e, L, deg, solver, version)
 
