@@ -53,8 +53,8 @@ Four stages, each reported as it runs:
    simulated Ψ or the perturbed batch fail, :func:`avoidance_search` climbs over ``k_brake``,
    ``r_s``, ``hysteresis_r``, ``hysteresis_deg``, ``alpha_s_deg``, ``k_gyro`` and
    ``max_step`` (first-improvement moves from :data:`MOVES`, each judged by a simulation of the
-   scenario and, once the nominal start passes, by :data:`SEARCH_PERTURBED` perturbed starts of
-   :func:`hyswarm.validate.perturbed_initial_conditions`), within ``--budget`` seconds of
+   scenario and, once the nominal start passes, by the perturbed starts the validation runs,
+   same seeds and horizon, :func:`hyswarm.validate.perturbed_initial_conditions`), within ``--budget`` seconds of
    wall time (default :data:`DEFAULT_BUDGET_S`).  Other failing checks are outside the
    family and are named as the blocker.
 
@@ -123,8 +123,6 @@ MAX_MARGIN_COST = 4.0
 DEFAULT_BUDGET_S = 600.0
 """Wall-time budget of the avoidance search, seconds (counted from the search's start; a
 validation already started is finished)."""
-SEARCH_PERTURBED = 2
-"""Perturbed starts a search candidate must pass (after the nominal start) before validation."""
 NU_MIN = 0.1
 """Smallest ν the synthesis picks: (19) guarantees the estimator decay ν ε |e|², which
 vanishes with ν (and so does the re-checked margin)."""
@@ -541,9 +539,9 @@ def avoidance_search(
         say(f"  search {log.evaluations}: {_fmt_vals(vals)} -> "
             f"{'nominal start passes' if not nbad else 'fails ' + ', '.join(bad)}")  # fmt: skip
         if nbad:
-            return (10 * (nbad + SEARCH_PERTURBED), -worst)
+            return (10 * (nbad + settings.perturbations), -worst)
         pen = 0
-        for k in range(SEARCH_PERTURBED):
+        for k in range(settings.perturbations):  # validate's own perturbed starts (same seeds)
             if over():
                 return (10**6, math.inf)
             p, v, _ = perturbed_initial_conditions(cfg, k, settings)
@@ -635,6 +633,11 @@ def _validate(doc: dict[str, Any], source: str | None, quick: bool) -> tuple[Res
 
     cfg = config_from_dict(doc, source=source)
     return run(cfg, quick=quick).result, cfg
+
+
+def _not_passing(res: Result) -> str:
+    bad = _failing(res)
+    return "; not passing: " + ", ".join(f"{c.id} ({c.status})" for c in bad) if bad else ""
 
 
 def _failing(res: Result) -> list[Check]:
@@ -750,7 +753,7 @@ def _tune_variant(
     # stage 4: validate, then search the avoidance gains
     note(f"validating the candidate ({'quick' if quick else 'full'})...")
     res, cfg = _validate(doc, config.source, quick)
-    note(f"  validate: {res.verdict} ({res.summary_line()})")
+    note(f"  validate: {res.verdict} ({res.summary_line()}){_not_passing(res)}")
     final: tuple[str, dict[str, Any] | None, Result] = (res.verdict, doc, res)
     if res.verdict != "pass":
         bad = _failing(res)
@@ -785,7 +788,7 @@ def _tune_variant(
         def accept(d: dict[str, Any]) -> bool:
             note("  candidate passes the nominal and perturbed starts; validating...")
             r, _ = _validate(d, config.source, quick)
-            note(f"  validate: {r.verdict} ({r.summary_line()})")
+            note(f"  validate: {r.verdict} ({r.summary_line()}){_not_passing(r)}")
             holder["res"] = r
             rest = [c for c in _failing(r)
                     if not (c.id.startswith("audit.") and c.status == "inconclusive")]  # fmt: skip
