@@ -338,3 +338,26 @@ def test_psi_certificate_on_a_false_lambda2_premise_is_rejected(
     verify(cert)  # self-consistent: Q_i >= 0 given lambda2 >= 1000
     with pytest.raises(CertificateError, match="lam2_lower = 1000: not a lambda2 lower bound"):
         verify_file(forged, config=other)
+
+
+@pytest.mark.parametrize("body", ["[1, 2]", "DATA"])
+def test_malformed_certificate_with_config_is_rejected_not_a_crash(
+    tmp_path: Path, body: str
+) -> None:
+    # with --config, a JSON list (or a certificate whose data is a list) crashed with
+    # AttributeError: exit 3 "internal error" for a file that is simply not a certificate
+    import tomllib
+
+    from hyswarm.rigorous.certificate import FORMAT, config_sha256
+
+    cfg = ROOT / "sims" / "formation_pass.toml"
+    sha = config_sha256(tomllib.loads(cfg.read_text()))
+    bad = tmp_path / "bad.json"
+    bad.write_text(body if body != "DATA" else json.dumps(
+        {"format": FORMAT, "kind": "lambda2", "config": {"sha256": sha}, "data": [1]}))
+    r = subprocess.run(
+        [sys.executable, "-m", "hyswarm", "verify-certificate", "--config", str(cfg), str(bad)],
+        capture_output=True, text=True, cwd=ROOT, check=False,
+    )  # fmt: skip
+    assert r.returncode == 1 and r.stderr.startswith("REJECTED"), r.stderr
+    assert "internal error" not in r.stderr

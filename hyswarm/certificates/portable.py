@@ -97,7 +97,9 @@ def check_bound(cert: dict[str, Any], config_path: str | Path) -> None:
         cfg = load_config(config_path)
     except ConfigError as exc:
         raise CertificateReadError(f"config {str(config_path)!r}: {exc}") from exc
-    kind, d = cert.get("kind"), cert.get("data") or {}
+    kind, d = cert.get("kind"), cert.get("data")
+    if not isinstance(d, dict):
+        return  # malformed: verify() rejects it ("data: missing")
 
     def q(x: Any) -> Any:
         try:

@@ -327,6 +327,8 @@ def verify_file(path: str | Path, *, config: str | Path | None = None) -> str:
         cert = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CertificateReadError(f"cannot read certificate: {exc}") from exc
+    if not isinstance(cert, dict):
+        raise CertificateError(f"format: expected a JSON object ({FORMAT!r}), got {type(cert).__name__}")
     if config is not None:
         import tomllib
 
