@@ -82,6 +82,9 @@ def _corrupt(path: Path, tmp: Path, edit) -> Path:  # type: ignore[no-untyped-de
          lambda c: c["data"]["A"][0][3].__setitem__(3, "10"), "L D L^T"),
         ("estimator.modes_lyapunov.json",
          lambda c: c["data"].__setitem__("lam2_lower", "0"), "must be > 0"),
+        # a billion-digit integer: the verifier used to hang building it
+        ("spectral.lambda2.json",
+         lambda c: c["data"].__setitem__("tau", "1e999999999"), "at most 4096 digits"),
     ],
 )  # fmt: skip
 def test_corrupted_entry_is_rejected_with_exit_1(

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from collections.abc import Sequence
 from fractions import Fraction
 from pathlib import Path
@@ -85,9 +86,23 @@ def smat(a: Sequence[Sequence[Fraction]]) -> list[list[str]]:
     return [[_s(x) for x in row] for row in a]
 
 
+MAX_DIGITS = 4096
+"""Longest numerator or denominator a certificate entry may have (``dump`` writes ``str`` of a
+Fraction, ``p/q``; an entry such as ``"1e999999999"`` would make the verifier build a
+billion-digit integer, so exponent notation is refused)."""
+
+_RATIONAL = re.compile(rf"[+-]?[0-9]{{1,{MAX_DIGITS}}}(/[0-9]{{1,{MAX_DIGITS}}})?")
+
+
 def _q(x: Any, where: str) -> Fraction:
-    if not isinstance(x, (str, int)):
+    if not isinstance(x, (str, int)) or isinstance(x, bool):
         raise CertificateError(f"{where}: expected a rational as a string, got {x!r}")
+    if isinstance(x, str) and not _RATIONAL.fullmatch(x):
+        shown = x if len(x) <= 40 else x[:37] + "..."
+        raise CertificateError(
+            f"{where}: expected a rational 'p' or 'p/q' of at most {MAX_DIGITS} digits, "
+            f"got {shown!r}"
+        )
     try:
         return fraction(x)
     except (ValueError, ZeroDivisionError) as exc:
