@@ -462,7 +462,11 @@ def trace_checks(
                      "by sim.target-reached)", {}, "simulation"))  # fmt: skip
     if trace.f.size:
         out.append(target.moment_conditioning_check(trace.f[-1], config, xi_tol=xi_tol))
-    return out
+    # every row here rests on the simulated run, whatever arithmetic judged it
+    return [
+        dataclasses.replace(c, evidence="simulation") if c.evidence == "floating-point" else c
+        for c in out
+    ]
 
 
 def step_check(run: RunInfo) -> Check:

@@ -753,3 +753,17 @@ def test_verlet_tracker_matches_a_fresh_radius_graph_every_step():
         changes += len(pr)
         p, edges = p1, new
     assert changes > 50 and tr.rebuilds > 2
+
+
+def test_simulation_checks_say_they_rest_on_simulation() -> None:
+    # sim.psi-decrease, sim.chattering, sim.finite, sim.connectivity kept the default
+    # 'floating-point' evidence although they rest on a simulated run (found by review)
+    from pathlib import Path
+
+    from hyswarm.config import load_config
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = load_config(root / "sims" / "examples" / "gains_disconnected.toml")
+    checks = trace_checks(simulate(cfg, t_end=1.0), cfg)
+    assert {c.id for c in checks} >= {"sim.psi-decrease", "sim.chattering", "sim.finite"}
+    assert {c.evidence for c in checks} == {"simulation"}

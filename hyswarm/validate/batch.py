@@ -156,5 +156,6 @@ def perturbation_check(config: Config, settings: Settings) -> tuple[Check, list[
             "position_sigma": settings.position_sigma,
             "velocity_sigma": settings.velocity_sigma,
         },  # fmt: skip
+        evidence="simulation",
     )
     return chk, runs
