@@ -221,8 +221,10 @@ def test_perturbations_are_seeded_and_keep_agents_apart() -> None:
 
 
 def test_validate_small_passing_scenario_all_pieces() -> None:
+    # the audit's time budget is generous here: under load a cold obligation took > 10 s (the
+    # quick default) and came back undecided; this test is about the pieces, not the budget
     cfg = small(sim={"t_end": 7.0})
-    v = run(cfg, settings=Settings.for_mode(True, perturbations=2, workers=1))
+    v = run(cfg, settings=Settings.for_mode(True, perturbations=2, workers=1, audit_budget_s=60.0))
     ids = {c.id for c in v.result.checks}
     for want in ("gains.B", "graph.initial", "gains.psi_decrease", "sim.psi-decrease",
                  "sim.target-reached", "estimator.tracking", "perturbed.batch", "audit.eq19"):  # fmt: skip
