@@ -217,6 +217,25 @@ def test_perturbations_are_seeded_and_keep_agents_apart() -> None:
     assert d.min() >= 0.5 * cfg.swarm.min_separation
 
 
+def test_a_start_that_kept_the_nominal_positions_is_said(monkeypatch: pytest.MonkeyPatch) -> None:
+    # after 100 rejected draws a start falls back to the nominal positions; it was still
+    # counted as a perturbed start without a word (found by review)
+    from hyswarm.validate import batch
+
+    real = batch.perturbed_initial_conditions
+
+    def fallback_for_k1(config, k, settings):  # type: ignore[no-untyped-def]
+        p, v, seed = real(config, k, settings)
+        return (np.array(config.swarm.p0) if k == 1 else p), v, seed
+
+    monkeypatch.setattr(batch, "perturbed_initial_conditions", fallback_for_k1)
+    cfg = small(sim={"t_end": 2.0})
+    chk, runs = batch.perturbation_check(cfg, Settings.for_mode(True, perturbations=2, workers=1))
+    assert [r["nominal_positions"] for r in runs] == [False, True]
+    assert chk.data["nominal_position_seeds"] == [runs[1]["seed"]]
+    assert "1 of 2 starts kept the nominal positions" in chk.detail
+
+
 # ----------------------------------------------------------------------------- end to end
 
 

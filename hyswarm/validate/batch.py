@@ -102,6 +102,8 @@ def _perturbed_runs(config: Config, settings: Settings) -> list[dict[str, Any]]:
         runs.append({
             "k": k,
             "seed": starts[k][2],
+            # no admissible draw in 100: the run kept the nominal positions (velocities perturbed)
+            "nominal_positions": bool(np.array_equal(starts[k][0], config.swarm.p0)),
             "wall_s": wall,
             "checks": [(c.id, c.status, c.margin, c.detail) for c in checks if c.status != "info"],
             "Xi": summ.get("Xi"),
@@ -137,13 +139,20 @@ def perturbation_check(config: Config, settings: Settings) -> tuple[Check, list[
     span = f"to t = {horizon:g} s" + (
         " (final Xi not judged)" if horizon < config.sim.t_end else ""
     )
+    kept = [r["seed"] for r in runs if r["nominal_positions"]]
+    caveat = (
+        f" ({len(kept)} of {len(runs)} starts kept the nominal positions, velocities only "
+        f"perturbed: no admissible draw in 100; seeds {kept[:5]})"
+        if kept
+        else ""
+    )
     detail = (
         f"{len(runs)} perturbed starts {span}, seeds {seeds[0]}..{seeds[-1]}: every trace check passes"
         if status == "pass"
         else f"{len(runs)} perturbed starts: "
         + "; ".join(bad[:3])
         + (" ..." if len(bad) > 3 else "")
-    )
+    ) + caveat
     chk = Check(
         id="perturbed.batch",
         title="trace checks on perturbed initial conditions",
@@ -155,6 +164,7 @@ def perturbation_check(config: Config, settings: Settings) -> tuple[Check, list[
             "runs": runs,
             "position_sigma": settings.position_sigma,
             "velocity_sigma": settings.velocity_sigma,
+            "nominal_position_seeds": kept,
         },  # fmt: skip
         evidence="simulation",
     )
