@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..solver import illinois
 from .linear import Linearisation, sampled_matrix
 
 __all__ = [
@@ -169,33 +170,38 @@ def _unit_crossings(loop: Any, omega_lo: float, omega_hi: float, points: int) ->
     cand |= {int(i) for i in loc_min}
     cand |= {int(i) - 1 for i in loc_min if i > 0}
 
-    def g_at(om: float) -> tuple[Array, Array]:
-        mu = np.linalg.eigvals(loop(np.array([om]))[0])
+    def g_at(om: Array) -> tuple[Array, Array]:
+        mu = np.linalg.eigvals(loop(np.asarray(om, dtype=float)))
         return mu, np.log(np.abs(mu))
 
+    # every sign change of a branch (eigenvalues paired by sorted log-modulus, a continuous
+    # function of omega) between neighbouring grid points is a crossing: all are located at
+    # once by the package's root-finder, in log(omega) to a relative width of 1e-12
+    brackets: list[tuple[float, float, int, float]] = []
     for i in sorted(cand):
         a, b = float(w[i]), float(w[i + 1])
-        mu_a, la = g_at(a)
-        mu_b, lb = g_at(b)
-        # pair eigenvalues by sorted log-modulus; every sign change of a branch is a crossing
-        sa, sb = np.sort(la), np.sort(lb)
-        for j in np.flatnonzero(np.sign(sa) != np.sign(sb)):
-            wl: float = a
-            wh: float = b
-            target_lo = np.sign(sa[j])
-            while wh - wl > 1e-12 * wh:
-                mid = 0.5 * (wl + wh)
-                lm = np.sort(g_at(mid)[1])
-                if np.sign(lm[j]) == target_lo:
-                    wl = mid
-                else:
-                    wh = mid
-            om = 0.5 * (wl + wh)
-            mu, lm = g_at(om)
+        la, lb = (np.sort(x) for x in g_at(np.array([a, b]))[1])
+        for j in np.flatnonzero(np.sign(la) != np.sign(lb)):
+            brackets.append((a, b, int(j), float(np.sign(la[j]) or 1.0)))
+    if brackets:
+        lo_, hi_, jj, sg = (np.array(c) for c in zip(*brackets, strict=True))
+        jj = jj.astype(np.int64)
+
+        def branch(u: Array) -> tuple[Array, tuple[NDArray[Any], ...]]:
+            lm = np.sort(g_at(np.exp(u))[1], axis=1)
+            return sg * lm[np.arange(len(u)), jj], ()
+
+        ua, ub = np.log(lo_), np.log(hi_)
+        fa, _ = branch(ua)
+        fb, _ = branch(ub)
+        ua, ub, _, _ = illinois(branch, ua, ub, fa, np.minimum(fb, 0.0), 1e-12)
+        oms = np.exp(0.5 * (ua + ub))
+        mus, lms = g_at(oms)
+        for om, mu, lm in zip(oms, mus, lms, strict=True):
             k = int(np.argmin(np.abs(lm)))
             phase = float(np.angle(mu[k])) % (2 * math.pi)
-            out.append({"omega": om, "modulus": float(abs(mu[k])), "phase": phase,
-                        "tau": phase / om})  # fmt: skip
+            out.append({"omega": float(om), "modulus": float(abs(mu[k])), "phase": phase,
+                        "tau": phase / float(om)})  # fmt: skip
     # dedupe (a crossing found from two candidate intervals)
     out.sort(key=lambda c: c["omega"])
     uniq: list[dict[str, float]] = []
