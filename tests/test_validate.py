@@ -342,3 +342,25 @@ def test_thin_trace_keeps_ends_and_extremes() -> None:
     assert th.min_distance.min() == tr.min_distance.min()
     assert th.p.shape == (len(th.t), 5, 2) and th.mode.shape == (len(th.t), 5)
     np.testing.assert_array_equal(th.psi, tr.psi[np.searchsorted(tr.t, th.t)])
+
+
+def test_structural_gain_checks_are_decided_exactly() -> None:
+    # gains.Delta passed a Delta with eigenvalue -1e-13 (absolute tolerance 1e-12); the
+    # definiteness of B + B^T, Gamma and Delta is now decided by exact LDL^T (evidence exact)
+    import dataclasses
+
+    cfg = small()
+    by = {c.id: c for c in structural_checks(cfg)}
+    for cid in ("gains.B", "gains.Gamma", "gains.Delta", "gains.nu"):
+        assert by[cid].status == "pass" and by[cid].evidence == "exact", cid
+    d = np.zeros(np.shape(cfg.gains.Delta))
+    d[..., 0, 0] = -1e-13
+    neg = dataclasses.replace(cfg, gains=dataclasses.replace(cfg.gains, Delta=d))
+    assert {c.id: c for c in structural_checks(neg)}["gains.Delta"].status == "fail"
+    # an exactly singular PSD Delta (rank one) passes; Gamma singular (PSD, not PD) fails
+    one = np.zeros((5, 5))
+    one[:2, :2] = [[0.3, 0.3], [0.3, 0.3]]
+    d1 = np.broadcast_to(one, np.shape(cfg.gains.Delta)).copy()
+    sing = dataclasses.replace(cfg, gains=dataclasses.replace(cfg.gains, Delta=d1, Gamma=one))
+    by = {c.id: c for c in structural_checks(sing)}
+    assert by["gains.Delta"].status == "pass" and by["gains.Gamma"].status == "fail"

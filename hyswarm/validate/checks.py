@@ -36,10 +36,35 @@ LAMBDA2_TOL = 1e-9
 
 
 def make(
-    id: str, title: str, ok: bool | None, margin: float | None, detail: str, **data: Any
+    id: str,
+    title: str,
+    ok: bool | None,
+    margin: float | None,
+    detail: str,
+    evidence: str = "floating-point",
+    **data: Any,
 ) -> Check:
     status = "inconclusive" if ok is None else ("pass" if ok else "fail")
-    return Check(id=id, title=title, status=status, margin=margin, detail=detail, data=data)  # type: ignore[arg-type]
+    return Check(id=id, title=title, status=status, margin=margin, detail=detail, data=data,  # type: ignore[arg-type]
+                 evidence=evidence)  # type: ignore[arg-type]  # fmt: skip
+
+
+def _exactly_definite(mats: np.ndarray, *, strict: bool, symmetrise: bool = False) -> bool:
+    """Every distinct matrix of the stack ``mats`` (..., k, k) is PSD (PD if ``strict``),
+    decided by exact rational LDL^T of the decimals the config wrote (round-off cannot move it).
+    ``symmetrise`` decides it for ``M + M^T`` (formed exactly)."""
+    from ..rigorous.exact import ldl_psd, matrix, transpose
+
+    k = mats.shape[-1]
+    for m in np.unique(mats.reshape(-1, k, k), axis=0):
+        a = matrix(m, decimal=True)
+        if symmetrise:
+            at = transpose(a)
+            a = [[x + y for x, y in zip(r, rt, strict=True)] for r, rt in zip(a, at, strict=True)]
+        r = ldl_psd(a)
+        if not r.psd or (strict and r.rank < k):
+            return False
+    return True
 
 
 def structural_checks(config: Config) -> list[Check]:
@@ -56,9 +81,11 @@ def structural_checks(config: Config) -> list[Check]:
         make(
             "gains.B",
             "B_i + B_i^T positive definite (19)",
-            bool(eb.min() > 0),
+            _exactly_definite(np.asarray(g.B), strict=True, symmetrise=True),
             float(eb.min()),
-            f"min eigenvalue of B_i + B_i^T over agents = {eb.min():.4g} (agent {a})",
+            f"min eigenvalue of B_i + B_i^T over agents = {eb.min():.4g} (agent {a}); "
+            "definiteness decided by exact LDL^T",
+            "exact",
         )
     )
     eg = float(np.linalg.eigvalsh(g.Gamma).min())
@@ -66,11 +93,12 @@ def structural_checks(config: Config) -> list[Check]:
         make(
             "gains.Gamma",
             "Gamma symmetric positive definite (15)",
-            eg > 0,
+            _exactly_definite(np.asarray(g.Gamma), strict=True),
             eg,
             f"min eigenvalue of Gamma = {eg:.4g}; Gamma = (1+nu)I would cancel the cross term of dPsi/dt"
             if eg > 0
             else f"Gamma has eigenvalue {eg:.4g} <= 0",
+            "exact",
         )
     )
     ed = float(np.linalg.eigvalsh(g.Delta).min())
@@ -79,16 +107,18 @@ def structural_checks(config: Config) -> list[Check]:
         make(
             "gains.Delta",
             "Delta_i symmetric positive semidefinite (16)",
-            ed >= -1e-12,
+            _exactly_definite(np.asarray(g.Delta), strict=False),
             ed,
             "Delta = 0: the second damping term of (16) is off (as in the paper's simulations)"
             if dmax == 0.0
             else f"min eigenvalue of Delta_i over agents = {ed:.4g}",
+            "exact",
         )
     )
     out.append(
         make(
-            "gains.nu", "nu > 0 (18)", g.nu > 0, float(g.nu), f"nu = {g.nu:g} in Psi = V + (1+nu)U"
+            "gains.nu", "nu > 0 (18)", g.nu > 0, float(g.nu), f"nu = {g.nu:g} in Psi = V + (1+nu)U",
+            "exact",
         )
     )
     est = config.estimator
