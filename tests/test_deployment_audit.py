@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from hyswarm import graphs
-from hyswarm.deployment.audit import audit_rows, consensus_delay_proof, mean_drift_identity
+from hyswarm.deployment.audit import (
+    audit_rows,
+    consensus_delay_proof,
+    derive_consensus_delay_proof,
+    derive_mean_drift_identity,
+    mean_drift_identity,
+)
 
 
 def _delayed_consensus_radius(adj, gain, m, T=0.01):
@@ -24,7 +30,8 @@ def _delayed_consensus_radius(adj, gain, m, T=0.01):
 
 
 def test_consensus_delay_proof_is_decided_exactly():
-    pr = consensus_delay_proof()
+    pr = derive_consensus_delay_proof()  # the derivation itself, not the disk cache
+    assert consensus_delay_proof()["proved"] == pr["proved"]
     assert pr["proved"]
     assert pr["omega_squared"] == ["lambda*(-2*d + lambda)"]
 
@@ -44,6 +51,7 @@ def test_beyond_diagonal_dominance_a_delay_destabilises():
 
 
 def test_mean_drift_identity():
+    assert derive_mean_drift_identity()["identity_holds"]
     assert mean_drift_identity()["identity_holds"]
 
 

@@ -157,14 +157,88 @@ def test_actuation_margin_agrees_with_an_independent_discretisation(lin):
 
 
 def test_comm_margin_is_infinite_here_and_the_magnitude_condition_has_no_root(lin):
-    m = mg.comm_delay_margin(lin, points=800)
-    assert math.isinf(m.bound) and not m.crossings
-    # above omega_max the norm bound proves |G| < 1; below it, the scan: spot-check
+    m = mg.comm_delay_margin(lin)
+    assert math.isinf(m.bound) and not m.crossings and m.evidence == "exact"
+    assert m.data["corroboration_max"] <= 1.0
+    # above omega_max the norm bound proves |G| < 1; below it, the theorem: spot-check the loop
     w = np.geomspace(1e-3, m.omega_max, 50)
     rho = np.abs(np.linalg.eigvals(lin.comm_loop(w))).max(axis=1)
     assert np.all(rho < 1.0)
     G = lin.comm_loop(np.array([m.omega_max * 1.0001, 10 * m.omega_max]))
     assert np.all(np.linalg.norm(G, 2, axis=(1, 2)) < 1.0)
+
+
+def test_coarse_crossing_scan_agrees_with_a_dense_one(lin):
+    """The default scan (16 points a decade, refined near 1) against 400 points a decade."""
+    coarse = mg.actuation_delay_margin(lin)
+    dense = mg.actuation_delay_margin(lin, per_decade=400)
+    assert coarse.bound == pytest.approx(dense.bound, rel=1e-9)
+    assert coarse.omega == pytest.approx(dense.omega, rel=1e-9)
+    # every crossing of the dense scan is found by the coarse one (same frequencies)
+    # (the ones that cannot hold the smallest delay are reported with their bracket)
+    assert len(coarse.crossings) == len(dense.crossings)
+    for c, d in zip(coarse.crossings, dense.crossings, strict=True):
+        if c["refined"] and d["refined"]:
+            assert c["omega"] == pytest.approx(d["omega"], rel=1e-9)
+        elif not c["refined"]:
+            assert c["omega_lo"] <= d["omega"] <= c["omega_hi"]
+            assert c["tau_lo"] <= d["tau"]
+    assert coarse.data["evaluations"] < 0.2 * dense.data["evaluations"]
+
+
+def test_period_scan_with_a_coarse_ratio_agrees_with_a_fine_one(lin):
+    a = mg.sample_period_margin(lin)
+    b = mg.sample_period_margin(lin, ratio=1.01)
+    assert a.bound == pytest.approx(b.bound, rel=2e-6)
+    assert a.scanned < 0.25 * b.scanned
+
+
+def _dip_loop(w0, depth, width):
+    """A 2x2 loop whose first eigenvalue's modulus dips below 1 only on ``|log(w/w0)| < width``
+    (and otherwise stays at ``1 + depth``); the second eigenvalue has modulus 1/w."""
+
+    def loop(omega):
+        u = np.log(np.asarray(omega) / w0)
+        m1 = np.exp(depth * (1.0 - 2.0 * np.exp(-((u / width) ** 2) * np.log(2.0))))
+        G = np.zeros((len(u), 2, 2), dtype=complex)
+        G[:, 0, 0] = m1 * np.exp(0.5j)
+        G[:, 1, 1] = np.exp(0.3j) / np.asarray(omega)
+        return G
+
+    return loop
+
+
+def test_a_dip_through_one_between_grid_points_is_found_by_subdivision(monkeypatch):
+    # a dip (half-width 0.4 grid steps) centred between two grid points: both see the
+    # modulus approach 1 (log-modulus 0.016, 0.05 one step further), neither sees it below
+    step = math.log(10.0) / mg.PER_DECADE
+    w0 = 1e-3 * 10.0 ** (40.5 / mg.PER_DECADE)
+    loop = _dip_loop(w0, 0.05, 0.4 * step)
+    cr, data = mg._unit_crossings(loop, 1e-3, 1e3)
+    dip = [c for c in cr if abs(math.log(c["omega"] / w0)) < step]
+    assert len(dip) == 2 and data["subdivided"] >= 1  # in and out
+    for c in dip:
+        assert c["modulus"] == pytest.approx(1.0, abs=1e-9)
+    # just beyond: without subdivision the coarse grid misses it
+    monkeypatch.setattr(mg, "NEAR_DEPTH", 0)
+    cr0, _ = mg._unit_crossings(loop, 1e-3, 1e3)
+    assert not [c for c in cr0 if abs(math.log(c["omega"] / w0)) < step]
+
+
+def test_comm_margin_without_the_theorems_premise_is_scanned_not_proved():
+    """Damping with an indefinite symmetric part: the bound exceeds 1, the loop is scanned."""
+    from .test_deployment_audit import _random_lin
+
+    m = mg.comm_delay_margin(_random_lin(0, "path", bad=True))
+    assert m.evidence == "sampled" and m.data["corroboration_failed"]
+    assert m.data["corroboration_max"] > 1.0 and math.isfinite(m.bound)
+
+
+def test_comm_theorem_bound_bounds_the_loop_and_is_below_one(lin):
+    w = np.geomspace(1e-3, 1e3, 200)
+    rho = np.abs(np.linalg.eigvals(lin.comm_loop(w))).max(axis=1)
+    b = mg.comm_theorem_bound(lin, w)
+    assert np.all(rho <= b * (1 + 1e-12)) and np.all(b < 1.0)
 
 
 def test_period_bound_brackets_the_loss_of_stability(lin):

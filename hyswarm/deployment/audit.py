@@ -37,17 +37,59 @@ condition or the counterexample); the margin and simulation rows bear the verdic
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 from ..verdict import Check
 
-__all__ = ["audit_rows", "consensus_delay_proof", "mean_drift_identity"]
+__all__ = [
+    "audit_rows",
+    "consensus_delay_proof",
+    "derive_consensus_delay_proof",
+    "derive_mean_drift_identity",
+    "mean_drift_identity",
+]
+
+
+def _disk_cached(name: str, compute: Any) -> dict[str, Any]:
+    """``compute()``, cached on disk beside :func:`hyswarm.validate.audit.cached_audit`'s
+    (keyed by a hash of this file: a changed derivation is recomputed).  The derivations are
+    facts about the model, not about a config; the cache saves sympy's import and solve
+    (about 0.5 s) on every ``validate``."""
+    from .._io import write_json
+    from ..validate.audit import _cache_dir
+
+    key = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:20]
+    path = _cache_dir() / f"deployment-{name}-{key}.json"
+    try:
+        return dict(json.loads(path.read_text(encoding="utf-8")), cached=True)
+    except (OSError, ValueError):
+        pass
+    out = compute()
+    try:
+        write_json(path, out)
+    except OSError:  # a read-only home is not an error: the cache is an optimisation
+        pass
+    return dict(out)
 
 
 @lru_cache(maxsize=1)
 def consensus_delay_proof() -> dict[str, Any]:
+    """:func:`derive_consensus_delay_proof`, cached on disk."""
+    return _disk_cached("consensus-delay", derive_consensus_delay_proof)
+
+
+@lru_cache(maxsize=1)
+def mean_drift_identity() -> dict[str, Any]:
+    """:func:`derive_mean_drift_identity`, cached on disk."""
+    return _disk_cached("mean-drift", derive_mean_drift_identity)
+
+
+def derive_consensus_delay_proof() -> dict[str, Any]:
     """Exact: ``omega^2 = lambda (lambda - 2 d)`` has no real root ``omega != 0`` for
     ``0 < lambda <= 2 d`` (write ``lambda = 2 d u``, ``u in (0, 1]``)."""
     import sympy as sp
@@ -64,8 +106,7 @@ def consensus_delay_proof() -> dict[str, Any]:
             "scaled": str(scaled), "positive_on": str(pos), "proved": bool(ok)}  # fmt: skip
 
 
-@lru_cache(maxsize=1)
-def mean_drift_identity() -> dict[str, Any]:
+def derive_mean_drift_identity() -> dict[str, Any]:
     """Exact on a path of three agents: ``d/dt sum_i w_i = -sum_j d_j (x_j(t) - x_j(t - tau))``."""
     import sympy as sp
 
@@ -75,7 +116,7 @@ def mean_drift_identity() -> dict[str, Any]:
     wdot = [-sum(a[i][j] * (x[i] - xd[j]) for j in range(3)) for i in range(3)]
     deg = [sum(r) for r in a]
     claim = -sum(deg[j] * (x[j] - xd[j]) for j in range(3))
-    return {"identity_holds": sp.simplify(sum(wdot) - claim) == 0,
+    return {"identity_holds": bool(sp.simplify(sum(wdot) - claim) == 0),
             "sum_wdot": str(sp.expand(sum(wdot)))}  # fmt: skip
 
 

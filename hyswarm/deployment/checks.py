@@ -279,27 +279,25 @@ def margin_checks(config: Any, trace: Any = None, *, psi_decreases: bool | None 
                          f"(> {SAMPLED_DIM_MAX}); not computed", {"value": T}, "exact"))  # fmt: skip
     ams = [(lab, mg.actuation_delay_margin(lin, period=T)) for lab, lin in lins]
     out.append(_delay_check(rows[1], ta, ams, T))
-    cms = [(lab, mg.comm_delay_margin(lin, period=T, points=_points(n))) for lab, lin in lins]
+    cms = [(lab, mg.comm_delay_margin(lin, period=T)) for lab, lin in lins]
     row = _delay_check(rows[2], tc, cms, T)
-    if T == 0 and all(float(np.min(lin.deg)) > 0 for _, lin in lins):
-        if row.data.get("infinite"):  # the theorem (module .audit) makes the scan's finding exact
-            row = dataclasses.replace(
-                row, evidence="exact",
-                detail=f"comm_delay = {tc:g} s; stable for every constant delay (proved: each "
-                "agent's own loop is positive real, so rho(G_c(iw)) <= |D^-1/2 A D^-1/2| "
-                "* max_i d_i |H_i(iw)| < 1 for w > 0 — deployment.audit.comm_delay_independent; "
-                f"the frequency scan up to {row.data['omega_max']:.4g} rad/s agrees)",
-            )  # fmt: skip
-        else:  # the scan contradicts the theorem: do not decide
-            row = dataclasses.replace(row, status="inconclusive", detail=row.detail + (
-                " — contradicts deployment.audit.comm_delay_independent (numerical trouble)"))
+    if T == 0 and all(m.evidence == "exact" for _, m in cms):
+        worst = max(float(m.data["corroboration_max"]) for _, m in cms)
+        row = dataclasses.replace(
+            row, evidence="exact",
+            detail=f"comm_delay = {tc:g} s; stable for every constant delay (proved: each "
+            "agent's own loop is positive real, so rho(G_c(iw)) <= |D^-1/2 A D^-1/2| "
+            "* max_i d_i |H_i(iw)| < 1 for w > 0 — deployment.audit.comm_delay_independent; "
+            f"that bound evaluated on {cms[0][1].data['corroboration_points']} frequencies up "
+            f"to {row.data['omega_max']:.4g} rad/s is at most {worst:.6f})",
+        )  # fmt: skip
+    elif T == 0 and any(m.data.get("corroboration_failed") for _, m in cms):
+        row = dataclasses.replace(row, status="inconclusive", detail=row.detail + (
+            " — the bound of deployment.audit.comm_delay_independent evaluates >= 1 here, "
+            "contradicting the theorem (numerical trouble)"))  # fmt: skip
     out.append(row)
     out.append(saturation_check(config, dep, psi_decreases=psi_decreases))
     return out
-
-
-def _points(n: int) -> int:
-    return int(min(mg.OMEGA_GRID, max(300, 2.0e9 / (10.0 * (5 * n) ** 3))))
 
 
 def _delay_check(

@@ -107,6 +107,8 @@ class Linearisation:
     lam: Array
     U: Array
     p_eq: Array
+    Gamma: Array | None = None
+    """The (5, 5) weight of (16), for the communication-delay theorem's weighted norm."""
 
     @property
     def n(self) -> int:
@@ -191,7 +193,7 @@ def linearise(config: Any, p_eq: Any = None) -> Linearisation:
     L = graphs.laplacian(edges.reshape(-1, 2), n=config.n).toarray()
     lam, U = np.linalg.eigh(L)
     adj = np.diag(np.diag(L)) - L
-    return Linearisation(Kv, Kx, J, adj, np.diag(L).copy(), lam, U, p)
+    return Linearisation(Kv, Kx, J, adj, np.diag(L).copy(), lam, U, p, np.asarray(g.Gamma, dtype=float))
 
 
 def mode_matrix(Kv: Array, Kx: Array, J: Array, lam: float) -> Array:
