@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
+    "ACCEL_MAX",
     "ANGLE_MAX",
     "GAIN_MAX",
     "LIMITS",
@@ -72,6 +73,8 @@ ANGLE_MAX = 1e6
 """Largest |theta|, radians: sin/cos of larger floats have lost their fractional turn."""
 TIME_MAX = 1e9
 """Largest time, seconds (about 32 years)."""
+ACCEL_MAX = 1e6
+"""Largest finite acceleration bound (m/s^2, ``deployment.accel_max``; ``inf`` = no limit)."""
 MAX_STEPS = 10**7
 """Largest number of steps ``sim.t_end / sim.max_step`` of one simulation (a 20-agent run takes
 ~0.4 ms per step, so 10^7 steps is about an hour)."""
@@ -87,6 +90,7 @@ LIMITS: dict[str, tuple[float, str]] = {
     "speed": (SPEED_MAX, "m/s"),
     "angle": (ANGLE_MAX, "radians"),
     "time": (TIME_MAX, "seconds"),
+    "acceleration": (ACCEL_MAX, "m/s^2; write inf for no limit"),
     "count": (COUNT_MAX, "a count"),
     "agents": (N_MAX, "agents"),
 }
@@ -386,15 +390,15 @@ SCHEMA: tuple[Key, ...] = (
     _k(
         "deployment.control_period", "number >= 0", 0.0,
         "Sample period of every agent's controller and estimator (zero-order hold of (16)); "
-        "0 = continuous; at most sim.t_end.", "T_s", "s",
+        "0 = continuous; at most sim.t_end.", "T_s", "s", "time",
     ),
     _k(
         "deployment.actuation_delay", "number >= 0", 0.0,
-        "Latency from sampling to applying the acceleration.", "", "s",
+        "Latency from sampling to applying the acceleration.", "", "s", "time",
     ),
     _k(
         "deployment.comm_delay", "number or [lo, hi]", 0.0,
-        "Message delay; [lo, hi] draws each message's delay uniformly (from seed).", "", "s",
+        "Message delay; [lo, hi] draws each message's delay uniformly (from seed).", "", "s", "time",
     ),
     _k(
         "deployment.packet_loss", "number in [0, 1)", 0.0,
@@ -402,11 +406,11 @@ SCHEMA: tuple[Key, ...] = (
     ),
     _k(
         "deployment.accel_max", "number > 0 or inf", float("inf"),
-        "Norm bound of the commanded acceleration (saturation); inf = no limit.", "", "m/s^2",
+        "Norm bound of the commanded acceleration (saturation); inf = no limit.", "", "m/s^2", "acceleration",
     ),
     _k(
         "deployment.position_noise", "number >= 0", 0.0,
-        "Standard deviation of each position measurement, per axis.", "", "m",
+        "Standard deviation of each position measurement, per axis.", "", "m", "position",
     ),
     _k(
         "deployment.seed", "integer >= 0", 0,

@@ -67,7 +67,7 @@ def test_scalar_comm_delay_is_constant():
         ("actuation_delay", "1e-9"),
         ("comm_delay", "1e-9"),
         ("packet_loss", "1e-9"),
-        ("accel_max", "1e9"),
+        ("accel_max", "1e5"),
         ("position_noise", "1e-9"),
     ],
 )
@@ -102,7 +102,21 @@ BAD = [
     ("seed-negative", "seed = -1", "deployment.seed", ">= 0"),
     ("seed-float", "seed = 1.5", "deployment.seed", "integer"),
     ("unknown-key", "packet_los = 0.1", "deployment.packet_los", "unknown key"),
+    # the ranges of hyswarm._schema, as for every other key
+    ("noise-huge", "position_noise = 1e308", "deployment.position_noise", "|value| <= 1e6"),
+    ("noise-over", "position_noise = 1.000001e6", "deployment.position_noise", "|value| <= 1e6"),
+    ("act-huge", "actuation_delay = 1e300", "deployment.actuation_delay", "|value| <= 1e9"),
+    ("comm-huge", "comm_delay = [0.0, 2e9]", "deployment.comm_delay", "|value| <= 1e9"),
+    ("comm-scalar-huge", "comm_delay = 1e10", "deployment.comm_delay", "|value| <= 1e9"),
+    ("amax-huge", "accel_max = 1e308", "deployment.accel_max", "inf for no limit"),
 ]
+
+
+@pytest.mark.parametrize("text", ["position_noise = 1e6", "actuation_delay = 1e9",
+                                  "comm_delay = [0.0, 1e9]", "accel_max = 1e6",
+                                  "accel_max = inf"])  # fmt: skip
+def test_values_at_the_range_limit_are_accepted(text):
+    assert cfg(text).deployment is not None
 
 
 @pytest.mark.parametrize("text,field,fragment", [b[1:] for b in BAD], ids=[b[0] for b in BAD])
@@ -133,6 +147,18 @@ def test_cli_exit_2_names_the_field(tmp_path):
     assert "deployment.packet_loss: expected a probability in [0, 1), got 1.5" in r.stderr
     assert "Traceback" not in r.stderr
     assert not out.exists()
+
+
+def test_cli_exit_2_names_a_field_beyond_its_range(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text(BASE + "\n[deployment]\nposition_noise = 1e308\n")
+    out = tmp_path / "out.json"
+    r = subprocess.run([sys.executable, "-m", "hyswarm", "validate", str(p), "--json", str(out)],
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "deployment.position_noise: expected |value| <= 1e6" in lines[0]
+    assert "got 1e+308" in lines[0] and not out.exists()
 
 
 # ----------------------------------------------------------------------------- campaign ranges

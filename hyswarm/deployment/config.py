@@ -22,7 +22,7 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from .._fields import Section, integer
+from .._fields import Section, check_limit, integer
 from ..errors import ConfigError
 
 __all__ = ["KEYS", "Deployment", "parse_deployment"]
@@ -86,6 +86,8 @@ def _num(value: Any, path: str, *, allow_inf: bool = False) -> float:
     x = float(value)
     if math.isnan(x) or (math.isinf(x) and not (allow_inf and x > 0)):
         raise ConfigError(path, f"expected a finite number, got {value!r}")
+    if math.isfinite(x):
+        check_limit(abs(x), path)  # the range of hyswarm._schema (10^9 s, 10^6 m, ...)
     return x
 
 
