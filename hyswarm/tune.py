@@ -95,6 +95,7 @@ __all__ = [
     "avoidance_search",
     "blockers",
     "cli_main",
+    "settling_mode",
     "stable_step",
     "synthesize",
     "tune",
@@ -370,6 +371,22 @@ def _rk4_amplification(z: Any) -> Any:
     return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
 
 
+def _fd_jacobian(model: Any, t: float, y0: Array, hyb: Any) -> Array:
+    """Central-difference Jacobian (O(h^2)) of ``model.rhs`` at ``(t, y0)``, hybrid held."""
+    shape = y0.shape
+    flat = y0.ravel()
+    d = flat.size
+    jac = np.empty((d, d))
+    hs = 1e-6 * np.maximum(1.0, np.abs(flat))
+    for k in range(d):
+        e = np.zeros(d)
+        e[k] = hs[k]
+        fp = model.rhs(t, (flat + e).reshape(shape), hyb).ravel()
+        fm = model.rhs(t, (flat - e).reshape(shape), hyb).ravel()
+        jac[:, k] = (fp - fm) / (2 * hs[k])
+    return jac
+
+
 def closed_loop_eigenvalues(config: Config) -> Array:
     """Eigenvalues of the closed loop's Jacobian (avoidance off) at the start and at the start
     formation moved to every waypoint's centre (finite differences of the simulator's rhs)."""
@@ -385,18 +402,7 @@ def closed_loop_eigenvalues(config: Config) -> Array:
         graph = Graph.build(model.graph_edges(p), N, ramp=model.kind is EstimatorKind.RAMP)
         hyb = Hybrid(np.zeros(N, np.int8), np.full(N, -1, np.int64), graph)  # every agent in N
         y0 = model.initial_state(p, np.zeros_like(p))
-        shape = y0.shape
-        flat = y0.ravel()
-        d = flat.size
-        jac = np.empty((d, d))
-        hs = 1e-6 * np.maximum(1.0, np.abs(flat))
-        for k in range(d):  # central differences, O(h^2)
-            e = np.zeros(d)
-            e[k] = hs[k]
-            fp = model.rhs(t, (flat + e).reshape(shape), hyb).ravel()
-            fm = model.rhs(t, (flat - e).reshape(shape), hyb).ravel()
-            jac[:, k] = (fp - fm) / (2 * hs[k])
-        eigs.append(np.linalg.eigvals(jac))
+        eigs.append(np.linalg.eigvals(_fd_jacobian(model, t, y0, hyb)))
     return np.concatenate(eigs)
 
 
@@ -419,6 +425,107 @@ def stable_step(config: Config) -> tuple[float, float, str]:
                f"{rho:.4g} /s (RK4 is stable on the real axis only for h |lambda| <= "
                f"{RK4_REAL_INTERVAL:.4g}; {RK4_SAFETY}x room kept)")  # fmt: skip
     return h, rho, why
+
+
+SETTLE_MAX_AGENTS = 60
+""":func:`settling_mode` linearises the whole loop (a dense Jacobian of ``n (4 + 5)`` states):
+above this many agents it is not computed."""
+MOMENT_MODE_RTOL = 1e-4
+"""A closed-loop mode moves the moments when ``|δf|`` exceeds this fraction of the largest
+``|δf|`` over all modes (the position null space of ``f``, 2n - 5 directions, gives exact
+zeros up to the finite differences' ~1e-8)."""
+
+
+@dataclass(frozen=True)
+class SettleMode:
+    """The slowest moment mode of the loop linearised at the final formation (:func:`settling_mode`)."""
+
+    rate: float
+    """Decay rate of the slowest mode that moves the moments f, 1/s."""
+    t_settle: float
+    """When the reference settles (the last waypoint), s."""
+    window: float
+    """``sim.t_end - t_settle``, s."""
+    mu: tuple[float, float]
+    """The final centre, m."""
+
+    @property
+    def tau(self) -> float:
+        """Its time constant, s (``inf`` when the mode does not decay)."""
+        return 1.0 / self.rate if self.rate > 0 else math.inf
+
+    @property
+    def residual(self) -> float:
+        """Fraction of that mode's error at ``t_settle`` left at ``t_end``: ``exp(-window / tau)``."""
+        return math.exp(-self.rate * self.window) if self.rate > 0 else 1.0
+
+    def sentence(self) -> str:
+        return (f"the loop linearised at the final formation (centre ({self.mu[0]:g}, "
+                f"{self.mu[1]:g}) m) has its slowest shape mode at tau = {self.tau:.3g} s, so the "
+                f"{self.window:g} s from the last waypoint (t = {self.t_settle:g} s) to sim.t_end "
+                f"leave {100 * self.residual:.0f}% of its error at t = {self.t_settle:g} s")  # fmt: skip
+
+
+def final_formation(config: Config) -> Array:
+    """The start formation mapped affinely onto the last waypoint: ``mu* + A (p0 - mean p0)``
+    with ``A = C*^(1/2) C0^(-1/2)`` (C the covariances), so its moments are exactly ``f*``."""
+    from .moments import covariance
+
+    p0 = np.asarray(config.swarm.p0, dtype=float)
+    wl = config.reference.waypoints[-1]
+    r = p0 - p0.mean(axis=0)
+    c0 = r.T @ r / len(r)
+    cs = covariance(np.asarray(wl.f, dtype=float))
+    w0, q0 = np.linalg.eigh(c0)
+    ws, qs = np.linalg.eigh(cs)
+    a = (qs * np.sqrt(np.maximum(ws, 0.0))) @ qs.T @ (q0 / np.sqrt(w0)) @ q0.T
+    return np.asarray(wl.mu, dtype=float) + r @ a.T
+
+
+def settling_mode(config: Config) -> SettleMode | None:
+    """The slowest closed-loop mode that moves the moments, linearised at rest at the final
+    formation (:func:`final_formation`, estimates at consensus ``x_i = f = f*``, every agent in
+    mode N): an equilibrium of law (16) and estimator (17)/(13).  Its rate bounds how fast a
+    shape error left when the reference settles can vanish (an error along it decays like
+    ``exp(-rate t)``, to first order).  ``None`` for the ramp estimator or more than
+    :data:`SETTLE_MAX_AGENTS` agents.  Far from the origin the raw second moments are
+    ill-conditioned (``M2x = mu_x^2 + var_x``): a covariance error is traded for a small
+    centre error, and this mode is slow."""
+    from .model import ClosedLoop, EstimatorKind, Graph, Hybrid
+    from .moments import dphi, phi
+
+    if config.estimator.kind == "ramp" or config.n > SETTLE_MAX_AGENTS:
+        return None
+    model = ClosedLoop.from_configs([config])
+    N = model.N
+    p = final_formation(config)
+    wl = config.reference.waypoints[-1]
+    graph = Graph.build(model.graph_edges(p), N, ramp=False)
+    hyb = Hybrid(np.zeros(N, np.int8), np.full(N, -1, np.int64), graph)
+    y0 = model.initial_state(p, np.zeros_like(p))
+    f = phi(p).mean(axis=0)
+    y0[:, 4:9] = (f - phi(p)) if model.kind is EstimatorKind.PI else f  # x_i = f (consensus)
+    jac = _fd_jacobian(model, float(wl.t), y0, hyb)
+    # restrict to the invariant subspace the run lives in: (17) conserves sum_i w_i (decays
+    # with gamma), (13) conserves sum_i (x_i - phi(p_i)); off it every displacement is a
+    # zero mode (w absorbs it: x_i = f* is kept while f moves)
+    w = y0.shape[1]
+    cons = np.zeros((5, N, w))
+    for k in range(5):
+        cons[k, :, 4 + k] = 1.0
+        if model.kind is EstimatorKind.DYNAMIC:
+            cons[k, :, 0:2] = -dphi(p)[:, k, :]
+    _, sv, vt = np.linalg.svd(cons.reshape(5, -1))
+    basis = vt[int(np.sum(sv > 1e-12 * sv[0])):].T  # orthonormal basis of the subspace
+    lam, z = np.linalg.eig(basis.T @ jac @ basis)
+    vec = basis @ z
+    dp = vec.reshape(N, w, -1)[:, 0:2, :]  # (N, 2, modes)
+    df = np.abs(np.einsum("nkj,njm->km", dphi(p), dp)).max(axis=0) / N
+    moving = df > MOMENT_MODE_RTOL * float(df.max())
+    rate = float(np.min(-lam.real[moving])) if np.any(moving) else math.inf
+    t_s = float(wl.t)
+    return SettleMode(rate, t_s, max(float(config.sim.t_end) - t_s, 0.0),
+                      (float(wl.mu[0]), float(wl.mu[1])))  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- stage 4
@@ -772,7 +879,8 @@ def _tune_variant(
         if outside:
             blocks = [(c.id, c.detail) for c in outside]
             for cid, d in blocks:
-                note(f"blocked by {cid} (outside the tuned family): {d}" + BLOCK_HINTS.get(cid, ""))
+                note(f"blocked by {cid} (outside the tuned family): {d}" + BLOCK_HINTS.get(cid, "")
+                     + (_settle_note(cfg) if cid == "sim.target-reached" else ""))  # fmt: skip
             status = "fail" if any(c.status == "fail" for c in outside) else "inconclusive"
             return TuneResult(status, None, blocks, msgs, res, base)
         if cfg.avoidance is None:
@@ -814,6 +922,11 @@ def _tune_variant(
     assert changed <= set(TUNABLE), changed - set(TUNABLE)
     blocks = [] if status == "pass" else [(c.id, c.detail) for c in _failing(res_f)]
     return TuneResult(status, doc_f, blocks, msgs, res_f, base)
+
+
+def _settle_note(config: Config) -> str:
+    sm = settling_mode(config)
+    return "" if sm is None else f"; why, in numbers: {sm.sentence()}"
 
 
 def _parse_fix(text: str | None) -> tuple[str, ...]:

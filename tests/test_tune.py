@@ -169,3 +169,67 @@ def test_search_stops_at_its_budget() -> None:
                                   say=seen.append)  # fmt: skip
     assert found is None and log.evaluations <= 1 + 2  # the starting point only
     assert not log.exhausted  # the budget ran out: tune reports inconclusive (exit 3), not fail
+
+
+# ----------------------------------------------------------------------------- settling mode
+
+
+def _at_final_waypoint(path: Path, **gains: Any) -> dict[str, Any]:
+    """The scenario held at its final waypoint from t = 0, without avoidance."""
+    doc = copy.deepcopy(dict(load_config(path).raw))
+    last = dict(doc["reference"]["waypoints"][-1], t=0.0)
+    doc["reference"]["waypoints"] = [last]
+    doc.pop("avoidance", None)
+    doc["gains"].update(gains)
+    return doc
+
+
+def test_final_formation_has_the_target_moments() -> None:
+    from hyswarm.moments import phi
+    from hyswarm.tune import final_formation
+
+    cfg = load_config(PAPER)
+    f = phi(final_formation(cfg)).mean(axis=0)
+    f_star = np.asarray(cfg.reference.waypoints[-1].f)
+    np.testing.assert_allclose(f, f_star, rtol=1e-12, atol=1e-12 * float(np.abs(f_star).max()))
+
+
+def test_settling_mode_is_the_simulated_decay() -> None:
+    """The linearised slowest shape mode is what a simulation near the target decays at."""
+    from hyswarm.tune import final_formation, settling_mode
+
+    cfg = config_from_dict(_at_final_waypoint(CYCLE))
+    sm = settling_mode(cfg)
+    assert sm is not None and 1.0 < sm.tau < 20.0
+    p = final_formation(cfg) + 0.02 * np.random.default_rng(0).standard_normal((cfg.n, 2))
+    tr = simulate(cfg, p0=p, t_end=10 * sm.tau, max_step=0.02, check_halving=False)
+    err = np.linalg.norm(tr.f - tr.f_star, axis=1)
+    i, j = np.searchsorted(tr.t, [7 * sm.tau, 10 * sm.tau - 1e-9])
+    tau_sim = (tr.t[j] - tr.t[i]) / np.log(err[i] / err[j])
+    assert abs(tau_sim - sm.tau) <= 0.1 * sm.tau, (tau_sim, sm.tau)
+    # and a loop twice as damped is measurably slower (the rate is not a constant)
+    slow = settling_mode(config_from_dict(_at_final_waypoint(CYCLE, B=8.0)))
+    assert slow is not None and slow.tau > 1.5 * sm.tau
+
+
+def test_paper_target_is_slow_because_it_is_far_from_the_origin() -> None:
+    """Issue 14's root cause, pinned: at the paper's final centre (17, 17) m the raw second
+    moments trade a covariance error for a small centre error, and the slowest shape mode of
+    the paper's gains is far slower than the 9 s between the last waypoint and t_end; the same
+    gains with the final centre at the origin are several times faster.  Raising Gamma's
+    second-moment weights to 1 + nu (tune's second variant) makes it slower still: the
+    certificate's Delta on the centre rows damps that mode."""
+    from hyswarm.tune import settling_mode
+
+    cfg = load_config(PAPER)
+    sm = settling_mode(cfg)
+    assert sm is not None and sm.window == 9.0
+    assert sm.tau > 3 * sm.window and sm.residual > 0.7
+    doc = copy.deepcopy(dict(cfg.raw))
+    doc["reference"]["waypoints"][-1]["mu"] = [0.0, 0.0]
+    near = settling_mode(config_from_dict(doc))
+    assert near is not None and near.tau < sm.tau / 3
+    doc = copy.deepcopy(dict(cfg.raw))
+    doc["gains"].update(Gamma=[40.0, 40.0, 2.0, 2.0, 2.0], Delta=[11.29, 11.29, 0.0, 0.0, 0.0])
+    raised = settling_mode(config_from_dict(doc))
+    assert raised is not None and raised.tau > 3 * sm.tau
