@@ -573,15 +573,22 @@ def _integrate(
     return rec, events, infos
 
 
+def _run_rows(samples: list[Any], idx: IntArray, rows: slice) -> Any:
+    """``np.stack(samples)[idx, rows]`` without stacking the whole batch (see :func:`_traces`)."""
+    if idx.size == 0:
+        return np.empty((0, *samples[0][rows].shape), dtype=samples[0].dtype)
+    return np.stack([samples[i][rows] for i in idx])
+
+
 def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: list[list[Event]],
             infos: list[RunInfo], wall: float) -> list[Trace]:  # fmt: skip
     K, n = model.K, model.n
     T = np.stack(rec.t)  # (S, K)
-    Y = np.stack(rec.y)  # (S, N, w)
     M = np.stack(rec.mask)  # (S, K)
-    modes = np.stack(rec.mode)
-    tgts = np.stack(rec.target)
     L2 = np.stack(rec.l2)
+    # the (S, N, w) state, modes and targets are sliced run by run from the recorded steps: one
+    # stack of the whole batch doubled its peak memory (64 perturbed starts of 20 agents at 6,000
+    # steps: 0.55 GB more) and the fancy index Y[idx, rows] into it cost 10x the copy itself
     out = []
     obstacles = model.obstacles
     for k in range(K):
@@ -592,7 +599,7 @@ def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: l
         idx = idx[keep]
         tk = T[idx, k]
         rows = slice(k * n, (k + 1) * n)
-        Yk = Y[idx, rows]
+        Yk = _run_rows(rec.y, idx, rows)
         p, v = Yk[..., 0:2], Yk[..., 2:4]
         if model.kind.value == "pi":
             x = Yk[..., 4:9] + moments.phi(p)
@@ -610,14 +617,14 @@ def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: l
             md = _kernels.min_distance_runs(p.reshape(-1, 2), n, idx.size)
             clear = (obstacles.clearance(p.reshape(-1, 2)).reshape(idx.size, n).min(axis=1)
                      if obstacles.k else np.full(idx.size, math.inf))  # fmt: skip
-        tg = tgts[idx, rows].copy()
+        tg = _run_rows(rec.target, idx, rows)
         ag = (tg >= 0) & (tg < model.N)
         tg[ag] -= k * n
         ob = tg >= model.N
         tg[ob] = tg[ob] - model.N + n
         evs = tuple(sorted(events[k], key=lambda e: e.t))
         out.append(Trace(t=tk, p=np.ascontiguousarray(p), v=np.ascontiguousarray(v),
-                         x=np.ascontiguousarray(x), f=f, f_star=fs, mode=modes[idx, rows],
+                         x=np.ascontiguousarray(x), f=f, f_star=fs, mode=_run_rows(rec.mode, idx, rows),
                          target=tg, xi=xi, V=V, U=U, psi=psi, min_distance=md, clearance=clear,
                          lambda2=L2[idx, k], events=evs, config_name=cfg.name, wall_s=wall / K,
                          run=infos[k]))  # fmt: skip
