@@ -389,3 +389,4 @@ def test_sampled_actuation_delay_margin_agrees_with_simulation(cfg, factor):
         assert dev[-1] < 0.1 * dev.max() and status["deployment.actuation_delay"] == "pass"
     else:
         assert dev[-1] > 10 * dev[0] and status["deployment.actuation_delay"] == "fail"
+

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import hyswarm
+from hyswarm import moments
 from hyswarm.config import config_from_dict
 from hyswarm.deployment import Deployment
 from hyswarm.deployment.checks import sim_checks
@@ -193,3 +194,78 @@ def test_example_fails_on_settling_because_of_the_message_delay():
     rows = {c.id: c for c in sim_checks(no_delay, hyswarm.simulate(no_delay, check_halving=False))}
     assert rows["deployment.sim.settles"].status == "pass"
     assert rows["deployment.sim.estimate-error"].data["mean_drift"][-1] < 0.05
+
+
+# ----------------------------------------------------------------------------- on the engine
+
+
+def test_link_graph_gives_the_engine_one_received_value_per_link():
+    """The estimator derivative of the engine's rhs with the link graph and ``seen`` equals
+    (17) written out per link: w_i' = -gamma w_i - d_i x_i + sum_{l -> i} x^_l."""
+    from hyswarm.deployment.sim import link_graph
+    from hyswarm.model import ClosedLoop, Hybrid
+
+    cfg = small()
+    model = ClosedLoop.from_configs([cfg])
+    rng = np.random.default_rng(0)
+    y = model.initial_state(np.asarray(cfg.swarm.p0), rng.normal(size=(5, 2)))
+    y[:, 4:9] += rng.normal(size=(5, 5))
+    links = _Links(5, 3)
+    links.set_edges(np.asarray(cfg.network.edges))
+    m = links.keys.size
+    held = rng.normal(size=(m, 5))
+    have = rng.random(m) < 0.6  # some links have delivered nothing
+    acc = rng.normal(size=(5, 2))
+    x = model.estimates(y)
+    d = np.bincount(links.recv[have], minlength=5)
+    s = np.zeros((5, 5))
+    np.add.at(s, links.recv[have], held[have])
+    own = rng.normal(size=(5, 5))  # the values broadcast at the sample (digital agent)
+    for own_held, mine in ((False, x), (True, own)):
+        g = link_graph(5, links.recv, have, own_held=own_held)
+        seen = np.concatenate([np.zeros((5, 5)), held] + ([own] if own_held else []))
+        hyb = Hybrid(np.zeros(5, np.int8), np.full(5, -1), g, accel_hold=acc, seen=seen)
+        out = model.rhs(0.0, y, hyb)
+        np.testing.assert_allclose(out[:, 4:9], -d[:, None] * mine + s, rtol=1e-13, atol=1e-13)
+        np.testing.assert_array_equal(out[:, 2:4], acc)  # the held acceleration
+        np.testing.assert_array_equal(out[:, 0:2], y[:, 2:4])
+
+
+def test_digital_estimator_keeps_the_sum_of_w_with_an_ideal_radio():
+    """control_period > 0, no delay or loss: every agent integrates with the same exchanged
+    values, its own included, so (17)'s sum of w stays at its start (w0 = 0) to round-off;
+    with a delay it drifts (deployment.audit.mean_tracking)."""
+    tr = hyswarm.simulate(small("[deployment]\ncontrol_period = 0.05\n"), check_halving=False)
+    w_sum = (tr.x - moments.phi(tr.p)).sum(axis=1)
+    lat = hyswarm.simulate(small("[deployment]\ncontrol_period = 0.05\ncomm_delay = 0.1\n"),
+                           check_halving=False)  # fmt: skip
+    w_lat = (lat.x - moments.phi(lat.p)).sum(axis=1)
+    assert np.max(np.abs(w_lat)) > 1e-2
+    scale = float(np.max(np.abs(moments.phi(tr.p))))  # the size of the moments summed
+    assert np.max(np.abs(w_sum)) < 1e-11 * scale
+
+
+def test_a_fast_clean_radio_approaches_the_idealised_engine_run():
+    """No delay, loss or noise and a short period: the deployed loop tends to the idealised
+    one (error O(T)); ten times the period, roughly ten times the error."""
+    ideal = hyswarm.simulate(small(), check_halving=False)
+    errs = []
+    for T in (0.001, 0.01):
+        tr = hyswarm.simulate(small(f"[deployment]\ncontrol_period = {T}\n"), check_halving=False)
+        k = np.searchsorted(ideal.t, tr.t[-1] - 1e-12)
+        errs.append(float(np.max(np.abs(tr.p[-1] - ideal.p[k]))))
+    assert errs[0] < 1e-3 and 4 < errs[1] / errs[0] < 25, errs
+
+
+def test_one_engine_step_per_held_span_is_exact():
+    """With the command and the exchanged values held and gamma = 0 the right-hand side is a
+    cubic in time: one RK4 step per span equals the same loop in 50 substeps to round-off."""
+    from hyswarm.deployment import sim as dsim
+
+    cfg = small("[deployment]\ncontrol_period = 0.05\nactuation_delay = 0.013\n")
+    one = hyswarm.simulate(cfg, check_halving=False)
+    fine = dsim.simulate_deployment(dataclasses.replace(cfg, estimator=dataclasses.replace(
+        cfg.estimator, gamma=1e-300)), max_step=0.001)  # gamma > 0 forces substeps; 1e-300 is 0
+    scale = float(np.max(np.abs(one.p)))
+    assert np.max(np.abs(one.p - fine.p)) < 1e-11 * scale
+    assert np.max(np.abs(one.x - fine.x)) < 1e-11 * float(np.max(np.abs(one.x)))

@@ -35,14 +35,16 @@ Per Laplacian mode
     decouple per mode (:func:`consensus_mode_quasi_polynomial`).
 
 Sampled control (period :math:`T`, zero-order hold)
-    At each sample an agent measures, computes (16) and holds the acceleration; it integrates
-    its own estimator over the period exactly with its measurement and its neighbours' last
-    received values held (the ZOH discretisation of (17): rate :math:`d_i + \gamma`).  The
-    vehicle (a double integrator under piecewise-constant acceleration) is integrated exactly.
-    :func:`sampled_matrix` is the one-period map in :math:`(\delta v, \delta x)` plus the held
-    commands of an actuation delay :math:`\tau = qT + r` and the received values of a
-    communication delay of :math:`m` periods; the simulator (:mod:`.sim`) implements the same
-    discrete law on the nonlinear loop.
+    At each sample an agent measures, computes (16) and holds the acceleration, and
+    broadcasts its estimate; over the period its estimator integrates (17)/(13) with the
+    values of that exchange held, its own included (the engine's loop with the
+    ``accel_hold`` and ``seen`` hooks, :mod:`.sim`), so
+    :math:`\delta x_{k+1} = (I - T D)\delta x_k + T A\,\delta x_{k-m} + J(\delta p_{k+1} - \delta p_k)`
+    (:math:`\gamma = 0`).  The vehicle (a double integrator under piecewise-constant
+    acceleration) is exact.  :func:`sampled_matrix` is the one-period map in
+    :math:`(\delta v, \delta x)` plus the held commands of an actuation delay
+    :math:`\tau = qT + r` and the received values of a communication delay of :math:`m`
+    periods.
 """
 
 from __future__ import annotations
@@ -275,19 +277,15 @@ def sampled_matrix(
     Vrow = np.zeros((nv, dim))
     Vrow[:, iv] = np.eye(nv)
     Phi[iv] = Vrow + dv
-    # estimator: ZOH with rate d_i; neighbour values from m periods ago
-    e = np.exp(-lin.deg * T)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fdec = np.where(lin.deg > 0, -np.expm1(-lin.deg * T) / lin.deg, T)
-    E5 = np.repeat(e, 5)
-    F5 = np.repeat(fdec, 5)
+    # estimator: w integrates -(d_i x_i - sum_j a_ij x_j) with the values of the exchange at
+    # the sample held (its own included; neighbours' from m periods ago), so
+    # x = w + phi(p) moves by T (that rate) + J (p(T) - p(0))
     A5 = np.kron(lin.adj, np.eye(5))
     Xrow = np.zeros((nx, dim))
-    Xrow[:, ix] = np.diag(E5)
+    Xrow[:, ix] = np.diag(1.0 - T * np.repeat(lin.deg, 5))
     src = ix if m == 0 else ixh(m)
-    Xrow[:, src] += F5[:, None] * A5
-    dpos = T * Vrow + dp
-    Phi[ix] = Xrow + J @ dpos
+    Xrow[:, src] += T * A5
+    Phi[ix] = Xrow + J @ (T * Vrow + dp)
     # shift registers
     if nu_ >= 1:
         Phi[iu(1)] = U_k

@@ -161,7 +161,8 @@ def sample_period_margin(
 
     n = lin.n
     room = SAMPLED_DIM_MAX - 7 * n - 4 * n - 5 * n
-    t_dim = (act_delay * 2 * n + comm_delay * 5 * n) / room if room > 0 else math.inf
+    delays = act_delay * 2 * n + comm_delay * 5 * n
+    t_dim = 0.0 if delays == 0 else (delays / room if room > 0 else math.inf)
     safe = _safe_period(lin)
     start = max(0.01 * safe, t_dim)
     data: dict[str, Any] = {"scan_start": start, "scan_ratio": ratio}

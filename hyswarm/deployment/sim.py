@@ -1,32 +1,56 @@
-r"""Simulation of the deployed loop: sampling, actuation delay, message delay and loss, saturation.
+r"""Simulation of the deployed loop on the engine: sampling, delays, message loss, saturation.
+
+The continuous parts run on the engine's closed loop (:class:`hyswarm.model.ClosedLoop`) and
+its integrator (:func:`hyswarm.solver.rk4_step`); the sampled controller and the radio sit
+around it and reach it only through the two hooks of :class:`hyswarm.model.Hybrid`:
+
+* ``accel_hold``: the vehicle applies the commanded acceleration, held (zero-order hold)
+  between the instants where it changes;
+* ``seen``: each agent's estimator uses its neighbours' values *as received* — one value per
+  directed link (delayed or lost messages: the last value that arrived), passed as a graph
+  with one column per link (:func:`link_graph`).
+
+Two controllers:
+
+* ``control_period > 0``, a digital agent: at each sample it measures, computes (16) and its
+  broadcast estimate; over the period the vehicle applies the held command and the estimator
+  (17)/(13) integrates with the values of the last exchange held, *its own broadcast value
+  included* (so with an ideal radio every agent uses the same values and (17) keeps
+  :math:`\sum_i w_i` exactly, as in continuous time);
+* ``control_period = 0``, continuous control: the estimator runs with its own state current
+  (the engine's state) and the neighbours' values as received, exchanged every
+  ``sim.max_step``; the law (16) runs continuously in the engine unless an actuation delay,
+  saturation or position noise needs the sampled command (then held over ``sim.max_step``).
 
 One period :math:`T` (``control_period``; with ``control_period = 0`` the step
 ``sim.max_step``, at which rate messages are sent and positions measured) of every agent:
 
 1. measure the position :math:`\tilde p_i = p_i + \sigma\,\mathcal N(0, I_2)` (``position_noise``);
-2. form the own estimate, (17) :math:`x_i = w_i + \phi(\tilde p_i)`, (13) :math:`x_i \mathrel{+}=
-   \phi(\tilde p_i(t_k)) - \phi(\tilde p_i(t_{k-1}))`, and broadcast it; each message is lost
-   with probability ``packet_loss`` and otherwise arrives ``comm_delay`` later (``[lo, hi]``:
-   uniform per message).  A receiver uses, at its samples, the newest value (by send time)
-   among those arrived, and keeps it while later ones are lost or late; a message is used at
-   the first sample at or after its arrival, so a delay ``d`` acts as ``ceil(d/T)`` periods.
-   The swarm rests before ``t = 0``: every receiver starts holding its neighbours' ``x(0)``
-   (the history of the delay equation); a link of a radius graph that appears later is left
-   out of the sum until its first message arrives;
-3. compute (16) with the avoidance mode chosen at the sample (:func:`hyswarm.avoidance.select`
-   on the measured positions), saturate it in norm to ``accel_max``, and apply it
-   ``actuation_delay`` later, held until the next command applies (zero-order hold; before the
-   first command the acceleration is zero);
-4. integrate its estimator over the period exactly with its measurement and the received values
-   held (ZOH of (17): :math:`\dot w_i = -(\gamma + d_i)w_i + \sum_j \hat x_{ij} - d_i\phi(\tilde p_i)`);
-5. the vehicle, a double integrator under piecewise-constant acceleration, is integrated in
-   closed form (exact); the radius graph follows the true positions at every sample.
+2. form its estimate from the measurement, (17) :math:`x_i = w_i + \phi(\tilde p_i)`,
+   (13) the estimator state, and broadcast it; each message is lost with probability
+   ``packet_loss`` and otherwise arrives ``comm_delay`` later (``[lo, hi]``: uniform per
+   message).  A receiver uses, from its next sample on, the newest value (by send time)
+   among those arrived, and keeps it while later ones are lost or late; a delay ``d`` acts
+   as ``ceil(d/T)`` periods.  The swarm rests before ``t = 0``: every receiver starts holding
+   its neighbours' ``x(0)``; a link of a radius graph that appears later is left out of the
+   sum until its first message arrives;
+3. compute (16) with the avoidance mode chosen at the sample (the engine's guards,
+   :meth:`~hyswarm.model.ClosedLoop.guards`, on the measured state), saturate it in norm to
+   ``accel_max``, and apply it ``actuation_delay`` later, held until the next command
+   applies (before the first command the acceleration is zero);
+4. between samples the engine integrates the vehicle and each estimator (17)/(13) as above,
+   split at the instant the delayed command changes: one RK4 step per span when everything
+   is held and :math:`\gamma = 0` (the right-hand side is then a cubic in time, which RK4
+   integrates exactly), otherwise steps of at most ``sim.max_step``;
+5. the radius graph follows the true positions at every sample.
 
-This is the discrete law whose linearisation is :func:`~.linear.sampled_matrix` (the margins'
+This is the loop whose linearisation is :func:`~.linear.sampled_matrix` (the margins'
 model).  Seeds: ``deployment.seed`` drives noise, losses and delays, in that order per period.
-Everything is vectorised over agents and directed links.  A config whose ``[deployment]``
-section is absent or idealised (:attr:`~.config.Deployment.trivial`) never reaches this module
-(:func:`hyswarm.simulate.simulate` keeps its own engine, bit for bit).
+Vectorised over agents and directed links.  Mode switches happen at samples (a sampled
+controller sees the shells only there); with ``control_period = 0`` that is every
+``sim.max_step``, not a located event time.  A config whose ``[deployment]`` section is
+absent or idealised (:attr:`~.config.Deployment.trivial`) never reaches this module
+(:func:`hyswarm.simulate.simulate` keeps its own loop, bit for bit).
 """
 
 from __future__ import annotations
@@ -36,17 +60,19 @@ import time
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from .. import controller, graphs, moments
-from ..avoidance import ObstacleSet, Shell, avoidance_acceleration, candidates, select
 from ..errors import ConfigError
 from ..hybrid import Event, cause_of
+from ..model import ClosedLoop, EstimatorKind, Graph, Hybrid
+from ..solver import rk4_step
 from ..trace import RunInfo, RunStatus, Trace
 from .config import Deployment
 
-__all__ = ["simulate_deployment"]
+__all__ = ["link_graph", "simulate_deployment"]
 
 Array = NDArray[np.float64]
 
@@ -133,13 +159,30 @@ class _Links:
         return d, s
 
 
-def _zoh(state: Array, rate: Array, drive: Array, dt: float) -> Array:
-    r"""Exact solution of :math:`\dot s = -c\,s + r` over ``dt`` with ``c`` and ``r`` held."""
-    c = rate[:, None]
-    e = np.exp(-c * dt)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        f = np.where(c > 0, -np.expm1(-c * dt) / np.where(c > 0, c, 1.0), dt)
-    return np.asarray(e * state + f * drive)
+def link_graph(N: int, recv: NDArray[np.int64], have: NDArray[np.bool_], *, own_held: bool) -> Graph:
+    r"""The engine graph of directed links: ``N`` rows, ``N + m (+ N)`` columns.
+
+    Row ``i`` has ``-1`` in column ``N + l`` for each link ``l`` into ``i`` that holds a value,
+    and its degree ``d_i`` (those links) either on the diagonal (``own_held = False``: its own
+    value current, the engine's state) or in column ``N + m + i`` (``own_held = True``: the
+    value it broadcast at the sample, held).  With
+    ``seen = [anything (N rows); received values (m rows); own broadcast values (N rows)]`` the
+    engine's estimator product :math:`(Lu)_i = L_{ii}u_i + \sum_{j \ne i} L_{ij}\,seen_j` is
+    :math:`d_i x_i - \sum_{l \to i} \hat x_l` (the ``seen`` hook of :class:`hyswarm.model.Hybrid`).
+    """
+    m = recv.size
+    links = np.flatnonzero(have)
+    r = recv[links]
+    deg = np.bincount(r, minlength=N).astype(np.float64)
+    diag_col = N + m + np.arange(N) if own_held else np.arange(N)
+    rows = np.concatenate([np.arange(N), r])
+    cols = np.concatenate([diag_col, N + links])
+    data = np.concatenate([deg, -np.ones(links.size)])
+    order = np.lexsort((cols, rows))
+    indptr = np.zeros(N + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=N), out=indptr[1:])
+    L = sp.csr_array((data[order], cols[order], indptr), shape=(N, N + m + (N if own_held else 0)))
+    return Graph(np.zeros((0, 2), np.int64), L, deg, None)
 
 
 def simulate_deployment(
@@ -171,14 +214,18 @@ def simulate_deployment(
     te = float(config.sim.t_end if t_end is None else t_end)
     h = float(config.sim.max_step if max_step is None else max_step)
     T = dep.control_period if dep.control_period > 0 else h
+    sampled = dep.control_period > 0  # a digital controller and estimator
+    # continuous control with an ideal actuator and sensor: the engine's law runs continuously
+    a_hold = sampled or dep.actuation_delay > 0 or math.isfinite(dep.accel_max) or (
+        dep.position_noise > 0
+    )
+    # with everything held over a span the right-hand side is a polynomial in time of degree
+    # <= 3 (p quadratic, v linear, Dphi(p) v cubic; w of (17) with gamma = 0 has a constant
+    # rate): one RK4 step is exact.  Otherwise steps of at most sim.max_step.
+    exact_span = sampled and float(est.gamma) == 0.0
     steps = int(math.ceil(te / T - 1e-9))
-    g = config.gains
-    B = np.asarray(g.B)
-    Gamma = np.asarray(g.Gamma)
-    Delta = None if not np.any(g.Delta) else np.asarray(g.Delta)
-    av = config.avoidance
-    obstacles = ObstacleSet(av.obstacles if av is not None else ())
-    shell = Shell.from_config(av) if av is not None else None
+    model = ClosedLoop.from_configs([config])
+    assert model.kind is not EstimatorKind.RAMP
     net = config.network
     radius_graph = net.topology == "radius"
     rng = np.random.default_rng(dep.seed)
@@ -196,19 +243,14 @@ def simulate_deployment(
     v = np.array(config.swarm.v0 if v0 is None else v0, dtype=float)
     if p.shape != (n, 2) or v.shape != (n, 2):
         raise ConfigError("p0", f"expected arrays of shape ({n}, 2)")
+    y = model.initial_state(p, v)
+    hyb = model.initial_hybrid(y)
     links = _Links(n, slots)
-    edges = graphs.radius_edges(p, net.radius) if radius_graph else np.asarray(net.edges)
+    edges = hyb.graph.edges
     links.set_edges(edges)
     history = True  # the swarm rests before t = 0: receivers hold their neighbours' x(0)
-    mode = np.zeros(n, dtype=np.int8)
-    target = np.full(n, -1, dtype=np.int64)
     noise = dep.position_noise
-    pm = p + noise * rng.standard_normal((n, 2)) if noise > 0 else p.copy()
-    if est.kind == "pi":
-        s_est = np.array(est.w0, dtype=float)
-    else:
-        s_est = moments.phi(pm)
-    phi_prev = moments.phi(pm)
+    obstacles = model.obstacles
 
     rec: dict[str, list[Any]] = {k: [] for k in ("t", "p", "v", "x", "mode", "target",
                                                   "min_distance", "clearance", "lambda2")}  # fmt: skip
@@ -225,12 +267,13 @@ def simulate_deployment(
         return l2_cache[key]
 
     def record(t: float, x: Array) -> None:
+        p = y[:, 0:2]
         rec["t"].append(t)
         rec["p"].append(p.copy())
-        rec["v"].append(v.copy())
+        rec["v"].append(y[:, 2:4].copy())
         rec["x"].append(x.copy())
-        rec["mode"].append(mode.copy())
-        rec["target"].append(target.copy())
+        rec["mode"].append(hyb.mode.copy())
+        rec["target"].append(hyb.target.copy())
         dd, _ = cKDTree(p).query(p, k=2)
         rec["min_distance"].append(float(np.min(dd[:, 1])))
         rec["clearance"].append(float(np.min(obstacles.clearance(p))) if obstacles.k else math.inf)
@@ -239,29 +282,21 @@ def simulate_deployment(
     status, message = "completed", ""
     t = 0.0
     last_rec = -math.inf
-    x = np.zeros((n, 5))
+    k = 0
     with np.errstate(all="ignore"):
         for k in range(steps + 1):
             t = k * T if k < steps else te
-            if k > 0:
-                if noise > 0:
-                    pm = p + noise * rng.standard_normal((n, 2))
-                else:
-                    pm = p
-            phi_m = moments.phi(pm)
-            if est.kind == "pi":
-                x = s_est + phi_m
-            else:
-                s_est = s_est + (phi_m - phi_prev)
-                x = s_est
-            phi_prev = phi_m
-            if record_every is None or t - last_rec >= record_every - 1e-12 or k == steps:
-                record(t, x)
-                last_rec = t
-            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and np.all(np.isfinite(x))):
+            ym = y.copy()  # the measured state: noisy positions, true velocities and w
+            if noise > 0:
+                ym[:, 0:2] += noise * rng.standard_normal((n, 2))
+            x = model.estimates(ym)
+            if not (np.all(np.isfinite(y)) and np.all(np.isfinite(x))):
                 status = "nonfinite"
                 message = f"non-finite state at t = {t:.9g}"
                 break
+            if record_every is None or t - last_rec >= record_every - 1e-12 or k == steps:
+                record(t, x)
+                last_rec = t
             if k == steps:
                 break
             dt = min(T, te - t)
@@ -280,41 +315,38 @@ def simulate_deployment(
                 links.stamp[:] = -1
                 history = False
             links.exchange(k, x, lost, lag)
-            deg, nsum = links.sums()
-            # command (16) + avoidance at the sample, saturated
-            u = controller.control_law(pm, v, x, _f_star(config, t), B, Gamma, Delta)
-            if shell is not None and av is not None:
-                c = candidates(pm, v, radius=shell.r_out, alpha=shell.alpha_s, obstacles=obstacles,
-                               agents_as_obstacles=av.agents_as_obstacles,
-                               alpha_held=shell.alpha_out, held_target=target)  # fmt: skip
-                sel = select(c, n, shell, mode, target)
-                sw = np.flatnonzero(sel.mode != mode)
-                for a in sw:
-                    events.append(Event(t, int(a), int(mode[a]), int(sel.mode[a]),
-                                        cause_of(int(mode[a]), int(sel.mode[a]))))  # fmt: skip
-                mode, target = sel.mode.copy(), sel.target.copy()
-                act = np.flatnonzero(target >= 0)
-                if act.size:
-                    u += avoidance_acceleration(pm, v, mode, target, obstacles,
-                                                k_gyro=av.k_gyro, k_brake=av.k_brake, active=act)  # fmt: skip
+            # command (16) + avoidance at the sample (measured state), saturated
+            if model.shell is not None:
+                sel = model.guards(ym, hyb)
+                for a in np.flatnonzero(sel.mode != hyb.mode):
+                    events.append(Event(t, int(a), int(hyb.mode[a]), int(sel.mode[a]),
+                                        cause_of(int(hyb.mode[a]), int(sel.mode[a]))))  # fmt: skip
+                hyb = hyb.with_selection(sel.mode, sel.target)
+            u = model.accel(t, ym, hyb)
             if math.isfinite(dep.accel_max):
                 un = np.hypot(u[:, 0], u[:, 1])
                 scale = np.where(un > dep.accel_max, dep.accel_max / np.where(un > 0, un, 1.0), 1.0)
                 u = u * scale[:, None]
             cmd = np.roll(cmd, 1, axis=0)
             cmd[0] = u  # cmd[j] = u_{k-j}
-            # estimator over the period (ZOH)
-            if est.kind == "pi":
-                s_est = _zoh(s_est, est.gamma + deg, nsum - deg[:, None] * phi_m, dt)
-            else:
-                s_est = _zoh(s_est, deg, nsum, dt)
-            # vehicle: u_{k-q-1} on [0, r), u_{k-q} on [r, dt)
+            # the engine over the period: u_{k-q-1} on [0, r), u_{k-q} on [r, dt); received
+            # values held (one per link)
+            have = links.stamp > NONE
+            lg = link_graph(n, links.recv, have, own_held=sampled)
+            seen = np.concatenate([np.zeros((n, 5)), links.held] + ([x] if sampled else []))
+            hold = a_hold
+            ts = t
             for a_seg, span in ((cmd[q + 1], min(r, dt)), (cmd[q], dt - min(r, dt))):
-                if span > 0:
-                    p = p + v * span + 0.5 * a_seg * span * span
-                    v = v + a_seg * span
+                if span <= 0:
+                    continue
+                stage = Hybrid(hyb.mode, hyb.target, lg, accel_hold=a_seg if hold else None,
+                               seen=seen)  # fmt: skip
+                m_sub = 1 if exact_span else max(int(math.ceil(span / h - 1e-9)), 1)
+                for _ in range(m_sub):
+                    y = rk4_step(model.stage_rhs, ts, y, span / m_sub, stages=(stage,) * 4)
+                    ts += span / m_sub
             if radius_graph:
-                e_new = graphs.radius_edges(p, net.radius)
+                e_new = model.graph_edges(y[:, 0:2])
                 if not np.array_equal(e_new, edges):
                     old = {(int(i), int(j)) for i, j in edges}
                     new = {(int(i), int(j)) for i, j in e_new}
@@ -324,12 +356,13 @@ def simulate_deployment(
                         events.append(Event(t + dt, i, 1, 0, "graph", j))
                     edges = e_new
                     links.set_edges(edges)
+                    hyb = model.regraph(hyb, edges)
                     l2_cache.clear()
     run = RunInfo(status=RunStatus(status), message=message, t_end=te, max_step=T,
                   requested_step=h, steps=k, event_location="sampled")  # fmt: skip
     return _trace(config, rec, events, time.perf_counter() - wall0, run, {
         "section": dep.to_dict(), "period": T, "messages_sent": sent,
-        "messages_lost": lost_total,
+        "messages_lost": lost_total, "engine": "hyswarm.model.ClosedLoop + hyswarm.solver.rk4_step",
     })  # fmt: skip
 
 
