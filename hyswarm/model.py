@@ -485,22 +485,39 @@ class ClosedLoop:
                          for k in range(K)])  # fmt: skip
 
     # ------------------------------------------------------------------ stiffness
-    def fastest_linear_rate(self, hybrid: Hybrid) -> Array:
-        r"""Bound on the fastest linear decay rate of each run's closed loop (1/s), (K,).
+    def fastest_linear_rate(self, y: Array, hybrid: Hybrid) -> Array:
+        r"""Bound on the fastest linear rate of each run's closed loop (1/s), (K,).
 
-        Estimator (17): :math:`\gamma + \lambda_{max}(L)` with
-        :math:`\lambda_{max}(L) \le 2 d_{max}` (Gershgorin; ``d_max`` the
-        largest weighted degree); (13): :math:`\lambda_{max}(L)`; (14): the
-        error modes have :math:`|s| \le \alpha` plus the consensus rate.  Damping:
-        the largest singular value of any ``B_i``.  Nonlinear and position-
-        dependent terms (the Γ coupling through Dφ, the braking ``k_b/d``) are
-        not bounded here.
+        :func:`hyswarm.stiffness.rate_bound` (damping with Δ, the Γ coupling through Dφ, the
+        estimator) at the state ``y`` and, at rest on target, at the start formation moved
+        onto every waypoint (:func:`hyswarm.stiffness.formations`);
+        :math:`\lambda_{max}(L) \le \min(n, 2 d_{max})` (unit weights; ``d_max`` at ``y``).
+        Agents avoiding at ``y`` add braking and turning :math:`(k_b + k_g)/d` with ``d`` at
+        least ``avoidance.safety_radius`` (when positive).  :math:`k_b/d` grows without bound
+        as ``d -> 0``, so no step is stable for every avoidance encounter: those are left to
+        event location and the step-halving check.
         """
-        K, n = self.K, self.n
-        deg = hybrid.graph.degree.reshape(K, n).max(axis=1)
-        est = self.gamma.reshape(K, n).max(axis=1) + 2.0 * deg
-        if self.kind is EstimatorKind.RAMP:  # (1+l)s^2 + 2 a l s + a^2 l = 0 has |s| < alpha
-            est = self.alpha.reshape(K, n).max(axis=1)
-        damp = np.linalg.norm(self.B, ord=2, axis=(1, 2)).reshape(K, n).max(axis=1)
-        return np.asarray(np.maximum(np.maximum(est, damp), 0.0))
+        from .stiffness import formations, rate_bound
+
+        K, n, N = self.K, self.n, self.N
+        err = self.estimates(y) - self.f_star_runs(0.0)[self.run_of]
+        lam = np.minimum(float(n), 2.0 * hybrid.graph.degree.reshape(K, n).max(axis=1))
+        av = self.avoidance
+        rows, pts = [np.arange(N)], [y[:, 0:2]]
+        for k, ref in enumerate(self.references):  # every waypoint, every agent of the run
+            fs = ref.f_star(np.array([w.t for w in ref.waypoints]))
+            P = formations(y[k * n:(k + 1) * n, 0:2], fs)  # (W, n or 4, 2)
+            idx = np.arange(k * n, (k + 1) * n)
+            rows.append(np.broadcast_to(idx if P.shape[1] == n else idx[:1], P.shape[:2]).ravel())
+            pts.append(P.reshape(-1, 2))
+        r = np.concatenate(rows)
+        at_rest = (np.arange(r.size) >= N)[:, None]
+        brake = np.zeros(r.size)
+        if av is not None and av.safety_radius > 0:
+            brake[hybrid.active] = (av.k_brake + av.k_gyro) / av.safety_radius
+        return rate_bound(np.concatenate(pts), self.B[r], self.Gamma_agent[r],
+                          None if self.Delta is None else self.Delta[r],
+                          v=np.where(at_rest, 0.0, y[r, 2:4]), err=np.where(at_rest, 0.0, err[r]),
+                          kind=self.kind.value, gamma=self.gamma[r, 0], alpha=self.alpha[r, 0],
+                          lam_max=lam, brake=brake, groups=self.run_of[r], n_groups=K)  # fmt: skip
 

@@ -17,10 +17,10 @@ Integrator (:mod:`hyswarm.solver`)
     (:class:`hyswarm.model.Hybrid`).
 
 Stiffness, predicted (:meth:`hyswarm.model.ClosedLoop.fastest_linear_rate`)
-    Before integrating, the fastest linear mode is bounded (consensus
-    ``γ + λmax(L)`` with ``λmax(L) <= 2 d_max``, ramp gain ``α``, damping
-    ``|B_i|``) and RK4's real stability limit gives the largest stable step
-    ``h_s = 2.785 / rate``.  ``stiffness="auto"`` (default) integrates with
+    Before integrating, the fastest linear mode is bounded
+    (:func:`hyswarm.stiffness.rate_bound`: damping with Δ, the Γ coupling
+    through Dφ, the estimator) and RK4's left half-disk of stability gives the
+    largest stable step ``h_s = 2.6156 / rate``.  ``stiffness="auto"`` (default) integrates with
     ``min(max_step, 0.9 h_s)`` and records both in ``Trace.run`` (and the
     ``sim.step`` info check of the report); ``"refuse"`` raises a
     :class:`~hyswarm.errors.ConfigError` naming the largest stable
@@ -105,7 +105,8 @@ from .events import locate_batch, locate_exact, scheduled_step
 from .hybrid import Event, cause_of, chattering
 from .model import ClosedLoop, FixedGraph, Hybrid
 from .safety import assess_trace
-from .solver import hermite, illinois, rk4_stable_step, rk4_step
+from .solver import hermite, illinois, rk4_step
+from .stiffness import stable_step
 from .trace import PsiAnalysis, RunInfo, RunStatus, Trace, psi_rise, psi_tolerance, trace_checks
 from .verdict import Result
 
@@ -672,8 +673,8 @@ def _run_batch(configs: Sequence[Any], p0: Array, v0: Array, t_end: Array, setti
     y0 = model.initial_state(p0, v0)
     req = np.broadcast_to(np.asarray(requested, dtype=float), (model.K,))
     # each run's step depends on that run only, so a batch run equals its solo run
-    rate = model.fastest_linear_rate(model.initial_hybrid(y0))
-    stable = np.array([rk4_stable_step(float(r)) for r in rate])
+    rate = model.fastest_linear_rate(y0, model.initial_hybrid(y0))
+    stable = stable_step(rate)
     h = np.array([_step_for_one(float(req[k]), float(stable[k]), float(rate[k]), settings)
                   for k in range(model.K)])  # fmt: skip
     worst = int(np.argmax(t_end / h))
@@ -690,8 +691,8 @@ def _step_for_one(requested: float, stable: float, rate: float, settings: Settin
         return requested
     if settings.stiffness == "refuse":
         raise ConfigError("sim.max_step", f"max_step = {requested:g} s exceeds RK4's stability limit "
-                          f"on the fastest linear mode (rate <= {rate:.6g} 1/s: consensus gamma + "
-                          f"2 d_max, damping |B|); the largest stable max_step is {stable:.6g} s")  # fmt: skip
+                          f"on the fastest linear mode (rate <= {rate:.6g} 1/s: damping B + "
+                          f"Dphi^T Delta Dphi, the Gamma coupling, the estimator); the largest stable max_step is {stable:.6g} s")  # fmt: skip
     return STABLE_FRACTION * stable
 
 

@@ -32,7 +32,9 @@ API
     case ``k = 1``.
 
 Stability of the explicit step (:func:`rk4_stable_step`): on the negative real
-axis RK4 is stable for :math:`h|\lambda| \le 2.785`; :data:`RK4_REAL_STABILITY`.
+axis RK4 is stable for :math:`h|\lambda| \le 2.785`; :data:`RK4_REAL_STABILITY`.  Its
+region contains the closed left half-disk of radius 2.6156 (:data:`RK4_DISK_STABILITY`),
+the step :mod:`hyswarm.stiffness` takes for modes that may be complex.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "RK4_DISK_STABILITY",
     "RK4_REAL_STABILITY",
     "hermite",
     "illinois",
@@ -57,6 +60,11 @@ Array = NDArray[np.float64]
 RK4_REAL_STABILITY = 2.785293563405282
 """Largest ``h|λ|`` for which RK4 is stable on a real negative eigenvalue ``λ``
 (the real root of ``1 + z + z²/2 + z³/6 + z⁴/24 = ±1`` with ``z = -2.785...``)."""
+
+RK4_DISK_STABILITY = 2.6155876
+"""Radius of the largest closed left half-disk inside RK4's stability region
+``|1 + z + z²/2 + z³/6 + z⁴/24| <= 1``: the boundary's nearest point in ``Re z <= 0`` is at
+``|z| = 2.61558769`` (argument 2.1423 rad), rounded down (``tests/test_stiffness.py``)."""
 
 
 def _rows(a: Any, y: Array) -> Any:

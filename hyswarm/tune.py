@@ -41,12 +41,11 @@ Four stages, each reported as it runs:
    ``validate`` runs; a re-check that does not pass is *inconclusive* (exit 3).
 3. **Stable step.**  A large Δ makes the loop stiff (Δ = 1350 on the centre rows puts a
    real eigenvalue near −1350/s; RK4's real stability interval is 2.785/|λ|, so
-   ``max_step = 0.01`` diverges).  :func:`stable_step` takes the eigenvalues of the
-   closed-loop Jacobian (finite differences of the simulator's own right-hand side, avoidance
-   off) at the start and at the start formation moved to every waypoint, and halves
-   ``sim.max_step`` until :math:`|R(1.25\,h\lambda)| \le 1` for RK4's stability polynomial
-   :math:`R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24` and every mode with :math:`|h\lambda| > 0.1`
-   (1.25: room for the state dependence).  A changed step is said.
+   ``max_step = 0.01`` diverges).  :func:`stable_step` takes the engine's bound on the
+   closed loop's fastest linear rate (:func:`hyswarm.stiffness.rate_bound`, at the start and
+   at the start formation moved onto every waypoint) and halves ``sim.max_step`` until
+   ``1.25 h`` is within RK4's stable half-disk (1.25: room for the state dependence).  A
+   changed step is said.
 4. **Validation and the avoidance search.**  The candidate is validated
    (:func:`hyswarm.validate.run`; ``--quick`` shortens it).  If it passes, ``--out`` is
    written (only then) and the TOML diff printed.  If collision, clearance, chattering, the
@@ -83,7 +82,7 @@ from numpy.typing import NDArray
 from . import _toml
 from .config import Config, config_from_dict, load_config
 from .errors import ConfigError
-from .solver import RK4_REAL_STABILITY as RK4_REAL_INTERVAL
+from .solver import RK4_DISK_STABILITY
 from .verdict import EXIT_CODES, Check, Result
 
 __all__ = [
@@ -128,7 +127,7 @@ NU_MIN = 0.1
 """Smallest ν the synthesis picks: (19) guarantees the estimator decay ν ε |e|², which
 vanishes with ν (and so does the re-checked margin)."""
 RK4_SAFETY = 1.25
-"""The step must keep ``RK4_SAFETY * h * lambda`` inside RK4's stability region."""
+"""The step must keep ``RK4_SAFETY * h * rho`` inside RK4's stability half-disk."""
 MIN_STEP = 1e-4
 """Below this step tune gives up on the step (the loop is too stiff to simulate)."""
 
@@ -367,10 +366,6 @@ def synthesize(
 # ----------------------------------------------------------------------------- stage 3
 
 
-def _rk4_amplification(z: Any) -> Any:
-    return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
-
-
 def _fd_jacobian(model: Any, t: float, y0: Array, hyb: Any) -> Array:
     """Central-difference Jacobian (O(h^2)) of ``model.rhs`` at ``(t, y0)``, hybrid held."""
     shape = y0.shape
@@ -387,43 +382,28 @@ def _fd_jacobian(model: Any, t: float, y0: Array, hyb: Any) -> Array:
     return jac
 
 
-def closed_loop_eigenvalues(config: Config) -> Array:
-    """Eigenvalues of the closed loop's Jacobian (avoidance off) at the start and at the start
-    formation moved to every waypoint's centre (finite differences of the simulator's rhs)."""
-    from .model import ClosedLoop, EstimatorKind, Graph, Hybrid
+def stable_step(config: Config) -> tuple[float, float, str]:
+    """``(h, rho, why)``: the largest ``sim.max_step / 2^k`` with ``RK4_SAFETY * h`` inside
+    the step :func:`hyswarm.stiffness.stable_step` allows on the engine's bound ``rho``
+    (:meth:`hyswarm.model.ClosedLoop.fastest_linear_rate`, module docstring)."""
+    from . import stiffness
+    from .model import ClosedLoop
 
     model = ClosedLoop.from_configs([config])
-    N = model.N
-    p0 = np.asarray(config.swarm.p0, dtype=float)
-    centre = p0.mean(axis=0)
-    states = [(0.0, p0)] + [(w.t, p0 - centre + np.asarray(w.mu)) for w in config.reference.waypoints]
-    eigs = []
-    for t, p in states:
-        graph = Graph.build(model.graph_edges(p), N, ramp=model.kind is EstimatorKind.RAMP)
-        hyb = Hybrid(np.zeros(N, np.int8), np.full(N, -1, np.int64), graph)  # every agent in N
-        y0 = model.initial_state(p, np.zeros_like(p))
-        eigs.append(np.linalg.eigvals(_fd_jacobian(model, t, y0, hyb)))
-    return np.concatenate(eigs)
-
-
-def stable_step(config: Config) -> tuple[float, float, str]:
-    """``(h, rho, why)``: the largest ``sim.max_step / 2^k`` stable for RK4 (module docstring)."""
-    lam = closed_loop_eigenvalues(config)
-    rho = float(np.max(np.abs(lam)))
+    y0 = model.initial_state(np.asarray(config.swarm.p0, dtype=float),
+                             np.asarray(config.swarm.v0, dtype=float))  # fmt: skip
+    rho = float(model.fastest_linear_rate(y0, model.initial_hybrid(y0))[0])
+    hs = float(stiffness.stable_step(rho)) / RK4_SAFETY
     h = float(config.sim.max_step)
     h0 = h
-    while h >= MIN_STEP:
-        z = RK4_SAFETY * h * lam
-        big = np.abs(h * lam) > 0.1
-        if not np.any(big) or float(np.max(_rk4_amplification(z[big]))) <= 1.0:
-            break
+    while h > hs and h >= MIN_STEP:
         h *= 0.5
     if h == h0:
-        why = f"max_step = {h0:g} s is RK4-stable: fastest mode |lambda| = {rho:.4g} /s"
+        why = f"max_step = {h0:g} s is RK4-stable: fastest mode |lambda| <= {rho:.4g} /s"
     else:
-        why = (f"max_step {h0:g} -> {h:g} s: the fastest closed-loop mode has |lambda| = "
-               f"{rho:.4g} /s (RK4 is stable on the real axis only for h |lambda| <= "
-               f"{RK4_REAL_INTERVAL:.4g}; {RK4_SAFETY}x room kept)")  # fmt: skip
+        why = (f"max_step {h0:g} -> {h:g} s: the fastest closed-loop mode has |lambda| <= "
+               f"{rho:.4g} /s (RK4 is stable on the left half-disk h |lambda| <= "
+               f"{RK4_DISK_STABILITY:.4g}; {RK4_SAFETY}x room kept)")  # fmt: skip
     return h, rho, why
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import importlib
 import math
 from typing import Any
 
@@ -23,10 +24,10 @@ from hyswarm.report.advice import (
 from hyswarm.report.gainset import (
     RK4_REAL_STABILITY,
     compact,
-    damping_spectral_radius,
     gain_set,
     rk4_stable_step,
 )
+from hyswarm.solver import RK4_DISK_STABILITY
 
 from .test_report import RAW
 
@@ -91,19 +92,21 @@ def test_rk4_real_stability_boundary() -> None:
     assert amp(RK4_REAL_STABILITY * (1 - 1e-6)) < 1.0 < amp(RK4_REAL_STABILITY * (1 + 1e-6))
 
 
-def test_damping_spectral_radius_matches_law_16() -> None:
-    from hyswarm import moments
+def test_rk4_stable_step_is_the_engines_bound() -> None:
+    """The advice's step comes from hyswarm.stiffness with the gain set's Γ, estimator, n."""
+    from hyswarm import stiffness
 
     p = np.array([[3.0, -1.0], [0.5, 2.0]])
     delta = [1.0, 2.0, 3.0, 4.0, 5.0]
-    J = moments.dphi(p)
-    M = 2.0 * np.eye(2) + np.einsum("nki,k,nkj->nij", J, np.asarray(delta), J)
-    expect = max(np.abs(np.linalg.eigvals(m)).max() for m in M)
-    assert damping_spectral_radius(2.0, delta, p) == pytest.approx(expect, rel=1e-12)
-    assert rk4_stable_step(2.0, delta, p) == pytest.approx(RK4_REAL_STABILITY / expect)
-    # Delta on the first moments only: Dphi's first rows are the identity, |p| does not matter
+    g = _gains(n=20)
+    rate = stiffness.rate_bound(p, 2.0 * np.eye(2), np.diag(g["Gamma"]), np.diag(delta),
+                                lam_max=20.0)[0]  # fmt: skip
+    assert rk4_stable_step(2.0, delta, p, g) == pytest.approx(stiffness.stable_step(rate))
+    # Delta on the first moments only: Dphi's first rows are the identity, |p| does not
+    # matter for the damping, which is then at least B + Delta = 1354 /s
     far = np.array([[1e3, 1e3]])
-    assert damping_spectral_radius(4.0, [1350, 1350, 0, 0, 0], far) == pytest.approx(1354.0)
+    h = rk4_stable_step(4.0, [1350, 1350, 0, 0, 0], far, _gains(Gamma=1e-9))
+    assert h <= RK4_DISK_STABILITY / 1354.0
 
 
 def test_compact_and_gain_set_groups() -> None:
@@ -148,7 +151,7 @@ def test_psi_decrease_gives_the_threshold_matrix_and_the_step() -> None:
     assert np.all(delta >= DELTA_SAFETY * np.array(THR) * (1 - 1e-12))
     assert np.all(delta <= DELTA_SAFETY * np.array(THR) * 1.01)  # rounded up to 3 digits only
     assert "gains.Delta = [19.9, 19.9, 0.0523, 0.0523, 0.0523]" in a.change
-    h = rk4_stable_step(4.0, a.settings["gains.Delta"], _gains()["formation_points"])
+    h = rk4_stable_step(4.0, a.settings["gains.Delta"], _gains()["formation_points"], _gains())
     assert 0.05 > STEP_SAFETY * h  # the configured 0.05 s is too large for this Δ ...
     assert a.settings["sim.max_step"] <= STEP_SAFETY * h  # ... and the advice is within the bound
     assert "1.92e+03" in a.problem
@@ -237,7 +240,8 @@ def test_nonfinite_run_gets_the_largest_stable_step() -> None:
     c = _chk("sim.finite", status="inconclusive", margin=None,
              detail="run stopped (nonfinite): non-finite state in the step from t = 0.076")  # fmt: skip
     a = advise(c, AdviceContext(gains=g))
-    h = RK4_REAL_STABILITY / 1354.0  # B + Delta on the first moments: 4 + 1350
+    h = rk4_stable_step(4.0, [1350.0, 1350.0, 0.0, 0.0, 0.0], g["formation_points"], g)
+    assert h <= RK4_DISK_STABILITY / 1354.0  # B + Delta on the first moments: 4 + 1350
     assert a.settings["sim.max_step"] <= STEP_SAFETY * h and a.settings["sim.max_step"] > 0.4 * h
     assert "t = 0.076" in a.problem
     # the simulator's own prediction (sim.step) is used when it is the smaller bound
@@ -252,8 +256,11 @@ def test_nonfinite_run_gets_the_largest_stable_step() -> None:
     assert "avoidance.hysteresis_r" in ev.settings
 
 
-def test_nonfinite_advice_makes_the_run_finite() -> None:
+def test_nonfinite_advice_makes_the_run_finite(monkeypatch) -> None:
     """End to end: the suggested max_step integrates a run that diverged at 0.01 s."""
+    # the engine's stiffness prediction would pick a stable step: take the configured one
+    monkeypatch.setattr(importlib.import_module("hyswarm.simulate"), "stable_step",
+                        lambda r: np.full(np.shape(r), np.inf))
     from hyswarm.simulate import simulate
     from hyswarm.trace import trace_checks
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import json
 
 import numpy as np
@@ -280,7 +281,10 @@ def test_collision_is_detected():
     assert checks["sim.collision"].margin < 0
 
 
-def test_nonfinite_state_stops_the_run_without_raising():
+def test_nonfinite_state_stops_the_run_without_raising(monkeypatch):
+    # the engine's stiffness prediction would pick a stable step: take the configured one
+    monkeypatch.setattr(importlib.import_module("hyswarm.simulate"), "stable_step",
+                        lambda r: np.full(np.shape(r), np.inf))
     rng = np.random.default_rng(9)
     raw = _raw(3, rng.uniform(-1, 1, (3, 2)).tolist(), np.zeros((3, 2)).tolist(), h=0.1,
                t_end=5.0, Gamma=(1e6,) * 5)  # fmt: skip
@@ -383,7 +387,10 @@ def test_cli_writes_trace_and_summary(tmp_path, capsys):
     assert "verdict" in capsys.readouterr().out
 
 
-def test_cli_nonfinite_run_exits_inconclusive(tmp_path):
+def test_cli_nonfinite_run_exits_inconclusive(tmp_path, monkeypatch):
+    # the engine's stiffness prediction would pick a stable step: take the configured one
+    monkeypatch.setattr(importlib.import_module("hyswarm.simulate"), "stable_step",
+                        lambda r: np.full(np.shape(r), np.inf))
     raw = _raw(3, [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], np.zeros((3, 2)).tolist(), h=0.1,
                t_end=3.0, Gamma=(1e6,) * 5)  # fmt: skip
     args = argparse.Namespace(config=str(_write_toml(tmp_path / "bad.toml", raw)), out=None,
@@ -553,11 +560,17 @@ def _complete_cfg(n, h, t_end=0.2):
 
 
 def test_stiff_complete_graph_gets_a_stable_step_or_a_named_refusal():
-    """Complete graph of 60: lambda_max = 60 <= 2 d_max = 118, RK4 stable below 2.785/118 s."""
-    from hyswarm.solver import RK4_REAL_STABILITY
+    """Complete graph of 60: lambda_max = 60 (the consensus rate) and the Gamma coupling
+    bound the fastest rate; RK4 stable below 2.6156 / rate (hyswarm.stiffness)."""
+    from hyswarm.model import ClosedLoop
+    from hyswarm.solver import RK4_DISK_STABILITY
 
     cfg = _complete_cfg(60, h=0.05)
-    stable = RK4_REAL_STABILITY / (2 * 59)
+    model = ClosedLoop.from_configs([cfg])
+    y0 = model.initial_state(np.asarray(cfg.swarm.p0), np.asarray(cfg.swarm.v0))
+    rate = float(model.fastest_linear_rate(y0, model.initial_hybrid(y0))[0])
+    assert rate >= 60.0
+    stable = RK4_DISK_STABILITY / rate
     tr = simulate(cfg, check_halving=False)
     assert tr.run.status.value == "completed" and np.all(np.isfinite(tr.x))
     assert tr.run.stable_step == pytest.approx(stable, rel=1e-12)

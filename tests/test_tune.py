@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import importlib
 import json
 import tomllib
 from pathlib import Path
@@ -17,7 +18,8 @@ from hyswarm.certificates.gain_condition import gain_condition, psi_block, psi_b
 from hyswarm.cli import main
 from hyswarm.config import config_from_dict
 from hyswarm.simulate import simulate
-from hyswarm.tune import RK4_REAL_INTERVAL, TUNABLE, stable_step, synthesize
+from hyswarm.solver import RK4_DISK_STABILITY
+from hyswarm.tune import TUNABLE, stable_step, synthesize
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "sims" / "paper_fig4_7.toml"
@@ -76,15 +78,18 @@ def test_synthesis_with_everything_fixed_keeps_the_gains() -> None:
     assert s.status == "inconclusive"  # Delta = 0 with Gamma != (1+nu) I cannot pass
 
 
-def test_stiff_delta_gets_a_stable_step() -> None:
+def test_stiff_delta_gets_a_stable_step(monkeypatch) -> None:
     """Issue 14: Delta = diag(1350, 1350, 0, 0, 0) with max_step = 0.01 diverges."""
+    # the engine's stiffness prediction would pick a stable step: take the configured one
+    monkeypatch.setattr(importlib.import_module("hyswarm.simulate"), "stable_step",
+                        lambda r: np.full(np.shape(r), np.inf))
     doc = copy.deepcopy(dict(load_config(PAPER).raw))
     doc["gains"].update(Delta=[1350.0, 1350.0, 0.0, 0.0, 0.0], Gamma=[40.0, 40.0, 2.0, 2.0, 2.0])
     cfg = config_from_dict(doc)
     h, rho, why = stable_step(cfg)
     assert rho >= 1350.0 and h < 0.01 and "max_step 0.01 ->" in why
-    assert h * rho <= RK4_REAL_INTERVAL  # inside RK4's real stability interval
-    assert h > RK4_REAL_INTERVAL / rho / 4  # halving stops at the first stable step
+    assert h * rho <= RK4_DISK_STABILITY  # inside RK4's stable half-disk
+    assert h > RK4_DISK_STABILITY / rho / 4  # halving stops at the first stable step
     fast = simulate(cfg, t_end=0.3, max_step=h, check_halving=False)
     slow = simulate(cfg, t_end=0.3, check_halving=False)
     assert fast.meta["status"] == "completed" and np.all(np.isfinite(fast.psi))

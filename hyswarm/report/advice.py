@@ -214,7 +214,7 @@ def _positions(ctx: AdviceContext) -> np.ndarray:
 def _step_for(delta: Any, ctx: AdviceContext) -> tuple[float, float]:
     """(largest stable RK4 step with ``delta``, suggested max_step): the damping term's bound
     and, when the result has one, the simulator's own prediction (``sim.step``)."""
-    h = rk4_stable_step(_largest_B(ctx.gains), delta, _positions(ctx))
+    h = rk4_stable_step(_largest_B(ctx.gains), delta, _positions(ctx), ctx.gains)
     sim = _data(ctx.checks.get("sim.step") or {})
     hs = sim.get("stable_step")
     if isinstance(hs, int | float) and not isinstance(hs, bool) and 0 < hs < h:

@@ -8,11 +8,10 @@ indices.  A value is written compactly: a scalar when it is a multiple of the
 identity, the diagonal when it is diagonal, the full matrix otherwise (the forms the
 config accepts, so a row can be pasted back into the TOML).
 
-:func:`rk4_stable_step` bounds the step of the integrator on the velocity damping of
-law (16), :math:`\dot v_i = -(B_i + D\phi(p_i)^T\Delta_i D\phi(p_i))v_i + \dots`: classical
-RK4 is stable on :math:`\dot v = -\lambda v` for :math:`h\lambda \le 2.785` (the real
-axis of its stability region), so a step above :math:`2.785/\rho` over the positions
-visited diverges however the rest of the loop behaves.
+:func:`rk4_stable_step` bounds the step of the integrator with the engine's bound on the
+closed loop's fastest linear rate (:func:`hyswarm.stiffness.rate_bound`: the damping
+:math:`B_i + D\phi(p_i)^T\Delta_i D\phi(p_i)` of law (16), the Γ coupling through Dφ, the
+estimator) over the positions visited.
 """
 
 from __future__ import annotations
@@ -24,13 +23,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .. import solver
 from ..solver import RK4_REAL_STABILITY
 
 __all__ = [
     "RK4_REAL_STABILITY",
     "compact",
-    "damping_spectral_radius",
     "format_value",
     "formation_points",
     "gain_set",
@@ -153,30 +150,22 @@ def _as_square(v: Any, k: int) -> NDArray[np.float64]:
     return a
 
 
-def damping_spectral_radius(B: Any, Delta: Any, positions: ArrayLike) -> float:
-    r"""Largest :math:`|\lambda|` of :math:`B + D\phi(p)^T\Delta D\phi(p)` over ``positions``.
+def rk4_stable_step(B: Any, Delta: Any, positions: ArrayLike, gains: Mapping[str, Any]) -> float:
+    r"""Largest RK4 step stable at ``positions`` (at rest on target), from the one bound on
+    the closed loop's fastest rate, :func:`hyswarm.stiffness.rate_bound` (module docstring).
 
-    ``B`` and ``Delta`` are compact values (scalar, diagonal or matrix: one gain for every
-    agent, the largest of a group is the caller's choice); ``positions`` ``(..., 2)``.
+    ``B`` and ``Delta`` are compact values (the caller picks the group); Γ, the estimator
+    and ``n`` (:math:`\lambda_{max}(L) \le n`, unit weights) come from the gain set
+    ``gains`` (:func:`gain_set`).  Avoidance off, as at the formation.
     """
-    from .. import moments
+    from .. import stiffness
 
     p = np.asarray(positions, dtype=float).reshape(-1, 2)
     p = p[np.all(np.isfinite(p), axis=1)]
-    b = _as_square(B, 2)
-    d = _as_square(Delta, 5)
-    if p.size == 0:
-        return float(np.max(np.abs(np.linalg.eigvals(b))))
-    J = moments.dphi(p)  # (m, 5, 2)
-    M = b[None] + np.einsum("mki,kl,mlj->mij", J, d, J)
-    return float(np.max(np.abs(np.linalg.eigvals(M))))
-
-
-def rk4_stable_step(B: Any, Delta: Any, positions: ArrayLike) -> float:
-    """Largest RK4 step stable on the damping of law (16) at ``positions`` (module docstring).
-
-    The simulator's own prediction (:meth:`hyswarm.model.ClosedLoop.fastest_linear_rate`,
-    the ``sim.step`` check) bounds the consensus and ``|B_i|`` rates but not the
-    position-dependent Δ term; this adds it, with the same :func:`hyswarm.solver.rk4_stable_step`.
-    """
-    return float(solver.rk4_stable_step(damping_spectral_radius(B, Delta, positions)))
+    est = gains.get("estimator") or {}
+    rate = stiffness.rate_bound(
+        p, _as_square(B, 2), _as_square(gains.get("Gamma", 0.0), 5), _as_square(Delta, 5),
+        kind=str(est.get("kind", "pi")), gamma=float(est.get("gamma", 0.0)),
+        alpha=float(est.get("alpha", 0.0)), lam_max=float(gains.get("n", 0)),
+    )  # fmt: skip
+    return float(stiffness.stable_step(rate[0]))
