@@ -382,13 +382,13 @@ def test_perturbed_rule_uses_the_nominal_checks_data() -> None:
 @pytest.mark.parametrize("gamma", [[40.0, 40.0, 0.05, 0.05, 0.05], [1.0, 1.0, 1.0, 1.0, 1.0], 5.0])
 def test_advised_delta_passes_the_gain_condition(gamma: Any) -> None:
     """The Δ the box advises makes gains.psi_decrease pass; 0.9 × the threshold does not."""
-    from hyswarm.certificates.gain_condition import delta_threshold as exact
     from hyswarm.certificates.gain_condition import gain_condition
+    from hyswarm.symbolic.conditions import delta_threshold as exact
 
     lam2, nu = 20.0, 1.0
     g = np.asarray(gamma, dtype=float) * (np.eye(5) if np.ndim(gamma) == 0 else 1)
     g = np.diag(g) if g.ndim == 1 else g
-    thr = exact(g, lam2, nu)
+    thr = exact(g, nu, lam2)
     c = _chk("gains.psi_decrease", delta_threshold=thr.tolist())
     a = advise(c, AdviceContext(gains=_gains(Gamma=compact(g), nu=nu)))
     delta = np.asarray(a.settings["gains.Delta"], dtype=float)

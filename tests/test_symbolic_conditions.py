@@ -164,12 +164,17 @@ def test_condition_text_states_the_exact_threshold() -> None:
         assert needle in SWITCHED_CONDITION and needle not in CONDITION
 
 
-def test_certificate_threshold_agrees_with_the_derived_one() -> None:
-    # hyswarm.certificates.gain_condition keeps its own copy (argument order lam2, nu)
-    from hyswarm.certificates.gain_condition import delta_threshold as cert_threshold
+def test_the_certificate_reports_the_one_threshold() -> None:
+    """One delta_threshold (this module's); gains.psi_decrease reports exactly its value."""
+    import importlib
+
     from hyswarm.symbolic.conditions import delta_threshold
 
+    gain_condition = importlib.import_module("hyswarm.certificates.gain_condition")
+
+    assert not hasattr(gain_condition, "delta_threshold")  # no second copy
     for seed in range(3):
         G, nu, lam2 = _gamma(seed), 0.3 + seed, 0.7 + seed
-        ref = delta_threshold(G, nu, lam2)
-        np.testing.assert_allclose(cert_threshold(G, lam2, nu), ref, rtol=1e-12, atol=0)
+        c = gain_condition.gain_condition_check(np.zeros((1, 5, 5)), G, lam2, nu=nu)
+        np.testing.assert_array_equal(np.asarray(c.data["delta_threshold"]),
+                                      delta_threshold(G, nu, lam2))  # fmt: skip

@@ -407,23 +407,6 @@ def _matrix_text(m: Any, digits: int = 4) -> str:
     return "[" + "; ".join(" ".join(f"{x:.{digits}g}" for x in row) for row in a) + "]"
 
 
-def delta_threshold(Gamma: ArrayLike, lam2: float, nu: float) -> Array:
-    r"""The exact (ε → 0) threshold :math:`M^TM/(4(1+
-    u)\lambda_2)`, :math:`M = (1+
-    u)I - \Gamma`.
-
-        :math:`Q_i(
-    u, \epsilon) \succeq 0` for some ε ≥ 0 iff :math:`\Delta_i \succeq` this
-        matrix (Schur complement at ε = 0, the weakest form); a strict margin above it leaves
-        room for some ε > 0.  The paper's ε = 2λ2 form :math:`M^TM/(2\epsilon)` is larger by
-        the factor :math:`(1+
-    u)`.
-    """
-    g = sym(Gamma)
-    m = (1.0 + nu) * np.eye(5) - g
-    return np.asarray(m.T @ m / (4.0 * (1.0 + nu) * lam2), dtype=float)
-
-
 def gain_condition_check(
     Delta: ArrayLike,
     Gamma: ArrayLike,
@@ -450,6 +433,7 @@ def gain_condition_check(
     :math:`\gamma = 0`).  ``data`` carries the free-:math:`\nu` search, the exact threshold
     :math:`M^TM/(4(1+\nu)\lambda_2)` and the smallest Δ at ε = 2λ2, as matrices.
     """
+    from ..symbolic.conditions import delta_threshold
     from .rigorous_checks import psi_certificate, psi_exact, weakest
 
     title = "Psi-decrease (19): cross terms of dPsi/dt dominated (LMI in nu, eps)"
@@ -463,7 +447,7 @@ def gain_condition_check(
         )
     res = gain_condition(Delta, Gamma, lam2_lower, nu=nu)
     free = gain_condition(Delta, Gamma, lam2_lower, nu=None)
-    thr = delta_threshold(Gamma, lam2_lower, nu)
+    thr = delta_threshold(sym(Gamma), nu, lam2_lower)  # the one threshold (eps -> 0)
     # closed form at eps = 2 lambda2: M^TM / (2c), c = 2(1+nu)lambda2 - 2 nu lambda2 = 2 lambda2
     dmin = np.asarray(thr * (1.0 + nu), dtype=float)
     dmin_free, nu_best, _ = minimal_delta(Gamma, lam2_lower, nu=None, eps=EPS)
