@@ -1,12 +1,20 @@
-"""Atomic file writes: a reader never sees a half-written output."""
+"""Atomic file writes: a reader never sees a half-written output.
+
+``--json -`` means standard output in every subcommand: :func:`json_to_stdout` (entered by the
+CLI's dispatcher) sends the human-readable text to standard error while the subcommand runs,
+and :func:`write_json` writes ``-`` to the real standard output, so stdout is pure JSON.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
@@ -72,8 +80,34 @@ def _sanitize(obj: Any) -> Any:
     return obj
 
 
+_JSON_STREAMS: list[TextIO] = []
+"""The real standard output while :func:`json_to_stdout` sends ``sys.stdout`` to stderr."""
+
+
+@contextlib.contextmanager
+def json_to_stdout(path: Any) -> Iterator[None]:
+    """When ``path`` is ``-``: ``sys.stdout`` is standard error inside the block and
+    :func:`write_json` to ``-`` writes to the real standard output.  Otherwise nothing."""
+    if path is None or str(path) != "-":
+        yield
+        return
+    _JSON_STREAMS.append(sys.stdout)
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        _JSON_STREAMS.pop()
+
+
 def write_json(path: str | os.PathLike[str], obj: Any) -> None:
-    atomic_write_text(path, to_json(obj) + "\n")
+    """JSON of ``obj`` to ``path`` atomically; ``-`` is standard output (module docstring)."""
+    text = to_json(obj) + "\n"
+    if str(path) == "-":
+        out = _JSON_STREAMS[-1] if _JSON_STREAMS else sys.stdout
+        out.write(text)
+        out.flush()
+        return
+    atomic_write_text(path, text)
 
 
 def check_output_path(

@@ -292,7 +292,10 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         check_outputs(args)
         handler: Any = getattr(importlib.import_module(module), func)
-        return int(handler(args))
+        from ._io import json_to_stdout
+
+        with json_to_stdout(getattr(args, "json", None)):  # --json -: stdout is pure JSON
+            return int(handler(args))
     except ConfigError as exc:
         return _fail(str(exc))
     except HyswarmError as exc:

@@ -374,7 +374,7 @@ def cli_main(args: Any) -> int:
 
     if args.json:
         jp = Path(args.json)
-        if v.trace is not None:
+        if v.trace is not None and str(args.json) != "-":  # no file beside standard output
             tp = _trace_path(jp)
             thin_trace(v.trace).save(tp)
             res.meta["trace"] = tp.name
