@@ -107,7 +107,16 @@ from .model import ClosedLoop, FixedGraph, Hybrid
 from .safety import assess_trace
 from .solver import hermite, illinois, rk4_step
 from .stiffness import stable_step
-from .trace import PsiAnalysis, RunInfo, RunStatus, Trace, psi_rise, psi_tolerance, trace_checks
+from .trace import (
+    PsiAnalysis,
+    RunInfo,
+    RunStatus,
+    Trace,
+    psi_rise,
+    psi_roundoff_scale,
+    psi_tolerance,
+    trace_checks,
+)
 from .verdict import Result
 
 __all__ = [
@@ -641,7 +650,8 @@ def _analysis(trace: Trace, config: Any, intervals: list[tuple[float, float]]) -
         increase_max=max(raw, 0.0),
         interval=pair if pair is not None and raw > 0 else None,
         where=where,
-        tolerance=psi_tolerance(trace.t, trace.psi, where),
+        tolerance=psi_tolerance(trace.t, psi_roundoff_scale(trace, config.gains.Gamma,
+                                                            config.gains.nu), where),
         chattering=tuple(chattering(trace.events, window=config.sim.chatter_window,
                                     count=config.sim.chatter_count)),
         collisions=int(np.sum(trace.min_distance <= safety)),

@@ -32,7 +32,8 @@ from . import _io, _repr, safety, target
 from .hybrid import Event, chattering, events_from_array, events_to_array, mode_events
 from .verdict import Check
 
-__all__ = ["PSI_RTOL", "XI_TOL", "PsiAnalysis", "RunInfo", "RunStatus", "Trace", "psi_rise", "trace_checks"]
+__all__ = ["PSI_RTOL", "XI_TOL", "PsiAnalysis", "RunInfo", "RunStatus", "Trace", "psi_rise",
+           "psi_roundoff_scale", "trace_checks"]
 
 Array = NDArray[np.float64]
 
@@ -41,7 +42,10 @@ XI_TOL = 0.05
 is judged in shape space by ``sim.target-reached``, :mod:`hyswarm.target`)."""
 
 PSI_RTOL = 1e-9
-"""A rise of Ψ below ``PSI_RTOL * max(Ψ on the interval, 1)`` is round-off, not a rise."""
+"""A rise of Ψ below ``PSI_RTOL`` times the scale of :func:`psi_roundoff_scale` (the
+magnitude of Ψ's terms before cancellation, largest on the interval) is round-off, not a
+rise.  The scale is Ψ's own (it is at least Ψ): no absolute floor, so a run scaled to
+Ψ ~ 1e-6 is judged as the same run at Ψ ~ 1."""
 
 _ARRAYS = (
     "t", "p", "v", "x", "f", "f_star", "mode", "target", "xi", "V", "U", "psi",
@@ -363,13 +367,37 @@ def psi_rise(
     return (best if math.isfinite(best) else 0.0), pair, where
 
 
-def psi_tolerance(t: Array, psi: Array, interval: tuple[float, float] | None) -> float:
-    """Round-off floor for a Ψ rise on an interval (see :data:`PSI_RTOL`)."""
-    if interval is None:
-        return PSI_RTOL
-    m = (t >= interval[0]) & (t <= interval[1])
-    scale = float(np.max(np.abs(psi[m]))) if m.any() else 1.0
-    return PSI_RTOL * max(scale, 1.0)
+def psi_roundoff_scale(trace: Trace, Gamma: Any, nu: float) -> Array:
+    r"""The magnitude of Ψ's terms before cancellation at every sample (Ψ's units), ``(T,)``:
+
+    .. math::
+        \sum_i |v_i|^2 + n\,(|f| + |f^*|)^T|\Gamma|\,|f - f^*|
+        + (1+\nu)\sum_i (|x_i| + |f|)^T|x_i - f| \;\ge\; \Psi .
+
+    Floating-point evaluation of Ψ (18) errs by a few units in the last place of this, not
+    of Ψ: ``f - f*`` and ``x_i - f`` cancel.  :data:`PSI_RTOL` is relative to it.
+    """
+    v = np.asarray(trace.v, dtype=float)
+    x = np.asarray(trace.x, dtype=float)
+    f = np.asarray(trace.f, dtype=float)
+    fs = np.asarray(trace.f_star, dtype=float)
+    n = v.shape[-2]
+    G = np.abs(np.asarray(Gamma, dtype=float))
+    with np.errstate(all="ignore"):
+        kin = np.sum(v * v, axis=(-2, -1))
+        pot = n * np.einsum("tk,kl,tl->t", np.abs(f) + np.abs(fs), G, np.abs(f - fs))
+        est = (1.0 + nu) * np.sum((np.abs(x) + np.abs(f)[:, None, :]) * np.abs(x - f[:, None, :]),
+                                  axis=(-2, -1))  # fmt: skip
+        return np.asarray(kin + pot + est)
+
+
+def psi_tolerance(t: Array, scale: Array, interval: tuple[float, float] | None) -> float:
+    """Round-off floor for a Ψ rise on an interval: :data:`PSI_RTOL` times the largest finite
+    :func:`psi_roundoff_scale` there (over the whole run without an interval)."""
+    m = np.ones(t.shape, bool) if interval is None else (t >= interval[0]) & (t <= interval[1])
+    s = np.asarray(scale, dtype=float)[m]
+    s = s[np.isfinite(s)]
+    return PSI_RTOL * float(np.max(s)) if s.size else 0.0
 
 
 def _safety_data(trace: Trace, config: Any) -> Mapping[str, Any]:
