@@ -19,6 +19,7 @@ from ..config import Config
 from ..verdict import Check
 
 __all__ = [
+    "LAMBDA2_RTOL",
     "LAMBDA2_TOL",
     "graph_check",
     "initial_laplacian",
@@ -29,7 +30,22 @@ __all__ = [
 ]
 
 LAMBDA2_TOL = 1e-9
-"""A graph whose lambda2 is below this is treated as disconnected."""
+"""Laplacian eigenvalues below this are the consensus mode (``validate.tracking``'s filter)."""
+
+LAMBDA2_RTOL = 1e-12
+"""A connected graph (decided on its edge set) whose lambda2 is below this fraction of its
+weight scale (the largest edge weight) is *inconclusive*: its slowest consensus mode is 10^12
+times slower than an edge, e.g. a bridge of weight 1e-12.  Relative, so a path of 10^5 unit
+edges (lambda2 = 2(1 - cos(pi/n)) = 9.9e-10) is connected, not 'that slow'."""
+
+
+def _weight_scale(L: Any) -> float:
+    """The largest edge weight of the Laplacian ``L`` (0 without edges)."""
+    import scipy.sparse as sp
+
+    a = sp.coo_array(L)
+    w = -a.data[(a.row != a.col) & (a.data < 0)]
+    return float(w.max()) if w.size else 0.0
 
 
 # ----------------------------------------------------------------------------- structural
@@ -202,9 +218,11 @@ def graph_check(config: Config, L: Any) -> Check:
     connected = bool(graphs.is_connected(L))
     net = config.network
     what = net.topology + (f" (radius {net.radius:g})" if net.radius is not None else "")
-    # connectivity is decided on the edge set; a lambda2 of a connected graph below the
-    # tolerance (a near-cut, e.g. a bridge of weight 1e-12) is not "disconnected": inconclusive
-    ok = (lam2 > LAMBDA2_TOL or None) if connected else False
+    # connectivity is decided on the edge set; a lambda2 of a connected graph below
+    # LAMBDA2_RTOL of the weight scale (a near-cut, e.g. a bridge of weight 1e-12) is not
+    # "disconnected": inconclusive
+    floor = LAMBDA2_RTOL * _weight_scale(L)
+    ok = (lam2 > floor or None) if connected else False
     return make(
         "graph.initial",
         "communication graph connected at t = 0 (lambda2 > 0)",
@@ -213,7 +231,8 @@ def graph_check(config: Config, L: Any) -> Check:
         f"{what}: lambda2 = {lam2:.4g}"
         + ("" if connected else ", graph DISCONNECTED: estimates cannot reach consensus")
         + (
-            f", connected (edge set) but lambda2 below {LAMBDA2_TOL:g}: consensus is that slow"
+            f", connected (edge set) but lambda2 below {LAMBDA2_RTOL:g} x the largest edge "
+            f"weight ({floor:.3g}): consensus is that slow"
             if ok is None
             else ""
         ),
