@@ -64,8 +64,10 @@ INITIAL_KINDS = ("random", "explicit")
 OBSTACLE_KINDS = ("circle", "polygon")
 MAX_STEPS = _schema.MAX_STEPS
 """Largest ``sim.t_end / sim.max_step`` (a documented budget: see :data:`hyswarm._schema.MAX_STEPS`)."""
-REALISABILITY_TOL = 1e-9
-"""A waypoint given as raw moments is realisable if its covariance's smallest eigenvalue is >= -tol."""
+REALISABILITY_RTOL = 1e-9
+"""A waypoint given as raw moments is refused (exit 2) when its covariance's smallest eigenvalue
+is below ``-REALISABILITY_RTOL`` times the magnitude of its second moments (the scale of the
+cancellation in ``M2x - mu_x^2``); nearer the boundary ``reference.realisable`` decides exactly."""
 
 Array = NDArray[np.float64]
 
@@ -572,7 +574,7 @@ def _reference(data: Any) -> Reference:
             w.reject_unknown(variant="moments")
             f = _shaped(w.get("f"), w.sub("f"), (5,), "a moment vector [mu_x, mu_y, M2x, Mxy, M2y]")
             margin = float(moments.realisability_margin(f))
-            if margin < -REALISABILITY_TOL:
+            if margin < -REALISABILITY_RTOL * float(np.max(np.abs(f[2:5]))):
                 raise ConfigError(
                     w.sub("f"),
                     f"unrealisable target {f.tolist()}: the covariance it implies has eigenvalue "

@@ -171,15 +171,18 @@ def psi_certificate(ex: PsiExact) -> dict[str, Any]:
     }
 
 
-def covariance_exact(f: Any) -> tuple[str, dict[str, Any] | None]:
+def covariance_exact(f: Any, *, decimal: bool = False) -> tuple[str, dict[str, Any] | None]:
     """Exact sign of a waypoint's covariance: ``("pd" | "psd" | "not_psd", certificate)``.
 
     ``f`` at its exact binary value: the moments are computed from shape variables in
     floating point, and these are the numbers the reference hands the controller.
+    ``decimal=True``: ``f`` as the decimals the config wrote (a waypoint given as ``f``).
     """
     from ..rigorous.certificate import _covariance, factor_payload
+    from ..rigorous.exact import decimal_fraction
 
-    fq = [fraction(x) for x in np.asarray(f, dtype=float).ravel()]
+    conv = decimal_fraction if decimal else fraction
+    fq = [conv(x) for x in np.asarray(f, dtype=float).ravel()]
     res = ldl_psd(_covariance(fq))
     if not res.psd:
         return "not_psd", None

@@ -185,22 +185,51 @@ def structural_checks(config: Config) -> list[Check]:
 
 
 def realisability_check(config: Config, *, samples: int = 401) -> Check:
-    """Smallest covariance eigenvalue of :math:`f^*` at the waypoints and along the reference."""
+    """Every waypoint realisable, decided exactly; the smallest covariance eigenvalue reported.
+
+    A waypoint given as raw moments ``f``: exact LDL^T of its covariance from the decimals
+    written (:func:`~hyswarm.certificates.rigorous_checks.covariance_exact`).  A waypoint given
+    by shape: (9) is :math:`R(\theta)\\,\\mathrm{diag}(a_1, a_2)R(\theta)^T`, PSD iff
+    :math:`a_1, a_2 \\ge 0` (exact comparisons).  Between waypoints the reference interpolates
+    the shape variables, so :math:`a_1(t), a_2(t)` are convex combinations of non-negative
+    values: realisable at every ``t``.  The floating-point margin (sampled along the reference)
+    is reported, never compared with a tolerance.
+    """
+    from collections.abc import Mapping
+
+    from ..certificates.rigorous_checks import covariance_exact
+
     wps = config.reference.waypoints
+    raw = getattr(config, "raw", None) or {}
+    ref = raw.get("reference") if isinstance(raw, Mapping) else None
+    raw_wps = ref.get("waypoints", []) if isinstance(ref, Mapping) else []
+    kinds = []
+    for k, w in enumerate(wps):
+        if k < len(raw_wps) and isinstance(raw_wps[k], Mapping) and "f" in raw_wps[k]:
+            kinds.append(covariance_exact(w.f, decimal=True)[0])
+        elif w.a1 >= 0 and w.a2 >= 0:
+            kinds.append("pd" if w.a1 > 0 and w.a2 > 0 else "psd")
+        else:
+            kinds.append("not_psd")
     m_wp = np.array([float(moments.realisability_margin(w.f)) for w in wps])
     t = np.linspace(0.0, max(config.sim.t_end, wps[-1].t), samples)
     m_t = np.asarray(moments.realisability_margin(config.reference.f_star(t)))
-    k = int(np.argmin(m_wp))
+    bad = [k for k, s in enumerate(kinds) if s == "not_psd"]
+    k = bad[0] if bad else int(np.argmin(m_wp))
     margin = float(min(m_wp.min(), m_t.min()))
     return make(
         "reference.realisable",
         "every waypoint realisable: covariance of f* positive semidefinite",
-        margin >= -1e-9,
+        not bad,
         margin,
-        f"min covariance eigenvalue {margin:.4g} (waypoint {k} at t={wps[k].t:g}: {m_wp[k]:.4g})"
-        + ("; degenerate (collinear) target" if abs(margin) <= 1e-9 else ""),
+        (f"waypoint {k} at t={wps[k].t:g} is not realisable: its covariance is not PSD (exact "
+         f"LDL^T; smallest eigenvalue {m_wp[k]:.4g})" if bad else
+         f"min covariance eigenvalue {margin:.4g} (waypoint {k} at t={wps[k].t:g}: {m_wp[k]:.4g})")
+        + ("; degenerate (collinear) target" if "psd" in kinds and not bad else ""),
+        evidence="exact",
         waypoint_margins=m_wp,
-    )
+        waypoint_kinds=kinds,
+    )  # fmt: skip
 
 
 def initial_laplacian(config: Config) -> Any:
