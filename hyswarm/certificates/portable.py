@@ -65,8 +65,10 @@ def write_certificates(checks: Iterable[Check], config: Any, directory: str | Pa
         "gains": _gains(config),
     }
     paths = []
+    radius_n = int(config.n) if config.network.topology == "radius" else None
     for c in checks:
         for k, payload in enumerate(certificate_payloads(c)):
+            payload = _with_fiedler_premise(payload, radius_n)
             safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", c.id).strip("_")
             name = f"{safe}.json" if k == 0 else f"{safe}.{k}.json"
             cert = {"format": FORMAT, "check": c.id, "evidence": c.evidence, "config": cfg,
@@ -75,6 +77,22 @@ def write_certificates(checks: Iterable[Check], config: Any, directory: str | Pa
             dump(cert, p)
             paths.append(p)
     return paths
+
+
+def _with_fiedler_premise(payload: dict[str, Any], radius_n: int | None) -> dict[str, Any]:
+    """A radius network's λ2 premise, written so the verifier re-checks it without the config:
+    ``data.lam2_premise = {"fiedler_n": n}`` when ``lam2_lower`` is at most Fiedler's bound
+    (:func:`hyswarm.rigorous.bounds.path_lambda2_lower`), the bound the claim rests on."""
+    from fractions import Fraction
+
+    from ..rigorous.bounds import path_lambda2_lower
+
+    d = payload.get("data")
+    if radius_n is None or payload.get("kind") not in ("psi_decrease", "estimator_modes"):
+        return payload
+    if not isinstance(d, dict) or Fraction(str(d.get("lam2_lower"))) > path_lambda2_lower(radius_n):
+        return payload
+    return {**payload, "data": {**d, "lam2_premise": {"fiedler_n": radius_n}}}
 
 
 def check_bound(cert: dict[str, Any], config_path: str | Path) -> None:
@@ -114,6 +132,14 @@ def check_bound(cert: dict[str, Any], config_path: str | Path) -> None:
             return None
 
     if kind in ("psi_decrease", "estimator_modes"):
+        prem = d.get("lam2_premise")
+        if prem is not None and (cfg.network.topology != "radius"
+                                 or not isinstance(prem, dict)
+                                 or prem.get("fiedler_n") != int(cfg.swarm.n)):  # fmt: skip
+            raise CertificateError(
+                f"data.lam2_premise: {prem!r} is not Fiedler's bound for the "
+                f"{cfg.network.topology} network of {cfg.swarm.n} agents of {config_path}"
+            )
         _check_lam2_premise(cfg, q(d.get("lam2_lower")), config_path)
     if kind == "psi_decrease":
         g = cfg.gains

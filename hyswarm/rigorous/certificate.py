@@ -15,7 +15,10 @@ trusted):
 ``psi_decrease``
     Δ_i, Γ, ν, a λ2 lower bound and ε: rebuilds :math:`Q_i` (:func:`psi_matrix`), checks the
     stored :math:`L_iD_iL_i^T = Q_i` exactly and :math:`D_i \ge 0`.  The λ2 bound is a
-    separate claim (its own certificate, or the combinatorial bound for radius networks).
+    separate claim (its own certificate), or, with ``data.lam2_premise = {"fiedler_n": n}``
+    (radius networks), re-checked here: ``lam2_lower`` at most Fiedler's bound
+    :math:`2(1-\cos(\pi/n))` of every connected unit-weight graph on ``n`` nodes, computed in
+    exact rationals (:func:`hyswarm.rigorous.bounds.path_lambda2_lower`, standard library).
 ``lambda2``
     an integer Laplacian and a rational τ: the inertia of :math:`L - \tau I` is
     (1, 0, n-1), hence :math:`\lambda_2(L) > \tau`.
@@ -24,8 +27,8 @@ trusted):
 ``covariance``
     a waypoint's moments :math:`f^*`: its covariance is PSD (:math:`\succ 0` if ``strict``).
 ``estimator_modes``
-    estimator kind, α, γ and a λ2 lower bound: every error mode :math:`\lambda \ge \lambda_2`
-    is Hurwitz by its closed form (:math:`-\lambda`, :math:`-(\gamma+\lambda)`, or trace
+    estimator kind, α, γ and a λ2 lower bound (``lam2_premise`` as for ``psi_decrease``):
+    every error mode :math:`\lambda \ge \lambda_2` is Hurwitz by its closed form (:math:`-\lambda`, :math:`-(\gamma+\lambda)`, or trace
     :math:`-2\alpha\kappa` and determinant :math:`\alpha^2\kappa`, :math:`\kappa = \lambda/(1+\lambda)`).
 ``lyapunov``
     :math:`P`, a positive diagonal :math:`D` and matrices :math:`A_k`, with
@@ -46,6 +49,7 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
+from .bounds import path_lambda2_lower
 from .exact import decimal_fraction, fraction, inertia, inertia_integer_scaled, ldl_psd
 
 __all__ = [
@@ -215,6 +219,24 @@ def _match_gains(cert: dict[str, Any], deltas: list[RMat], gamma: RMat, nu: Frac
             raise CertificateError(f"config.gains.Delta[{i}] is not among data.Delta")
 
 
+def _lam2_premise(d: dict[str, Any], lam2: Fraction) -> str:
+    """Re-check ``data.lam2_premise`` (Fiedler's bound on ``n`` nodes) against ``lam2``;
+    returns what it adds to the statement ("" without a premise)."""
+    prem = d.get("lam2_premise")
+    if prem is None:
+        return ""
+    n = prem.get("fiedler_n") if isinstance(prem, dict) else None
+    if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 10**9:
+        raise CertificateError("data.lam2_premise: expected {'fiedler_n': n}, 2 <= n <= 1e9")
+    bound = path_lambda2_lower(n)
+    if lam2 > bound:
+        raise CertificateError(
+            f"data.lam2_lower = {lam2}: above 2(1-cos(pi/n)) >= {bound} (n = {n}), Fiedler's "
+            "lambda2 bound of every connected graph on n nodes that the premise claims"
+        )
+    return f" (lambda2 >= {lam2} for every connected unit-weight graph on {n} nodes: Fiedler, re-checked)"
+
+
 def verify(cert: dict[str, Any]) -> str:
     """Re-check one certificate exactly; returns a one-line statement of what is proved.
 
@@ -237,6 +259,7 @@ def verify(cert: dict[str, Any]) -> str:
         deltas, facs = d.get("Delta"), d.get("factors")
         if not isinstance(deltas, list) or not isinstance(facs, list) or len(deltas) != len(facs):
             raise CertificateError("data: one factorisation per distinct Delta_i expected")
+        premise = _lam2_premise(d, lam2)
         dq = [_qmat(dl, f"data.Delta[{k}]", (5, 5)) for k, dl in enumerate(deltas)]
         _match_gains(cert, dq, gamma, nu)
         for k, (dl, fac) in enumerate(zip(dq, facs, strict=True)):
@@ -244,7 +267,7 @@ def verify(cert: dict[str, Any]) -> str:
             _check_factor(q, fac, f"data.factors[{k}]", strict=False)
         return (
             f"Q_i(nu={nu}, eps={eps}) >= 0 for {len(deltas)} distinct Delta_i given "
-            f"lambda2 >= {lam2}: (19) holds"
+            f"lambda2 >= {lam2}: (19) holds{premise}"
         )
     if kind in ("lambda2", "lambda_max"):
         lap = _qmat(d.get("L"), "data.L")
@@ -305,6 +328,7 @@ def verify(cert: dict[str, Any]) -> str:
         lam2 = _q(d.get("lam2_lower"), "data.lam2_lower")
         if lam2 <= 0:
             raise CertificateError(f"data.lam2_lower = {lam2}: must be > 0")
+        premise = _lam2_premise(d, lam2)
         if est == "pi":
             gam = _q(d.get("gamma"), "data.gamma")
             if gam < 0:
@@ -320,7 +344,7 @@ def verify(cert: dict[str, Any]) -> str:
             what = f"trace -2 alpha kappa <= {-2 * alpha * k2} < 0, det alpha^2 kappa >= {alpha * alpha * k2} > 0"
         else:
             raise CertificateError(f"data.estimator: unknown estimator {est!r}")
-        return f"every error mode (lambda >= {lam2}) of estimator {est} is Hurwitz: {what}"
+        return f"every error mode (lambda >= {lam2}) of estimator {est} is Hurwitz: {what}{premise}"
     raise CertificateError(f"kind: unknown certificate kind {kind!r}")
 
 
