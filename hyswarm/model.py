@@ -385,6 +385,30 @@ class ClosedLoop:
             if key not in self._memo:
                 self._remember(key, np.ascontiguousarray(vals[m]))
 
+    def f_star_steps(self, ts: Array, th: Array, t1: Array) -> Array:
+        """f* at the stage times of ``m`` steps at once, ``(m, 3, K, 5)`` (compiled loop).
+
+        The values are those :meth:`prefetch` gives each step's stage times ``ts[s], th[s],
+        t1[s]`` (``(m, K)`` each): a step whose three times lie in one constant-f* interval
+        takes the interval's value, every other step the reference's (elementwise) value.
+        """
+        times = np.stack([ts, th, t1], axis=1)  # (m, 3, K)
+        m = times.shape[0]
+        out = np.empty((m, 3, self.K, 5))
+        if self._same_reference:
+            lo, hi = times.min(axis=(1, 2)), times.max(axis=(1, 2))
+            todo = np.ones(m, dtype=bool)
+            for (a, b), val in self._constant:
+                inside = todo & (a <= lo) & (hi <= b)
+                out[inside] = val
+                todo &= ~inside
+            if todo.any():
+                out[todo] = np.asarray(self.references[0].f_star(times[todo]))
+            return out
+        for k, r in enumerate(self.references):
+            out[:, :, k] = np.asarray(r.f_star(times[:, :, k]))
+        return out
+
     def f_star(self, t: Any) -> Array:
         """Each agent's reference f*(t) of its run, (N, 5)."""
         fs = self.f_star_runs(t)

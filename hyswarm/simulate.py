@@ -99,6 +99,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _io, _kernels, controller, graphs, moments
+from ._loop import CHUNK_MAX, CHUNK_MIN, STOP_LAMBDA2, STOP_PYTHON, CompiledLoop, Stretch
 from .config import check_step_budget
 from .errors import ConfigError
 from .events import locate_batch, locate_exact, scheduled_step
@@ -193,6 +194,10 @@ class Settings:
         Store :func:`hyswarm.safety.assess_trace` (minimum distances between samples, on
         every step's interpolant) in ``Trace.safety`` so that the summary reports them;
         ``False`` leaves it to :func:`trace_checks`, which computes it when needed.
+    loop : {"auto", "python"}
+        ``"auto"``: the quiet stretches between events run compiled
+        (:mod:`hyswarm._numba_loop`, estimators (17)/(13)); ``"python"``: every step on the
+        reference path.  Both give the same trace (tested).
     """
 
     t_end: float | None = None
@@ -206,6 +211,7 @@ class Settings:
     event_location: str = "auto"
     stiffness: str = "auto"
     assess_safety: bool = True
+    loop: str = "auto"
 
     def checked(self) -> Settings:
         """``self`` after validating every field (ConfigError naming it)."""
@@ -218,6 +224,8 @@ class Settings:
         if self.event_location not in ("auto", "exact", "batch"):
             raise ConfigError("event_location", "expected 'auto', 'exact' or 'batch', got "
                               f"{self.event_location!r}")  # fmt: skip
+        if self.loop not in ("auto", "python"):
+            raise ConfigError("loop", f"expected 'auto' or 'python', got {self.loop!r}")
         if self.stiffness not in ("auto", "refuse"):
             raise ConfigError("stiffness", f"expected 'auto' or 'refuse', got {self.stiffness!r}")
         for name in ("max_events", "max_graph_events"):
@@ -305,9 +313,15 @@ def _link_times(y0: Array, y1: Array, k0: Array, k1: Array, h: Array, pairs: Int
                 radius: float, tol: float) -> Array:  # fmt: skip
     """Offsets in the step where ``|p_i - p_j| = radius`` on the step's Hermite interpolant."""
     i, j = pairs[:, 0], pairs[:, 1]
-    hp = h[i]
     args = (y0[i, 0:2] - y0[j, 0:2], k0[i, 0:2] - k0[j, 0:2], y1[i, 0:2] - y1[j, 0:2],
             k1[i, 0:2] - k1[j, 0:2])  # fmt: skip
+    return _link_times_rel(*args, h[i], radius, tol)
+
+
+def _link_times_rel(d0: Array, w0: Array, d1: Array, w1: Array, hp: Array, radius: float,
+                    tol: float) -> Array:  # fmt: skip
+    """:func:`_link_times` from the pairs' relative positions ``d`` and velocities ``w`` at both ends."""
+    args = (d0, w0, d1, w1)
     g0 = np.hypot(*args[0].T) - radius
     sg = np.where(g0 > 0, 1.0, -1.0)
 
@@ -317,8 +331,33 @@ def _link_times(y0: Array, y1: Array, k0: Array, k1: Array, h: Array, pairs: Int
 
     fa = np.maximum(np.abs(g0), 1e-300)
     fb = np.minimum(g(hp)[0], -1e-300)
-    _, b, _, _ = illinois(g, np.zeros(len(pairs)), hp.copy(), fa, fb, tol)
+    _, b, _, _ = illinois(g, np.zeros(len(hp)), hp.copy(), fa, fb, tol)
     return b
+
+
+def _log_links(st: Stretch, cand: IntArray, run: IntArray, n: int, radius: float, tol: float,
+               budget: int, n_graph: IntArray, logged: IntArray,
+               events: list[list[Event]]) -> int:  # fmt: skip
+    """Count and log the link changes of a compiled stretch as the reference path does per
+    step (located on each step's Hermite interpolant, all at once); returns the extra RHS
+    evaluations the reference path makes for them (one per step with a logged change)."""
+    pairs = cand[st.ch_pair]
+    pr_run = run[pairs[:, 0]]
+    np.add.at(n_graph, pr_run, 1)
+    log = _log_budget(pr_run, logged, budget)
+    if not log.size:
+        return 0
+    cy = st.ch_y[log]  # (m, agent i/j, start/end, p and v)
+    stp = st.ch_step[log]
+    rl = pr_run[log]
+    rel = cy[:, 0] - cy[:, 1]
+    frac = _link_times_rel(rel[:, 0, 0:2], rel[:, 0, 2:4], rel[:, 1, 0:2], rel[:, 1, 2:4],
+                           st.hs[stp, rl], radius, tol)  # fmt: skip
+    te = st.ts[stp, rl] + frac
+    for q, (i, j) in enumerate(pairs[log].tolist()):
+        o = bool(st.ch_on[log[q]])
+        events[i // n].append(Event(float(te[q]), i % n, 0 if o else 1, 1 if o else 0, "graph", j % n))
+    return int(np.unique(stp).size)
 
 
 # --------------------------------------------------------------------------------- the driver
@@ -354,21 +393,31 @@ class _Recorder:
     """Samples of every run: the batch state at a step, and which runs recorded there."""
 
     def __init__(self, K: int) -> None:
-        self.t: list[Array] = []
-        self.y: list[Array] = []
-        self.mode: list[NDArray[np.int8]] = []
-        self.target: list[IntArray] = []
-        self.mask: list[NDArray[np.bool_]] = []
-        self.l2: list[Array] = []
+        self.blocks: list[tuple[Array, Array, NDArray[np.int8], IntArray, NDArray[np.bool_], Array]] = []
         self.K = K
 
     def record(self, t: Array, y: Array, hyb: Hybrid, mask: NDArray[np.bool_], l2: Array) -> None:
-        self.t.append(t.copy())
-        self.y.append(y.copy())
-        self.mode.append(hyb.mode.copy())
-        self.target.append(hyb.target.copy())
-        self.mask.append(mask.copy())
-        self.l2.append(l2.copy())
+        self.blocks.append((t[None].copy(), y[None].copy(), hyb.mode[None].copy(),
+                            hyb.target[None].copy(), mask[None].copy(), l2[None].copy()))  # fmt: skip
+
+    def block(self, t: Array, y: Array, mode: NDArray[np.int8], target: IntArray,
+              mask: NDArray[np.bool_], l2: Array) -> None:  # fmt: skip
+        """Rows written by the compiled loop (arrays with a leading sample axis, kept as given)."""
+        if t.shape[0]:
+            self.blocks.append((t, y, mode, target, mask, l2))
+
+    def arrays(self) -> tuple[Array, Array, NDArray[np.int8], IntArray, NDArray[np.bool_], Array]:
+        """``t (S, K), y (S, N, w), mode (S, N), target (S, N), mask (S, K), l2 (S, K)``."""
+        return tuple(np.concatenate([b[q] for b in self.blocks]) for q in range(6))  # type: ignore[return-value]
+
+    def last_times(self) -> Array:
+        """Time of each run's last sample (``-inf`` if none)."""
+        out = np.full(self.K, -np.inf)
+        for b in self.blocks:
+            t, mask = b[0], b[4]
+            for k in np.flatnonzero(mask.any(axis=0)).tolist():
+                out[k] = t[np.flatnonzero(mask[:, k])[-1], k]
+        return out
 
 
 def _lambda2_block(L: Any, rows: slice, max_n: int) -> float:
@@ -457,8 +506,42 @@ def _integrate(
     rhs = model.stage_rhs
     shell = model.shell
     finish = t_end * (1 - 1e-14) - 1e-15
+    fast = CompiledLoop(model) if settings.loop == "auto" and CompiledLoop.supports(model) else None
+    force_python = False  # the compiled loop stopped on a step that the reference path does
+    chunk = CHUNK_MIN
+    y = np.array(y, dtype=float, order="C")  # the compiled loop advances it in place
     with np.errstate(all="ignore"):
         while not done.all():
+            if fast is not None and not force_python:
+                st = fast.stretch(y=y, hyb=hyb, t=t, h=h, t_end=t_end, finish=finish, done=done,
+                                  hold_until=zeno.hold_until, tracker=tracker,
+                                  stale=l2_version != run_version, last_rec=last_rec,
+                                  record_every=settings.record_every, chunk=chunk)  # fmt: skip
+                if st.steps:
+                    y = st.y
+                    t = st.ts[-1] + st.hs[-1]
+                    steps += st.live.sum(axis=0)
+                    done |= st.ended.any(axis=0)
+                    nfev += 4 * st.steps
+                    if not np.array_equal(st.target, hyb.target):
+                        hyb = hyb.with_selection(hyb.mode, st.target)
+                    l2_rows = np.repeat(l2[None], st.rec_t.shape[0], axis=0)
+                    if st.ch_step.size:
+                        assert tracker is not None and radius is not None and st.on is not None
+                        nfev += _log_links(st, tracker.cand, run, n, radius, tol, max_graph,
+                                           n_graph, n_graph_logged, events)  # fmt: skip
+                        tracker.on = st.on
+                        hyb = model.regraph(hyb, tracker.edges())
+                        run_version[np.unique(run[tracker.cand[st.ch_pair, 0]])] += 1
+                    if st.code == STOP_LAMBDA2:
+                        l2_rows[-1] = lambda2_now()
+                    rec.block(st.rec_t, st.rec_y, st.rec_mode, st.rec_target, st.rec_mask, l2_rows)
+                    if bar is not None:
+                        bar.update(float(np.sum(np.min(np.where(st.live, st.hs, np.inf), axis=1))))
+                force_python = st.code == STOP_PYTHON
+                chunk = CHUNK_MIN if force_python else min(2 * chunk, CHUNK_MAX)
+                continue
+            force_python = False
             live = ~done
             hs = np.where(live, np.minimum(h, t_end - t), 0.0)
             model.prefetch(t, hs)
@@ -562,13 +645,7 @@ def _integrate(
     if bar is not None:
         bar.close()
     # the final state of every run is recorded
-    last_t = np.full(K, -np.inf)
-    for k in range(K):
-        for j in range(len(rec.t) - 1, -1, -1):
-            if rec.mask[j][k]:
-                last_t[k] = rec.t[j][k]
-                break
-    final = last_t != t
+    final = rec.last_times() != t
     if final.any():
         rec.record(t, y, hyb, final, lambda2_now())
     infos = [
@@ -583,8 +660,12 @@ def _integrate(
     return rec, events, infos
 
 
-def _run_rows(samples: list[Any], idx: IntArray, rows: slice) -> Any:
-    """``np.stack(samples)[idx, rows]`` without stacking the whole batch (see :func:`_traces`)."""
+def _run_rows(samples: Any, idx: IntArray, rows: slice) -> Any:
+    """``np.stack(samples)[idx, rows]`` without stacking the whole batch (see :func:`_traces`);
+    ``samples`` a list of per-step arrays or the stacked array (then its ``rows`` are a view and
+    only the selected samples are copied)."""
+    if isinstance(samples, np.ndarray):
+        return samples[:, rows][idx]
     if idx.size == 0:
         return np.empty((0, *samples[0][rows].shape), dtype=samples[0].dtype)
     return np.stack([samples[i][rows] for i in idx])
@@ -593,12 +674,9 @@ def _run_rows(samples: list[Any], idx: IntArray, rows: slice) -> Any:
 def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: list[list[Event]],
             infos: list[RunInfo], wall: float) -> list[Trace]:  # fmt: skip
     K, n = model.K, model.n
-    T = np.stack(rec.t)  # (S, K)
-    M = np.stack(rec.mask)  # (S, K)
-    L2 = np.stack(rec.l2)
-    # the (S, N, w) state, modes and targets are sliced run by run from the recorded steps: one
-    # stack of the whole batch doubled its peak memory (64 perturbed starts of 20 agents at 6,000
-    # steps: 0.55 GB more) and the fancy index Y[idx, rows] into it cost 10x the copy itself
+    T, Y, modes, tgts, M, L2 = rec.arrays()  # (S, K), (S, N, w), (S, N), (S, N), (S, K), (S, K)
+    # the (S, N, w) state, modes and targets are sliced run by run (_run_rows): a fancy index
+    # Y[idx, rows] into the whole batch cost 10x the copy itself
     out = []
     obstacles = model.obstacles
     for k in range(K):
@@ -609,7 +687,7 @@ def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: l
         idx = idx[keep]
         tk = T[idx, k]
         rows = slice(k * n, (k + 1) * n)
-        Yk = _run_rows(rec.y, idx, rows)
+        Yk = _run_rows(Y, idx, rows)
         p, v = Yk[..., 0:2], Yk[..., 2:4]
         if model.kind.value == "pi":
             x = Yk[..., 4:9] + moments.phi(p)
@@ -627,14 +705,14 @@ def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: l
             md = _kernels.min_distance_runs(p.reshape(-1, 2), n, idx.size)
             clear = (obstacles.clearance(p.reshape(-1, 2)).reshape(idx.size, n).min(axis=1)
                      if obstacles.k else np.full(idx.size, math.inf))  # fmt: skip
-        tg = _run_rows(rec.target, idx, rows)
+        tg = _run_rows(tgts, idx, rows)
         ag = (tg >= 0) & (tg < model.N)
         tg[ag] -= k * n
         ob = tg >= model.N
         tg[ob] = tg[ob] - model.N + n
         evs = tuple(sorted(events[k], key=lambda e: e.t))
         out.append(Trace(t=tk, p=np.ascontiguousarray(p), v=np.ascontiguousarray(v),
-                         x=np.ascontiguousarray(x), f=f, f_star=fs, mode=_run_rows(rec.mode, idx, rows),
+                         x=np.ascontiguousarray(x), f=f, f_star=fs, mode=_run_rows(modes, idx, rows),
                          target=tg, xi=xi, V=V, U=U, psi=psi, min_distance=md, clearance=clear,
                          lambda2=L2[idx, k], events=evs, config_name=cfg.name, wall_s=wall / K,
                          run=infos[k]))  # fmt: skip

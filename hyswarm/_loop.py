@@ -1,0 +1,203 @@
+"""Python side of the compiled quiet stretch (:mod:`hyswarm._numba_loop`), used by :mod:`hyswarm.simulate`.
+
+:class:`CompiledLoop` packs the model's arrays once per run, and :meth:`CompiledLoop.stretch`
+plans the next chunk of steps (:func:`~hyswarm._numba_loop.schedule`, f* at every stage time
+in one vectorised call: :meth:`hyswarm.model.ClosedLoop.f_star_steps`), runs
+:func:`~hyswarm._numba_loop.advance` and returns what it did (:class:`Stretch`); the driver
+(:func:`hyswarm.simulate._integrate`) then logs the link changes, records the samples and, if
+the kernel stopped on a step that needs Python, does that step on its reference path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .model import ClosedLoop, EstimatorKind, FixedGraph, Hybrid
+
+__all__ = ["AGENT_PAIRS_MAX_N", "CompiledLoop", "Stretch"]
+
+# counters of hyswarm._numba_loop.advance
+STEPS, RECORDS, CHANGES, CODE, REASON = 0, 1, 2, 3, 4
+# why a step went to the reference path (counters[REASON] with STOP_PYTHON)
+WHY_SWITCH, WHY_AMBIGUOUS, WHY_NONFINITE, WHY_REBUILD, WHY_BUFFER = 1, 2, 3, 4, 5
+# why it returned
+STOP_CHUNK = 0
+"""Every step of the chunk was committed."""
+STOP_PYTHON = 1
+"""Step ``counters[STEPS]`` was not committed: a switch, an ambiguous guard, a non-finite
+state, a Verlet rebuild, or too many link changes for the buffer; the reference path does it."""
+STOP_RECORDS = 2
+"""The record buffer is full (the last step was committed and recorded)."""
+STOP_LAMBDA2 = 3
+"""The last committed step was recorded after a graph change: Python computes λ2 for it."""
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+AGENT_PAIRS_MAX_N = 256
+"""With ``agents_as_obstacles`` the compiled guard scans all pairs of a run: used up to this
+``n`` (above it the reference path's k-d tree is cheaper)."""
+
+CHUNK_MIN, CHUNK_MAX = 64, 4096
+"""Steps planned per call of the kernel: from ``CHUNK_MIN`` after a stop, doubling to ``CHUNK_MAX``."""
+
+RECORD_ELEMENTS = 1 << 22
+"""Record buffer of one call: at most this many state entries (rows x agents x columns)."""
+
+_NO_DELTA = np.zeros((0, 5, 5))
+_KIND = {EstimatorKind.PI: 0, EstimatorKind.DYNAMIC: 1}
+
+
+@dataclass
+class Stretch:
+    """What one call of the kernel did: ``steps`` committed, why it stopped (``code``)."""
+
+    steps: int
+    code: int
+    reason: int
+    ts: Array
+    hs: Array
+    live: NDArray[np.bool_]
+    ended: NDArray[np.bool_]
+    y: Array
+    target: IntArray
+    rec_t: Array
+    rec_y: Array
+    rec_mode: NDArray[np.int8]
+    rec_target: IntArray
+    rec_mask: NDArray[np.bool_]
+    ch_step: IntArray
+    ch_pair: IntArray
+    ch_on: NDArray[np.bool_]
+    ch_y: Array
+    on: NDArray[np.bool_] | None
+    dirty: NDArray[np.bool_]
+
+
+class CompiledLoop:
+    """The model's arrays in the kernel's layout (see the module docstring)."""
+
+    def __init__(self, model: ClosedLoop) -> None:
+        from . import _numba_loop
+
+        self.nl = _numba_loop
+        self.model = model
+        K = model.K
+        self.G = model.Gamma if K == 1 else np.ascontiguousarray(model.Gamma_agent)
+        self.D = model.Delta if model.Delta is not None else _NO_DELTA
+        self.kind = _KIND[model.kind]
+        obs = model.obstacles.obstacles
+        self.ob_kind = np.array([0 if o.kind == "circle" else 1 for o in obs], dtype=np.int64)
+        self.ob_circ = np.zeros((len(obs), 3))
+        verts: list[Array] = []
+        voff = [0]
+        for q, o in enumerate(obs):
+            if o.kind == "circle":
+                self.ob_circ[q] = (o.center[0], o.center[1], o.radius)
+                voff.append(voff[-1])
+            else:
+                v = np.asarray(o.vertices, dtype=float).reshape(-1, 2)
+                verts.append(v)
+                voff.append(voff[-1] + v.shape[0])
+        self.ob_verts = np.ascontiguousarray(np.concatenate(verts)) if verts else np.zeros((0, 2))
+        self.ob_voff = np.array(voff, dtype=np.int64)
+        sh = model.shell
+        av = model.avoidance
+        self.shell_on = sh is not None
+        self.shell = ((float(sh.r_s), float(sh.alpha_s), float(sh.band_r), float(sh.band_alpha))
+                      if sh is not None else (0.0, 0.0, 0.0, 0.0))  # fmt: skip
+        self.agents_obs = bool(av is not None and av.agents_as_obstacles)
+        self.gains = ((float(av.k_gyro), float(av.k_brake)) if av is not None else (0.0, 0.0))
+        self.radius_on = not isinstance(model.provider, FixedGraph)
+        N = model.N
+        self.fixed_csr: tuple[IntArray, IntArray, Array] | None = None
+        self.ch_cap = max(1024, 16 * N)
+
+    @staticmethod
+    def supports(model: ClosedLoop) -> bool:
+        """Estimators (17)/(13) (the LU solve of (14) stays on the reference path); agents as
+        obstacles up to :data:`AGENT_PAIRS_MAX_N` agents."""
+        if model.kind not in _KIND:
+            return False
+        av = model.avoidance
+        return not (av is not None and av.agents_as_obstacles and model.n > AGENT_PAIRS_MAX_N)
+
+    def _csr(self, hyb: Hybrid, tracker: Any) -> tuple[IntArray, IntArray, Array]:
+        N = self.model.N
+        if tracker is None:
+            L = hyb.graph.L
+            return (np.asarray(L.indptr, dtype=np.int64), np.asarray(L.indices, dtype=np.int64),
+                    np.array(L.data, dtype=float))  # fmt: skip
+        cap = N + 2 * tracker.cand.shape[0]
+        indptr = np.empty(N + 1, np.int64)
+        indices = np.empty(cap, np.int64)
+        data = np.empty(cap)
+        self.nl.build_csr(tracker.cand, tracker.on, N, indptr, indices, data)
+        return indptr, indices, data
+
+    def stretch(self, *, y: Array, hyb: Hybrid, t: Array, h: Array, t_end: Array, finish: Array,
+                done: NDArray[np.bool_], hold_until: Array, tracker: Any,
+                stale: NDArray[np.bool_], last_rec: Array, record_every: float | None,
+                chunk: int) -> Stretch:  # fmt: skip
+        """Run the kernel on the next ``chunk`` steps (``y``, ``last_rec`` are updated in place)."""
+        nl, model = self.nl, self.model
+        K, N, W = model.K, model.N, y.shape[1]
+        ts = np.empty((chunk, K))
+        hs = np.empty((chunk, K))
+        th = np.empty((chunk, K))
+        t1 = np.empty((chunk, K))
+        live = np.empty((chunk, K), np.bool_)
+        ended = np.empty((chunk, K), np.bool_)
+        m = int(nl.schedule(t, h, t_end, finish, done, ts, hs, th, t1, live, ended))
+        ts, hs, th, t1, live, ended = ts[:m], hs[:m], th[:m], t1[:m], live[:m], ended[:m]
+        fs_tab = model.f_star_steps(ts, th, t1)
+        if self.fixed_csr is None or tracker is not None:
+            csr = self._csr(hyb, tracker)
+            if tracker is None:
+                self.fixed_csr = csr
+        else:
+            csr = self.fixed_csr
+        if record_every is None:
+            R = m
+        else:
+            span = float(np.max(t1[-1] - ts[0]))
+            R = min(m, K * (int(span / record_every) + 2))
+        R = max(1, min(R, RECORD_ELEMENTS // (N * W)))
+        target = hyb.target.copy()
+        if tracker is not None:
+            cand, on, p_build = tracker.cand, tracker.on.copy(), tracker.p_build
+            radius, half = float(tracker.r), 0.5 * float(tracker.skin)
+            C = self.ch_cap
+        else:
+            cand, on, p_build = np.zeros((0, 2), np.int64), np.zeros(0, np.bool_), np.zeros((0, 2))
+            radius, half, C = 0.0, 0.0, 0
+        ch_step = np.empty(C, np.int64)
+        ch_pair = np.empty(C, np.int64)
+        ch_on = np.empty(C, np.bool_)
+        ch_y = np.empty((C, 2, 2, 4))
+        dirty = stale.copy()
+        rec_t = np.empty((R, K))
+        rec_y = np.empty((R, N, W))
+        rec_mode = np.empty((R, N), np.int8)
+        rec_target = np.empty((R, N), np.int64)
+        rec_mask = np.empty((R, K), np.bool_)
+        counters = np.zeros(5, np.int64)
+        r_s, alpha_s, band_r, band_alpha = self.shell
+        nl.advance(y, model.run_of, model.n, ts, hs, th, t1, live, ended, m, fs_tab,
+                   model.B, self.G, self.D, self.kind, model.gamma, model.alpha, *csr,
+                   hyb.mode, target, hold_until,
+                   self.shell_on, r_s, alpha_s, band_r, band_alpha, self.agents_obs, *self.gains,
+                   self.ob_kind, self.ob_circ, self.ob_verts, self.ob_voff,
+                   self.radius_on, cand, on, p_build, radius, half,
+                   ch_step, ch_pair, ch_on, ch_y, dirty,
+                   -1.0 if record_every is None else float(record_every), last_rec,
+                   np.zeros(K), rec_t, rec_y, rec_mode, rec_target, rec_mask, counters)  # fmt: skip
+        s, r, c = int(counters[0]), int(counters[1]), int(counters[2])
+        return Stretch(s, int(counters[3]), int(counters[4]), ts[:s], hs[:s], live[:s], ended[:s], y, target,
+                       rec_t[:r], rec_y[:r], rec_mode[:r], rec_target[:r], rec_mask[:r],
+                       ch_step[:c], ch_pair[:c], ch_on[:c], ch_y[:c],
+                       on if tracker is not None else None, dirty & ~stale)  # fmt: skip

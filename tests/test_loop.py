@@ -1,0 +1,372 @@
+"""The compiled quiet stretch (hyswarm._numba_loop) against the reference path.
+
+Traces of ``loop="auto"`` and ``loop="python"`` must be the same run (times, states, modes,
+targets, λ2, events, run info); the kernels are compiled twins of the numpy reference
+(:func:`hyswarm.solver.rk4_step` of :meth:`ClosedLoop.rhs`, :func:`hyswarm.events.full_selection`,
+:meth:`hyswarm.model.Graph.build`) and are compared with it on random states.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from hyswarm import _numba_loop as nl
+from hyswarm import moments
+from hyswarm._loop import CompiledLoop
+from hyswarm.config import config_from_dict, load_config
+from hyswarm.errors import ConfigError
+from hyswarm.events import full_selection
+from hyswarm.model import ClosedLoop, Graph
+from hyswarm.simulate import Settings, _run_batch, simulate, simulate_batch
+from hyswarm.solver import rk4_step
+from hyswarm.trace import RunStatus
+
+ROOT = Path(__file__).resolve().parents[1]
+RTOL = 1e-12
+"""Relative agreement asked of the two paths (in practice they agree bit for bit)."""
+
+SQUARE = {"kind": "polygon", "vertices": [[5.0, -1.0], [7.0, -1.0], [7.0, 1.0], [5.0, 1.0]]}
+DISC = {"kind": "circle", "center": [5.5, 3.0], "radius": 0.8}
+
+
+def _same(a, b, *, nfev: bool = True) -> None:
+    """Two traces of the same run: samples to RTOL (relative to each quantity's scale), events equal."""
+    assert a.run.status is b.run.status, (a.run.message, b.run.message)
+    assert a.t.shape == b.t.shape
+    np.testing.assert_allclose(a.t, b.t, rtol=RTOL, atol=0)
+    for name in ("p", "v", "x"):
+        A, B = getattr(a, name), getattr(b, name)
+        scale = float(np.max(np.abs(B))) or 1.0
+        np.testing.assert_allclose(A, B, rtol=0, atol=RTOL * scale, err_msg=name)
+    np.testing.assert_array_equal(a.mode, b.mode)
+    np.testing.assert_array_equal(a.target, b.target)
+    np.testing.assert_allclose(a.lambda2, b.lambda2, rtol=RTOL, equal_nan=True)
+    assert len(a.events) == len(b.events)
+    for ea, eb in zip(a.events, b.events, strict=True):
+        assert (ea.agent, ea.from_mode, ea.to_mode, ea.cause) == (eb.agent, eb.from_mode, eb.to_mode,
+                                                                  eb.cause)  # fmt: skip
+        assert ea.t == pytest.approx(eb.t, rel=RTOL, abs=1e-15)
+    ra, rb = a.run, b.run
+    assert (ra.steps, ra.graph_changes, ra.graph_events_logged, ra.late_switches) == (
+        rb.steps, rb.graph_changes, rb.graph_events_logged, rb.late_switches)
+    if nfev:  # a batch counts the evaluations of all its runs
+        assert ra.nfev == rb.nfev
+
+
+def _both(cfg, *, compiled_share=0.5, **kw):
+    """The run on both paths; at least ``compiled_share`` of the steps ran compiled."""
+    kw = {"check_halving": False, "assess_safety": False, **kw}
+    committed = []
+    stretch = CompiledLoop.stretch
+
+    def counting(self, **a):
+        out = stretch(self, **a)
+        committed.append(out.steps)
+        return out
+
+    CompiledLoop.stretch = counting
+    try:
+        a = simulate(cfg, **kw)
+    finally:
+        CompiledLoop.stretch = stretch
+    b = simulate(cfg, loop="python", **kw)
+    assert sum(committed) >= compiled_share * b.run.steps
+    return a, b
+
+
+def _swarm(n, seed, *, box=3.0, vmax=1.0, vx=0.0):
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(-box, box, size=(n, 2))
+    v = rng.uniform(-vmax, vmax, size=(n, 2)) + np.array([vx, 0.0])
+    return p.tolist(), v.tolist()
+
+
+def _raw(n, p, v, *, t_end=3.0, h=0.01, topology="complete", radius=None, avoidance=None,
+         estimator=None, Delta=0.0, Gamma=(1.0, 1.0, 0.5, 0.5, 0.5), mu_end=(8.0, 0.0)):  # fmt: skip
+    raw = {
+        "name": "loop",
+        "swarm": {"n": n, "initial": {"kind": "explicit", "positions": p, "velocities": v}},
+        "network": {"topology": topology},
+        "estimator": estimator or {"kind": "pi", "gamma": 0.0},
+        "gains": {"B": 1.0, "Delta": Delta, "Gamma": list(Gamma), "nu": 1.0},
+        "reference": {"waypoints": [
+            {"t": 0.0, "mu": [0.0, 0.0], "a1": 2.0, "a2": 1.0, "theta": 0.0},
+            {"t": 0.5 * t_end, "mu": list(mu_end), "a1": 2.0, "a2": 1.0, "theta": 0.3}]},
+        "sim": {"t_end": t_end, "max_step": h},
+    }  # fmt: skip
+    if radius is not None:
+        raw["network"]["radius"] = radius
+    if avoidance is not None:
+        raw["avoidance"] = avoidance
+    return raw
+
+
+def _avoid(obstacles, *, agents=False, hyst_r=0.0, hyst_deg=0.0, r_s=1.2, alpha_deg=60.0):
+    return {"r_s": r_s, "alpha_s_deg": alpha_deg, "k_gyro": 1.0, "k_brake": 0.5,
+            "agents_as_obstacles": agents, "safety_radius": 0.05, "obstacles": obstacles,
+            "hysteresis_r": hyst_r, "hysteresis_deg": hyst_deg}  # fmt: skip
+
+
+# ------------------------------------------------------------------------------ whole runs
+
+
+def test_paper_scenario_same_trace():
+    cfg = load_config(ROOT / "sims" / "paper_fig4_7_certified.toml")
+    a, b = _both(cfg)
+    assert b.switches >= 10  # the scenario switches: the stops of the kernel are exercised
+    _same(a, b)
+
+
+def _grid(side, *, seed, vmax, t_end, radius=1.3, jitter=0.15):
+    """Jittered grid, exact estimates at t = 0 and f* = f(p0) (as sims/bench/bench_simulate.py)."""
+    rng = np.random.default_rng(seed)
+    g = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2).astype(float)
+    p0 = g + rng.uniform(-jitter, jitter, size=g.shape) - side / 2
+    v0 = rng.uniform(-vmax, vmax, size=g.shape)
+    f0 = moments.swarm_moments(p0)
+    c = moments.covariance(f0)
+    raw = _raw(side * side, p0.tolist(), v0.tolist(), topology="radius", radius=radius,
+               t_end=t_end, estimator={"kind": "pi", "gamma": 0.0,
+                                       "w0": (f0 - moments.phi(p0)).tolist()})  # fmt: skip
+    raw["reference"] = {"waypoints": [{"t": 0.0, "mu": f0[:2].tolist(), "a1": float(c[0, 0]),
+                                       "a2": float(c[1, 1]), "theta": 0.0}]}  # fmt: skip
+    return config_from_dict(raw)
+
+
+def test_radius_graph_same_trace_and_lambda2_at_every_change():
+    cfg = _grid(7, seed=3, vmax=0.8, t_end=1.5)
+    a, b = _both(cfg)
+    assert b.run.graph_changes > 20 and b.run.graph_events_logged > 20
+    _same(a, b)
+    # the graph is the one in force: λ2 moves with the changes
+    assert np.unique(np.round(b.lambda2, 12)).size > 3
+
+
+def test_radius_graph_record_every_and_log_budget():
+    cfg = _grid(8, seed=4, vmax=1.0, t_end=2.0)
+    a, b = _both(cfg, compiled_share=0.8, record_every=0.25, max_graph_events=7)
+    assert b.run.graph_changes > b.run.graph_events_logged == 7
+    _same(a, b)
+
+
+def test_dynamic_estimator_with_obstacles_circle_and_polygon():
+    p, v = _swarm(12, 5, box=1.5, vmax=0.3, vx=1.5)
+    cfg = config_from_dict(_raw(12, p, v, t_end=6.0, estimator={"kind": "dynamic"},
+                                avoidance=_avoid([SQUARE, DISC])))  # fmt: skip
+    a, b = _both(cfg)
+    assert b.switches >= 4
+    assert np.any(b.target[b.target >= 0] == 12) and np.any(b.target == 13)  # both obstacles react
+    _same(a, b)
+
+
+def test_agents_as_obstacles_with_hysteresis():
+    p, v = _swarm(16, 6, box=2.0, vmax=1.0)
+    cfg = config_from_dict(_raw(16, p, v, t_end=4.0,
+                                avoidance=_avoid([DISC], agents=True, hyst_r=0.2, hyst_deg=10.0)))  # fmt: skip
+    a, b = _both(cfg, compiled_share=0.3)
+    assert b.switches >= 10 and np.any((b.target >= 0) & (b.target < 16))
+    _same(a, b)
+
+
+def test_batch_of_perturbed_starts_with_different_ends():
+    cfg = load_config(ROOT / "sims" / "paper_fig4_7_certified.toml")
+    rng = np.random.default_rng(2)
+    K = 4
+    p0 = np.asarray(cfg.swarm.p0)[None] + rng.normal(scale=0.05, size=(K, cfg.n, 2))
+    v0 = np.repeat(np.asarray(cfg.swarm.v0)[None], K, axis=0)
+    ends = np.array([20.0, 25.0, 19.0, 22.5])
+    runs = []
+    for loop in ("auto", "python"):
+        s = Settings(loop=loop, check_halving=False, assess_safety=False)
+        runs.append(_run_batch([cfg] * K, p0.reshape(-1, 2), v0.reshape(-1, 2), ends, s,
+                               cfg.sim.max_step))  # fmt: skip
+    for a, b, te in zip(*runs, ends, strict=True):
+        assert b.t[-1] == pytest.approx(te)
+        _same(a, b)
+    # and simulate_batch (equal ends) agrees with the solo runs
+    s = Settings(check_halving=False, assess_safety=False, t_end=19.0)
+    batch = simulate_batch(cfg, p0=p0, v0=v0, settings=s)
+    solo = simulate(cfg, p0=p0[1], v0=v0[1], settings=dataclasses.replace(s, loop="python"))
+    _same(batch[1], solo, nfev=False)
+
+
+def test_run_that_ends_nonfinite():
+    # Delta on the second-moment rows: D phi^T Delta D phi ~ |p|^2 Delta, which the stiffness
+    # prediction does not bound, so h = 0.01 is unstable and the state blows up
+    p, v = _swarm(6, 7, box=6.0, vmax=1.0)
+    cfg = config_from_dict(_raw(6, p, v, t_end=5.0, Delta=[0.0, 0.0, 50.0, 50.0, 50.0],
+                                mu_end=(20.0, 20.0)))  # fmt: skip
+    a, b = _both(cfg)
+    assert b.run.status is RunStatus.NONFINITE
+    assert a.run.message == b.run.message
+    _same(a, b)
+
+
+def test_loop_setting_is_checked():
+    with pytest.raises(ConfigError, match="loop"):
+        Settings(loop="numba").checked()
+
+
+def test_ramp_estimator_stays_on_the_reference_path():
+    p, v = _swarm(5, 8)
+    cfg = config_from_dict(_raw(5, p, v, estimator={"kind": "ramp", "alpha": 2.0}))
+    assert not CompiledLoop.supports(ClosedLoop.from_configs([cfg]))
+    assert CompiledLoop.supports(ClosedLoop.from_configs([dataclasses.replace(
+        cfg, estimator=dataclasses.replace(cfg.estimator, kind="pi"))]))  # fmt: skip
+
+
+# ------------------------------------------------------------------------------ twins
+
+
+def _model(n, *, obstacles=(SQUARE, DISC), agents=True, hyst_r=0.15, hyst_deg=8.0, K=1,
+           topology="complete"):  # fmt: skip
+    p, v = _swarm(n, 0)
+    cfgs = [config_from_dict(_raw(n, p, v, topology=topology, radius=2.0 if topology == "radius" else None,
+                                  Delta=[1.0, 1.0, 0.0, 0.0, 0.0],
+                                  avoidance=_avoid(list(obstacles), agents=agents, hyst_r=hyst_r,
+                                                   hyst_deg=hyst_deg, r_s=1.5, alpha_deg=50.0)))
+            for _ in range(K)]  # fmt: skip
+    return ClosedLoop.from_configs(cfgs)
+
+
+def _state(model, seed):
+    rng = np.random.default_rng(seed)
+    N = model.N
+    p = rng.uniform(2.0, 8.0, size=(N, 2))
+    v = rng.normal(size=(N, 2)) * rng.choice([0.0, 1.0], p=[0.05, 0.95], size=(N, 1))
+    return model.initial_state(p, v) + np.pad(rng.normal(scale=0.1, size=(N, 5)), ((0, 0), (4, 0)))
+
+
+def _held(model, y, seed):
+    """Random held modes and targets (some consistent with the state, some not)."""
+    rng = np.random.default_rng(seed)
+    N = model.N
+    h0 = model.initial_hybrid(y)
+    mode = h0.mode.copy()
+    target = h0.target.copy()
+    flip = rng.random(N) < 0.3
+    mode[flip] = rng.integers(0, 3, size=int(flip.sum()))
+    k = model.obstacles.k
+    run = model.run_of
+    for i in np.flatnonzero(flip):
+        if mode[i] == 0:
+            target[i] = -1
+        elif rng.random() < 0.5 and k:
+            target[i] = N + int(rng.integers(0, k))
+        else:
+            target[i] = run[i] * model.n + int(rng.integers(0, model.n))
+            if target[i] == i:
+                target[i] = N + int(rng.integers(0, k)) if k else -1
+                mode[i] = mode[i] if k else 0
+    return h0.with_selection(mode, target)
+
+
+def _kernel_args(model):
+    cl = CompiledLoop(model)
+    return cl, (*cl.shell, cl.agents_obs, cl.ob_kind, cl.ob_circ, cl.ob_verts, cl.ob_voff)
+
+
+@given(seed=st.integers(0, 2**31 - 1), agents=st.booleans(), K=st.sampled_from([1, 3]))
+def test_guard_kernel_is_full_selection(seed, agents, K):
+    model = _model(14, agents=agents, K=K)
+    y = _state(model, seed)
+    hyb = _held(model, y, seed + 1)
+    ref = full_selection(model, y, hyb)
+    _, args = _kernel_args(model)
+    N = model.N
+    sm, stg, amb = np.empty(N, np.int8), np.empty(N, np.int64), np.empty(N, np.bool_)
+    nl.select_all(y, hyb.mode, hyb.target, model.run_of, model.n, *args, sm, stg, amb)
+    ok = ~amb
+    assert ok.mean() > 0.8  # ambiguity is the exception (a margin of 1e-9 of r_s or 1 rad)
+    np.testing.assert_array_equal(sm[ok], ref.mode[ok])
+    np.testing.assert_array_equal(stg[ok], ref.target[ok])
+
+
+def test_guard_kernel_flags_a_guard_on_its_threshold():
+    model = _model(2, obstacles=(DISC,), agents=False, hyst_r=0.0, hyst_deg=0.0)
+    N = model.N
+    _, args = _kernel_args(model)
+    # agent 0 heads straight at the disc, exactly r_s from its boundary: g = 0 (ambiguous);
+    # 1e-6 nearer it is in the shell (TLB, head-on), 1e-6 farther it is not
+    cx, cy, r = 5.5, 3.0, 0.8
+    out = []
+    for gap in (0.0, -1e-6, 1e-6):
+        d = 1.5 + gap
+        p = np.array([[cx - r - d, cy], [0.0, -5.0]])
+        v = np.array([[1.0, 0.0], [0.0, -1.0]])
+        y = model.initial_state(p, v)
+        hyb = model.initial_hybrid(y)
+        hyb = hyb.with_selection(np.zeros(N, np.int8), np.full(N, -1, np.int64))
+        sm, stg, amb = np.empty(N, np.int8), np.empty(N, np.int64), np.empty(N, np.bool_)
+        nl.select_all(y, hyb.mode, hyb.target, model.run_of, model.n, *args, sm, stg, amb)
+        ref = full_selection(model, y, hyb)
+        out.append((int(sm[0]), int(stg[0]), bool(amb[0]), int(ref.mode[0])))
+    assert out[0][2]  # on the threshold: left to numpy
+    assert out[1][:3] == (1, N, True)  # head-on: beta = 0 is on the side threshold (ambiguous)
+    assert out[1][3] == 1
+    assert out[2] == (0, -1, False, 0)
+
+
+@given(seed=st.integers(0, 2**31 - 1), K=st.sampled_from([1, 2]))
+def test_rk4_kernel_is_rk4_step_of_the_model_rhs(seed, K):
+    model = _model(10, K=K)
+    y = _state(model, seed)
+    hyb = _held(model, y, seed + 7)
+    # a consistent set of targets is not needed: the forces of whatever is held
+    rng = np.random.default_rng(seed)
+    t = rng.uniform(0.0, 3.0, size=K)
+    h = rng.uniform(0.001, 0.02, size=K)
+    model.prefetch(t, h)
+    ref = rk4_step(model.stage_rhs, t, y, h, stages=(hyb,) * 4, rows=model.run_of)
+    cl, _ = _kernel_args(model)
+    th, t1 = t + 0.5 * h, t + h
+    fs_tab = model.f_star_steps(t[None], th[None], t1[None])
+    L = hyb.graph.L
+    csr = (np.asarray(L.indptr, np.int64), np.asarray(L.indices, np.int64), np.array(L.data))
+    N, W = y.shape
+    out = np.empty_like(y)
+    scratch = [np.empty_like(y) for _ in range(5)]
+    nl.rk4_closed_loop(y, h[model.run_of], fs_tab, 0, model.run_of, model.B, cl.G, cl.D, cl.kind,
+                       model.gamma, model.alpha, *csr, hyb.mode, hyb.target, hyb.active,
+                       *cl.gains, cl.ob_kind, cl.ob_circ, cl.ob_verts, cl.ob_voff, out, *scratch,
+                       np.empty((N, 5)), np.empty((N, 2)), np.empty((N, 5)))  # fmt: skip
+    scale = np.max(np.abs(ref), axis=0)
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-13 * float(np.max(scale)))
+    assert np.array_equal(out, ref)  # the same operations in the same order
+
+
+@given(seed=st.integers(0, 2**31 - 1))
+def test_csr_kernel_is_graph_build(seed):
+    rng = np.random.default_rng(seed)
+    N = 30
+    iu = np.triu_indices(N, 1)
+    cand = np.stack(iu, axis=1).astype(np.int64)
+    keep = rng.random(cand.shape[0]) < 0.3
+    cand = cand[keep]
+    on = rng.random(cand.shape[0]) < 0.6
+    ref = Graph.build(cand[on], N, ramp=False).L
+    cap = N + 2 * cand.shape[0]
+    indptr, indices, data = np.empty(N + 1, np.int64), np.empty(cap, np.int64), np.empty(cap)
+    nl.build_csr(cand, on, N, indptr, indices, data)
+    np.testing.assert_array_equal(indptr, ref.indptr)
+    nnz = int(indptr[-1])
+    np.testing.assert_array_equal(indices[:nnz], ref.indices)
+    np.testing.assert_array_equal(data[:nnz], ref.data)
+
+
+def test_f_star_steps_are_the_prefetched_values():
+    cfg = load_config(ROOT / "sims" / "paper_fig4_7_certified.toml")
+    model = ClosedLoop.from_configs([cfg])
+    ts = np.arange(0.0, 25.0, 0.01)[:, None]
+    h = 0.01
+    tab = model.f_star_steps(ts, ts + 0.5 * h, ts + h)
+    for m in (0, 299, 300, 301, 1000, 2099, 2100, 2101, 2499):
+        model.prefetch(ts[m], h)
+        for s, tt in enumerate((ts[m], ts[m] + 0.5 * h, ts[m] + h)):
+            assert np.array_equal(tab[m, s], model.f_star_runs(tt))
