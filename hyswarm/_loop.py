@@ -117,6 +117,31 @@ class CompiledLoop:
         self.fixed_csr: tuple[IntArray, IntArray, Array] | None = None
         self.ch_cap = max(1024, 16 * N)
 
+    def rk4(self, t: Array, y: Array, h: Array, hyb: Hybrid) -> Array:
+        """One RK4 step of every run (run ``k`` by ``h[k]``): :func:`hyswarm.solver.rk4_step` of
+        :meth:`ClosedLoop.rhs` with ``hyb`` held, compiled (the same floating-point operations)."""
+        assert hyb.blend is None and hyb.accel_hold is None and hyb.seen is None
+        model = self.model
+        N = model.N
+        fs_tab = model.f_star_steps(t[None], (t + 0.5 * h)[None], (t + h)[None])
+        if self.fixed_csr is None or self.radius_on:
+            L = hyb.graph.L
+            csr = (np.asarray(L.indptr, dtype=np.int64), np.asarray(L.indices, dtype=np.int64),
+                   np.array(L.data, dtype=float))  # fmt: skip
+            if not self.radius_on:
+                self.fixed_csr = csr
+        else:
+            csr = self.fixed_csr
+        y = np.ascontiguousarray(y)
+        out = np.empty_like(y)
+        scratch = [np.empty_like(y) for _ in range(5)]
+        self.nl.rk4_closed_loop(y, h[model.run_of], fs_tab, 0, model.run_of, model.B, self.G, self.D,
+                                self.kind, model.gamma, model.alpha, *csr, hyb.mode, hyb.target,
+                                hyb.active, *self.gains, self.ob_kind, self.ob_circ, self.ob_verts,
+                                self.ob_voff, out, *scratch, np.empty((N, 5)), np.empty((N, 2)),
+                                np.empty((N, 5)))  # fmt: skip
+        return out
+
     @staticmethod
     def supports(model: ClosedLoop) -> bool:
         """Estimators (17)/(13) (the LU solve of (14) stays on the reference path); agents as

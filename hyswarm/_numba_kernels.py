@@ -8,8 +8,11 @@ r"""numba kernels of the closed loop (see :mod:`hyswarm._kernels`; compiled with
     Columns ``4:`` of ``dy/dt``: (17) ``ẇ = -γw - Lx``; (13) ``ẋ = -Lx + Dφ v``; (14) ``ẋ``
     and the right-hand side ``b = -L(2αẋ + α²x) + Dφ a + H(v)`` (the caller solves
     ``(I + L) ẍ = b``).  ``seen`` (N, w) are the neighbours' values as received (the
-    deployment stage's delayed messages); pass ``x`` (or the state) itself for the ideal loop:
-    the Laplacian product is ``L_ii u_i + sum_{j != i} L_ij seen_j``.
+    deployment stage's delayed messages): the Laplacian product is
+    ``L_ii u_i + sum_{j != i} L_ij seen_j``.
+``estimator_ideal(y, x, a, indptr, indices, data, gamma, alpha, kind, out)``
+    The same for the ideal loop (``seen`` is ``x``, or the state for (14)): the same sums in
+    the same order, without the per-neighbour branch.
 """
 
 from __future__ import annotations
@@ -22,60 +25,88 @@ PI, DYNAMIC, RAMP = 0, 1, 2
 
 @njit(cache=True, fastmath=False)
 def law(y, fs, B, G, Delta, kind, x, a):  # pragma: no cover - compiled
+    # Dphi(p) = J = [[1, 0], [0, 1], [2 px, 0], [py, px], [0, 2 py]]; every product with J is
+    # written out, the zero entries included (0 * inf is nan: no term is skipped)
     N = y.shape[0]
     nB = B.shape[0]
     nG = G.shape[0]
     nD = Delta.shape[0]
     nF = fs.shape[0]
-    J = np.zeros((5, 2))
-    J[0, 0] = 1.0
-    J[1, 1] = 1.0
-    ge = np.empty(5)
-    jv = np.empty(5)
-    dj = np.empty(5)
     for i in range(N):
         px = y[i, 0]
         py = y[i, 1]
         vx = y[i, 2]
         vy = y[i, 3]
         if kind == PI:
-            x[i, 0] = y[i, 4] + px
-            x[i, 1] = y[i, 5] + py
-            x[i, 2] = y[i, 6] + px * px
-            x[i, 3] = y[i, 7] + px * py
-            x[i, 4] = y[i, 8] + py * py
+            x0 = y[i, 4] + px
+            x1 = y[i, 5] + py
+            x2 = y[i, 6] + px * px
+            x3 = y[i, 7] + px * py
+            x4 = y[i, 8] + py * py
         else:
-            for k in range(5):
-                x[i, k] = y[i, 4 + k]
-        J[2, 0] = 2.0 * px
-        J[3, 0] = py
-        J[3, 1] = px
-        J[4, 1] = 2.0 * py
+            x0 = y[i, 4]
+            x1 = y[i, 5]
+            x2 = y[i, 6]
+            x3 = y[i, 7]
+            x4 = y[i, 8]
+        x[i, 0] = x0
+        x[i, 1] = x1
+        x[i, 2] = x2
+        x[i, 3] = x3
+        x[i, 4] = x4
+        j20 = 2.0 * px
+        j30 = py
+        j31 = px
+        j41 = 2.0 * py
         gi = 0 if nG == 1 else i
         fi = 0 if nF == 1 else i
-        for k in range(5):
-            s = 0.0
-            for m in range(5):
-                s += G[gi, k, m] * (x[i, m] - fs[fi, m])
-            ge[k] = s
+        e0 = x0 - fs[fi, 0]
+        e1 = x1 - fs[fi, 1]
+        e2 = x2 - fs[fi, 2]
+        e3 = x3 - fs[fi, 3]
+        e4 = x4 - fs[fi, 4]
+        g = G[gi]
+        ge0 = 0.0 + g[0, 0] * e0 + g[0, 1] * e1 + g[0, 2] * e2 + g[0, 3] * e3 + g[0, 4] * e4
+        ge1 = 0.0 + g[1, 0] * e0 + g[1, 1] * e1 + g[1, 2] * e2 + g[1, 3] * e3 + g[1, 4] * e4
+        ge2 = 0.0 + g[2, 0] * e0 + g[2, 1] * e1 + g[2, 2] * e2 + g[2, 3] * e3 + g[2, 4] * e4
+        ge3 = 0.0 + g[3, 0] * e0 + g[3, 1] * e1 + g[3, 2] * e2 + g[3, 3] * e3 + g[3, 4] * e4
+        ge4 = 0.0 + g[4, 0] * e0 + g[4, 1] * e1 + g[4, 2] * e2 + g[4, 3] * e3 + g[4, 4] * e4
         bi = 0 if nB == 1 else i
         ax = -(B[bi, 0, 0] * vx + B[bi, 0, 1] * vy)
         ay = -(B[bi, 1, 0] * vx + B[bi, 1, 1] * vy)
-        for k in range(5):
-            ax -= J[k, 0] * ge[k]
-            ay -= J[k, 1] * ge[k]
+        ax -= 1.0 * ge0
+        ax -= 0.0 * ge1
+        ax -= j20 * ge2
+        ax -= j30 * ge3
+        ax -= 0.0 * ge4
+        ay -= 0.0 * ge0
+        ay -= 1.0 * ge1
+        ay -= 0.0 * ge2
+        ay -= j31 * ge3
+        ay -= j41 * ge4
         if nD > 0:
             di = 0 if nD == 1 else i
-            for k in range(5):
-                jv[k] = J[k, 0] * vx + J[k, 1] * vy
-            for k in range(5):
-                s = 0.0
-                for m in range(5):
-                    s += Delta[di, k, m] * jv[m]
-                dj[k] = s
-            for k in range(5):
-                ax -= J[k, 0] * dj[k]
-                ay -= J[k, 1] * dj[k]
+            jv0 = 1.0 * vx + 0.0 * vy
+            jv1 = 0.0 * vx + 1.0 * vy
+            jv2 = j20 * vx + 0.0 * vy
+            jv3 = j30 * vx + j31 * vy
+            jv4 = 0.0 * vx + j41 * vy
+            dm = Delta[di]
+            d0 = 0.0 + dm[0, 0] * jv0 + dm[0, 1] * jv1 + dm[0, 2] * jv2 + dm[0, 3] * jv3 + dm[0, 4] * jv4
+            d1 = 0.0 + dm[1, 0] * jv0 + dm[1, 1] * jv1 + dm[1, 2] * jv2 + dm[1, 3] * jv3 + dm[1, 4] * jv4
+            d2 = 0.0 + dm[2, 0] * jv0 + dm[2, 1] * jv1 + dm[2, 2] * jv2 + dm[2, 3] * jv3 + dm[2, 4] * jv4
+            d3 = 0.0 + dm[3, 0] * jv0 + dm[3, 1] * jv1 + dm[3, 2] * jv2 + dm[3, 3] * jv3 + dm[3, 4] * jv4
+            d4 = 0.0 + dm[4, 0] * jv0 + dm[4, 1] * jv1 + dm[4, 2] * jv2 + dm[4, 3] * jv3 + dm[4, 4] * jv4
+            ax -= 1.0 * d0
+            ax -= 0.0 * d1
+            ax -= j20 * d2
+            ax -= j30 * d3
+            ax -= 0.0 * d4
+            ay -= 0.0 * d0
+            ay -= 1.0 * d1
+            ay -= 0.0 * d2
+            ay -= j31 * d3
+            ay -= j41 * d4
         a[i, 0] = ax
         a[i, 1] = ay
 
@@ -124,6 +155,63 @@ def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  #
             s2 += w * u[j, 2]
             s3 += w * u[j, 3]
             s4 += w * u[j, 4]
+        out[i, 4] = -s0
+        out[i, 5] = -s1
+        out[i, 6] = -s2
+        out[i, 7] = -s3
+        out[i, 8] = -s4
+        if kind == PI:
+            g = gamma[i, 0]
+            for k in range(5):
+                out[i, 4 + k] -= g * y[i, 4 + k]
+        else:  # (13): + Dphi(p) v
+            out[i, 4] += vx
+            out[i, 5] += vy
+            out[i, 6] += 2.0 * px * vx
+            out[i, 7] += py * vx + px * vy
+            out[i, 8] += 2.0 * py * vy
+
+
+@njit(cache=True, fastmath=False)
+def estimator_ideal(y, x, a, indptr, indices, data, gamma, alpha, kind, out):  # pragma: no cover
+    """:func:`estimator` with ``seen`` the loop's own values (``x``; the state for (14)):
+    the same sums in the same order, without the per-neighbour branch."""
+    N = y.shape[0]
+    for i in range(N):
+        px = y[i, 0]
+        py = y[i, 1]
+        vx = y[i, 2]
+        vy = y[i, 3]
+        if kind == RAMP:
+            al = alpha[i, 0]
+            for k in range(5):
+                s = 0.0
+                for q in range(indptr[i], indptr[i + 1]):
+                    j = indices[q]
+                    s += data[q] * (2.0 * al * y[j, 9 + k] + al * al * y[j, 4 + k])
+                out[i, 4 + k] = y[i, 9 + k]
+                out[i, 9 + k] = -s
+            axi = a[i, 0]
+            ayi = a[i, 1]
+            out[i, 9] += axi
+            out[i, 10] += ayi
+            out[i, 11] += 2.0 * px * axi + 2.0 * vx * vx
+            out[i, 12] += py * axi + px * ayi + 2.0 * vx * vy
+            out[i, 13] += 2.0 * py * ayi + 2.0 * vy * vy
+            continue
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        s3 = 0.0
+        s4 = 0.0
+        for q in range(indptr[i], indptr[i + 1]):
+            j = indices[q]
+            w = data[q]
+            s0 += w * x[j, 0]
+            s1 += w * x[j, 1]
+            s2 += w * x[j, 2]
+            s3 += w * x[j, 3]
+            s4 += w * x[j, 4]
         out[i, 4] = -s0
         out[i, 5] = -s1
         out[i, 6] = -s2

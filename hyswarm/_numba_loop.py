@@ -11,7 +11,7 @@ and is tested against it:
 
 * one RK4 step (:func:`rk4_closed_loop`) is :func:`hyswarm.solver.rk4_step` applied to
   :meth:`hyswarm.model.ClosedLoop.rhs` (law (16) and estimators (13)/(17):
-  :func:`hyswarm._numba_kernels.law` / ``estimator``; avoidance (21):
+  :func:`hyswarm._numba_kernels.law` / ``estimator_ideal``; avoidance (21):
   :func:`hyswarm.avoidance.avoidance_acceleration`), with the same operations in the same
   order, so the states agree bit for bit;
 * the guard (:func:`select_agent`) is :func:`hyswarm.events.full_selection` (shell test
@@ -51,7 +51,7 @@ from ._loop import (
     WHY_REBUILD,
     WHY_SWITCH,
 )
-from ._numba_kernels import estimator, law
+from ._numba_kernels import estimator_ideal, law
 
 N_MODE, TLB, TRB = 0, 1, 2
 MIN_DISTANCE = 1e-9
@@ -302,6 +302,19 @@ def select_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha
     nob = ob_kind.shape[0]
     kk = run[i]
     jlo = kk * n
+    if hm == N_MODE and ht < 0:  # far from everything: no candidate's guard is near 0 (g >= d - r_out)
+        far = True
+        for c in range(nob):
+            if nearest(px, py, c, ob_kind, ob_circ, ob_verts, ob_voff)[2] <= r_out + eps_len:
+                far = False
+                break
+        if far and agents_obs:
+            for j in range(jlo, jlo + n):
+                if j != i and np.hypot(y[j, 0] - px, y[j, 1] - py) <= r_out + eps_len:
+                    far = False
+                    break
+        if far:
+            return N_MODE, -1, False
     for c in range(nob + n - 1):
         if c < nob:
             tg = N + c
@@ -399,7 +412,7 @@ def closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, 
         out[i, 1] = ys[i, 3]
         out[i, 2] = a[i, 0]
         out[i, 3] = a[i, 1]
-    estimator(ys, x, a, x, indptr, indices, data, gamma, alpha, kind, out)
+    estimator_ideal(ys, x, a, indptr, indices, data, gamma, alpha, kind, out)
 
 
 @njit(cache=True)

@@ -31,6 +31,7 @@ Two ways to locate the mode switches found at the end of an RK4 step:
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -124,7 +125,7 @@ def _subset(model: ClosedLoop, y: Array, hybrid: Hybrid, agents: IntArray,
 
 def locate_exact(
     model: ClosedLoop, hybrid: Hybrid, t: Array, y: Array, h: Array, k1: Array, y1: Array,
-    changed: IntArray, tol: float,
+    changed: IntArray, tol: float, step: Callable[[Array, Array, Array, Hybrid], Array] | None = None,
 ) -> tuple[Array, Array]:  # fmt: skip
     """Earliest ``s_k`` in ``[0, h_k]`` at which a changed agent of run ``k`` stops matching its mode.
 
@@ -135,6 +136,8 @@ def locate_exact(
     its start with step ``s`` to ``tol``; the whole step is the fallback
     bracket.  Returns ``s`` (K,) (``h`` for runs without a change) — the right
     end of the final bracket, ``phi <= 0`` there — and the state at ``t + s``.
+    ``step(t, y, h, hybrid)``, if given, is a compiled twin of the re-integration
+    (:meth:`hyswarm._loop.CompiledLoop.rk4`: the same floating-point operations).
     """
     K, n = model.K, model.n
     run = model.run_of
@@ -162,7 +165,10 @@ def locate_exact(
     rhs = model.stage_rhs
 
     def real(s: Array) -> tuple[Array, tuple[Array, ...]]:
-        ys = rk4_step(rhs, t, y, steps_for(s), k1=k1, stages=(hybrid,) * 4, rows=run)
+        if step is not None:
+            ys = step(t, y, steps_for(s), hybrid)
+        else:
+            ys = rk4_step(rhs, t, y, steps_for(s), k1=k1, stages=(hybrid,) * 4, rows=run)
         return phi(ys), (ys.reshape(K, n, -1)[runs],)
 
     hr = h[runs]

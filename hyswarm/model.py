@@ -477,11 +477,11 @@ class ClosedLoop:
         L = hybrid.graph.L
         kind = _KIND[self.kind.value]
         if hybrid.seen is not None:
-            seen = hybrid.seen
-        else:
-            seen = y[:, 4:14] if self.kind is EstimatorKind.RAMP else x
-        _jit().estimator(y, x, a, seen, L.indptr, L.indices, L.data, self.gamma, self.alpha,
-                         kind, out)  # fmt: skip
+            _jit().estimator(y, x, a, hybrid.seen, L.indptr, L.indices, L.data, self.gamma,
+                             self.alpha, kind, out)  # fmt: skip
+        else:  # the loop's own values: the same sums (test_simulate), without the branch
+            _jit().estimator_ideal(y, x, a, L.indptr, L.indices, L.data, self.gamma, self.alpha,
+                                   kind, out)  # fmt: skip
         if self.kind is EstimatorKind.RAMP:
             assert hybrid.graph.ramp is not None
             out[:, 9:14] = hybrid.graph.ramp.solve_factored(out[:, 9:14])

@@ -546,7 +546,10 @@ def _integrate(
             hs = np.where(live, np.minimum(h, t_end - t), 0.0)
             model.prefetch(t, hs)
             k1 = model.rhs(t, y, hyb)
-            y1 = rk4_step(rhs, t, y, hs, k1=k1, stages=(hyb,) * 4, rows=run)
+            if fast is not None:  # the compiled twin of rk4_step (the same operations)
+                y1 = fast.rk4(t, y, hs, hyb)
+            else:
+                y1 = rk4_step(rhs, t, y, hs, k1=k1, stages=(hyb,) * 4, rows=run)
             nfev += 4
 
             y1 = _stop_nonfinite(y1, y, t, hs, live, done, status, message, n)
@@ -585,7 +588,8 @@ def _integrate(
                     zeno.switched(np.concatenate([ag, late]),
                                   np.concatenate([te, t[run[late]] + hs[run[late]]]))  # fmt: skip
                 elif changed.size:
-                    s_ev, y_ev = locate_exact(model, hyb, t, y, hs, k1, y1, changed, tol)
+                    s_ev, y_ev = locate_exact(model, hyb, t, y, hs, k1, y1, changed, tol,
+                                              step=fast.rk4 if fast is not None else None)  # fmt: skip
                     nfev += 1
                     moved = s_ev < hs
                     if moved.any():
@@ -701,7 +705,7 @@ def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: l
             xi = controller.xi(f, fs, G)
             V = controller.V_function(v, f, fs, G)
             U = controller.U_function(x, f)
-            psi = controller.psi(v, x, f, fs, G, cfg.gains.nu)
+            psi = V + (1.0 + cfg.gains.nu) * U  # controller.psi, from the same V and U
             md = _kernels.min_distance_runs(p.reshape(-1, 2), n, idx.size)
             clear = (obstacles.clearance(p.reshape(-1, 2)).reshape(idx.size, n).min(axis=1)
                      if obstacles.k else np.full(idx.size, math.inf))  # fmt: skip

@@ -370,3 +370,38 @@ def test_f_star_steps_are_the_prefetched_values():
         model.prefetch(ts[m], h)
         for s, tt in enumerate((ts[m], ts[m] + 0.5 * h, ts[m] + h)):
             assert np.array_equal(tab[m, s], model.f_star_runs(tt))
+
+
+@pytest.mark.parametrize("kind", [0, 1, 2], ids=["pi", "dynamic", "ramp"])
+def test_ideal_estimator_kernel_is_the_general_one_with_own_values(kind):
+    from hyswarm import _numba_kernels as nk
+
+    rng = np.random.default_rng(kind)
+    N = 12
+    W = 14 if kind == 2 else 9
+    y = rng.normal(size=(N, W))
+    x = rng.normal(size=(N, 5))
+    a = rng.normal(size=(N, 2))
+    cand = np.stack(np.triu_indices(N, 1), axis=1).astype(np.int64)
+    L = Graph.build(cand[rng.random(cand.shape[0]) < 0.4], N, ramp=False).L
+    gamma, alpha = rng.uniform(0, 1, (N, 1)), rng.uniform(0.5, 2, (N, 1))
+    seen = np.ascontiguousarray(y[:, 4:14]) if kind == 2 else x
+    ref, out = np.zeros_like(y), np.zeros_like(y)
+    nk.estimator(y, x, a, seen, L.indptr, L.indices, L.data, gamma, alpha, kind, ref)
+    nk.estimator_ideal(y, x, a, L.indptr, L.indices, L.data, gamma, alpha, kind, out)
+    assert np.array_equal(out, ref)
+    # and a neighbour's value as received does enter the general kernel
+    seen2 = seen.copy()
+    seen2[L.indices[L.indices != 0][0]] += 1.0
+    nk.estimator(y, x, a, seen2, L.indptr, L.indices, L.data, gamma, alpha, kind, ref)
+    assert not np.array_equal(out, ref)
+
+
+def test_trace_psi_is_controller_psi():
+    from hyswarm import controller
+
+    cfg = load_config(ROOT / "sims" / "paper_fig4_7_certified.toml")
+    tr = simulate(cfg, t_end=1.0, check_halving=False, assess_safety=False)
+    fs = cfg.reference.f_star(tr.t)
+    ref = controller.psi(tr.v, tr.x, tr.f, fs, cfg.gains.Gamma, cfg.gains.nu)
+    assert np.array_equal(tr.psi, ref)
