@@ -30,8 +30,8 @@ Two ways to locate the mode switches found at the end of an RK4 step:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
 from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
