@@ -84,7 +84,7 @@ class CompiledLoop:
     def __init__(self, model: ClosedLoop) -> None:
         from . import _numba_loop
 
-        self.nl = _numba_loop
+        self.nl: Any = _numba_loop  # compiled functions (untyped)
         self.model = model
         K = model.K
         self.G = model.Gamma if K == 1 else np.ascontiguousarray(model.Gamma_agent)
