@@ -71,11 +71,13 @@ class Stretch:
     rec_target: IntArray
     rec_mask: NDArray[np.bool_]
     ch_step: IntArray
-    ch_pair: IntArray
+    ch_pairs: IntArray
     ch_on: NDArray[np.bool_]
     ch_y: Array
+    cand: IntArray | None
     on: NDArray[np.bool_] | None
-    dirty: NDArray[np.bool_]
+    p_build: Array | None
+    rebuilds: int
 
 
 class CompiledLoop:
@@ -196,12 +198,14 @@ class CompiledLoop:
         if tracker is not None:
             cand, on, p_build = tracker.cand, tracker.on.copy(), tracker.p_build
             radius, half = float(tracker.r), 0.5 * float(tracker.skin)
+            r_cand = float(tracker.r + tracker.skin)
             C = self.ch_cap
         else:
             cand, on, p_build = np.zeros((0, 2), np.int64), np.zeros(0, np.bool_), np.zeros((0, 2))
-            radius, half, C = 0.0, 0.0, 0
+            radius, half, r_cand, C = 0.0, 0.0, 0.0, 0
         ch_step = np.empty(C, np.int64)
-        ch_pair = np.empty(C, np.int64)
+        ch_i = np.empty(C, np.int64)
+        ch_j = np.empty(C, np.int64)
         ch_on = np.empty(C, np.bool_)
         ch_y = np.empty((C, 2, 2, 4))
         dirty = stale.copy()
@@ -212,17 +216,19 @@ class CompiledLoop:
         rec_mask = np.empty((R, K), np.bool_)
         counters = np.zeros(5, np.int64)
         r_s, alpha_s, band_r, band_alpha = self.shell
-        nl.advance(y, model.run_of, model.n, ts, hs, th, t1, live, ended, m, fs_tab,
+        cand, on, p_build, _, _, rebuilds = nl.advance(y, model.run_of, model.n, ts, hs, th, t1, live, ended, m, fs_tab,
                    model.B, self.G, self.D, self.kind, model.gamma, model.alpha, *csr,
                    hyb.mode, target, hold_until,
                    self.shell_on, r_s, alpha_s, band_r, band_alpha, self.agents_obs, *self.gains,
                    self.ob_kind, self.ob_circ, self.ob_verts, self.ob_voff,
-                   self.radius_on, cand, on, p_build, radius, half,
-                   ch_step, ch_pair, ch_on, ch_y, dirty,
+                   self.radius_on, cand, on, p_build, radius, r_cand, half,
+                   ch_step, ch_i, ch_j, ch_on, ch_y, dirty,
                    -1.0 if record_every is None else float(record_every), last_rec,
                    np.zeros(K), rec_t, rec_y, rec_mode, rec_target, rec_mask, counters)  # fmt: skip
         s, r, c = int(counters[0]), int(counters[1]), int(counters[2])
-        return Stretch(s, int(counters[3]), int(counters[4]), ts[:s], hs[:s], live[:s], ended[:s], y, target,
-                       rec_t[:r], rec_y[:r], rec_mode[:r], rec_target[:r], rec_mask[:r],
-                       ch_step[:c], ch_pair[:c], ch_on[:c], ch_y[:c],
-                       on if tracker is not None else None, dirty & ~stale)  # fmt: skip
+        radius_graph = tracker is not None
+        return Stretch(s, int(counters[3]), int(counters[4]), ts[:s], hs[:s], live[:s], ended[:s],
+                       y, target, rec_t[:r], rec_y[:r], rec_mode[:r], rec_target[:r], rec_mask[:r],
+                       ch_step[:c], np.stack([ch_i[:c], ch_j[:c]], axis=1), ch_on[:c], ch_y[:c],
+                       cand if radius_graph else None, on if radius_graph else None,
+                       p_build if radius_graph else None, int(rebuilds))  # fmt: skip

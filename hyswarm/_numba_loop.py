@@ -502,6 +502,83 @@ def build_csr(cand, on, N, indptr, indices, data):  # pragma: no cover
             pos[i] += 1
 
 
+@njit(cache=True)
+def verlet_pairs(p, n, K, rc):  # pragma: no cover
+    """Pairs ``i < j`` of each run with ``hypot(p_j - p_i) <= rc``, rows sorted (the order of
+    :func:`hyswarm._kernels.radius_pairs`), from a cell list of cell size ``rc``.  Returns
+    ``(ok, pairs)``; ``ok`` is False when a run is so spread out that its cell grid would
+    exceed ``4 n + 64`` cells (the caller then uses the k-d tree)."""
+    N = p.shape[0]
+    cnt = np.zeros(N, np.int64)
+    off = np.zeros(N + 1, np.int64)
+    out = np.empty((0, 2), np.int64)
+    fill = np.empty(N, np.int64)
+    for ps in range(2):
+        if ps == 1:
+            for i in range(N):
+                off[i + 1] = off[i] + cnt[i]
+            out = np.empty((off[N], 2), np.int64)
+            for i in range(N):
+                fill[i] = off[i]
+        for k in range(K):
+            lo = k * n
+            xmin = np.inf
+            ymin = np.inf
+            xmax = -np.inf
+            ymax = -np.inf
+            for i in range(lo, lo + n):
+                xmin = min(xmin, p[i, 0])
+                xmax = max(xmax, p[i, 0])
+                ymin = min(ymin, p[i, 1])
+                ymax = max(ymax, p[i, 1])
+            fx = (xmax - xmin) / rc
+            fy = (ymax - ymin) / rc
+            if not (fx + 1.0) * (fy + 1.0) <= 4.0 * n + 64.0:
+                return False, out
+            ncx = int(fx) + 1
+            ncy = int(fy) + 1
+            cell = np.empty(n, np.int64)
+            start = np.zeros(ncx * ncy + 1, np.int64)
+            for q in range(n):
+                i = lo + q
+                cx = min(int((p[i, 0] - xmin) / rc), ncx - 1)
+                cy = min(int((p[i, 1] - ymin) / rc), ncy - 1)
+                cell[q] = cx + ncx * cy
+                start[cell[q] + 1] += 1
+            for c in range(ncx * ncy):
+                start[c + 1] += start[c]
+            items = np.empty(n, np.int64)
+            pos = start[:-1].copy()
+            for q in range(n):
+                items[pos[cell[q]]] = lo + q
+                pos[cell[q]] += 1
+            for q in range(n):
+                i = lo + q
+                cx = cell[q] % ncx
+                cy = cell[q] // ncx
+                for gy in range(max(cy - 1, 0), min(cy + 2, ncy)):
+                    for gx in range(max(cx - 1, 0), min(cx + 2, ncx)):
+                        g = gx + ncx * gy
+                        for r in range(start[g], start[g + 1]):
+                            j = items[r]
+                            if j > i and np.hypot(p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]) <= rc:
+                                if ps == 0:
+                                    cnt[i] += 1
+                                else:
+                                    out[fill[i], 0] = i
+                                    out[fill[i], 1] = j
+                                    fill[i] += 1
+    for i in range(N):  # each row's partners in ascending order (insertion sort: short rows)
+        for a in range(off[i] + 1, off[i + 1]):
+            v = out[a, 1]
+            b = a - 1
+            while b >= off[i] and out[b, 1] > v:
+                out[b + 1, 1] = out[b, 1]
+                b -= 1
+            out[b + 1, 1] = v
+    return True, out
+
+
 # ------------------------------------------------------------------------------- the stretch
 
 
@@ -511,16 +588,20 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
             mode, target, hold_until,
             shell_on, r_s, alpha_s, band_r, band_alpha, agents_obs, k_gyro, k_brake,
             ob_kind, ob_circ, ob_verts, ob_voff,
-            radius_on, cand, on, p_build, radius, half_skin,
-            ch_step, ch_pair, ch_on, ch_y, dirty,
+            radius_on, cand, on, p_build, radius, r_cand, half_skin,
+            ch_step, ch_i, ch_j, ch_on, ch_y, dirty,
             rec_every, last_rec, l2, rec_t, rec_y, rec_mode, rec_target, rec_mask,
             counters):  # pragma: no cover
     """Advance ``y`` (in place) by up to ``nsteps`` steps of the schedule (module docstring).
 
     ``counters`` (int64): ``[STEPS]`` steps committed, ``[RECORDS]`` rows written to the
     ``rec_*`` buffers, ``[CHANGES]`` link changes written to the ``ch_*`` buffers, ``[CODE]``
-    why it returned.  ``target`` and, for a radius graph, ``on`` and the CSR arrays are
-    updated in place; ``dirty[k]`` marks the runs whose graph changed.
+    why it returned (``[REASON]`` why a step went to Python).  ``target`` is updated in place.
+    For a radius graph the Verlet list is maintained as :class:`hyswarm.simulate._RadiusTracker`
+    does it (rebuilt at the step start, with :func:`verlet_pairs`, once an agent has moved more
+    than half the skin since the last build); returns ``(cand, on, p_build, indices, data,
+    rebuilds)``, the list and link mask, the Laplacian's CSR arrays (``indptr`` in place) and
+    the number of rebuilds.  ``dirty[k]`` marks the runs whose graph changed.
     """
     N, W = y.shape
     K = ts.shape[1]
@@ -549,6 +630,7 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
     m_c = cand.shape[0]
     changed = np.empty(m_c, np.int64)
     newon = np.empty(m_c, np.bool_)
+    rebuilds = 0
     rmask = np.empty(K, np.bool_)
     R = rec_t.shape[0]
     C = ch_step.shape[0]
@@ -567,7 +649,7 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 if not abs(y1[i, c]) <= DIVERGED:
                     counters[CODE] = STOP_PYTHON
                     counters[REASON] = WHY_NONFINITE
-                    return
+                    return (cand, on, p_build, indices, data, rebuilds)
         # the guard at the step end, with the modes/targets held during the step
         if shell_on:
             for i in range(N):
@@ -582,35 +664,54 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 if amb or md != mode[i]:
                     counters[CODE] = STOP_PYTHON
                     counters[REASON] = WHY_AMBIGUOUS if md == mode[i] else WHY_SWITCH
-                    return
+                    return (cand, on, p_build, indices, data, rebuilds)
                 sel_mode[i] = md
                 sel_target[i] = tg
         # the radius graph at the step end
         nch = 0
+        rebuilt = False
+        cand_n = cand
+        on_n = on
         if radius_on:
             worst = 0.0
             for i in range(N):
                 dx = y1[i, 0] - p_build[i, 0]
                 dy = y1[i, 1] - p_build[i, 1]
                 worst = max(worst, dx * dx + dy * dy)
-            if not math.sqrt(worst) <= half_skin * (1.0 - AMBIGUOUS):
-                counters[CODE] = STOP_PYTHON  # Verlet rebuild (or a borderline test)
-                counters[REASON] = WHY_REBUILD
-                return
-            for c in range(m_c):
-                i = cand[c, 0]
-                j = cand[c, 1]
+            if math.sqrt(worst) > half_skin:  # rebuild at the step start (_RadiusTracker.step)
+                ok, cand_n = verlet_pairs(y, n, K, r_cand)
+                worst = 0.0
+                for i in range(N):
+                    dx = y1[i, 0] - y[i, 0]
+                    dy = y1[i, 1] - y[i, 1]
+                    worst = max(worst, dx * dx + dy * dy)
+                if not ok or math.sqrt(worst) > half_skin:  # one step beyond the skin: Python
+                    counters[CODE] = STOP_PYTHON
+                    counters[REASON] = WHY_REBUILD
+                    return (cand, on, p_build, indices, data, rebuilds)
+                on_n = np.empty(cand_n.shape[0], np.bool_)
+                for c in range(cand_n.shape[0]):
+                    i = cand_n[c, 0]
+                    j = cand_n[c, 1]
+                    on_n[c] = np.hypot(y[j, 0] - y[i, 0], y[j, 1] - y[i, 1]) <= radius
+                if cand_n.shape[0] > changed.shape[0]:
+                    changed = np.empty(cand_n.shape[0], np.int64)
+                    newon = np.empty(cand_n.shape[0], np.bool_)
+                rebuilt = True
+            for c in range(cand_n.shape[0]):
+                i = cand_n[c, 0]
+                j = cand_n[c, 1]
                 if not live[m, run[i]]:
                     continue
                 nw = np.hypot(y1[j, 0] - y1[i, 0], y1[j, 1] - y1[i, 1]) <= radius
-                if nw != on[c]:
+                if nw != on_n[c]:
                     changed[nch] = c
                     newon[nch] = nw
                     nch += 1
             if counters[CHANGES] + nch > C:
                 counters[CODE] = STOP_PYTHON
                 counters[REASON] = WHY_BUFFER
-                return
+                return (cand, on, p_build, indices, data, rebuilds)
         # commit
         if shell_on:
             retarget = False
@@ -629,6 +730,15 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                     if target[i] >= 0:
                         act[q] = i
                         q += 1
+        if rebuilt:
+            cand = cand_n
+            on = on_n
+            p_build = np.ascontiguousarray(y[:, 0:2])
+            rebuilds += 1
+            if N + 2 * cand.shape[0] > indices.shape[0]:
+                indices = np.empty(N + 2 * cand.shape[0], np.int64)
+                data = np.empty(N + 2 * cand.shape[0])
+                build_csr(cand, on, N, indptr, indices, data)
         if nch:
             base = counters[CHANGES]
             for r in range(nch):
@@ -636,7 +746,8 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 on[c] = newon[r]
                 w = base + r
                 ch_step[w] = m
-                ch_pair[w] = c
+                ch_i[w] = cand[c, 0]
+                ch_j[w] = cand[c, 1]
                 ch_on[w] = newon[r]
                 for s in range(2):
                     ag = cand[c, s]
@@ -676,8 +787,9 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
             counters[RECORDS] = r + 1
             if need_l2:
                 counters[CODE] = STOP_LAMBDA2
-                return
+                return (cand, on, p_build, indices, data, rebuilds)
             if r + 1 >= R:
                 counters[CODE] = STOP_RECORDS
-                return
+                return (cand, on, p_build, indices, data, rebuilds)
     counters[CODE] = STOP_CHUNK
+    return (cand, on, p_build, indices, data, rebuilds)

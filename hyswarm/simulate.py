@@ -335,13 +335,12 @@ def _link_times_rel(d0: Array, w0: Array, d1: Array, w1: Array, hp: Array, radiu
     return b
 
 
-def _log_links(st: Stretch, cand: IntArray, run: IntArray, n: int, radius: float, tol: float,
-               budget: int, n_graph: IntArray, logged: IntArray,
-               events: list[list[Event]]) -> int:  # fmt: skip
+def _log_links(st: Stretch, run: IntArray, n: int, radius: float, tol: float, budget: int,
+               n_graph: IntArray, logged: IntArray, events: list[list[Event]]) -> int:  # fmt: skip
     """Count and log the link changes of a compiled stretch as the reference path does per
     step (located on each step's Hermite interpolant, all at once); returns the extra RHS
     evaluations the reference path makes for them (one per step with a logged change)."""
-    pairs = cand[st.ch_pair]
+    pairs = st.ch_pairs
     pr_run = run[pairs[:, 0]]
     np.add.at(n_graph, pr_run, 1)
     log = _log_budget(pr_run, logged, budget)
@@ -526,13 +525,16 @@ def _integrate(
                     if not np.array_equal(st.target, hyb.target):
                         hyb = hyb.with_selection(hyb.mode, st.target)
                     l2_rows = np.repeat(l2[None], st.rec_t.shape[0], axis=0)
+                    if tracker is not None:
+                        assert st.cand is not None and st.on is not None and st.p_build is not None
+                        tracker.cand, tracker.on, tracker.p_build = st.cand, st.on, st.p_build
+                        tracker.rebuilds += st.rebuilds
                     if st.ch_step.size:
-                        assert tracker is not None and radius is not None and st.on is not None
-                        nfev += _log_links(st, tracker.cand, run, n, radius, tol, max_graph,
-                                           n_graph, n_graph_logged, events)  # fmt: skip
-                        tracker.on = st.on
+                        assert tracker is not None and radius is not None
+                        nfev += _log_links(st, run, n, radius, tol, max_graph, n_graph,
+                                           n_graph_logged, events)  # fmt: skip
                         hyb = model.regraph(hyb, tracker.edges())
-                        run_version[np.unique(run[tracker.cand[st.ch_pair, 0]])] += 1
+                        run_version[np.unique(run[st.ch_pairs[:, 0]])] += 1
                     if st.code == STOP_LAMBDA2:
                         l2_rows[-1] = lambda2_now()
                     rec.block(st.rec_t, st.rec_y, st.rec_mode, st.rec_target, st.rec_mask, l2_rows)

@@ -59,15 +59,21 @@ def _same(a, b, *, nfev: bool = True) -> None:
         assert ra.nfev == rb.nfev
 
 
+LAST = {"rebuilds": 0}
+"""Verlet rebuilds made inside the compiled loop during the last :func:`_both`."""
+
+
 def _both(cfg, *, compiled_share=0.5, **kw):
     """The run on both paths; at least ``compiled_share`` of the steps ran compiled."""
     kw = {"check_halving": False, "assess_safety": False, **kw}
     committed = []
     stretch = CompiledLoop.stretch
+    LAST["rebuilds"] = 0
 
     def counting(self, **a):
         out = stretch(self, **a)
         committed.append(out.steps)
+        LAST["rebuilds"] += out.rebuilds
         return out
 
     CompiledLoop.stretch = counting
@@ -405,3 +411,31 @@ def test_trace_psi_is_controller_psi():
     fs = cfg.reference.f_star(tr.t)
     ref = controller.psi(tr.v, tr.x, tr.f, fs, cfg.gains.Gamma, cfg.gains.nu)
     assert np.array_equal(tr.psi, ref)
+
+
+@given(seed=st.integers(0, 2**31 - 1), K=st.sampled_from([1, 3]), spread=st.sampled_from([2.0, 8.0]))
+def test_verlet_kernel_is_radius_pairs(seed, K, spread):
+    from hyswarm._kernels import radius_pairs
+
+    rng = np.random.default_rng(seed)
+    n = 40
+    p = rng.uniform(-spread, spread, size=(K * n, 2))
+    rc = 1.3
+    ok, pairs = nl.verlet_pairs(p, n, K, rc)
+    assert ok
+    np.testing.assert_array_equal(pairs, radius_pairs(p, rc, n, K))
+
+
+def test_verlet_kernel_declines_a_run_too_spread_out_for_its_cells():
+    p = np.array([[0.0, 0.0], [1e6, 1e6], [0.5, 0.0]])
+    ok, _ = nl.verlet_pairs(p, 3, 1, 1.0)
+    assert not ok
+    ok, pairs = nl.verlet_pairs(p[[0, 2, 2]] + np.array([[0, 0], [0, 0], [0.3, 0]]), 3, 1, 1.0)
+    assert ok and pairs.tolist() == [[0, 1], [0, 2], [1, 2]]
+
+
+def test_radius_graph_verlet_rebuilds_inside_the_compiled_loop():
+    cfg = _grid(8, seed=5, vmax=1.5, t_end=2.0)
+    a, b = _both(cfg, compiled_share=0.95, record_every=0.5)
+    assert LAST["rebuilds"] >= 3
+    _same(a, b)
