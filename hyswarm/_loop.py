@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .avoidance import ObstacleSet
 from .model import ClosedLoop, EstimatorKind, FixedGraph, Hybrid
 
-__all__ = ["AGENT_PAIRS_MAX_N", "CompiledLoop", "Stretch"]
+__all__ = ["AGENT_PAIRS_MAX_N", "CompiledLoop", "Stretch", "clearance", "pack_obstacles"]
 
 # counters of hyswarm._numba_loop.advance
 STEPS, RECORDS, CHANGES, CODE, REASON = 0, 1, 2, 3, 4
@@ -80,6 +81,39 @@ class Stretch:
     rebuilds: int
 
 
+def pack_obstacles(obstacles: ObstacleSet) -> tuple[IntArray, Array, Array, IntArray]:
+    """Obstacles in the kernels' layout: kinds (0 circle, 1 polygon), circles ``(k, 3)``
+    (centre, radius), the polygons' vertices stacked and their offsets ``(k + 1,)``."""
+    obs = obstacles.obstacles
+    kind = np.array([0 if o.kind == "circle" else 1 for o in obs], dtype=np.int64)
+    circ = np.zeros((len(obs), 3))
+    verts: list[Array] = []
+    voff = [0]
+    for q, o in enumerate(obs):
+        if o.kind == "circle":
+            circ[q] = (o.center[0], o.center[1], o.radius)
+            voff.append(voff[-1])
+        else:
+            v = np.asarray(o.vertices, dtype=float).reshape(-1, 2)
+            verts.append(v)
+            voff.append(voff[-1] + v.shape[0])
+    vv = np.ascontiguousarray(np.concatenate(verts)) if verts else np.zeros((0, 2))
+    return kind, circ, vv, np.array(voff, dtype=np.int64)
+
+
+def clearance(obstacles: ObstacleSet, p: Array) -> Array:
+    """:meth:`ObstacleSet.clearance` of points ``p`` (m, 2), compiled (the same operations) for
+    finite points below 1e150 in magnitude (no overflow in the squares), numpy otherwise."""
+    p = np.ascontiguousarray(p, dtype=float)
+    if not (p.size and float(np.max(np.abs(p))) < 1e150):
+        return obstacles.clearance(p)
+    from . import _numba_loop
+
+    out = np.empty(p.shape[0])
+    _numba_loop.clearance(p, *pack_obstacles(obstacles), out)
+    return out
+
+
 class CompiledLoop:
     """The model's arrays in the kernel's layout (see the module docstring)."""
 
@@ -92,21 +126,7 @@ class CompiledLoop:
         self.G = model.Gamma if K == 1 else np.ascontiguousarray(model.Gamma_agent)
         self.D = model.Delta if model.Delta is not None else _NO_DELTA
         self.kind = _KIND[model.kind]
-        obs = model.obstacles.obstacles
-        self.ob_kind = np.array([0 if o.kind == "circle" else 1 for o in obs], dtype=np.int64)
-        self.ob_circ = np.zeros((len(obs), 3))
-        verts: list[Array] = []
-        voff = [0]
-        for q, o in enumerate(obs):
-            if o.kind == "circle":
-                self.ob_circ[q] = (o.center[0], o.center[1], o.radius)
-                voff.append(voff[-1])
-            else:
-                v = np.asarray(o.vertices, dtype=float).reshape(-1, 2)
-                verts.append(v)
-                voff.append(voff[-1] + v.shape[0])
-        self.ob_verts = np.ascontiguousarray(np.concatenate(verts)) if verts else np.zeros((0, 2))
-        self.ob_voff = np.array(voff, dtype=np.int64)
+        self.ob_kind, self.ob_circ, self.ob_verts, self.ob_voff = pack_obstacles(model.obstacles)
         sh = model.shell
         av = model.avoidance
         self.shell_on = sh is not None

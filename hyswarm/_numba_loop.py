@@ -153,6 +153,19 @@ def nearest(px, py, k, ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
 
 
 @njit(cache=True)
+def clearance(P, ob_kind, ob_circ, ob_verts, ob_voff, out):  # pragma: no cover
+    """``out[i]`` = signed distance of point ``P[i]`` to the nearest obstacle
+    (:meth:`hyswarm.avoidance.ObstacleSet.clearance`, finite points of moderate size)."""
+    for i in range(P.shape[0]):
+        best = np.inf
+        for k in range(ob_kind.shape[0]):
+            d = nearest(P[i, 0], P[i, 1], k, ob_kind, ob_circ, ob_verts, ob_voff)[2]
+            if d < best:
+                best = d
+        out[i] = best
+
+
+@njit(cache=True)
 def _angle(vx, vy, rx, ry):  # pragma: no cover
     """:func:`hyswarm.avoidance.approach_angle`."""
     return np.arctan2(vx * ry - vy * rx, vx * rx + vy * ry)

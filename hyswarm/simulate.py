@@ -99,7 +99,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _io, _kernels, controller, graphs, moments
-from ._loop import CHUNK_MAX, CHUNK_MIN, STOP_LAMBDA2, STOP_PYTHON, CompiledLoop, Stretch
+from ._loop import CHUNK_MAX, CHUNK_MIN, STOP_LAMBDA2, STOP_PYTHON, CompiledLoop, Stretch, clearance
 from .config import check_step_budget
 from .errors import ConfigError
 from .events import locate_batch, locate_exact, scheduled_step
@@ -695,21 +695,22 @@ def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: l
         rows = slice(k * n, (k + 1) * n)
         Yk = _run_rows(Y, idx, rows)
         p, v = Yk[..., 0:2], Yk[..., 2:4]
+        ph = moments.phi(p)
         if model.kind.value == "pi":
-            x = Yk[..., 4:9] + moments.phi(p)
+            x = Yk[..., 4:9] + ph
         else:
             x = Yk[..., 4:9]
         cfg = configs[k]
         fs = np.asarray(cfg.reference.f_star(tk))
         G = cfg.gains.Gamma
         with np.errstate(all="ignore"):  # a run that blew up records huge (finite) values
-            f = moments.swarm_moments(p)
+            f = ph.mean(axis=-2)  # moments.swarm_moments(p), from the same phi(p)
             xi = controller.xi(f, fs, G)
             V = controller.V_function(v, f, fs, G)
             U = controller.U_function(x, f)
             psi = V + (1.0 + cfg.gains.nu) * U  # controller.psi, from the same V and U
             md = _kernels.min_distance_runs(p.reshape(-1, 2), n, idx.size)
-            clear = (obstacles.clearance(p.reshape(-1, 2)).reshape(idx.size, n).min(axis=1)
+            clear = (clearance(obstacles, p.reshape(-1, 2)).reshape(idx.size, n).min(axis=1)
                      if obstacles.k else np.full(idx.size, math.inf))  # fmt: skip
         tg = _run_rows(tgts, idx, rows)
         ag = (tg >= 0) & (tg < model.N)

@@ -439,3 +439,17 @@ def test_radius_graph_verlet_rebuilds_inside_the_compiled_loop():
     a, b = _both(cfg, compiled_share=0.95, record_every=0.5)
     assert LAST["rebuilds"] >= 3
     _same(a, b)
+
+
+@given(seed=st.integers(0, 2**31 - 1))
+def test_clearance_kernel_is_obstacle_set_clearance(seed):
+    from hyswarm._loop import clearance
+    from hyswarm.avoidance import ObstacleSet
+
+    model = _model(4)
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(0.0, 9.0, size=(500, 2))
+    obs = model.obstacles
+    assert isinstance(obs, ObstacleSet) and obs.k == 2
+    assert np.array_equal(clearance(obs, p), obs.clearance(p))
+    assert np.any(clearance(obs, p) < 0)  # points inside the obstacles too
