@@ -516,6 +516,18 @@ def build_csr(cand, on, N, indptr, indices, data):  # pragma: no cover
 
 
 @njit(cache=True)
+def _linked(dx, dy, r, r_in2, r_out2):  # pragma: no cover
+    """``hypot(dx, dy) <= r``; ``hypot`` (within an ulp of the distance) only when the square
+    is within a relative 1e-12 of ``r²`` (outside that band the square decides the same)."""
+    d2 = dx * dx + dy * dy
+    if d2 < r_in2:
+        return True
+    if d2 > r_out2:
+        return False
+    return np.hypot(dx, dy) <= r
+
+
+@njit(cache=True)
 def verlet_pairs(p, n, K, rc):  # pragma: no cover
     """Pairs ``i < j`` of each run with ``hypot(p_j - p_i) <= rc``, rows sorted (the order of
     :func:`hyswarm._kernels.radius_pairs`), from a cell list of cell size ``rc``.  Returns
@@ -644,6 +656,8 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
     changed = np.empty(m_c, np.int64)
     newon = np.empty(m_c, np.bool_)
     rebuilds = 0
+    r_in2 = (radius * (1.0 - 1e-12)) ** 2
+    r_out2 = (radius * (1.0 + 1e-12)) ** 2
     rmask = np.empty(K, np.bool_)
     R = rec_t.shape[0]
     C = ch_step.shape[0]
@@ -716,7 +730,7 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 j = cand_n[c, 1]
                 if not live[m, run[i]]:
                     continue
-                nw = np.hypot(y1[j, 0] - y1[i, 0], y1[j, 1] - y1[i, 1]) <= radius
+                nw = _linked(y1[j, 0] - y1[i, 0], y1[j, 1] - y1[i, 1], radius, r_in2, r_out2)
                 if nw != on_n[c]:
                     changed[nch] = c
                     newon[nch] = nw

@@ -453,3 +453,17 @@ def test_clearance_kernel_is_obstacle_set_clearance(seed):
     assert isinstance(obs, ObstacleSet) and obs.k == 2
     assert np.array_equal(clearance(obs, p), obs.clearance(p))
     assert np.any(clearance(obs, p) < 0)  # points inside the obstacles too
+
+
+def test_link_test_is_hypot_on_and_near_the_radius():
+    r = 1.3
+    rng = np.random.default_rng(0)
+    ang = rng.uniform(0, 2 * np.pi, 20000)
+    # distances spread over the band where the squares alone could decide wrongly
+    d = r * (1.0 + rng.uniform(-4e-12, 4e-12, ang.size))
+    d[:50] = r
+    dx, dy = d * np.cos(ang), d * np.sin(ang)
+    r_in2, r_out2 = (r * (1 - 1e-12)) ** 2, (r * (1 + 1e-12)) ** 2
+    got = np.array([nl._linked(a, b, r, r_in2, r_out2) for a, b in zip(dx, dy, strict=True)])
+    np.testing.assert_array_equal(got, np.hypot(dx, dy) <= r)
+    assert 0 < got.sum() < got.size

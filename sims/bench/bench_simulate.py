@@ -20,6 +20,8 @@ Cases (issue 11):
 
 Times are best-of-N CPU seconds (``time.process_time``) and wall seconds; the machine this
 ran on is shared, so wall times are noisy and CPU times are the figure to compare.
+``reference_path_cpu_s`` is the same run with ``loop="python"`` (every step on the reference
+path, no compiled stretches; one run).
 ``hyswarm.simulate`` runs with ``check_halving=False, assess_safety=False`` (the safety
 assessment between samples belongs to the checks, not the integrator) and records only the
 end points for ``grid`` and ``large`` (``record_every`` = the horizon).
@@ -145,9 +147,11 @@ def case_grid(repeat: int) -> dict:
     simulate(cfg, **{**kw, "t_end": 2 * h})  # warm-up (compiled kernels loaded)
     bc, bw, _ = _best(lambda: numpy_baseline(cfg, steps, h), repeat)
     hc, hw, tr = _best(lambda: simulate(cfg, **kw), repeat)
+    pc, _, _ = _best(lambda: simulate(cfg, loop="python", **kw), 1)
     return {"case": "grid", "n": cfg.n, "steps": steps, "baseline_cpu_s": bc, "baseline_wall_s": bw,
             "hyswarm_cpu_s": hc, "hyswarm_wall_s": hw, "speedup_cpu": bc / hc,
-            "graph_changes": tr.run.graph_changes, "target": ">= 3"}  # fmt: skip
+            "reference_path_cpu_s": pc, "graph_changes": tr.run.graph_changes,
+            "target": ">= 3"}  # fmt: skip
 
 
 def case_paper(repeat: int) -> dict:
@@ -158,9 +162,10 @@ def case_paper(repeat: int) -> dict:
     simulate(cfg, **{**kw, "t_end": 0.1})
     bc, bw, _ = _best(lambda: numpy_baseline(cfg, steps, h), repeat)
     hc, hw, tr = _best(lambda: simulate(cfg, **kw), repeat)
+    pc, _, _ = _best(lambda: simulate(cfg, loop="python", **kw), 1)
     return {"case": "paper", "n": cfg.n, "steps": tr.run.steps, "switches": tr.switches,
             "baseline_cpu_s": bc, "baseline_wall_s": bw, "hyswarm_cpu_s": hc, "hyswarm_wall_s": hw,
-            "speedup_cpu": bc / hc, "target": ">= 10"}  # fmt: skip
+            "speedup_cpu": bc / hc, "reference_path_cpu_s": pc, "target": ">= 10"}  # fmt: skip
 
 
 def case_large(repeat: int) -> dict:
