@@ -46,9 +46,6 @@ AGENT_PAIRS_MAX_N = 256
 CHUNK_MIN, CHUNK_MAX = 64, 4096
 """Steps planned per call of the kernel: from ``CHUNK_MIN`` after a stop, doubling to ``CHUNK_MAX``."""
 
-RECORD_ELEMENTS = 1 << 22
-"""Record buffer of one call: at most this many state entries (rows x agents x columns)."""
-
 _NO_DELTA = np.zeros((0, 5, 5))
 _KIND = {EstimatorKind.PI: 0, EstimatorKind.DYNAMIC: 1}
 
@@ -66,11 +63,8 @@ class Stretch:
     ended: NDArray[np.bool_]
     y: Array
     target: IntArray
-    rec_t: Array
-    rec_y: Array
-    rec_mode: NDArray[np.int8]
-    rec_target: IntArray
-    rec_mask: NDArray[np.bool_]
+    records: int
+    """Rows written at the recorder's :meth:`~hyswarm.simulate._Recorder.room` (not committed)."""
     ch_step: IntArray
     ch_pairs: IntArray
     ch_on: NDArray[np.bool_]
@@ -189,10 +183,11 @@ class CompiledLoop:
     def stretch(self, *, y: Array, hyb: Hybrid, t: Array, h: Array, t_end: Array, finish: Array,
                 done: NDArray[np.bool_], hold_until: Array, tracker: Any,
                 stale: NDArray[np.bool_], last_rec: Array, record_every: float | None,
-                chunk: int) -> Stretch:  # fmt: skip
-        """Run the kernel on the next ``chunk`` steps (``y``, ``last_rec`` are updated in place)."""
+                chunk: int, recorder: Any) -> Stretch:  # fmt: skip
+        """Run the kernel on the next ``chunk`` steps (``y``, ``last_rec`` are updated in place;
+        samples are written at ``recorder.room(R)``)."""
         nl, model = self.nl, self.model
-        K, N, W = model.K, model.N, y.shape[1]
+        K = model.K
         ts = np.empty((chunk, K))
         hs = np.empty((chunk, K))
         th = np.empty((chunk, K))
@@ -213,7 +208,7 @@ class CompiledLoop:
         else:
             span = float(np.max(t1[-1] - ts[0]))
             R = min(m, K * (int(span / record_every) + 2))
-        R = max(1, min(R, RECORD_ELEMENTS // (N * W)))
+        R = max(1, min(R, recorder.free()))  # the recorder grows only when it is full
         target = hyb.target.copy()
         if tracker is not None:
             cand, on, p_build = tracker.cand, tracker.on.copy(), tracker.p_build
@@ -229,11 +224,7 @@ class CompiledLoop:
         ch_on = np.empty(C, np.bool_)
         ch_y = np.empty((C, 2, 2, 4))
         dirty = stale.copy()
-        rec_t = np.empty((R, K))
-        rec_y = np.empty((R, N, W))
-        rec_mode = np.empty((R, N), np.int8)
-        rec_target = np.empty((R, N), np.int64)
-        rec_mask = np.empty((R, K), np.bool_)
+        rec_t, rec_y, rec_mode, rec_target, rec_mask = recorder.room(R)
         counters = np.zeros(5, np.int64)
         r_s, alpha_s, band_r, band_alpha = self.shell
         cand, on, p_build, _, _, rebuilds = nl.advance(y, model.run_of, model.n, ts, hs, th, t1, live, ended, m, fs_tab,
@@ -248,7 +239,7 @@ class CompiledLoop:
         s, r, c = int(counters[0]), int(counters[1]), int(counters[2])
         radius_graph = tracker is not None
         return Stretch(s, int(counters[3]), int(counters[4]), ts[:s], hs[:s], live[:s], ended[:s],
-                       y, target, rec_t[:r], rec_y[:r], rec_mode[:r], rec_target[:r], rec_mask[:r],
+                       y, target, r,
                        ch_step[:c], np.stack([ch_i[:c], ch_j[:c]], axis=1), ch_on[:c], ch_y[:c],
                        cand if radius_graph else None, on if radius_graph else None,
                        p_build if radius_graph else None, int(rebuilds))  # fmt: skip

@@ -389,33 +389,68 @@ class _Zeno:
 
 
 class _Recorder:
-    """Samples of every run: the batch state at a step, and which runs recorded there."""
+    """Samples of every run: the batch state at a step, and which runs recorded there.
 
-    def __init__(self, K: int) -> None:
-        self.blocks: list[tuple[Array, Array, NDArray[np.int8], IntArray, NDArray[np.bool_], Array]] = []
+    Rows are preallocated (``capacity``, doubled when full) so that the compiled loop writes
+    its samples in place (:meth:`room`, :meth:`commit`) and nothing is concatenated at the end.
+    """
+
+    def __init__(self, K: int, N: int, W: int, capacity: int) -> None:
+        cap = max(int(capacity), 4)
+        self.t = np.empty((cap, K))
+        self.y = np.empty((cap, N, W))
+        self.mode = np.empty((cap, N), np.int8)
+        self.target = np.empty((cap, N), np.int64)
+        self.mask = np.empty((cap, K), np.bool_)
+        self.l2 = np.empty((cap, K))
+        self.count = 0
         self.K = K
 
-    def record(self, t: Array, y: Array, hyb: Hybrid, mask: NDArray[np.bool_], l2: Array) -> None:
-        self.blocks.append((t[None].copy(), y[None].copy(), hyb.mode[None].copy(),
-                            hyb.target[None].copy(), mask[None].copy(), l2[None].copy()))  # fmt: skip
+    def _grow(self, need: int) -> None:
+        cap = self.t.shape[0]
+        if need <= cap:
+            return
+        new = max(need, 2 * cap)
+        for name in ("t", "y", "mode", "target", "mask", "l2"):
+            old = getattr(self, name)
+            arr = np.empty((new,) + old.shape[1:], old.dtype)
+            arr[: self.count] = old[: self.count]
+            setattr(self, name, arr)
 
-    def block(self, t: Array, y: Array, mode: NDArray[np.int8], target: IntArray,
-              mask: NDArray[np.bool_], l2: Array) -> None:  # fmt: skip
-        """Rows written by the compiled loop (arrays with a leading sample axis, kept as given)."""
-        if t.shape[0]:
-            self.blocks.append((t, y, mode, target, mask, l2))
+    def record(self, t: Array, y: Array, hyb: Hybrid, mask: NDArray[np.bool_], l2: Array) -> None:
+        self._grow(self.count + 1)
+        c = self.count
+        self.t[c], self.y[c], self.mode[c], self.target[c] = t, y, hyb.mode, hyb.target
+        self.mask[c], self.l2[c] = mask, l2
+        self.count = c + 1
+
+    def free(self) -> int:
+        """Rows left before the arrays grow."""
+        return self.t.shape[0] - self.count
+
+    def room(self, rows: int) -> tuple[Array, Array, NDArray[np.int8], IntArray, NDArray[np.bool_]]:
+        """Views of the next ``rows`` rows (t, y, mode, target, mask) for the compiled loop."""
+        self._grow(self.count + rows)
+        sl = slice(self.count, self.count + rows)
+        return self.t[sl], self.y[sl], self.mode[sl], self.target[sl], self.mask[sl]
+
+    def commit(self, rows: int, l2: Array) -> None:
+        """The compiled loop wrote ``rows`` rows at :meth:`room`; their λ2 are ``l2`` (rows, K)."""
+        self.l2[self.count : self.count + rows] = l2
+        self.count += rows
 
     def arrays(self) -> tuple[Array, Array, NDArray[np.int8], IntArray, NDArray[np.bool_], Array]:
         """``t (S, K), y (S, N, w), mode (S, N), target (S, N), mask (S, K), l2 (S, K)``."""
-        return tuple(np.concatenate([b[q] for b in self.blocks]) for q in range(6))  # type: ignore[return-value]
+        c = self.count
+        return self.t[:c], self.y[:c], self.mode[:c], self.target[:c], self.mask[:c], self.l2[:c]
 
     def last_times(self) -> Array:
         """Time of each run's last sample (``-inf`` if none)."""
         out = np.full(self.K, -np.inf)
-        for b in self.blocks:
-            t, mask = b[0], b[4]
-            for k in np.flatnonzero(mask.any(axis=0)).tolist():
-                out[k] = t[np.flatnonzero(mask[:, k])[-1], k]
+        mask = self.mask[: self.count]
+        has = mask.any(axis=0)
+        last = mask.shape[0] - 1 - np.argmax(mask[::-1], axis=0)
+        out[has] = self.t[last[has], np.flatnonzero(has)]
         return out
 
 
@@ -480,7 +515,11 @@ def _integrate(
     run_version = np.zeros(K, np.int64)
     l2_version = np.full(K, -1, np.int64)
     l2 = np.full(K, math.nan)
-    rec = _Recorder(K)
+    if settings.record_every is None:
+        expect = int(np.max(np.ceil(t_end / h))) + 64
+    else:
+        expect = K * (int(float(np.max(t_end)) / settings.record_every) + 4)
+    rec = _Recorder(K, N, y0.shape[1], expect)
 
     def lambda2_now() -> Array:
         stale = np.flatnonzero(l2_version != run_version)
@@ -515,7 +554,7 @@ def _integrate(
                 st = fast.stretch(y=y, hyb=hyb, t=t, h=h, t_end=t_end, finish=finish, done=done,
                                   hold_until=zeno.hold_until, tracker=tracker,
                                   stale=l2_version != run_version, last_rec=last_rec,
-                                  record_every=settings.record_every, chunk=chunk)  # fmt: skip
+                                  record_every=settings.record_every, chunk=chunk, recorder=rec)  # fmt: skip
                 if st.steps:
                     y = st.y
                     t = st.ts[-1] + st.hs[-1]
@@ -524,7 +563,7 @@ def _integrate(
                     nfev += 4 * st.steps
                     if not np.array_equal(st.target, hyb.target):
                         hyb = hyb.with_selection(hyb.mode, st.target)
-                    l2_rows = np.repeat(l2[None], st.rec_t.shape[0], axis=0)
+                    l2_rows = np.repeat(l2[None], st.records, axis=0)
                     if tracker is not None:
                         assert st.cand is not None and st.on is not None and st.p_build is not None
                         tracker.cand, tracker.on, tracker.p_build = st.cand, st.on, st.p_build
@@ -537,7 +576,7 @@ def _integrate(
                         run_version[np.unique(run[st.ch_pairs[:, 0]])] += 1
                     if st.code == STOP_LAMBDA2:
                         l2_rows[-1] = lambda2_now()
-                    rec.block(st.rec_t, st.rec_y, st.rec_mode, st.rec_target, st.rec_mask, l2_rows)
+                    rec.commit(st.records, l2_rows)
                     if bar is not None:
                         bar.update(float(np.sum(np.min(np.where(st.live, st.hs, np.inf), axis=1))))
                 force_python = st.code == STOP_PYTHON
