@@ -25,7 +25,10 @@ and is tested against it:
   on the Verlet candidates), and the Laplacian is rebuilt in CSR exactly as
   :meth:`hyswarm.model.Graph.build` builds it (same entries in the same order).
 
-Return codes of :func:`advance` (``counters[CODE]``): see the ``STOP_*`` constants.
+Return codes of :func:`advance` (``counters[CODE]``): see the ``STOP_*`` constants in
+:mod:`hyswarm._loop`.  ``error_model="numpy"``: a division by zero gives IEEE inf/nan as the
+numpy reference does (never an exception inside the kernel).  First run on a machine: about
+15 s CPU to compile everything (cached in ``__pycache__`` afterwards).
 """
 
 from __future__ import annotations
@@ -62,7 +65,7 @@ AMBIGUOUS = 1e-9
 """Relative margin (of ``r_s`` for lengths, of 1 rad for angles) within which a guard
 decision is left to the numpy reference."""
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def schedule(t, h, t_end, finish, done, ts, hs, th, t1, live, ended):  # pragma: no cover
     """The steps of the next chunk, exactly as :func:`hyswarm.simulate._integrate` takes them.
 
@@ -98,7 +101,7 @@ def schedule(t, h, t_end, finish, done, ts, hs, th, t1, live, ended):  # pragma:
 # ------------------------------------------------------------------------------- obstacles
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def nearest(px, py, k, ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
     """Nearest boundary point ``(qx, qy)`` of obstacle ``k`` and the signed distance
     (:meth:`hyswarm.avoidance.ObstacleSet.nearest`)."""
@@ -152,7 +155,7 @@ def nearest(px, py, k, ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
     return qx, qy, (-best if inside else best)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def clearance(P, ob_kind, ob_circ, ob_verts, ob_voff, out):  # pragma: no cover
     """``out[i]`` = signed distance of point ``P[i]`` to the nearest obstacle
     (:meth:`hyswarm.avoidance.ObstacleSet.clearance`, finite points of moderate size)."""
@@ -165,18 +168,18 @@ def clearance(P, ob_kind, ob_circ, ob_verts, ob_voff, out):  # pragma: no cover
         out[i] = best
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _angle(vx, vy, rx, ry):  # pragma: no cover
     """:func:`hyswarm.avoidance.approach_angle`."""
     return np.arctan2(vx * ry - vy * rx, vx * rx + vy * ry)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _wrap(a):  # pragma: no cover
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _interval_gap(lo, hi):  # pragma: no cover
     out = np.inf
     for q in range(3):
@@ -189,7 +192,7 @@ def _interval_gap(lo, hi):  # pragma: no cover
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _ray_entry(px, py, ux, uy, k, ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
     """:meth:`hyswarm.avoidance.ObstacleSet.ray_entry` for one ray."""
     if ob_kind[k] == 0:
@@ -233,7 +236,7 @@ def _ray_entry(px, py, ux, uy, k, ob_kind, ob_circ, ob_verts, ob_voff):  # pragm
     return lo if (lo <= upper and not par_out) else np.inf
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def obstacle_candidate(px, py, vx, vy, alpha, k, ob_kind, ob_circ, ob_verts, ob_voff, eps_ang,
                        eps_len, r_out):  # pragma: no cover
     """``(d, beta, gap, ambiguous)`` of obstacle ``k`` for one agent
@@ -290,7 +293,7 @@ def obstacle_candidate(px, py, vx, vy, alpha, k, ob_kind, ob_circ, ob_verts, ob_
 # ------------------------------------------------------------------------------- the guard
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def select_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha, agents_obs,
                  ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
     """``(mode, target, ambiguous)`` of agent ``i`` as :func:`hyswarm.events.full_selection`
@@ -381,7 +384,7 @@ def select_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha
     return (TRB if bbeta > thr else TLB), bt, amb
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def select_all(y, mode, target, run, n, r_s, alpha_s, band_r, band_alpha, agents_obs, ob_kind,
                ob_circ, ob_verts, ob_voff, sel_mode, sel_target, sel_amb):  # pragma: no cover
     """:func:`select_agent` for every agent (into ``sel_*``)."""
@@ -397,7 +400,7 @@ def select_all(y, mode, target, run, n, r_s, alpha_s, band_r, band_alpha, agents
 # ------------------------------------------------------------------------------- dynamics
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target,
                     act, k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a,
                     out):  # pragma: no cover
@@ -428,18 +431,17 @@ def closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, 
     estimator_ideal(ys, x, a, indptr, indices, data, gamma, alpha, kind, out)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _fs_rows(fs_tab, m, s, run, fsN):  # pragma: no cover
-    """f* of every agent at stage ``s`` of step ``m`` (``(1, 5)`` for a single run)."""
-    if fs_tab.shape[2] == 1:
-        return fs_tab[m, s]
+    """f* of every agent at stage ``s`` of step ``m`` into ``fsN`` (N, 5): each agent's run's
+    value (for one run the law reads the same numbers from a shared row)."""
     for i in range(fsN.shape[0]):
         for c in range(5):
             fsN[i, c] = fs_tab[m, s, run[i], c]
     return fsN
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_closed_loop(y, hrow, fs_tab, m, run, B, G, D, kind, gamma, alpha, indptr, indices, data,
                     mode, target, act, k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, y1,
                     k1, k2, k3, k4, ys, x, a, fsN):  # pragma: no cover
@@ -478,7 +480,7 @@ def rk4_closed_loop(y, hrow, fs_tab, m, run, B, G, D, kind, gamma, alpha, indptr
             y1[i, c] = y[i, c] + h6 * (k1[i, c] + 2.0 * k2[i, c] + 2.0 * k3[i, c] + k4[i, c])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def build_csr(cand, on, N, indptr, indices, data):  # pragma: no cover
     """The Laplacian of the links ``cand[on]`` in CSR, as :meth:`hyswarm.model.Graph.build`
     builds it: rows of sorted columns with the diagonal (the degree) in place, off-diagonal
@@ -515,7 +517,7 @@ def build_csr(cand, on, N, indptr, indices, data):  # pragma: no cover
             pos[i] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _linked(dx, dy, r, r_in2, r_out2):  # pragma: no cover
     """``hypot(dx, dy) <= r``; ``hypot`` (within an ulp of the distance) only when the square
     is within a relative 1e-12 of ``r²`` (outside that band the square decides the same)."""
@@ -527,7 +529,7 @@ def _linked(dx, dy, r, r_in2, r_out2):  # pragma: no cover
     return np.hypot(dx, dy) <= r
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def verlet_pairs(p, n, K, rc):  # pragma: no cover
     """Pairs ``i < j`` of each run with ``hypot(p_j - p_i) <= rc``, rows sorted (the order of
     :func:`hyswarm._kernels.radius_pairs`), from a cell list of cell size ``rc``.  Returns
@@ -607,7 +609,7 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
 # ------------------------------------------------------------------------------- the stretch
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
             B, G, D, kind, gamma, alpha, indptr, indices, data,
             mode, target, hold_until,

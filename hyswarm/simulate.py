@@ -16,6 +16,18 @@ Integrator (:mod:`hyswarm.solver`)
     is re-evaluated at every stage) and the communication graph are held fixed
     (:class:`hyswarm.model.Hybrid`).
 
+Compiled quiet stretches (:mod:`hyswarm._numba_loop`, ``Settings.loop = "auto"``)
+    Between events the steps run in one numba kernel: the same RK4 of the same
+    right-hand side, the guard of every agent at each step end, the radius
+    graph's Verlet list and link changes, and the recording, for estimators
+    (17)/(13) (the LU solve of (14) stays here).  The kernel returns before
+    committing a step after which some agent would switch (or whose guard is
+    within a relative 1e-9 of a threshold, or whose state is non-finite); that
+    one step is done by the reference path below (event location, blends, Zeno
+    bookkeeping) and the kernel resumes.  Link changes are located afterwards,
+    all at once, on each step's Hermite interpolant exactly as below.  The
+    trace is the reference path's bit for bit (``loop="python"``, tested).
+
 Stiffness, predicted (:meth:`hyswarm.model.ClosedLoop.fastest_linear_rate`)
     Before integrating, the fastest linear mode is bounded
     (:func:`hyswarm.stiffness.rate_bound`: damping with Δ, the Γ coupling
