@@ -225,6 +225,31 @@ def test_a_dip_through_one_between_grid_points_is_found_by_subdivision(monkeypat
     assert not [c for c in cr0 if abs(math.log(c["omega"] / w0)) < step]
 
 
+def test_a_dip_is_found_while_another_mode_hovers_closer_to_one():
+    """Found by review: the subdivision looked only at the modulus closest to 1 at each grid
+    point; a second mode hovering just outside the circle (log-modulus 0.01, never crossing)
+    hid the dip of the first, whose crossing holds the smallest delay (1.5 s, against 3 s)."""
+    step = math.log(10.0) / mg.PER_DECADE
+    w0 = 1e-3 * 10.0 ** (40.5 / mg.PER_DECADE)
+    dip = _dip_loop(w0, 0.05, 0.4 * step)
+
+    def loop(omega):
+        G2 = dip(omega)
+        G = np.zeros((len(G2), 3, 3), dtype=complex)
+        G[:, 0, 0] = G2[:, 0, 0]
+        G[:, 1, 1] = np.exp(3.0j) / np.asarray(omega)  # crossing at w = 1: tau = 3 s
+        G[:, 2, 2] = math.exp(0.01) * np.exp(2.0j)  # hovering near 1, always outside
+        return G
+
+    cr, _ = mg._unit_crossings(loop, 1e-3, 1e3)
+    dense, _ = mg._unit_crossings(loop, 1e-3, 1e3, per_decade=400)
+    assert len([c for c in dense if abs(math.log(c["omega"] / w0)) < step]) == 2  # the dip is real
+    found = [c for c in cr if abs(math.log(c["omega"] / w0)) < step]
+    assert len(found) == 2
+    assert min(c["tau"] for c in cr) == pytest.approx(min(c["tau"] for c in dense), rel=1e-9)
+    assert min(c["tau"] for c in cr) < 2.0  # the dip's 0.5 rad / ~0.32 rad/s, not the 3 s crossing
+
+
 def test_comm_margin_without_the_theorems_premise_is_scanned_not_proved():
     """Damping with an indefinite symmetric part: the bound exceeds 1, the loop is scanned."""
     from .test_deployment_audit import _random_lin

@@ -210,21 +210,18 @@ def _brackets(w: Array, lm: Array, mu: NDArray[np.complex128]) -> tuple[list[Any
     for i, j in zip(*np.nonzero(sa != sb), strict=True):
         out.append((float(w[i]), float(w[i + 1]), int(j), float(sa[i, j] or 1.0),
                     complex(mu[i, j]), complex(mu[i + 1, j])))  # fmt: skip
-    near = []
+    near: list[int] = []
     if len(w) >= 3:
+        # every branch on its own (found by review: judging only the modulus closest to 1
+        # let a mode hovering near 1 hide another branch's dip through it)
         dist = np.abs(lm)
-        jm = np.argmin(dist, axis=1)
-        dm = dist[np.arange(len(w)), jm]
         change = sa != sb  # (W-1, k)
-        for i in range(1, len(w) - 1):
-            if not (dm[i] <= dm[i - 1] and dm[i] <= dm[i + 1]):
-                continue
-            j = jm[i]
-            if change[i - 1, j] or change[i, j]:  # a crossing of this branch, bracketed
-                continue
-            step = max(abs(lm[i + 1, j] - lm[i, j]), abs(lm[i, j] - lm[i - 1, j]))
-            if dm[i] < 2.0 * step + 1e-9:
-                near.append(i)
+        d = dist[1:-1]
+        local_min = (d <= dist[:-2]) & (d <= dist[2:])
+        bracketed = change[:-1] | change[1:]  # a crossing of this branch, bracketed
+        step = np.maximum(np.abs(lm[2:] - lm[1:-1]), np.abs(lm[1:-1] - lm[:-2]))
+        hit = local_min & ~bracketed & (d < 2.0 * step + 1e-9)
+        near = (np.flatnonzero(np.any(hit, axis=1)) + 1).tolist()
     return out, near
 
 
