@@ -415,3 +415,39 @@ def test_sampled_actuation_delay_margin_agrees_with_simulation(cfg, factor):
     else:
         assert dev[-1] > 10 * dev[0] and status["deployment.actuation_delay"] == "fail"
 
+
+
+# ----------------------------------------------------------------------------- no silent gaps
+
+
+def _complete(n, extra=""):
+    return config_from_dict(tomllib.loads(TXT.replace("n = 12", f"n = {n}").replace(
+        "box = [-3.0, 3.0]", "box = [-5.0, 5.0]") + extra))  # fmt: skip
+
+
+def test_margins_above_40_agents_are_computed_at_one_equilibrium():
+    rows = {c.id: c for c in margin_checks(_complete(44))}
+    lin = rows["deployment.linearisation"]
+    assert len(lin.data["equilibria"]) == 1 and "one equilibrium only" in lin.detail
+    for cid in ("deployment.sample_period", "deployment.actuation_delay"):
+        assert math.isfinite(rows[cid].data["bound"]) and rows[cid].data["bound"] > 0
+
+
+def test_margins_above_80_agents_are_inconclusive_with_the_reason():
+    cfg = _complete(81, "[deployment]\ncontrol_period = 0.01\n")
+    rows = {c.id: c for c in margin_checks(cfg)}
+    assert "n = 81 > 80" in rows["deployment.linearisation"].detail
+    assert rows["deployment.sample_period"].status == "inconclusive"
+    assert "n = 81 > 80" in rows["deployment.sample_period"].detail
+    assert rows["deployment.actuation_delay"].status == "info"  # value 0: nothing to bound
+
+
+@pytest.mark.parametrize("est", ['kind = "pi"\ngamma = 0.5', 'kind = "ramp"\nalpha = 1.0'])
+def test_estimators_without_derived_margins_say_why(est):
+    cfg = config_from_dict(tomllib.loads(TXT.replace('kind = "pi"', est)))
+    rows = {c.id: c for c in margin_checks(cfg)}
+    assert "not derived" in rows["deployment.linearisation"].detail
+    assert all(rows[c].status == "info" for c in ("deployment.sample_period", "deployment.actuation_delay"))
+    if "gamma" in est:  # with a value to bound: inconclusive, never pass
+        rows = {c.id: c for c in margin_checks(_with(cfg, control_period=0.01))}
+        assert rows["deployment.sample_period"].status == "inconclusive"

@@ -45,7 +45,12 @@ __all__ = [
 BOUNDARY_RTOL = 0.02
 """A value within this fraction of its bound is inconclusive (neither side is certain)."""
 MARGIN_MAX_N = 40
-"""Margins are computed up to this many agents (dense 7n-state linearisation)."""
+"""Up to this many agents the margins are taken at both equilibria (:func:`_equilibria`)."""
+MARGIN_ONE_EQ_MAX_N = 80
+"""Up to this many agents at one equilibrium (the idealised run's last sample when it settled,
+else the affine image of the start): dense 7n-state eigenproblems, about 6 s CPU at n = 80."""
+MARGIN_COST_80 = 6.0
+"""CPU seconds of the margins at n = 80 (one equilibrium, measured): the cost quoted above."""
 SAMPLED_DIM_MAX = mg.SAMPLED_DIM_MAX
 
 
@@ -57,9 +62,12 @@ def deployment_of(config: Any) -> Deployment:
 def _supported(config: Any) -> str | None:
     est = config.estimator
     if est.kind == "ramp":
-        return "estimator (14): the margins are derived for (17) and (13)"
+        return ("estimator (14): not derived (the margins are for (17) and (13)); a [deployment] "
+                "section with (14) is refused by the config, so no verdict rests on them")
     if est.kind == "pi" and est.gamma > 0:
-        return "estimator (17) with gamma > 0: the equilibrium is biased; margins derived for gamma = 0"
+        return ("estimator (17) with gamma > 0: the forgetting biases the estimates (x_i != f* "
+                "at equilibrium) and the margins about that equilibrium are not derived (they "
+                "are for gamma = 0); a nonzero control_period or delay is inconclusive")
     return None
 
 
@@ -190,11 +198,15 @@ def _linearisations(config: Any, trace: Any) -> tuple[list[tuple[str, Linearisat
     if why is not None:
         return [], Check(cid, title, "info", None, f"margins not computed: {why}",
                          evidence="exact")  # fmt: skip
-    if config.n > MARGIN_MAX_N:
+    if config.n > MARGIN_ONE_EQ_MAX_N:
+        cost = MARGIN_COST_80 * (config.n / 80.0) ** 3
         return [], Check(cid, title, "info", None,
-                         f"margins not computed for n = {config.n} > {MARGIN_MAX_N} (dense "
-                         "7n-state linearisation)", evidence="exact")  # fmt: skip
+                         f"margins not computed: n = {config.n} > {MARGIN_ONE_EQ_MAX_N} (dense "
+                         f"{7 * config.n}-state eigenproblems, about {cost:.0f} s CPU); every "
+                         "nonzero control_period or delay is inconclusive", evidence="exact")  # fmt: skip
     eqs = _equilibria(config, trace)
+    if config.n > MARGIN_MAX_N and len(eqs) > 1:
+        eqs = eqs[:1]  # one equilibrium above MARGIN_MAX_N agents (cost)
     if not eqs:
         return [], Check(cid, title, "info", None, "margins not computed: no equilibrium (the "
                          "start is collinear and the idealised run did not settle)",
@@ -215,8 +227,9 @@ def _linearisations(config: Any, trace: Any) -> tuple[list[tuple[str, Linearisat
     n_states = 7 * config.n
     detail = (f"about f(p) = f*, v = 0, x_i = f* at {' and '.join(r['at'] for r in rows)}: "
               f"{n_states} states (v, x), rightmost eigenvalue real part {worst:.4g} 1/s; the "
-              "equilibria form a manifold and the margins vary along it: each bound is the "
-              "smaller of the two")  # fmt: skip
+              "equilibria form a manifold and the margins vary along it: "
+              + ("each bound is the smaller of the two" if len(rows) > 1 else
+                 f"one equilibrium only (n > {MARGIN_MAX_N}: cost)"))  # fmt: skip
     if len(lins) < len(rows):
         detail += " — not Hurwitz at some equilibrium: every margin is 0"
         lins = []

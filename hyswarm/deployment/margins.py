@@ -72,8 +72,9 @@ PER_DECADE = 16
 """Log-spaced frequencies per decade of the crossing scan (refined where a modulus nears 1)."""
 NEAR_DEPTH = 3
 """Levels of local subdivision where a modulus approaches 1 without crossing (16x each)."""
-SAMPLED_DIM_MAX = 500
-"""Largest augmented one-period map (delays held in registers) the sampled margins build."""
+SAMPLED_DIM_MAX = 1000
+"""Largest augmented one-period map (delays held in registers) the sampled margins build
+(7n states plus the registers; n = 80 without delays is 560)."""
 
 
 def spectral_radius(M: Array) -> float:
