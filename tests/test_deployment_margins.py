@@ -451,3 +451,59 @@ def test_estimators_without_derived_margins_say_why(est):
     if "gamma" in est:  # with a value to bound: inconclusive, never pass
         rows = {c.id: c for c in margin_checks(_with(cfg, control_period=0.01))}
         assert rows["deployment.sample_period"].status == "inconclusive"
+
+
+SAT = """
+name = "sat12"
+[swarm]
+n = 12
+initial = { kind = "random", box = [-3.0, 3.0], seed = 2, min_separation = 0.5 }
+[network]
+topology = "complete"
+[estimator]
+kind = "pi"
+[gains]
+B = 2.0
+Gamma = 2.0
+nu = 1.0
+[reference]
+waypoints = [{ t = 0.0, mu = [1.0, 0.5], a1 = 2.0, a2 = 1.0, theta = 0.3 }]
+[sim]
+t_end = 6.0
+max_step = 0.005
+"""
+
+
+def _start_on_level(cfg, psi0, seed=0):
+    """A start at the target configuration, estimates exact, velocities with Psi(0) = psi0."""
+    p = linear.target_configuration(cfg)
+    fs = np.asarray(cfg.reference.waypoints[-1].f)
+    v = np.random.default_rng(seed).normal(size=(cfg.n, 2))
+    v *= math.sqrt(psi0) / np.linalg.norm(v)
+    raw = dict(cfg.raw)
+    raw["swarm"] = {"n": cfg.n, "initial": {"kind": "explicit", "positions": p.tolist(),
+                                             "velocities": v.tolist()}}  # fmt: skip
+    raw["estimator"] = {"kind": "pi", "w0": (fs - moments.phi(p)).tolist()}
+    return raw
+
+
+@pytest.mark.parametrize("inside", [True, False])
+def test_a_start_inside_the_saturation_region_never_saturates(inside):
+    """Psi(0) = 0.9 c: the run with accel_max is the unsaturated run, bit for bit (the limit
+    never binds); 1000 c: it binds (still conservative: this start first saturates between 200 c and 400 c)."""
+    cfg = config_from_dict(tomllib.loads(SAT))
+    amax = 4.0
+    reg = saturation_region(cfg, amax)
+    raw = _start_on_level(cfg, (0.9 if inside else 1000.0) * reg["c"])
+    runs = []
+    for a in (amax, 1e6):  # the same held-command loop, with and without a binding limit
+        raw["deployment"] = {"accel_max": a}
+        c = config_from_dict(raw)
+        runs.append(hyswarm.simulate(c, check_halving=False))
+    psi = runs[1].psi
+    assert psi[0] == pytest.approx((0.9 if inside else 1000.0) * reg["c"], rel=1e-9)
+    same = np.array_equal(runs[0].p, runs[1].p) and np.array_equal(runs[0].v, runs[1].v)
+    if inside:
+        assert same and np.max(psi) <= reg["c"]
+    else:
+        assert not same

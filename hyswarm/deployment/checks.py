@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import moments
 from ..verdict import Check, Status
 from . import margins as mg
 from .config import Deployment
@@ -90,29 +91,61 @@ def _fmt(x: float) -> str:
 def saturation_region(config: Any, accel_max: float) -> dict[str, Any]:
     r"""The largest :math:`c` with :math:`|u_i| \le a_{max}` for every agent on :math:`\{\Psi \le c\}`.
 
-    On the level set: :math:`|v_i| \le \sqrt c`, :math:`|e_i| \le \sqrt{c/(1+\nu)}`,
-    :math:`(f-f^*)^T\Gamma(f-f^*) \le c/n`, so :math:`|\Gamma(f - f^*)| \le \sqrt{\gamma_{max}c/n}`
-    and :math:`|f - f^*| \le \sqrt{c/(n\gamma_{min})}`; every position obeys
-    :math:`|p_i|^2 \le n(M_{2x} + M_{2y}) \le n(M^*_{2x} + M^*_{2y} + \sqrt2|f - f^*|) = R^2` and
-    :math:`\|D\phi(p)\| \le j = \sqrt{1 + 4R^2}`.  Then (16) gives
-    :math:`|u_i| \le \sqrt c\,[\|B_i\| + \|\Delta_i\|j^2 + j(\|\Gamma\|/\sqrt{1+\nu} + \sqrt{\gamma_{max}/n})]`,
+    On the level set :math:`\sum_i|v_i|^2 + n\Xi + (1+\nu)\sum_i|e_i|^2 \le c`, so for each agent
+    :math:`|v_i|^2 + (1+\nu)|e_i|^2 + n\Xi \le c`; :math:`|f - f^*| \le \delta = \sqrt{c/(n\gamma_{min})}`
+    and :math:`|\Gamma(f - f^*)| \le \sqrt{\gamma_{max}\Xi}`.  Positions: with
+    :math:`\sum_{j \ne i}(p_j - \mu) = -(p_i - \mu)`, Cauchy–Schwarz gives
+    :math:`|p_i - \mu|^2 \le (n-1)\,\mathrm{tr}\,C`, and
+    :math:`\mathrm{tr}\,C \le \mathrm{tr}\,C^* + (\sqrt2 + 2|\mu^*|)\delta`,
+    :math:`|\mu| \le |\mu^*| + \delta`, so :math:`|p_i| \le R`.  With
+    :math:`D\phi(p)^T = [I_2, P(p)^T]`, :math:`\|P(p)\| \le 2|p|`, every
+    :math:`\|D\phi(p_i)^T M\| \le \min(\|M_{\mu}\| + 2R\|M_{2}\|,\ \sqrt{1+4R^2}\,\|M\|)`
+    (centre rows, second-moment rows; :math:`\|D\phi(p)\|^2 \le 1 + 4|p|^2`).
+    Law (16): :math:`|u_i| \le a|v_i| + b|e_i| + d\sqrt\Xi` with
+    :math:`a = \|B_i\| + (\|\Delta_{i,\mu}^{1/2}\| + 2R\|\Delta_{i,2}^{1/2}\|)^2`,
+    :math:`b = \|\Gamma_\mu\| + 2R\|\Gamma_2\|`,
+    :math:`d = \|\Gamma^{1/2}_\mu\| + 2R\|\Gamma^{1/2}_2\|`, whose largest value under the
+    constraint is :math:`\sqrt c\,\sqrt{a^2 + b^2/(1+\nu) + d^2/n}` (Cauchy–Schwarz) —
     increasing in :math:`c`; the largest admissible :math:`c` is found by bisection.
     """
     g = config.gains
     n = config.n
     f_star = np.asarray(config.reference.waypoints[-1].f, dtype=float)
-    gw = np.linalg.eigvalsh(np.asarray(g.Gamma))
-    gmin, gmax = float(gw[0]), float(gw[-1])
-    b = float(np.max(np.linalg.norm(np.asarray(g.B), 2, axis=(1, 2))))
-    dl = float(np.max(np.linalg.norm(np.asarray(g.Delta), 2, axis=(1, 2))))
+    G = np.asarray(g.Gamma, dtype=float)
+    gw = np.linalg.eigvalsh(G)
+    gmin = float(gw[0])
+    b_ = float(np.max(np.linalg.norm(np.asarray(g.B), 2, axis=(1, 2))))
     nu = float(g.nu)
+    mu_s = float(np.hypot(f_star[0], f_star[1]))
+    tr_s = float(np.trace(moments.covariance(f_star)))
+
+    def split(M: Any) -> tuple[float, float]:
+        """Norms of the centre rows and the second-moment rows of ``M`` (``(..., 5, k)``)."""
+        M = np.asarray(M, dtype=float)
+        return (float(np.max(np.linalg.norm(M[..., 0:2, :], 2, axis=(-2, -1)))),
+                float(np.max(np.linalg.norm(M[..., 2:5, :], 2, axis=(-2, -1)))))  # fmt: skip
+
+    def sqrt_psd(M: Any) -> Any:
+        w, q = np.linalg.eigh(np.asarray(M, dtype=float))
+        return (q * np.sqrt(np.maximum(w, 0.0))[..., None, :]) @ np.swapaxes(q, -1, -2)
+
+    # D phi(p)^T = [I_2, P(p)^T] with |P(p)| <= 2|p|: |Dphi^T M| <= |M_centre| + 2|p| |M_second|
+    g_top, g_bot = split(G)
+    h_top, h_bot = split(sqrt_psd(G))
+    d_top, d_bot = split(sqrt_psd(np.asarray(g.Delta)))
+    g_nrm = float(gw[-1])
+    d_nrm = math.sqrt(max(float(np.max(np.linalg.eigvalsh(np.asarray(g.Delta, dtype=float)))), 0.0))
 
     def parts(c: float) -> tuple[float, float, float]:
         df = math.sqrt(c / (n * gmin))
-        r2 = n * (f_star[2] + f_star[4] + math.sqrt(2.0) * df)
-        j = math.sqrt(1.0 + 4.0 * r2)
-        k = b + dl * j * j + j * (gmax / math.sqrt(1.0 + nu) + math.sqrt(gmax / n))
-        return math.sqrt(c) * k, df, math.sqrt(r2)
+        tr = max(tr_s + (math.sqrt(2.0) + 2.0 * mu_s) * df, 0.0)
+        R = mu_s + df + math.sqrt((n - 1) * tr)
+        j = math.sqrt(1.0 + 4.0 * R * R)  # |Dphi(p)| <= sqrt(1 + 4|p|^2): the other bound
+        a = b_ + min(d_top + 2.0 * R * d_bot, j * d_nrm) ** 2  # |B_i| + |Dphi^T Delta Dphi|
+        b = min(g_top + 2.0 * R * g_bot, j * g_nrm)  # |Dphi^T Gamma|, times |e_i|
+        d = min(h_top + 2.0 * R * h_bot, j * math.sqrt(g_nrm))  # |Dphi^T Gamma^1/2|, sqrt(Xi)
+        k = math.sqrt(a * a + b * b / (1.0 + nu) + d * d / n)
+        return math.sqrt(c) * k, df, R
 
     lo, hi = 0.0, 1.0
     while parts(hi)[0] <= accel_max and hi < 1e300:
@@ -133,7 +166,7 @@ def saturation_region(config: Any, accel_max: float) -> dict[str, Any]:
 
 
 def _psi0(config: Any) -> float:
-    from .. import controller, moments
+    from .. import controller
 
     p0 = np.asarray(config.swarm.p0, dtype=float)
     v0 = np.asarray(config.swarm.v0, dtype=float)
