@@ -220,6 +220,8 @@ def check_outputs(args: argparse.Namespace) -> None:
         outputs.append(("--html", str(Path(args.result).with_suffix(".html")), "file"))
     seen: dict[str, str] = {}
     for option, path, kind in outputs:
+        if path == "-" and option != "--json":  # found by review: it wrote a file named '-'
+            raise ConfigError(option, "'-' (standard output) is accepted by --json only")
         check_output_path(path, option, inputs=tuple(inputs), directory=kind == "dir")
         if path == "-":
             continue

@@ -71,3 +71,15 @@ def test_json_dash_through_a_real_process(tmp_path: Path, argv: list[str]) -> No
     assert isinstance(doc, dict) and doc
     assert "Traceback" not in proc.stderr and proc.stderr.strip()  # the human text is here
     assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.toml"]  # no file named '-'
+
+
+@pytest.mark.parametrize("option", ["--markdown", "--report"])
+def test_dash_is_stdout_for_json_only(tmp_path: Path, option: str, monkeypatch) -> None:
+    """Found by review: ``--markdown -`` wrote a file named '-' (and a folder '-_files')."""
+    from hyswarm.cli import main
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+    monkeypatch.chdir(tmp_path)
+    assert main(["validate", str(cfg), "--quick", "--json", "-", option, "-"]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.toml"]  # nothing written
