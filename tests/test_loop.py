@@ -203,13 +203,14 @@ def test_batch_of_perturbed_starts_with_different_ends():
 
 
 def test_run_that_ends_nonfinite():
-    # Delta on the second-moment rows: D phi^T Delta D phi ~ |p|^2 Delta, which the stiffness
-    # prediction does not bound, so h = 0.01 is unstable and the state blows up
-    p, v = _swarm(6, 7, box=6.0, vmax=1.0)
-    cfg = config_from_dict(_raw(6, p, v, t_end=5.0, Delta=[0.0, 0.0, 50.0, 50.0, 50.0],
-                                mu_end=(20.0, 20.0)))  # fmt: skip
+    # anti-damping B = -30 I (the config refuses it; set past validation): |v| grows like
+    # e^{30 t} and passes DIVERGED = 1e100 before t = 8 s at a step the stiffness bound accepts
+    p, v = _swarm(6, 7, box=3.0, vmax=1.0)
+    cfg = config_from_dict(_raw(6, p, v, t_end=10.0))
+    cfg = dataclasses.replace(cfg, gains=dataclasses.replace(
+        cfg.gains, B=np.repeat(-30.0 * np.eye(2)[None], 6, axis=0)))  # fmt: skip
     a, b = _both(cfg)
-    assert b.run.status is RunStatus.NONFINITE
+    assert b.run.status is RunStatus.NONFINITE and b.t[-1] < 9.0
     assert a.run.message == b.run.message
     _same(a, b)
 
