@@ -396,6 +396,47 @@ def test_saturation_row(cfg):
     assert inf_row.status == "info" and "inf" in inf_row.detail
 
 
+def _sat_cfg(**extra):
+    P = np.array([[0.0, 0.0], [2.0, 0.3], [0.2, 2.0], [2.2, 2.1]])
+    V = np.zeros((4, 2))
+    V[0] = [0.1, 0.0]  # towards the obstacle below
+    f = moments.swarm_moments(P)
+    raw = {"name": "sat",
+           "swarm": {"n": 4, "initial": {"kind": "explicit", "positions": P.tolist(),
+                                         "velocities": V.tolist()}},
+           "network": {"topology": "complete"},
+           "estimator": {"kind": "pi", "gamma": 0.0, "w0": (f - moments.phi(P)).tolist()},
+           "gains": {"B": 2.0, "Delta": 0.0, "Gamma": 2.0, "nu": 1.0},
+           "reference": {"waypoints": [{"t": 0.0, "f": f.tolist()}]},
+           "sim": {"t_end": 0.5, "max_step": 0.002}, **extra}  # fmt: skip
+    return raw
+
+
+AVOID = {"r_s": 0.5, "alpha_s_deg": 60.0, "k_gyro": 20.0, "k_brake": 5.0, "safety_radius": 0.02,
+         "obstacles": [{"kind": "circle", "center": [0.3, 0.0], "radius": 0.1}]}
+
+
+def test_saturation_is_not_passed_when_avoidance_adds_to_the_command():
+    """Found by review: Psi(0) = 0.01 <= c = 0.082 passed 'the limit is never reached' with
+    avoidance configured, but the level set bounds law (16) only: the ideal loop's command
+    reaches 10 m/s^2 turning at the obstacle (accel_max = 4)."""
+    dep = {"accel_max": 4.0}
+    cfg = config_from_dict(_sat_cfg(avoidance=AVOID, deployment=dep))
+    row = {c.id: c for c in margin_checks(cfg, psi_decreases=True)}  # Gamma = (1 + nu) I
+    sat = row["deployment.saturation"]
+    ideal = hyswarm.simulate(config_from_dict(_sat_cfg(avoidance=AVOID)), check_halving=False)
+    acc = np.linalg.norm(np.diff(ideal.v, axis=0) / np.diff(ideal.t)[:, None, None], axis=-1)
+    assert acc.max() > 2.0 * 4.0  # the limit is reached
+    assert sat.status == "info" and "avoidance" in sat.detail
+    # the boundary: without avoidance the same start passes; sampled, it is not proved
+    ok = {c.id: c for c in margin_checks(config_from_dict(_sat_cfg(deployment=dep)),
+                                         psi_decreases=True)}  # fmt: skip
+    assert ok["deployment.saturation"].status == "pass"
+    sampled = config_from_dict(_sat_cfg(deployment={**dep, "control_period": 0.01}))
+    rows = {c.id: c for c in margin_checks(sampled, psi_decreases=True)}
+    assert rows["deployment.saturation"].status == "info"
+
+
 @pytest.mark.parametrize("factor", [0.9, 1.1])
 def test_sampled_actuation_delay_margin_agrees_with_simulation(cfg, factor):
     """With control_period > 0 the delay margin is that of the one-period map with the

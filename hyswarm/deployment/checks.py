@@ -191,7 +191,11 @@ def saturation_check(config: Any, dep: Deployment, *, psi_decreases: bool | None
              f"{reg['speed_max']:.4g} m/s, |mu - mu*| <= {reg['centre_error_max']:.4g} m, "
              f"|p_i| <= {reg['radius_max']:.4g} m")  # fmt: skip
     data = {**reg, "psi0": psi0, "reference_constant": constant, "psi_decreases": psi_decreases}
-    if constant and psi_decreases and psi0 <= reg["c"]:
+    # found by review: the level set bounds law (16) only, and Psi's decrease is the ideal
+    # loop's; avoidance commands and a sampled / delayed / lossy / noisy loop are not covered
+    ideal = (dep.control_period == 0 and dep.actuation_delay == 0 and dep.comm_delay_max == 0
+             and dep.packet_loss == 0 and dep.position_noise == 0)  # fmt: skip
+    if constant and psi_decreases and psi0 <= reg["c"] and config.avoidance is None and ideal:
         return Check(cid, title, "pass", reg["c"] - psi0,
                      f"{where}; Psi(0) = {psi0:.4g} <= c and Psi cannot rise (gains.psi_decrease, "
                      "constant f*): the limit is never reached", data, "floating-point")  # fmt: skip
@@ -202,6 +206,10 @@ def saturation_check(config: Any, dep: Deployment, *, psi_decreases: bool | None
         why.append("Psi-decrease is not certified for these gains")
     if psi0 > reg["c"]:
         why.append(f"Psi(0) = {psi0:.4g} starts outside the set")
+    if config.avoidance is not None:
+        why.append("avoidance adds (k_gyro, k_brake)|v_i|/d to the command, not bounded on the set")
+    if not ideal:
+        why.append("sampling, delays, loss or noise: Psi's decrease is proved for the ideal loop only")
     return Check(cid, title, "info", None,
                  f"{where}; not invariant here: {'; '.join(why)} (the simulation shows what the "
                  "saturated loop does)", data, "floating-point")  # fmt: skip
