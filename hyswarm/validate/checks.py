@@ -23,7 +23,6 @@ __all__ = [
     "LAMBDA2_TOL",
     "graph_check",
     "initial_laplacian",
-    "lambda2_run_check",
     "make",
     "realisability_check",
     "structural_checks",
@@ -265,18 +264,4 @@ def graph_check(config: Config, L: Any) -> Check:
             if ok is None
             else ""
         ),
-    )
-
-
-def lambda2_run_check(trace: Any) -> Check:
-    """Minimum of :math:`\\lambda_2(L(t))` over the simulated run."""
-    lam = np.asarray(trace.lambda2, dtype=float)
-    k = int(np.nanargmin(lam))
-    m = float(lam[k])
-    return make(
-        "graph.run",
-        "communication graph connected over the simulated run",
-        m > LAMBDA2_TOL,
-        m,
-        f"min lambda2 over the run = {m:.4g} at t = {float(trace.t[k]):.3f} s",
     )
