@@ -62,3 +62,15 @@ def test_targets_at_1e_minus_6_m_scale() -> None:
     with pytest.raises(ConfigError) as exc:
         _cfg(_f(["1e-6", "2e-6"], ["1e-12", "2e-12", "1e-12"]))
     assert exc.value.field == "reference.waypoints[0].f"
+
+
+def test_the_realisability_certificate_is_relative_too() -> None:
+    """certificates.realisability: the tolerance was tol * max(1, |C|), absolute below 1 m^2."""
+    from hyswarm.certificates.realisability import realisability_check as cert_check
+
+    small = cert_check(_f(["1e-6", "2e-6"], ["4e-12", "1e-12", "1e-12"]))
+    assert small.status == "pass" and small.evidence == "exact"  # was inconclusive
+    assert cert_check(_f(["1e-6", "2e-6"], ["1e-12", "2e-12", "1e-12"])).status == "fail"
+    # exactly singular at 1e5 m: within round-off of the second moments, honestly degenerate
+    assert cert_check(_f(["500000.7", "300000.2"], ["4e10", "2e10", "1e10"])).status == "inconclusive"
+    assert cert_check(_f(["1", "2"], ["4", "1", "1"])).status == "pass"

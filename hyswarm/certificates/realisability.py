@@ -34,7 +34,8 @@ from ._sdp import make_check, solve
 __all__ = ["REALISABILITY_TOL", "covariance_of", "realisability_check", "waypoints_checks"]
 
 REALISABILITY_TOL = 1e-9
-"""Margins within ``tol * max(1, |C|)`` of zero are degenerate (inconclusive)."""
+"""Margins within ``tol`` times the scale of ``C``'s round-off (``max |C|`` and the second
+moments ``M2x, Mxy, M2y`` it is computed from) of zero are degenerate (inconclusive)."""
 
 
 def covariance_of(f: ArrayLike) -> np.ndarray:
@@ -54,7 +55,8 @@ def realisability_check(
     """LMI certificate that ``f`` is realisable (covariance PSD), with its margin."""
     c = covariance_of(f)
     c = 0.5 * (c + c.T)
-    scale = max(1.0, float(np.max(np.abs(c))))
+    # the scale of the round-off in C = [M2x - mu_x^2, ...]: the second moments it cancels
+    scale = float(np.max(np.abs(np.concatenate([c.ravel(), np.asarray(f, dtype=float)[2:5]]))))
     s = cp.Variable()
     info = solve(cp.Problem(cp.Maximize(s), [c - s * np.eye(2) >> 0]))
     w, v = np.linalg.eigh(c)
