@@ -448,18 +448,14 @@ class SettleMode:
 
 def final_formation(config: Config) -> Array:
     """The start formation mapped affinely onto the last waypoint: ``mu* + A (p0 - mean p0)``
-    with ``A = C*^(1/2) C0^(-1/2)`` (C the covariances), so its moments are exactly ``f*``."""
-    from .moments import covariance
+    with ``A = C*^(1/2) C0^(-1/2)`` (C the covariances), so its moments are exactly ``f*``
+    (:func:`hyswarm.stiffness.formations`, the map the step bound uses); ``nan`` for a
+    collinear start, which no such map widens."""
+    from .stiffness import formations
 
     p0 = np.asarray(config.swarm.p0, dtype=float)
-    wl = config.reference.waypoints[-1]
-    r = p0 - p0.mean(axis=0)
-    c0 = r.T @ r / len(r)
-    cs = covariance(np.asarray(wl.f, dtype=float))
-    w0, q0 = np.linalg.eigh(c0)
-    ws, qs = np.linalg.eigh(cs)
-    a = (qs * np.sqrt(np.maximum(ws, 0.0))) @ qs.T @ (q0 / np.sqrt(w0)) @ q0.T
-    return np.asarray(wl.mu, dtype=float) + r @ a.T
+    P = formations(p0, np.asarray(config.reference.waypoints[-1].f, dtype=float))[0]
+    return P if P.shape[0] == p0.shape[0] else np.full_like(p0, np.nan)
 
 
 def settling_mode(config: Config) -> SettleMode | None:
