@@ -40,7 +40,7 @@ from ..errors import ConfigError
 from ..report.gainset import gain_set
 from ..verdict import Check, Result
 from .audit import audit_checks, cached_audit, relevant_ids
-from .batch import perturbation_check, perturbed_initial_conditions
+from .batch import perturbation_check, perturbed_initial_conditions, perturbed_runs
 from .checks import graph_check, initial_laplacian, realisability_check, structural_checks
 from .tracking import estimator_poles, steady_error, tracking_check
 
@@ -80,7 +80,9 @@ class Settings:
     audit_cache: bool = True
     """Reuse decided obligations from the on-disk cache (:func:`.audit.cached_audit`)."""
     workers: int | None = None
-    """Processes for the perturbation batch (``None``: ``min(2, cpu_count)``)."""
+    """Processes for the run (``None``: ``min(2, cpu_count)``).  With 2 the certificates, the
+    proof obligations and half of the perturbed starts run in a forked process beside the
+    scenario's simulation (:class:`_Side`); 1 runs every stage here.  The checks are the same."""
     max_step: float | None = None
     """Integrator step override for every simulation (``None``: ``sim.max_step``)."""
     check_halving: bool = True
@@ -212,6 +214,101 @@ def report_meta(config: Config, settings: Settings, L0: Any) -> dict[str, Any]:
     }
 
 
+def _parallel(s: Settings) -> bool:
+    """Whether :func:`run` may fork a side process (:class:`_Side`): ``s.workers`` allows two,
+    the platform forks, and no other thread could hold a lock the child would need (a tqdm
+    monitor thread only sleeps); never from a daemon process (a Dask worker)."""
+    import multiprocessing as mp
+    import threading
+
+    workers = min(2, os.cpu_count() or 1) if s.workers is None else s.workers
+    if workers < 2 or "fork" not in mp.get_all_start_methods() or mp.current_process().daemon:
+        return False
+    others = [t for t in threading.enumerate()
+              if t is not threading.current_thread() and type(t).__name__ != "TMonitor"]  # fmt: skip
+    return not others
+
+
+def _side_main(conn: Any, config: Config, s: Settings, ks: list[int]) -> None:
+    """The forked process of :class:`_Side`: certificates, obligations, its perturbed starts."""
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    try:
+        certs = _timed(timings, "certificates", _certificates, config)
+        audit = _timed(timings, "audit", _audit, config, s)
+        runs: list[dict[str, Any]] | Exception
+        try:
+            runs = perturbed_runs(_idealised(config), s, ks) if ks else []
+        except Exception as exc:
+            runs = _picklable(exc)
+        timings["total"] = round(time.perf_counter() - t0, 3)
+        conn.send(("ok", (certs, audit, runs, timings)))
+    except BaseException as exc:  # re-raised by the parent, as if raised there
+        conn.send(("raise", _picklable(exc) if isinstance(exc, Exception) else RuntimeError(
+            f"validate's side process stopped: {type(exc).__name__}")))  # fmt: skip
+    finally:
+        conn.close()
+
+
+def _picklable(exc: Exception) -> Exception:
+    import pickle
+
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
+
+
+class _Side:
+    """The stages that do not need the scenario's trace, in a forked process.
+
+    On a machine with two cores the certificates (cvxpy and python-control are imported there),
+    the proof obligations and half of the perturbed starts run beside this process's simulation:
+    validate's wall time is the longer of the two, not their sum.  Every check is computed by
+    the same functions as in one process, so the result does not depend on it (tested).
+    """
+
+    def __init__(self, proc: Any, conn: Any) -> None:
+        self._proc, self._conn = proc, conn
+
+    @classmethod
+    def start(cls, config: Config, s: Settings, ks: list[int]) -> _Side:
+        import multiprocessing as mp
+        import sys
+
+        ctx = mp.get_context("fork")
+        recv, send = ctx.Pipe(duplex=False)
+        for stream in (sys.stdout, sys.stderr):  # nothing buffered is written twice
+            stream.flush()
+        proc = ctx.Process(target=_side_main, args=(send, config, s, ks), daemon=True)
+        proc.start()
+        send.close()
+        return cls(proc, recv)
+
+    def result(self) -> tuple[list[Check], list[Check], list[dict[str, Any]] | Exception,
+                              dict[str, float]]:  # fmt: skip
+        try:
+            kind, value = self._conn.recv()
+        except EOFError:  # the process died (killed, out of memory): nothing was computed
+            self._proc.join()
+            raise RuntimeError(
+                f"validate's side process exited with status {self._proc.exitcode} before "
+                "sending its checks (run with workers=1 to compute them in one process)"
+            ) from None
+        finally:
+            self._conn.close()
+        self._proc.join()
+        if kind == "raise":
+            raise value
+        return value  # type: ignore[no-any-return]
+
+    def stop(self) -> None:
+        self._proc.kill()
+        self._proc.join()
+        self._conn.close()
+
+
 STAGES = ("gain conditions", "certificates", "proof obligations", "simulation", "tracking",
           "deployment margins", "perturbed starts")  # fmt: skip
 """The stages of :func:`run`, as the progress display names them."""
@@ -250,33 +347,52 @@ def run(
     with pg.stage("gain conditions"):
         checks += structural_checks(config)
         L0 = initial_laplacian(config)
-    with pg.stage("certificates"):
-        certs: list[Check] = _timed(timings, "certificates", _certificates, config)
-    if not any(c.id.startswith("reference.realisable") for c in certs):
-        checks.append(realisability_check(config))
-    checks.append(graph_check(config, L0))
-    checks += certs
-    with pg.stage("proof obligations"):
-        checks += _timed(timings, "audit", _audit, config, s)
+    ks = list(range(s.perturbations))
+    side = _Side.start(config, s, ks[: len(ks) // 2]) if _parallel(s) else None
+    if side is None:
+        with pg.stage("certificates"):
+            certs: list[Check] = _timed(timings, "certificates", _certificates, config)
+        with pg.stage("proof obligations"):
+            audit: list[Check] = _timed(timings, "audit", _audit, config, s)
     trace = None
+    sim_checks: list[Check] = []
     try:
         with pg.stage("simulation"):
             trace, sim_checks = _timed(timings, "simulation", _simulate, _idealised(config), s, pg.on)
-        checks += sim_checks
     except ConfigError:
+        if side is not None:
+            side.stop()
         raise
     except Exception as exc:  # the simulator failing is a finding, never a pass
-        checks.append(_missing("sim.run", "simulation of the scenario", "the simulation", exc))
+        sim_checks = [_missing("sim.run", "simulation of the scenario", "the simulation", exc)]
     with pg.stage("tracking"):
-        checks.append(_timed(timings, "tracking", tracking_check, config, trace,
-                             tol=s.tracking_tol))  # fmt: skip
+        tracking = _timed(timings, "tracking", tracking_check, config, trace, tol=s.tracking_tol)
+    runs: list[dict[str, Any]] | Exception = []
+    if s.perturbations > 0:
+        with pg.stage("perturbed starts"):  # one batched simulation (simulate_batch) per process
+            try:
+                mine = ks if side is None else ks[len(ks) // 2 :]
+                runs = _timed(timings, "perturbed", perturbed_runs, _idealised(config), s, mine)
+            except Exception as exc:
+                runs = exc
+    if side is not None:
+        with pg.stage("certificates"), pg.stage("proof obligations"):
+            certs, audit, side_runs, side_timings = side.result()
+        timings.update(certificates=side_timings["certificates"], audit=side_timings["audit"],
+                       side_process=side_timings["total"])  # fmt: skip
+        if isinstance(runs, list):
+            runs = side_runs if isinstance(side_runs, Exception) else side_runs + runs
+    if not any(c.id.startswith("reference.realisable") for c in certs):
+        checks.append(realisability_check(config))
+    checks.append(graph_check(config, L0))
+    checks += certs + audit + sim_checks + [tracking]
     with pg.stage("deployment margins"):
         checks += _timed(timings, "deployment", _deployment, config, checks, trace, s)
     if s.perturbations > 0:
         try:
-            with pg.stage("perturbed starts"):  # one batched simulation (simulate_batch)
-                batch, _ = _timed(timings, "perturbed", perturbation_check, _idealised(config), s)
-            checks.append(batch)
+            if isinstance(runs, Exception):
+                raise runs
+            checks.append(perturbation_check(_idealised(config), s, runs)[0])
         except Exception as exc:
             checks.append(_missing("perturbed.batch", "perturbed initial conditions",
                                    "the perturbation batch", exc))  # fmt: skip

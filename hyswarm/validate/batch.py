@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -20,7 +21,12 @@ from ..verdict import Check
 if TYPE_CHECKING:  # pragma: no cover
     from . import Settings
 
-__all__ = ["perturb_horizon", "perturbation_check", "perturbed_initial_conditions"]
+__all__ = [
+    "perturb_horizon",
+    "perturbation_check",
+    "perturbed_initial_conditions",
+    "perturbed_runs",
+]
 
 
 def perturbed_initial_conditions(
@@ -72,15 +78,23 @@ def perturb_horizon(config: Config, settings: Settings) -> float:
     return float(min(te, settings.perturb_t_end))
 
 
-def _perturbed_runs(config: Config, settings: Settings) -> list[dict[str, Any]]:
-    """Every perturbed start integrated as one batch (:func:`hyswarm.simulate.simulate_batch`)."""
+def perturbed_runs(
+    config: Config, settings: Settings, ks: Sequence[int] | None = None
+) -> list[dict[str, Any]]:
+    """The perturbed starts ``ks`` (default all ``settings.perturbations``) integrated as one
+    batch (:func:`hyswarm.simulate.simulate_batch`); one record per run.
+
+    A run of a batch is its solo run bit for bit and start ``k`` depends on ``k`` only, so the
+    records of ``ks`` split into parts (run in different processes) are those of the whole.
+    """
     from ..simulate import simulate_batch
     from ..trace import trace_checks
 
-    K = settings.perturbations
+    ks = list(range(settings.perturbations)) if ks is None else list(ks)
+    K = len(ks)
     if K <= 0:
         return []
-    starts = [perturbed_initial_conditions(config, k, settings) for k in range(K)]
+    starts = [perturbed_initial_conditions(config, k, settings) for k in ks]
     horizon = perturb_horizon(config, settings)
     t0 = time.perf_counter()
     traces = simulate_batch(
@@ -94,16 +108,16 @@ def _perturbed_runs(config: Config, settings: Settings) -> list[dict[str, Any]]:
     )
     wall = (time.perf_counter() - t0) / K
     runs = []
-    for k, tr in enumerate(traces):
+    for j, (k, tr) in enumerate(zip(ks, traces, strict=True)):
         checks = trace_checks(tr, config)
         if horizon < config.sim.t_end:  # a shortened run says nothing about the final target
             checks = [c for c in checks if c.id not in ("sim.final-xi", "sim.target-reached")]
         summ = tr.summary()
         runs.append({
             "k": k,
-            "seed": starts[k][2],
+            "seed": starts[j][2],
             # no admissible draw in 100: the run kept the nominal positions (velocities perturbed)
-            "nominal_positions": bool(np.array_equal(starts[k][0], config.swarm.p0)),
+            "nominal_positions": bool(np.array_equal(starts[j][0], config.swarm.p0)),
             "wall_s": wall,
             "checks": [(c.id, c.status, c.margin, c.detail) for c in checks if c.status != "info"],
             "Xi": summ.get("Xi"),
@@ -112,10 +126,12 @@ def _perturbed_runs(config: Config, settings: Settings) -> list[dict[str, Any]]:
     return runs
 
 
-def perturbation_check(config: Config, settings: Settings) -> tuple[Check, list[dict[str, Any]]]:
+def perturbation_check(
+    config: Config, settings: Settings, runs: Sequence[dict[str, Any]] | None = None
+) -> tuple[Check, list[dict[str, Any]]]:
     """Simulate ``settings.perturbations`` perturbed starts as one batch; fail if any run fails a
-    trace check."""
-    runs = _perturbed_runs(config, settings)
+    trace check.  ``runs``: the records of :func:`perturbed_runs`, when already computed."""
+    runs = perturbed_runs(config, settings) if runs is None else sorted(runs, key=lambda r: r["k"])
     worst: dict[str, tuple[str, float | None, str, int]] = {}
     rank = {"pass": 0, "inconclusive": 1, "fail": 2}
     for r in runs:
