@@ -29,14 +29,16 @@ closed form (:func:`steady_error_closed_form`) gives the same numbers fast.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ConfigError
+
+if TYPE_CHECKING:  # python-control is imported where a TF or a state space is built (~1 s)
+    import control
 
 Array = NDArray[np.float64]
 
@@ -90,6 +92,8 @@ def mode_tf(
     ``which="xz"``: input -> estimate; ``which="ez"``: input -> error (zero for
     the mean mode ``lam == 0``).  See the module docstring for the formulas.
     """
+    import control
+
     _check(kind, alpha, gamma)
     if which not in ("xz", "ez"):
         raise ConfigError("which", f"expected 'xz' or 'ez', got {which!r}")
@@ -143,6 +147,8 @@ def network_ss(
     mode.  For ``which="ez"`` the mean mode contributes nothing, so
     ``H_ez = H_xz - 11^T/n`` (section 4).
     """
+    import control
+
     _check(kind, alpha, gamma)
     lam, V = _eigh(L)
     n = lam.size
@@ -190,8 +196,13 @@ def final_value(h: control.TransferFunction, order: int, *, stab_tol: float = 0.
     ``r - q < m``.  Returns ``nan`` when ``h`` has a pole with real part
     ``>= -stab_tol`` other than at the origin (the theorem does not apply).
     """
-    num = np.atleast_1d(np.squeeze(np.asarray(h.num[0][0], dtype=np.float64)))
-    den = np.atleast_1d(np.squeeze(np.asarray(h.den[0][0], dtype=np.float64)))
+    return _final_value(h.num[0][0], h.den[0][0], order, stab_tol=stab_tol)
+
+
+def _final_value(num_in: Any, den_in: Any, order: int, *, stab_tol: float = 0.0) -> float:
+    """:func:`final_value` of the transfer function ``num/den`` (coefficients, highest first)."""
+    num = np.atleast_1d(np.squeeze(np.asarray(num_in, dtype=np.float64)))
+    den = np.atleast_1d(np.squeeze(np.asarray(den_in, dtype=np.float64)))
     if not np.any(num != 0):
         return 0.0
     rz = int(np.argmax(num[::-1] != 0))  # trailing zero coefficients = zeros at s = 0
@@ -283,7 +294,8 @@ def tracking_class(
     L_or_eigenvalues : Laplacian (sparse/dense (n, n)) or 1-D array of its eigenvalues
     kind : {"dynamic", "ramp", "pi"}
     method : {"tf", "closed"}, keyword-only
-        ``"tf"`` applies :func:`final_value` to each python-control mode TF;
+        ``"tf"`` applies :func:`final_value` to each mode TF's coefficients (those
+        :func:`mode_tf` gives python-control; the same numbers, tested);
         ``"closed"`` uses :func:`steady_error_closed_form` (fast, numpy only).
 
     Notes
@@ -308,9 +320,10 @@ def tracking_class(
     for m, c in enumerate(INPUT_CLASSES):
         if method == "closed":
             per[c] = steady_error_closed_form(modes, kind, m, alpha=alpha, gamma=gamma)
-        else:
+        else:  # the coefficients mode_tf hands to python-control, without building the TF
             per[c] = np.array(
-                [final_value(mode_tf(lk, kind, alpha=alpha, gamma=gamma), m) for lk in modes]
+                [0.0 if lk == 0 else _final_value(*_num_den(float(lk), kind, alpha, gamma), m)
+                 for lk in modes]  # fmt: skip
             )
     worst = {c: float(np.max(v)) if v.size else 0.0 for c, v in per.items()}
     if not connected:
