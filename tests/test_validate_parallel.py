@@ -1,58 +1,67 @@
-"""validate's side process (hyswarm.validate._Side): the same checks as in one process."""
+"""validate's side process (hyswarm.validate._Side): the same checks as in one process.
+
+Each case runs in a fresh interpreter: a test process may hold other threads (Dask tests leave
+some), and :func:`hyswarm.validate._parallel` then refuses to fork, as it should.
+"""
 
 from __future__ import annotations
 
-import copy
-import json
 import os
-import threading
-from typing import Any
+import subprocess
+import sys
+import textwrap
 
 import pytest
 
-import hyswarm.validate as V
-from hyswarm.config import config_from_dict
-from hyswarm.validate import Settings, run
+PRELUDE = textwrap.dedent(
+    """
+    import copy, json, os, sys, threading
+    import hyswarm.validate as V
+    from hyswarm.config import config_from_dict
+    from hyswarm.validate import Settings, run
 
-RAW = {
-    "name": "side",
-    "swarm": {
-        "n": 5,
-        "initial": {"kind": "random", "box": [-2.0, 2.0], "seed": 7, "min_separation": 0.5},
-    },
-    "network": {"topology": "complete"},
-    "estimator": {"kind": "pi", "gamma": 0.0},
-    "gains": {"B": 2.0, "Delta": 0.0, "Gamma": 2.0, "nu": 1.0},
-    "reference": {"waypoints": [{"t": 0.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0, "theta": 0.0}]},
-    "sim": {"t_end": 2.0, "max_step": 0.01},
-    "avoidance": {"r_s": 0.6, "alpha_s_deg": 30.0, "k_gyro": 1.0, "k_brake": 0.5,
-                  "safety_radius": 0.05},
-}  # fmt: skip
-VOLATILE = ("seconds", "wall_s")  # solver and run wall times
+    RAW = {
+        "name": "side",
+        "swarm": {"n": 5, "initial": {"kind": "random", "box": [-2.0, 2.0], "seed": 7,
+                                      "min_separation": 0.5}},
+        "network": {"topology": "complete"},
+        "estimator": {"kind": "pi", "gamma": 0.0},
+        "gains": {"B": 2.0, "Delta": 0.0, "Gamma": 2.0, "nu": 1.0},
+        "reference": {"waypoints": [{"t": 0.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0,
+                                     "theta": 0.0}]},
+        "sim": {"t_end": 2.0, "max_step": 0.01},
+        "avoidance": {"r_s": 0.6, "alpha_s_deg": 30.0, "k_gyro": 1.0, "k_brake": 0.5,
+                      "safety_radius": 0.05},
+    }
+    cfg = config_from_dict(copy.deepcopy(RAW))
+    VOLATILE = ("seconds", "wall_s")  # solver and run wall times
+
+    def plain(x):
+        if hasattr(x, "tolist"):
+            x = x.tolist()
+        if isinstance(x, dict):
+            return {str(k): plain(v) for k, v in x.items() if k not in VOLATILE}
+        if isinstance(x, (list, tuple)):
+            return [plain(v) for v in x]
+        return x
+
+    def text(checks):  # JSON text: NaN equals NaN
+        return json.dumps(plain(checks), sort_keys=True, default=repr)
+
+    def settings(workers):
+        return Settings.for_mode(True, perturbations=5, workers=workers, audit_budget_s=30.0)
+
+    assert V._parallel(settings(2)), "a fresh interpreter may fork"
+    """
+)
 
 
-@pytest.fixture(autouse=True)
-def _cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("HYSWARM_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
-
-
-def _plain(x: Any) -> Any:
-    if hasattr(x, "tolist"):  # numpy arrays and scalars
-        x = x.tolist()
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items() if k not in VOLATILE}
-    if isinstance(x, list | tuple):
-        return [_plain(v) for v in x]
-    return x
-
-
-def _text(checks: list[Any]) -> str:
-    """The checks as JSON text (NaN compares equal to NaN), volatile wall times removed."""
-    return json.dumps(_plain(checks), sort_keys=True, default=repr)
-
-
-def _settings(workers: int) -> Settings:
-    return Settings.for_mode(True, perturbations=5, workers=workers, audit_budget_s=30.0)
+def _run(body: str, tmp_path) -> str:
+    env = dict(os.environ, HYSWARM_CACHE_DIR=str(tmp_path / "cache"))
+    out = subprocess.run([sys.executable, "-c", PRELUDE + textwrap.dedent(body)], env=env,
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out.stdout
 
 
 needs_fork = pytest.mark.skipif(
@@ -61,51 +70,72 @@ needs_fork = pytest.mark.skipif(
 
 
 @needs_fork
-def test_side_process_gives_the_checks_of_one_process() -> None:
-    cfg = config_from_dict(copy.deepcopy(RAW))
-    run(cfg, settings=_settings(1))  # decided obligations cached: both runs below read them
-    two = run(cfg, settings=_settings(2))
-    one = run(cfg, settings=_settings(1))
-    assert "side_process" in two.timings and "side_process" not in one.timings
-    a, b = one.result.to_dict()["checks"], two.result.to_dict()["checks"]
-    assert [c["id"] for c in a] == [c["id"] for c in b]  # same checks, same order
-    assert any(c["id"].startswith("avoidance.") for c in b)  # certificates came from the child
-    assert _text(a) == _text(b)
-    batch = next(c for c in b if c["id"] == "perturbed.batch")
-    assert [r["k"] for r in batch["data"]["runs"]] == list(range(5))  # both halves, in order
-    assert batch["data"]["seeds"] == list(range(5))
-    assert one.result.verdict == two.result.verdict
+def test_side_process_gives_the_checks_of_one_process(tmp_path) -> None:
+    out = _run(
+        """
+        run(cfg, settings=settings(1))  # decided obligations cached: both runs below read them
+        two = run(cfg, settings=settings(2))
+        one = run(cfg, settings=settings(1))
+        assert "side_process" in two.timings and "side_process" not in one.timings
+        a, b = one.result.to_dict()["checks"], two.result.to_dict()["checks"]
+        assert [c["id"] for c in a] == [c["id"] for c in b]  # same checks, same order
+        assert any(c["id"].startswith("avoidance.") for c in b)  # certificates from the child
+        assert text(a) == text(b)
+        batch = next(c for c in b if c["id"] == "perturbed.batch")
+        assert [r["k"] for r in batch["data"]["runs"]] == list(range(5))  # both parts, in order
+        assert batch["data"]["seeds"] == list(range(5))
+        print("same", one.result.verdict, two.result.verdict, len(a))
+        """,
+        tmp_path,
+    )
+    word, v1, v2, n = out.split()
+    assert word == "same" and v1 == v2 and int(n) > 20
 
 
 @needs_fork
-def test_an_error_in_the_side_process_is_raised_here(monkeypatch: pytest.MonkeyPatch) -> None:
-    cfg = config_from_dict(copy.deepcopy(RAW))
+def test_an_error_in_the_side_process_is_raised_here(tmp_path) -> None:
+    out = _run(
+        """
+        def boom(config):
+            raise ValueError("certificates: boom")
 
-    def boom(config: Any) -> list[Any]:
-        raise ValueError("certificates: boom")
+        V._certificates = boom
+        for workers in (1, 2):
+            try:
+                run(cfg, settings=settings(workers))
+            except ValueError as exc:
+                print(workers, exc)
 
-    monkeypatch.setattr(V, "_certificates", boom)
-    for workers in (1, 2):
-        with pytest.raises(ValueError, match="certificates: boom"):
-            run(cfg, settings=_settings(workers))
+        def die(config):
+            os._exit(9)  # killed: the side process sends nothing
 
-    def die(config: Any) -> list[Any]:
-        os._exit(9)  # killed: the side process sends nothing
-
-    monkeypatch.setattr(V, "_certificates", die)
-    with pytest.raises(RuntimeError, match="exited with status 9.*workers=1"):
-        run(cfg, settings=_settings(2))
+        V._certificates = die
+        try:
+            run(cfg, settings=settings(2))
+        except RuntimeError as exc:
+            print("died:", exc)
+        """,
+        tmp_path,
+    )
+    lines = out.splitlines()
+    assert lines[:2] == ["1 certificates: boom", "2 certificates: boom"]
+    assert lines[2].startswith("died: validate's side process exited with status 9")
+    assert "workers=1" in lines[2]
 
 
 @needs_fork
-def test_no_fork_beside_another_thread_or_with_one_worker() -> None:
-    assert V._parallel(_settings(2))
-    assert not V._parallel(_settings(1))
-    stop = threading.Event()
-    t = threading.Thread(target=stop.wait)
-    t.start()
-    try:
-        assert not V._parallel(_settings(2))  # a thread could hold a lock the child needs
-    finally:
+def test_no_fork_beside_another_thread_or_with_one_worker(tmp_path) -> None:
+    out = _run(
+        """
+        print(V._parallel(settings(1)))
+        stop = threading.Event()
+        t = threading.Thread(target=stop.wait)
+        t.start()
+        print(V._parallel(settings(2)))  # a thread could hold a lock the child needs
         stop.set()
         t.join()
+        print(V._parallel(settings(2)))
+        """,
+        tmp_path,
+    )
+    assert out.split() == ["False", "False", "True"]
