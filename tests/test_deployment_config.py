@@ -63,7 +63,7 @@ def test_scalar_comm_delay_is_constant():
 @pytest.mark.parametrize(
     "key,value",
     [
-        ("control_period", "1e-9"),
+        ("control_period", "1e-7"),  # t_end = 1 s: the smallest period of the step budget
         ("actuation_delay", "1e-9"),
         ("comm_delay", "1e-9"),
         ("packet_loss", "1e-9"),
@@ -222,3 +222,15 @@ def test_campaign_bad_ranges(key, value):
     with pytest.raises(ConfigError) as exc:
         parse_spec({key: value}, base)
     assert exc.value.field == f"campaign.{key}"
+
+
+def test_a_period_beyond_the_step_budget_is_refused():
+    """Found by review: control_period = 1e-300 was accepted and the simulation never ended."""
+    from hyswarm._schema import MAX_STEPS
+    from hyswarm.deployment.config import parse_deployment
+
+    with pytest.raises(ConfigError, match="deployment.control_period"):
+        parse_deployment({"control_period": 1e-300}, t_end=10.0)
+    with pytest.raises(ConfigError, match="deployment.control_period"):
+        parse_deployment({"control_period": 10.0 / MAX_STEPS * 0.99}, t_end=10.0)
+    assert parse_deployment({"control_period": 10.0 / MAX_STEPS}, t_end=10.0).control_period > 0

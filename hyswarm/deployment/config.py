@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from .._fields import Section, check_limit, integer
+from .._schema import MAX_STEPS
 from ..errors import ConfigError
 
 __all__ = ["KEYS", "Deployment", "parse_deployment"]
@@ -119,6 +120,13 @@ def parse_deployment(
         raise ConfigError(
             "deployment.control_period",
             f"expected a period <= sim.t_end = {t_end:g} s, got {period!r}",
+        )
+    if t_end is not None and period > 0 and not t_end / period <= MAX_STEPS:
+        # found by review: control_period = 1e-300 ran (forever) -- one step at least a period
+        raise ConfigError(
+            "deployment.control_period",
+            f"sim.t_end = {t_end:g} s at control_period = {period:g} s is {t_end / period:.3g} "
+            f"periods, more than the budget of {MAX_STEPS:.0e} steps; lengthen the period",
         )
     act = _seconds(sec.get("actuation_delay", 0.0), "deployment.actuation_delay")
     raw = sec.get("comm_delay", 0.0)
