@@ -269,3 +269,39 @@ def test_one_engine_step_per_held_span_is_exact():
     scale = float(np.max(np.abs(one.p)))
     assert np.max(np.abs(one.p - fine.p)) < 1e-11 * scale
     assert np.max(np.abs(one.x - fine.x)) < 1e-11 * float(np.max(np.abs(one.x)))
+
+
+def test_collision_between_samples_is_a_collision():
+    """Found by review: two agents crossing at 20 m/s relative, 3 cm apart at closest approach
+    (t = 0.0125 s, inside the step [0.01, 0.015] s), every sample at least 5.8 cm apart: the
+    sampled minimum passed against the 5 cm safety radius.  Now the row is sim.collision's
+    (distance between samples included)."""
+
+    def cfg(off):
+        P = np.array([[-0.125, 0.0], [0.125, 0.03 + off], [-3.0, 3.0], [3.0, -3.0]])
+        V = np.zeros((4, 2))
+        V[0], V[1] = [10.0, 0.0], [-10.0, 0.0]
+        f = moments.swarm_moments(P)
+        return config_from_dict({
+            "name": "cross",
+            "swarm": {"n": 4, "initial": {"kind": "explicit", "positions": P.tolist(),
+                                          "velocities": V.tolist()}},
+            "network": {"topology": "complete"},
+            "estimator": {"kind": "pi", "gamma": 0.0, "w0": (f - moments.phi(P)).tolist()},
+            "gains": {"B": 0.1, "Delta": 0.0, "Gamma": 2.0, "nu": 1.0},
+            "reference": {"waypoints": [{"t": 0.0, "f": f.tolist()}]},
+            "avoidance": {"r_s": 0.01, "alpha_s_deg": 10.0, "k_gyro": 1e-9, "k_brake": 1e-9,
+                          "safety_radius": 0.05, "obstacles": []},
+            "sim": {"t_end": 0.1, "max_step": 0.005},
+            "deployment": {"accel_max": 1e5},
+        })  # fmt: skip
+
+    c = cfg(0.0)
+    tr = hyswarm.simulate(c, check_halving=False)
+    assert float(np.min(tr.min_distance)) > 0.055  # every sample is clear of the radius
+    row = {k.id: k for k in sim_checks(c, tr)}["deployment.sim.collision"]
+    assert row.status == "fail" and row.margin == pytest.approx(0.03 - 0.05, abs=2e-3)
+    assert {k.id: k for k in sim_checks(c, tr)}["deployment.sim.clearance"].status == "pass"
+    far = cfg(1.0)  # the boundary: the same crossing 1 m apart passes
+    assert {k.id: k for k in sim_checks(far, hyswarm.simulate(far, check_halving=False))}[
+        "deployment.sim.collision"].status == "pass"

@@ -385,7 +385,8 @@ def _delay_check(
 
 def sim_checks(config: Any, trace: Any) -> list[Check]:
     """Rows of the deployment simulation: it ran to the end, finite; where it settles; the
-    estimate error over time (series in ``data``); collisions."""
+    estimate error over time (series in ``data``); collisions and obstacle clearance, judged
+    between samples too (``sim.collision`` and ``sim.clearance`` of :mod:`hyswarm.safety`)."""
 
     dep = deployment_of(config)
     m = {**trace.meta, **dict(trace.deployment or {})}
@@ -416,7 +417,8 @@ def sim_checks(config: Any, trace: Any) -> list[Check]:
     vmax = float(np.max(np.hypot(trace.v[-1][:, 0], trace.v[-1][:, 1])))
     from ..trace import trace_checks
 
-    target = next((c for c in trace_checks(trace, config) if c.id == "sim.target-reached"), None)
+    tchecks = {c.id: c for c in trace_checks(trace, config)}
+    target = tchecks.get("sim.target-reached")
     if not done:
         st: Status = "fail"
         why = "the run stopped"
@@ -428,12 +430,14 @@ def sim_checks(config: Any, trace: Any) -> list[Check]:
                      st, None if target is None else target.margin,
                      f"{why}; final Xi = {xi_end:.4g}, largest speed at the end {vmax:.4g} m/s",
                      {"xi": [float(trace.t[-1]), xi_end]}, "simulation"))  # fmt: skip
-    safety = config.avoidance.safety_radius if config.avoidance is not None else 0.0
-    dmin = float(np.min(trace.min_distance))
+    # found by review: the samples alone passed a pair that met inside a step; the row is
+    # sim.collision's judgement (hyswarm.safety: the distance between samples too)
+    col = tchecks["sim.collision"]
     out.append(Check("deployment.sim.collision", "no collision in the deployment simulation",
-                     "pass" if dmin > safety else "fail", dmin - safety,
-                     f"min inter-agent distance {dmin:.4g} m (safety radius {safety:g} m)", {},
-                     "simulation"))  # fmt: skip
+                     col.status, col.margin, col.detail, dict(col.data or {}), col.evidence))  # fmt: skip
+    cl = tchecks["sim.clearance"]  # obstacles were not judged at all
+    out.append(Check("deployment.sim.clearance", "no obstacle collision in the deployment simulation",
+                     cl.status, cl.margin, cl.detail, dict(cl.data or {}), cl.evidence))  # fmt: skip
     return out
 
 
