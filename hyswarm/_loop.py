@@ -150,7 +150,9 @@ class CompiledLoop:
             csr = self.fixed_csr
         y = np.ascontiguousarray(y)
         out = np.empty_like(y)
-        scratch = [np.empty_like(y) for _ in range(5)]
+        W = y.shape[1]
+        scratch = [np.empty_like(y), np.empty_like(y), np.empty((0, W)), np.empty((0, W)),
+                   np.empty_like(y)]  # k1 (the sum), k2 (a stage), unused k3, k4, the stage state
         self.nl.rk4_closed_loop(y, h[model.run_of], fs_tab, 0, model.run_of, model.B, self.G, self.D,
                                 self.kind, model.gamma, model.alpha, *csr, hyb.mode, hyb.target,
                                 hyb.active, *self.gains, self.ob_kind, self.ob_circ, self.ob_verts,

@@ -448,36 +448,41 @@ def rk4_closed_loop(y, hrow, fs_tab, m, run, B, G, D, kind, gamma, alpha, indptr
     """One RK4 step of :func:`hyswarm.solver.rk4_step` (row ``i`` by ``hrow[i]``) into ``y1``.
 
     Same arithmetic as the reference: stages ``y + (h/2) k1``, ``y + (h/2) k2``,
-    ``y + h k3`` and ``y + (h/6)(k1 + 2 k2 + 2 k3 + k4)``; the others are scratch arrays.
+    ``y + h k3`` and ``y + (h/6)(k1 + 2 k2 + 2 k3 + k4)`` (the sum accumulated in ``k1`` in
+    the reference's left-to-right order, ``k2`` holds each new stage; ``k3``, ``k4`` unused).
     """
     N, W = y.shape
+    acc = k1  # k1 + 2 k2 + 2 k3 + k4, summed left to right as the reference does
+    k = k2
     fs = _fs_rows(fs_tab, m, 0, run, fsN)
     closed_loop_rhs(y, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
-                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k1)
+                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, acc)
     for i in range(N):
         hh = 0.5 * hrow[i]
         for c in range(W):
-            ys[i, c] = y[i, c] + hh * k1[i, c]
+            ys[i, c] = y[i, c] + hh * acc[i, c]
     fs = _fs_rows(fs_tab, m, 1, run, fsN)
     closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
-                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k2)
+                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k)
     for i in range(N):
         hh = 0.5 * hrow[i]
         for c in range(W):
-            ys[i, c] = y[i, c] + hh * k2[i, c]
+            acc[i, c] = acc[i, c] + 2.0 * k[i, c]
+            ys[i, c] = y[i, c] + hh * k[i, c]
     closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
-                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k3)
+                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k)
     for i in range(N):
         hh = hrow[i]
         for c in range(W):
-            ys[i, c] = y[i, c] + hh * k3[i, c]
+            acc[i, c] = acc[i, c] + 2.0 * k[i, c]
+            ys[i, c] = y[i, c] + hh * k[i, c]
     fs = _fs_rows(fs_tab, m, 2, run, fsN)
     closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
-                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k4)
+                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k)
     for i in range(N):
         h6 = hrow[i] / 6.0
         for c in range(W):
-            y1[i, c] = y[i, c] + h6 * (k1[i, c] + 2.0 * k2[i, c] + 2.0 * k3[i, c] + k4[i, c])
+            y1[i, c] = y[i, c] + h6 * (acc[i, c] + k[i, c])
 
 
 @njit(cache=True, error_model="numpy")
@@ -635,8 +640,8 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
     y1 = np.empty_like(y)
     k1 = np.empty_like(y)
     k2 = np.empty_like(y)
-    k3 = np.empty_like(y)
-    k4 = np.empty_like(y)
+    k3 = np.empty((0, W))  # unused by rk4_closed_loop (its sum accumulates in k1)
+    k4 = np.empty((0, W))
     ys = np.empty_like(y)
     x = np.empty((N, 5))
     a = np.empty((N, 2))

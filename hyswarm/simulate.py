@@ -365,9 +365,12 @@ def _log_links(st: Stretch, run: IntArray, n: int, radius: float, tol: float, bu
     frac = _link_times_rel(rel[:, 0, 0:2], rel[:, 0, 2:4], rel[:, 1, 0:2], rel[:, 1, 2:4],
                            st.hs[stp, rl], radius, tol)  # fmt: skip
     te = st.ts[stp, rl] + frac
-    for q, (i, j) in enumerate(pairs[log].tolist()):
-        o = bool(st.ch_on[log[q]])
-        events[i // n].append(Event(float(te[q]), i % n, 0 if o else 1, 1 if o else 0, "graph", j % n))
+    lp = pairs[log]
+    on = st.ch_on[log]
+    cols = zip(te.tolist(), (lp[:, 0] % n).tolist(), (~on).astype(np.int64).tolist(),
+               on.astype(np.int64).tolist(), (lp[:, 1] % n).tolist(), rl.tolist(), strict=True)  # fmt: skip
+    for tt, a, fm, tm, b, k in cols:
+        events[k].append(Event(tt, a, fm, tm, "graph", b))
     return int(np.unique(stp).size)
 
 
