@@ -167,6 +167,9 @@ DIVERGED = 1e100
 """A state entry above this magnitude counts as non-finite (its square would overflow in the
 distance computations downstream); the run stops at the last state below it."""
 
+RECORD_BYTES = 1 << 28
+"""Samples preallocated at the start of a run (256 MB; the recorder doubles beyond)."""
+
 SKIN = 0.25
 """Verlet skin of the radius graph, as a fraction of the radius."""
 
@@ -530,10 +533,12 @@ def _integrate(
     run_version = np.zeros(K, np.int64)
     l2_version = np.full(K, -1, np.int64)
     l2 = np.full(K, math.nan)
-    if settings.record_every is None:
-        expect = int(np.max(np.ceil(t_end / h))) + 64
-    else:
-        expect = K * (int(float(np.max(t_end)) / settings.record_every) + 4)
+    steps_max = int(np.max(np.ceil(t_end / h))) + 64  # a row per step at most, plus event steps
+    expect = steps_max
+    if settings.record_every is not None:
+        expect = min(steps_max, K * (int(float(np.max(t_end)) / settings.record_every) + 4))
+    # preallocated up to RECORD_BYTES, grown by doubling beyond (a long run is not refused here)
+    expect = min(expect, max(64, RECORD_BYTES // (8 * (N * y0.shape[1] + 4 * K) + 9 * N)))
     rec = _Recorder(K, N, y0.shape[1], expect)
 
     def lambda2_now() -> Array:

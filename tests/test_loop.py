@@ -468,3 +468,15 @@ def test_link_test_is_hypot_on_and_near_the_radius():
     got = np.array([nl._linked(a, b, r, r_in2, r_out2) for a, b in zip(dx, dy, strict=True)])
     np.testing.assert_array_equal(got, np.hypot(dx, dy) <= r)
     assert 0 < got.sum() < got.size
+
+
+def test_recorder_grows_past_its_preallocation(monkeypatch):
+    import importlib
+
+    sim = importlib.import_module("hyswarm.simulate")
+    cfg = load_config(ROOT / "sims" / "paper_fig4_7_certified.toml")
+    ref = simulate(cfg, t_end=12.0, loop="python", check_halving=False, assess_safety=False)
+    monkeypatch.setattr(sim, "RECORD_BYTES", 1)  # 64 rows preallocated, doubled as needed
+    small = simulate(cfg, t_end=12.0, check_halving=False, assess_safety=False)
+    assert small.t.size == ref.t.size > 1000
+    _same(small, ref)
