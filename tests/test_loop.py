@@ -480,3 +480,14 @@ def test_recorder_grows_past_its_preallocation(monkeypatch):
     small = simulate(cfg, t_end=12.0, check_halving=False, assess_safety=False)
     assert small.t.size == ref.t.size > 1000
     _same(small, ref)
+
+
+def test_zeno_dwell_holds_same_trace():
+    """The chattering agent of test_simulate's sliding scenario is held (dwell regularisation):
+    the compiled guard skips held agents exactly as the reference path does."""
+    from tests.test_simulate import _sliding_cfg
+
+    a, b = _both(_sliding_cfg(0.0), compiled_share=0.2, max_events=5000)
+    assert b.run.regularised and b.switches > 50
+    assert a.run.regularised == b.run.regularised
+    _same(a, b)
