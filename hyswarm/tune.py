@@ -555,22 +555,35 @@ _WEIGHT = {"sim.finite": 3}
 """A run that stops (non-finite state) counts as three failures: it hides the others."""
 
 
-def _score_run(config: Config, p0: Any = None, v0: Any = None, t_end: float | None = None
-               ) -> tuple[int, float, list[str]]:  # fmt: skip
-    """``(non-passing checks, worst distance margin in metres, their ids)`` of one run."""
-    from .simulate import simulate, trace_checks
+def _score_trace(tr: Any, config: Config) -> tuple[int, float, list[str]]:
+    from .simulate import trace_checks
 
-    try:
-        tr = simulate(config, p0=p0, v0=v0, t_end=t_end, progress=False, check_halving=True)
-    except ConfigError:
-        raise
-    except Exception as exc:  # a failing run is a bad candidate
-        return len(_SCORED), -math.inf, [f"sim.run ({type(exc).__name__})"]
     cks = {c.id: c for c in trace_checks(tr, config)}
     bad = [i for i in _SCORED if i in cks and cks[i].status in ("fail", "inconclusive")]
     m = [cks[i].margin for i in ("sim.collision", "sim.clearance") if i in cks]
     worst = min((x for x in m if x is not None), default=math.inf)
     return sum(_WEIGHT.get(i, 1) for i in bad), float(worst), bad
+
+
+def _score_run(config: Config, p0: Any = None, v0: Any = None, t_end: float | None = None
+               ) -> list[tuple[int, float, list[str]]]:  # fmt: skip
+    """``[(non-passing checks, worst distance margin in metres, their ids)]``: of the nominal
+    run, or of every start of ``p0``/``v0`` ``(K, n, 2)`` simulated as one batch
+    (:func:`hyswarm.simulate.simulate_batch`)."""
+    from .simulate import simulate, simulate_batch
+
+    try:
+        if p0 is None:
+            trs = [simulate(config, t_end=t_end, progress=False, check_halving=True)]
+        else:
+            trs = simulate_batch(config, p0=p0, v0=v0, t_end=t_end, progress=False,
+                                 check_halving=True)  # fmt: skip
+    except ConfigError:
+        raise
+    except Exception as exc:  # a failing run is a bad candidate
+        k = 1 if p0 is None else len(p0)
+        return [(len(_SCORED), -math.inf, [f"sim.run ({type(exc).__name__})"])] * k
+    return [_score_trace(tr, config) for tr in trs]
 
 
 @dataclass
@@ -618,18 +631,21 @@ def avoidance_search(
         except ConfigError:
             return (10**6, math.inf)
         log.evaluations += 1
-        nbad, worst, bad = _score_run(cfg)
+        ((nbad, worst, bad),) = _score_run(cfg)
         say(f"  search {log.evaluations}: {_fmt_vals(vals)} -> "
             f"{'nominal start passes' if not nbad else 'fails ' + ', '.join(bad)}")  # fmt: skip
-        if nbad:
+        if nbad or settings.perturbations <= 0:
             return (10 * (nbad + settings.perturbations), -worst)
+        if over():
+            return (10**6, math.inf)
+        # validate's own perturbed starts (same seeds and horizon), as one batch
+        starts = [perturbed_initial_conditions(cfg, k, settings)
+                  for k in range(settings.perturbations)]  # fmt: skip
+        log.evaluations += len(starts)
+        scores = _score_run(cfg, p0=np.stack([s[0] for s in starts]),
+                            v0=np.stack([s[1] for s in starts]), t_end=horizon)  # fmt: skip
         pen = 0
-        for k in range(settings.perturbations):  # validate's own perturbed starts (same seeds)
-            if over():
-                return (10**6, math.inf)
-            p, v, _ = perturbed_initial_conditions(cfg, k, settings)
-            log.evaluations += 1
-            pb, w, bad = _score_run(cfg, p0=p, v0=v, t_end=horizon)
+        for k, (pb, w, bad) in enumerate(scores):
             worst = min(worst, w)
             if pb:
                 say(f"    perturbed start {k} fails {', '.join(bad)}")
@@ -782,8 +798,51 @@ def tune(
         if out.status == "pass" or not blocked or not blocked <= FALLBACK_CHECKS:
             break
     assert out is not None
+    if out.status != "pass" and "Gamma" not in fix and "sim.target-reached" in {
+        cid for cid, _ in out.blocking
+    }:
+        out = _sweep_and_tune(config, base, lam2, objective, fix, quick, budget_s, note, out)
     out.messages = msgs
     return out
+
+
+def _sweep_and_tune(config: Config, base: dict[str, Any], lam2: float, objective: str,
+                    fix: Sequence[str], quick: bool, budget_s: float,
+                    note: Callable[[str], None], out: TuneResult) -> TuneResult:  # fmt: skip
+    """The target sweep (:func:`target_sweep`) after every variant failed sim.target-reached:
+    a candidate whose nominal run reaches the formation is tuned on (Γ, ν, Δ held, then the
+    step, the validation and the avoidance search); otherwise the sweep's numbers are said."""
+    note("sweeping Gamma's second-moment weights against its centre weight (nu and Delta "
+         "synthesised for each; nominal runs, batched)...")  # fmt: skip
+    pts = target_sweep(config, lam2, base)
+    for p in pts:
+        note(f"  {p.row()}")
+    ok = [p for p in pts if p.target.status == "pass"]
+    if not ok:
+        taus = [p.tau for p in pts if math.isfinite(p.tau)]
+        if taus:
+            sm = settling_mode(config)
+            window = sm.window if sm is not None else math.nan
+            note(f"no swept gain set reaches the formation by sim.t_end: each leaves a shape "
+                 f"error when the reference settles, and with Psi-decrease certified the "
+                 f"slowest shape mode at the final formation has tau >= {min(taus):.3g} s, "
+                 f"against the {window:g} s between the last waypoint and sim.t_end "
+                 f"(table above)")  # fmt: skip
+        return out
+    best = min(ok, key=lambda p: len(p.bad))
+    note(f"tuning on from the swept gain set {best.row()}")
+    extra = {k: _toml_get(best.doc, k) for k in ("gains.Gamma", "gains.nu", "gains.Delta",
+                                                  "sim.max_step")}  # fmt: skip
+    cfg_v = config_from_dict(_with(base, extra), source=config.source)
+    return _tune_variant(cfg_v, base, None, lam2, objective, (*fix, "Gamma", "nu", "Delta"),
+                         quick, budget_s, note, extra)  # fmt: skip
+
+
+def _toml_get(doc: dict[str, Any], key: str) -> Any:
+    cur: Any = doc
+    for part in key.split("."):
+        cur = cur[part]
+    return cur
 
 
 FALLBACK_CHECKS = frozenset({"sim.final-xi", "sim.target-reached"})
@@ -898,6 +957,102 @@ def _tune_variant(
     assert changed <= set(TUNABLE), changed - set(TUNABLE)
     blocks = [] if status == "pass" else [(c.id, c.detail) for c in _failing(res_f)]
     return TuneResult(status, doc_f, blocks, msgs, res_f, base)
+
+
+SHAPE_RATIOS = (1.0, 0.25, 0.05, 0.01)
+"""Target sweep: Γ's second-moment weights as these fractions of its centre weight (1 is an
+isotropic Γ), beside the configured ratio (:func:`target_sweep`)."""
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One gain set of :func:`target_sweep` and what its nominal run reached."""
+
+    doc: dict[str, Any]
+    gamma: tuple[float, float]
+    """Γ's centre and second-moment weights."""
+    nu: float
+    delta: tuple[float, float]
+    """The synthesised Δ's centre and second-moment entries."""
+    step: float
+    tau: float
+    """:func:`settling_mode`'s time constant, s."""
+    target: Check
+    bad: tuple[str, ...]
+    """Checks of the nominal run that do not pass."""
+
+    def row(self) -> str:
+        others = [b for b in self.bad if b not in ("sim.target-reached", "sim.finite")]
+        e = (self.target.data or {}).get("errors") or {}
+        fin = (self.target.data or {}).get("final") or {}
+        err = (f"centre error {e['center_m']:.3g} m, a1 {fin['a1']:.3g} ({100 * e['a1_rel']:.0f}% "
+               f"off), a2 {fin['a2']:.3g} ({100 * e['a2_rel']:.0f}% off)"
+               if e and "sim.finite" not in self.bad else
+               f"the run stopped at t = {fin.get('t', math.nan):.3g} s (sim.finite)")  # fmt: skip
+        return (f"Gamma = [{self.gamma[0]:g} x2, {self.gamma[1]:.4g} x3], nu = {self.nu:.4g}, "
+                f"Delta = [{self.delta[0]:.4g} x2, {self.delta[1]:.4g} x3], max_step {self.step:g} "
+                f"s: tau = {self.tau:.3g} s; {'at t_end ' if 'sim.finite' not in self.bad else ''}{err}"
+                + (f"; also failing {', '.join(others)}" if others else ""))  # fmt: skip
+
+
+def target_sweep(config: Config, lam2: float, base: dict[str, Any],
+                 ratios: Sequence[float] = SHAPE_RATIOS) -> list[SweepPoint]:  # fmt: skip
+    """Diagonal Γ with the configured centre weight and second-moment weights at each ratio of
+    ``ratios``, ν and Δ from :func:`synthesize` (Γ held), the step from :func:`stable_step`;
+    every candidate's nominal run, batched by step (:func:`hyswarm.simulate.simulate_batch`).
+
+    Each point's row says what its nominal run reached at ``t_end`` and the time constant of
+    its slowest shape mode at the final formation (:func:`settling_mode`): a shape error left
+    when the reference settles (by the obstacle, or by estimator (17)'s lag during a ramp,
+    which puts agent i's second-moment estimates off by about ``2 |p_i - mu| |v| / lambda2``
+    and acts through the second-moment weights) decays no faster than that.  On
+    ``sims/paper_fig4_7.toml`` every point fails ``sim.target-reached`` with tau >= 375 s
+    against the 9 s left after the last waypoint (README).  Candidates whose nominal run
+    reaches the target are tuned on by :func:`tune`."""
+    from .simulate import simulate_batch
+    from .trace import trace_checks
+
+    g0 = np.asarray(config.gains.Gamma, dtype=float)
+    if np.count_nonzero(g0 - np.diag(np.diag(g0))):
+        return []
+    gmu = float(min(g0[0, 0], g0[1, 1]))
+    cands: list[tuple[dict[str, Any], Config, Synthesis, float, float]] = []
+    for r in ratios:
+        gm = float(_round(np.array(gmu * r)))
+        doc = _with(base, {"gains.Gamma": [gmu, gmu, gm, gm, gm]})
+        try:
+            cfg = config_from_dict(doc, source=config.source)
+        except ConfigError:
+            continue
+        syn = synthesize(cfg, lam2, fix=("Gamma",))
+        if syn.status != "pass":
+            continue
+        doc = _with(doc, {"gains.Delta": np.diag(syn.Delta).tolist(), "gains.nu": syn.nu})
+        cfg = config_from_dict(doc, source=config.source)
+        h, _, _ = stable_step(cfg)
+        if h < MIN_STEP:
+            continue
+        doc = _with(doc, {"sim.max_step": h})
+        cfg = config_from_dict(doc, source=config.source)
+        sm = settling_mode(cfg)
+        cands.append((doc, cfg, syn, h, sm.tau if sm is not None else math.nan))
+    out: list[SweepPoint] = []
+    for h in sorted({c[3] for c in cands}, reverse=True):
+        group = [c for c in cands if c[3] == h]
+        try:
+            traces = simulate_batch([c[1] for c in group], t_end=float(config.sim.t_end),
+                                    max_step=h, progress=False, check_halving=True)  # fmt: skip
+        except ConfigError:
+            continue
+        for (doc, cfg, syn, _, tau), tr in zip(group, traces, strict=True):
+            cks = list(trace_checks(tr, cfg))
+            tgt = next(c for c in cks if c.id == "sim.target-reached")
+            bad = tuple(c.id for c in cks if c.status in ("fail", "inconclusive"))
+            gd = np.diag(syn.Gamma)
+            dd = np.diag(syn.Delta)
+            out.append(SweepPoint(doc, (float(gd[0]), float(gd[2])), syn.nu,
+                                  (float(dd[0]), float(dd[2])), h, tau, tgt, bad))  # fmt: skip
+    return sorted(out, key=lambda p: -p.gamma[1])
 
 
 def _settle_note(config: Config) -> str:

@@ -238,3 +238,61 @@ def test_paper_target_is_slow_because_it_is_far_from_the_origin() -> None:
     doc["gains"].update(Gamma=[40.0, 40.0, 2.0, 2.0, 2.0], Delta=[11.29, 11.29, 0.0, 0.0, 0.0])
     raised = settling_mode(config_from_dict(doc))
     assert raised is not None and raised.tau > 3 * sm.tau
+
+
+def _ramp_to(mu: float, t_end: float = 30.0) -> dict[str, Any]:
+    """6 agents, weak second-moment weights, a ramp of the centre to (mu, mu) over 1..9 s."""
+    doc = copy.deepcopy(TINY)
+    doc["swarm"]["n"] = 6
+    doc["gains"] = {"B": 2.0, "Delta": 0.0, "Gamma": [20.0, 20.0, 0.02, 0.02, 0.02], "nu": 1.0}
+    wp = {"mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0, "theta": 0.0}
+    doc["reference"] = {"waypoints": [dict(wp, t=0.0), dict(wp, t=1.0),
+                                      dict(wp, t=9.0, mu=[mu, mu])]}  # fmt: skip
+    doc["sim"] = {"t_end": t_end, "max_step": 0.02}
+    return doc
+
+
+def test_target_sweep_reaches_a_near_target_and_not_a_far_one() -> None:
+    """The sweep of Gamma's second-moment weights (certified nu, Delta for each) finds gains that
+    reach a target 1.4 m from the origin although the configured ones are too slow (tau = 135 s);
+    the same family, the same swarm and a target 24 m out: no point reaches it, and every
+    point's slowest shape mode is far slower than the 21 s left after the ramp."""
+    from hyswarm.tune import settling_mode, target_sweep
+
+    near = config_from_dict(_ramp_to(1.0))
+    sm = settling_mode(near)
+    assert sm is not None and sm.tau > 5 * sm.window  # the configured gains are too slow
+    pts = target_sweep(near, _lam2(near), _ramp_to(1.0))
+    assert len(pts) >= 3
+    reached = [p for p in pts if p.target.status == "pass"]
+    assert reached and all(p.tau < sm.window / 2 for p in reached)
+    for p in pts:  # the certificate holds for every point, at the written values
+        cfg = config_from_dict(p.doc)
+        assert gain_condition(np.asarray(cfg.gains.Delta)[0], cfg.gains.Gamma, _lam2(cfg),
+                              nu=cfg.gains.nu).status == "pass"  # fmt: skip
+    far = config_from_dict(_ramp_to(17.0))
+    pts_far = target_sweep(far, _lam2(far), _ramp_to(17.0))
+    assert len(pts_far) >= 3 and not any(p.target.status == "pass" for p in pts_far)
+    assert min(p.tau for p in pts_far) > 10 * 21.0
+
+
+def test_tune_end_to_end_near_target_passes_far_target_says_why(tmp_path: Path, capsys) -> None:
+    """The two shipped tune runs in small (README: `tune sims/paper_fig4_7.toml`, minutes):
+    the weak second-moment weights are raised and the near target passes validate; the far
+    target is blocked by sim.target-reached, with the sweep's numbers and the slow mode."""
+    rc, out, _ = _run_tune(tmp_path, _ramp_to(1.0))
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    res = tmp_path / "v.json"
+    assert main(["validate", str(out), "--quick", "--json", str(res)]) == 0
+    assert json.loads(res.read_text())["verdict"] == "pass"
+    capsys.readouterr()
+    far = tmp_path / "far"
+    far.mkdir()
+    rc, out, _ = _run_tune(far, _ramp_to(17.0))
+    text = capsys.readouterr()
+    assert rc == 1 and not out.exists()
+    assert "blocked by sim.target-reached" in text.out and "sim.target-reached" in text.err
+    assert "why, in numbers: the loop linearised at the final formation" in text.out
+    assert "no swept gain set reaches the formation" in text.out
+    assert text.out.count("  Gamma = [20 x2, ") >= 3  # the sweep's rows
