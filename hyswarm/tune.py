@@ -51,7 +51,8 @@ Four stages, each reported as it runs:
    written (only then) and the TOML diff printed.  If collision, clearance, chattering, the
    simulated Ψ or the perturbed batch fail, :func:`avoidance_search` climbs over ``k_brake``,
    ``r_s``, ``hysteresis_r``, ``hysteresis_deg``, ``alpha_s_deg``, ``k_gyro`` and
-   ``max_step`` (first-improvement moves from :data:`MOVES`, each judged by a simulation of the
+   ``max_step`` (first-improvement moves: those aimed at the failing checks, :data:`FIXES`,
+   together and then alone, then the rest of :data:`MOVES`; each judged by a simulation of the
    scenario and, once the nominal start passes, by the perturbed starts the validation runs,
    same seeds and horizon, :func:`hyswarm.validate.perturbed_initial_conditions`), within ``--budget`` seconds of
    wall time (default :data:`DEFAULT_BUDGET_S`).  Other failing checks are outside the
@@ -161,6 +162,19 @@ MOVES: tuple[tuple[str, str, float], ...] = (
 )
 """Search moves, tried in this order from the current best: ``times`` multiplies the value,
 ``atleast`` raises it to at least the number (and then doubles it if it already was)."""
+MOVE_KEYS = tuple(dict.fromkeys(mv[0] for mv in MOVES))
+FIXES: dict[str, tuple[tuple[str, str, float], ...]] = {
+    "sim.chattering": (("hysteresis_deg", "atleast", 20.0), ("hysteresis_r", "atleast", 0.25)),
+    "sim.shell-guards": (("max_step", "times", 0.5),),
+    "sim.psi-decrease": (("max_step", "times", 0.5),),
+    "sim.finite": (("max_step", "times", 0.5), ("k_gyro", "times", 0.5)),
+    "sim.collision": (("k_brake", "times", 2.0), ("r_s", "times", 1.25)),
+    "sim.clearance": (("k_brake", "times", 2.0), ("r_s", "times", 1.25)),
+}
+"""The moves aimed at each failing check (the hysteresis regularises chattering; a shell entered
+and left within one step needs a shorter step; braking and a longer shell keep agents apart).
+From the current best the search first tries all of them at once for every check it fails
+(one run instead of one per move), then each alone, then the rest of :data:`MOVES`."""
 
 
 # ----------------------------------------------------------------------------- stage 1
@@ -623,6 +637,8 @@ def avoidance_search(
     def over() -> bool:
         return time.monotonic() - start > budget_s
 
+    failing: dict[tuple[float, ...], list[str]] = {}
+
     def score(vals: dict[str, float]) -> tuple[int, float]:
         """``(penalty, -worst distance margin)``: nominal failures weigh 10x the perturbed ones
         (which only run once the nominal start passes); 0 = a candidate for validation."""
@@ -632,6 +648,7 @@ def avoidance_search(
             return (10**6, math.inf)
         log.evaluations += 1
         ((nbad, worst, bad),) = _score_run(cfg)
+        failing[tuple(vals.values())] = list(bad)
         say(f"  search {log.evaluations}: {_fmt_vals(vals)} -> "
             f"{'nominal start passes' if not nbad else 'fails ' + ', '.join(bad)}")  # fmt: skip
         if nbad or settings.perturbations <= 0:
@@ -650,7 +667,30 @@ def avoidance_search(
             if pb:
                 say(f"    perturbed start {k} fails {', '.join(bad)}")
                 pen += pb
+                failing[tuple(vals.values())] += [b for b in bad
+                                                  if b not in failing[tuple(vals.values())]]  # fmt: skip
         return (pen, -worst)
+
+    def candidates(vals: dict[str, float], nxt: int) -> list[dict[str, float]]:
+        """Directed moves for what ``vals`` fails (:data:`FIXES`), then the round robin."""
+        aimed = [mv for cid in failing.get(tuple(vals.values()), []) for mv in FIXES.get(cid, ())]
+        out: list[dict[str, float]] = []
+        firsts: dict[str, tuple[str, str, float]] = {}
+        for cid in failing.get(tuple(vals.values()), []):
+            for mv in FIXES.get(cid, ())[:1]:
+                firsts.setdefault(mv[0], mv)
+        if len(firsts) > 1:  # every failing check's first fix, at once
+            comb: dict[str, float] | None = dict(vals)
+            for mv in firsts.values():
+                step = _apply_move(comb, mv) if comb is not None else None
+                comb = step if step is not None else comb
+            if comb is not None and comb != vals:
+                out.append(comb)
+        for mv in [*dict.fromkeys(aimed), *(MOVES[(nxt + j) % len(MOVES)] for j in range(len(MOVES)))]:
+            new = _apply_move(vals, mv)
+            if new is not None:
+                out.append(new)
+        return out
 
     cur = _avoid_values(raw)
     best = score(cur)
@@ -663,18 +703,17 @@ def avoidance_search(
                 return doc, log
             best = (1, best[1])  # rejected by the validation: climb on from here
         moved = False
-        for j in range(len(MOVES)):  # round robin: after a move, the next parameter goes first
+        for new in candidates(cur, nxt):  # round robin: after a move, the next parameter first
             if over():
                 break
-            mv = MOVES[(nxt + j) % len(MOVES)]
-            new = _apply_move(cur, mv)
-            if new is None or tuple(new.values()) in tried:
+            if tuple(new.values()) in tried:
                 continue
             tried.add(tuple(new.values()))
             sc = score(new)
             if sc < best or sc[0] == 0:
+                changed = next((k for k in MOVE_KEYS if new[k] != cur[k]), None)
                 cur, best, moved = new, sc, True
-                nxt = (nxt + j + 1) % len(MOVES)
+                nxt = next((j + 1 for j, mv in enumerate(MOVES) if mv[0] == changed), nxt) % len(MOVES)
                 break
         if not moved:
             if not over():
