@@ -413,3 +413,20 @@ def test_deployed_run_rule_removes_the_lossy_links() -> None:
     assert advise(c, AdviceContext(gains=ideal)).settings == {}
     col = advise(_chk("deployment.sim.collision", margin=-0.02), AdviceContext(gains=g))
     assert col.settings == {"avoidance.k_brake": 2.0}  # the collision rule, not the lossy links
+
+
+def test_final_target_far_from_the_origin_blames_the_conditioning() -> None:
+    """sims/paper_fig4_7.toml: a2 44% short at (17, 17) m.  Boosting Gamma's shape weights does
+    not help there (tests/test_tune.py pins why); the advice says what does.  Just inside the
+    threshold (condition number 99) the Gamma rule still applies."""
+    tol = {"center_m": 0.1, "axes_rtol": 0.05, "theta_rad": 0.05}
+    shape = _chk("sim.target-reached", errors={"center_m": 0.03, "a1_rel": 0.0005, "a2_rel": 0.442,
+                                               "theta_rad": None}, tolerances=tol)  # fmt: skip
+    for cond, blamed in ((1736.0, True), (99.0, False)):
+        cnd = _chk("sim.moment-conditioning", status="info", condition_number=cond)
+        ctx = AdviceContext(gains=_gains(), checks={"sim.moment-conditioning": cnd})
+        a = advise(shape, ctx)
+        assert ("ill-conditioned" in a.problem) is blamed
+        assert ("gains.Gamma" in a.settings) is not blamed
+        if blamed:
+            assert "hyswarm tune" in a.change and "a2 44.2% off" in a.problem

@@ -496,6 +496,12 @@ def json_round(v: Any) -> Any:
     return float(f"{float(v):.4g}")
 
 
+ILL_CONDITIONED = 100.0
+"""``sim.moment-conditioning`` condition number above which a missed shape is blamed on the raw
+moments' conditioning rather than on weak Γ weights (about 4 m from the origin: 56 at
+(3, 3) m, 152 at (5, 5) m, 1736 at (17, 17) m)."""
+
+
 def _final_target(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, str]:
     g = ctx.gains
     t_end = g.get("t_end")
@@ -531,6 +537,18 @@ def _final_target(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, 
         if over("theta_rad", "theta_rad"):
             missed.append(f"θ {_f(err['theta_rad'], 'rad')} off")
     gamma = g.get("Gamma")
+    cond = _data(ctx.checks.get("sim.moment-conditioning") or {}).get("condition_number")
+    if 2 in comps and isinstance(cond, int | float) and cond > ILL_CONDITIONED:
+        return (
+            f"The swarm settles away from the target formation ({'; '.join(missed)}). At the "
+            f"final centre the raw moments are ill-conditioned (condition number {cond:.3g}, "
+            "1 at the origin): a covariance error is traded for a small centre error, so the "
+            "shape converges slowly, and stronger second-moment weights of Γ do not speed it "
+            "up once Ψ-decrease is certified (the Δ they need damps that motion).",
+            {},
+            "a target centre nearer the origin, or a much longer sim.t_end; `hyswarm tune` "
+            "prints the slow shape mode's time constant and sweeps Γ",
+        )
     if comps and gamma is not None:
         which = "centre" if comps == [0, 1] else ("shape" if comps == [2, 3, 4] else "all")
         return (
