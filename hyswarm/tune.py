@@ -73,6 +73,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from dataclasses import replace as _replace
 from pathlib import Path
 from typing import Any
 
@@ -569,10 +570,8 @@ _WEIGHT = {"sim.finite": 3}
 """A run that stops (non-finite state) counts as three failures: it hides the others."""
 
 
-def _score_trace(tr: Any, config: Config) -> tuple[int, float, list[str]]:
-    from .simulate import trace_checks
-
-    cks = {c.id: c for c in trace_checks(tr, config)}
+def _score_checks(checks: Sequence[Check]) -> tuple[int, float, list[str]]:
+    cks = {c.id: c for c in checks}
     bad = [i for i in _SCORED if i in cks and cks[i].status in ("fail", "inconclusive")]
     m = [cks[i].margin for i in ("sim.collision", "sim.clearance") if i in cks]
     worst = min((x for x in m if x is not None), default=math.inf)
@@ -584,20 +583,23 @@ def _score_run(config: Config, p0: Any = None, v0: Any = None, t_end: float | No
     """``[(non-passing checks, worst distance margin in metres, their ids)]``: of the nominal
     run, or of every start of ``p0``/``v0`` ``(K, n, 2)`` simulated as one batch
     (:func:`hyswarm.simulate.simulate_batch`)."""
-    from .simulate import simulate, simulate_batch
+    from .simulate import simulate_batch
+    from .trace import trace_checks
 
+    if p0 is None and t_end is None:
+        cks = _nominal_checks(config)
+        if any(c.id == "sim.run" for c in cks):
+            return [(len(_SCORED), -math.inf, ["sim.run"])]
+        return [_score_checks(cks)]
     try:
-        if p0 is None:
-            trs = [simulate(config, t_end=t_end, progress=False, check_halving=True)]
-        else:
-            trs = simulate_batch(config, p0=p0, v0=v0, t_end=t_end, progress=False,
-                                 check_halving=True)  # fmt: skip
+        trs = simulate_batch(config, p0=p0, v0=v0, t_end=t_end, progress=False,
+                             check_halving=True)  # fmt: skip
     except ConfigError:
         raise
     except Exception as exc:  # a failing run is a bad candidate
         k = 1 if p0 is None else len(p0)
         return [(len(_SCORED), -math.inf, [f"sim.run ({type(exc).__name__})"])] * k
-    return [_score_trace(tr, config) for tr in trs]
+    return [_score_checks(trace_checks(tr, config)) for tr in trs]
 
 
 @dataclass
@@ -773,6 +775,34 @@ def _validate(doc: dict[str, Any], source: str | None, quick: bool) -> tuple[Res
     return run(cfg, quick=quick).result, cfg
 
 
+_NOMINAL: dict[str, list[Check]] = {}
+"""Checks of nominal runs by the config's TOML text (a search revisits the candidate it
+started from, and :func:`target_sweep` and the variants may meet the same gains)."""
+
+
+def _nominal_checks(config: Config) -> list[Check]:
+    """The checks of validate's nominal run of ``config``: the trace checks and the tracking
+    check on it (:func:`hyswarm.validate.run`: same simulation, same settings)."""
+    from .simulate import simulate
+    from .trace import trace_checks
+    from .validate.tracking import tracking_check
+
+    key = _toml.dumps(dict(config.raw))
+    if key not in _NOMINAL:
+        if len(_NOMINAL) > 64:
+            _NOMINAL.clear()
+        cfg = config if config.deployment is None else _replace(config, deployment=None)
+        try:
+            tr = simulate(cfg, progress=False, check_halving=True)
+        except ConfigError:
+            raise
+        except Exception as exc:  # the simulator failing is a finding, never a pass
+            return [Check("sim.run", "simulation of the scenario", "inconclusive", None,
+                          f"the simulation unavailable: {type(exc).__name__}: {exc}")]  # fmt: skip
+        _NOMINAL[key] = [*trace_checks(tr, cfg), tracking_check(config, tr)]
+    return list(_NOMINAL[key])
+
+
 def _not_passing(res: Result) -> str:
     bad = _failing(res)
     return "; not passing: " + ", ".join(f"{c.id} ({c.status})" for c in bad) if bad else ""
@@ -931,10 +961,18 @@ def _tune_variant(
         return TuneResult("fail", None, [("sim.finite", why)], msgs, None, base)
     if h != cfg.sim.max_step:
         doc = _with(doc, {"sim.max_step": h})
-    # stage 4: validate, then search the avoidance gains
-    note(f"validating the candidate ({'quick' if quick else 'full'})...")
-    res, cfg = _validate(doc, config.source, quick)
-    note(f"  validate: {res.verdict} ({res.summary_line()}){_not_passing(res)}")
+    # stage 4: the nominal run first (validate's own, same config and start: its checks are the
+    # ones validate would report), then validate, then search the avoidance gains
+    cfg = config_from_dict(doc, source=config.source)
+    pre = _nominal_checks(cfg)
+    pre_bad = _failing(Result(tuple(pre), {}))
+    note(f"nominal run: {', '.join(c.id + ' (' + c.status + ')' for c in pre_bad) or 'passes'}")
+    if pre_bad:  # validate would fail on these: decide from them, without the rest of it
+        res = Result(tuple(pre), {"mode": "nominal run"})
+    else:
+        note(f"validating the candidate ({'quick' if quick else 'full'})...")
+        res, cfg = _validate(doc, config.source, quick)
+        note(f"  validate: {res.verdict} ({res.summary_line()}){_not_passing(res)}")
     final: tuple[str, dict[str, Any] | None, Result] = (res.verdict, doc, res)
     if res.verdict != "pass":
         bad = _failing(res)
