@@ -296,3 +296,36 @@ def test_tune_end_to_end_near_target_passes_far_target_says_why(tmp_path: Path, 
     assert "why, in numbers: the loop linearised at the final formation" in text.out
     assert "no swept gain set reaches the formation" in text.out
     assert text.out.count("  Gamma = [20 x2, ") >= 3  # the sweep's rows
+
+
+def test_search_tries_the_aimed_fixes_together_first(monkeypatch) -> None:
+    """A candidate failing chattering and shell guards gets hysteresis and a halved step in one
+    run (FIXES), not one move per run through the round robin."""
+    import hyswarm.tune as tune_mod
+
+    doc = copy.deepcopy(TINY)
+    doc["avoidance"] = {"r_s": 0.5, "alpha_s_deg": 30.0, "k_gyro": 1.0, "k_brake": 1.0,
+                        "obstacles": [{"kind": "circle", "center": [5.0, 5.0], "radius": 0.5}]}  # fmt: skip
+    cfg = config_from_dict(doc)
+    seen: list[dict[str, float]] = []
+
+    def fake(config, p0=None, v0=None, t_end=None):
+        av, h = config.raw["avoidance"], config.sim.max_step
+        bad = ([] if av.get("hysteresis_deg", 0.0) >= 20.0 else ["sim.chattering"]) + (
+            [] if h <= 0.01 else ["sim.shell-guards"])  # fmt: skip
+        if p0 is None:
+            seen.append({"hyst": av.get("hysteresis_deg", 0.0), "h": h})
+        return [(len(bad), 1.0, bad)] * (1 if p0 is None else len(p0))
+
+    monkeypatch.setattr(tune_mod, "_score_run", fake)
+    found, log = tune_mod.avoidance_search(cfg, budget_s=60.0, quick=True,
+                                           accept=lambda d: True, say=lambda s: None)  # fmt: skip
+    assert found is not None
+    assert len(seen) == 2  # the start, then both fixes at once
+    assert found["avoidance"]["hysteresis_deg"] == 20.0 and found["sim"]["max_step"] == 0.01
+    # one fix alone is not enough here: the round robin alone would need more runs
+    seen.clear()
+    monkeypatch.setattr(tune_mod, "FIXES", {})
+    found2, _ = tune_mod.avoidance_search(cfg, budget_s=60.0, quick=True,
+                                          accept=lambda d: True, say=lambda s: None)  # fmt: skip
+    assert found2 is not None and len(seen) > 2
