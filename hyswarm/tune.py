@@ -1,6 +1,6 @@
 r"""``hyswarm tune CONFIG --out NEW.toml``: a gain set that passes ``validate``, or the reason none can.
 
-Four stages, each reported as it runs:
+Five stages, each reported as it runs:
 
 1. **Blockers** (no search).  Checks no gain of the family (Δ, Γ, ν, the avoidance gains,
    ``sim.max_step``) can change: a disconnected network (``graph.initial``: the estimator
@@ -46,8 +46,10 @@ Four stages, each reported as it runs:
    at the start formation moved onto every waypoint) and halves ``sim.max_step`` until
    ``1.25 h`` is within RK4's stable half-disk (1.25: room for the state dependence).  A
    changed step is said.
-4. **Validation and the avoidance search.**  The candidate is validated
-   (:func:`hyswarm.validate.run`; ``--quick`` shortens it).  If it passes, ``--out`` is
+4. **Validation and the avoidance search.**  The candidate's nominal run comes first
+   (validate's own simulation and checks, :func:`_nominal_checks`): if it fails, those checks
+   decide (validate would report them) and the rest of validate is not run.  Otherwise the
+   candidate is validated (:func:`hyswarm.validate.run`; ``--quick`` shortens it).  If it passes, ``--out`` is
    written (only then) and the TOML diff printed.  If collision, clearance, chattering, the
    simulated Ψ or the perturbed batch fail, :func:`avoidance_search` climbs over ``k_brake``,
    ``r_s``, ``hysteresis_r``, ``hysteresis_deg``, ``alpha_s_deg``, ``k_gyro`` and
@@ -57,6 +59,11 @@ Four stages, each reported as it runs:
    same seeds and horizon, :func:`hyswarm.validate.perturbed_initial_conditions`), within ``--budget`` seconds of
    wall time (default :data:`DEFAULT_BUDGET_S`).  Other failing checks are outside the
    family and are named as the blocker.
+5. **Target sweep.**  When ``sim.target-reached`` blocks every variant (as asked, Γ's weak
+   weights raised to 1 + ν, Γ held), :func:`target_sweep` runs Γ's second-moment weights at
+   :data:`SHAPE_RATIOS` of its centre weight, each with ν and Δ certified, as batched nominal
+   runs; a point that reaches the target is tuned on (stages 3-4), else the sweep's rows and
+   the slowest shape mode's time constant (:func:`settling_mode`) say why in numbers.
 
 Nothing outside ``gains.Delta``, ``gains.Gamma``, ``gains.nu``, the avoidance gains and
 ``sim.max_step`` changes (:data:`TUNABLE`; asserted before writing).  Exit status: 0 the new
@@ -821,7 +828,7 @@ def tune(
     budget_s: float = DEFAULT_BUDGET_S,
     say: Callable[[str], None] = lambda s: None,
 ) -> TuneResult:
-    """Run the four stages of the module docstring on ``config``; see :class:`TuneResult`."""
+    """Run the five stages of the module docstring on ``config``; see :class:`TuneResult`."""
     from .certificates import run_checks
 
     msgs: list[str] = []
