@@ -794,7 +794,11 @@ def _nominal_checks(config: Config) -> list[Check]:
     from .trace import trace_checks
     from .validate.tracking import tracking_check
 
-    key = _toml.dumps(dict(config.raw))
+    raw = dict(config.raw)
+    try:  # the search writes the avoidance gains and the step out, defaults included
+        key = _toml.dumps(_doc_of(raw, _avoid_values(raw)) if "avoidance" in raw else raw)
+    except KeyError:
+        key = _toml.dumps(raw)
     if key not in _NOMINAL:
         if len(_NOMINAL) > 64:
             _NOMINAL.clear()

@@ -329,3 +329,27 @@ def test_search_tries_the_aimed_fixes_together_first(monkeypatch) -> None:
     found2, _ = tune_mod.avoidance_search(cfg, budget_s=60.0, quick=True,
                                           accept=lambda d: True, say=lambda s: None)  # fmt: skip
     assert found2 is not None and len(seen) > 2
+
+
+def test_nominal_checks_are_cached_across_written_out_defaults(monkeypatch) -> None:
+    """The search's first candidate is the start with its avoidance defaults written out: the
+    same run, simulated once; a changed gain is a new run."""
+    import importlib
+
+    import hyswarm.tune as tune_mod
+
+    sim_mod = importlib.import_module("hyswarm.simulate")
+    doc = copy.deepcopy(TINY)
+    doc["sim"]["t_end"] = 2.0
+    doc["avoidance"] = {"r_s": 0.5, "alpha_s_deg": 30.0,
+                        "obstacles": [{"kind": "circle", "center": [5.0, 5.0], "radius": 0.5}]}  # fmt: skip
+    calls: list[int] = []
+    real = sim_mod.simulate
+    monkeypatch.setattr(sim_mod, "simulate", lambda *a, **k: calls.append(1) or real(*a, **k))
+    tune_mod._NOMINAL.clear()
+    first = tune_mod._nominal_checks(config_from_dict(doc))
+    vals = tune_mod._avoid_values(doc)
+    again = tune_mod._nominal_checks(config_from_dict(tune_mod._doc_of(doc, vals)))
+    assert len(calls) == 1 and [c.id for c in again] == [c.id for c in first]
+    tune_mod._nominal_checks(config_from_dict(tune_mod._doc_of(doc, dict(vals, k_brake=2.0))))
+    assert len(calls) == 2
