@@ -173,7 +173,8 @@ MOVES: tuple[tuple[str, str, float], ...] = (
 MOVE_KEYS = tuple(dict.fromkeys(mv[0] for mv in MOVES))
 FIXES: dict[str, tuple[tuple[str, str, float], ...]] = {
     "sim.chattering": (("hysteresis_deg", "atleast", 20.0), ("hysteresis_r", "atleast", 0.25)),
-    "sim.shell-guards": (("max_step", "times", 0.5),),
+    "sim.shell-guards": (("max_step", "times", 0.5), ("hysteresis_r", "atleast", 0.25),
+                         ("alpha_s_deg", "times", 1.5)),
     "sim.psi-decrease": (("max_step", "times", 0.5),),
     "sim.finite": (("max_step", "times", 0.5), ("k_gyro", "times", 0.5)),
     "sim.collision": (("k_brake", "times", 2.0), ("r_s", "times", 1.25)),
@@ -719,7 +720,7 @@ def avoidance_search(
                 continue
             tried.add(tuple(new.values()))
             sc = score(new)
-            if sc < best or sc[0] == 0:
+            if _improves(sc, best) or sc[0] == 0:
                 changed = next((k for k in MOVE_KEYS if new[k] != cur[k]), None)
                 cur, best, moved = new, sc, True
                 nxt = next((j + 1 for j, mv in enumerate(MOVES) if mv[0] == changed), nxt) % len(MOVES)
@@ -730,6 +731,20 @@ def avoidance_search(
                 log.exhausted = True
             break
     return None, log
+
+
+MARGIN_GAIN = (1e-3, 0.01)
+"""A move that leaves the failures as they were must raise the worst distance margin by at
+least 1 mm or 1% of it (a halved step moves the margins by round-off amounts, and each halving
+doubles the cost of every later run)."""
+
+
+def _improves(new: tuple[int, float], best: tuple[int, float]) -> bool:
+    if new[0] != best[0]:
+        return new[0] < best[0]
+    if not (math.isfinite(new[1]) and math.isfinite(best[1])):
+        return new[1] < best[1]
+    return -new[1] > -best[1] + max(MARGIN_GAIN[0], MARGIN_GAIN[1] * abs(best[1]))
 
 
 def _fmt_vals(v: dict[str, float]) -> str:

@@ -353,3 +353,13 @@ def test_nominal_checks_are_cached_across_written_out_defaults(monkeypatch) -> N
     assert len(calls) == 1 and [c.id for c in again] == [c.id for c in first]
     tune_mod._nominal_checks(config_from_dict(tune_mod._doc_of(doc, dict(vals, k_brake=2.0))))
     assert len(calls) == 2
+
+
+def test_a_move_must_improve_by_more_than_round_off() -> None:
+    from hyswarm.tune import _improves
+
+    assert _improves((1, -0.5), (2, -0.9))  # fewer failures
+    assert not _improves((2, -0.9), (1, -0.5))
+    assert _improves((1, -0.52), (1, -0.5))  # 2 cm more margin
+    assert not _improves((1, -0.5000001), (1, -0.5))  # a halved step's round-off
+    assert not _improves((1, -0.5049), (1, -0.5))  # just under 1%
