@@ -76,6 +76,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -537,16 +538,21 @@ def _with(raw: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
     return doc
 
 
+_DEFAULTS = {"k_gyro": 1.0, "k_brake": 1.0, "hysteresis_r": 0.0, "hysteresis_deg": 0.0,
+             "max_step": 0.01}  # fmt: skip
+"""The schema's defaults of the searched keys (hyswarm/_schema.py)."""
+
+
 def _avoid_values(doc: dict[str, Any]) -> dict[str, float]:
     av = doc.get("avoidance", {})
     return {
-        "k_gyro": float(av.get("k_gyro", 1.0)),
-        "k_brake": float(av.get("k_brake", 1.0)),
+        "k_gyro": float(av.get("k_gyro", _DEFAULTS["k_gyro"])),
+        "k_brake": float(av.get("k_brake", _DEFAULTS["k_brake"])),
         "r_s": float(av["r_s"]),
         "alpha_s_deg": float(av["alpha_s_deg"]),
-        "hysteresis_r": float(av.get("hysteresis_r", 0.0)),
-        "hysteresis_deg": float(av.get("hysteresis_deg", 0.0)),
-        "max_step": float(doc.get("sim", {}).get("max_step", 0.01)),
+        "hysteresis_r": float(av.get("hysteresis_r", _DEFAULTS["hysteresis_r"])),
+        "hysteresis_deg": float(av.get("hysteresis_deg", _DEFAULTS["hysteresis_deg"])),
+        "max_step": float(doc.get("sim", {}).get("max_step", _DEFAULTS["max_step"])),
     }
 
 
@@ -567,8 +573,14 @@ def _apply_move(vals: dict[str, float], move: tuple[str, str, float]) -> dict[st
 
 
 def _doc_of(raw: dict[str, Any], vals: dict[str, float]) -> dict[str, Any]:
-    ch = {f"avoidance.{k}": v for k, v in vals.items() if k != "max_step"}
-    ch["sim.max_step"] = vals["max_step"]
+    """``raw`` with the searched values; a key ``raw`` leaves out stays out at its default
+    (the diff shows only what changed)."""
+    ch = {}
+    for k, v in vals.items():
+        key = "sim.max_step" if k == "max_step" else f"avoidance.{k}"
+        sec = raw.get(key.split(".")[0], {})
+        if key.split(".")[1] in sec or v != _DEFAULTS.get(k):
+            ch[key] = v
     return _with(raw, ch)
 
 
@@ -811,9 +823,12 @@ def _nominal_checks(config: Config) -> list[Check]:
 
     raw = dict(config.raw)
     try:  # the search writes the avoidance gains and the step out, defaults included
-        key = _toml.dumps(_doc_of(raw, _avoid_values(raw)) if "avoidance" in raw else raw)
+        vals = _avoid_values(raw) if "avoidance" in raw else {}
+        key = json.dumps(_toml.flatten(_with(raw, {("sim." if k == "max_step" else "avoidance.")
+                                                   + k: v for k, v in vals.items()})),
+                         sort_keys=True, default=repr)  # fmt: skip
     except KeyError:
-        key = _toml.dumps(raw)
+        key = json.dumps(_toml.flatten(raw), sort_keys=True, default=repr)
     if key not in _NOMINAL:
         if len(_NOMINAL) > 64:
             _NOMINAL.clear()

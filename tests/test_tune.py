@@ -349,7 +349,10 @@ def test_nominal_checks_are_cached_across_written_out_defaults(monkeypatch) -> N
     tune_mod._NOMINAL.clear()
     first = tune_mod._nominal_checks(config_from_dict(doc))
     vals = tune_mod._avoid_values(doc)
-    again = tune_mod._nominal_checks(config_from_dict(tune_mod._doc_of(doc, vals)))
+    written = copy.deepcopy(doc)
+    written["avoidance"].update(k_gyro=1.0, hysteresis_r=0.0)  # defaults written out
+    assert "hysteresis_r" not in tune_mod._doc_of(doc, vals)["avoidance"]  # no diff noise
+    again = tune_mod._nominal_checks(config_from_dict(written))
     assert len(calls) == 1 and [c.id for c in again] == [c.id for c in first]
     tune_mod._nominal_checks(config_from_dict(tune_mod._doc_of(doc, dict(vals, k_brake=2.0))))
     assert len(calls) == 2
