@@ -81,7 +81,7 @@ class Settings:
     """Reuse decided obligations from the on-disk cache (:func:`.audit.cached_audit`)."""
     workers: int | None = None
     """Processes for the run (``None``: ``min(2, cpu_count)``).  With 2 the certificates, the
-    proof obligations and half of the perturbed starts run in a forked process beside the
+    proof obligations and a share of the perturbed starts run in a forked process beside the
     scenario's simulation (:class:`_Side`); 1 runs every stage here.  The checks are the same."""
     max_step: float | None = None
     """Integrator step override for every simulation (``None``: ``sim.max_step``)."""
@@ -229,18 +229,60 @@ def _parallel(s: Settings) -> bool:
     return not others
 
 
-def _side_main(conn: Any, config: Config, s: Settings, ks: list[int]) -> None:
-    """The forked process of :class:`_Side`: certificates, obligations, its perturbed starts."""
+class _Starts:
+    """The perturbed starts, in chunks that this process and the side process share.
+
+    Each process takes the next chunk when it is free (a counter in shared memory), so the one
+    that finishes its own stages first simulates more starts.  Without a side process all the
+    starts are one chunk: one :func:`~hyswarm.simulate.simulate_batch`.
+    """
+
+    def __init__(self, chunks: list[list[int]], counter: Any) -> None:
+        self.chunks, self.counter = chunks, counter
+
+    @property
+    def shared(self) -> bool:
+        return self.counter is not None
+
+    @classmethod
+    def make(cls, k: int, *, shared: bool) -> _Starts:
+        ks = list(range(k))
+        if not shared:
+            return cls([ks] if ks else [], None)
+        import multiprocessing as mp
+
+        parts = 4 if k >= 32 else 2  # a chunk is one batch: fewer chunks, fewer batched steps
+        size = max(1, -(-k // parts))
+        counter = mp.get_context("fork").Value("i", 0)
+        return cls([ks[a : a + size] for a in range(0, k, size)], counter)
+
+    def _next(self) -> int:
+        with self.counter.get_lock():
+            j = int(self.counter.value)
+            self.counter.value = j + 1
+        return j
+
+    def runs(self, config: Config, s: Settings) -> list[dict[str, Any]] | Exception:
+        """The records of every chunk this process takes (or the exception that stopped it)."""
+        out: list[dict[str, Any]] = []
+        try:
+            if not self.shared:
+                return perturbed_runs(_idealised(config), s, self.chunks[0]) if self.chunks else []
+            while (j := self._next()) < len(self.chunks):
+                out += perturbed_runs(_idealised(config), s, self.chunks[j])
+        except Exception as exc:
+            return _picklable(exc)
+        return out
+
+
+def _side_main(conn: Any, config: Config, s: Settings, starts: _Starts) -> None:
+    """The forked process of :class:`_Side`: certificates, obligations, perturbed starts."""
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     try:
         certs = _timed(timings, "certificates", _certificates, config)
         audit = _timed(timings, "audit", _audit, config, s)
-        runs: list[dict[str, Any]] | Exception
-        try:
-            runs = perturbed_runs(_idealised(config), s, ks) if ks else []
-        except Exception as exc:
-            runs = _picklable(exc)
+        runs = _timed(timings, "perturbed", starts.runs, config, s)
         timings["total"] = round(time.perf_counter() - t0, 3)
         conn.send(("ok", (certs, audit, runs, timings)))
     except BaseException as exc:  # re-raised by the parent, as if raised there
@@ -264,7 +306,8 @@ class _Side:
     """The stages that do not need the scenario's trace, in a forked process.
 
     On a machine with two cores the certificates (cvxpy and python-control are imported there),
-    the proof obligations and half of the perturbed starts run beside this process's simulation:
+    the proof obligations and a share of the perturbed starts (:class:`_Starts`) run beside this
+    process's simulation:
     validate's wall time is the longer of the two, not their sum.  Every check is computed by
     the same functions as in one process, so the result does not depend on it (tested).
     """
@@ -273,7 +316,7 @@ class _Side:
         self._proc, self._conn = proc, conn
 
     @classmethod
-    def start(cls, config: Config, s: Settings, ks: list[int]) -> _Side:
+    def start(cls, config: Config, s: Settings, starts: _Starts) -> _Side:
         import multiprocessing as mp
         import sys
 
@@ -281,7 +324,7 @@ class _Side:
         recv, send = ctx.Pipe(duplex=False)
         for stream in (sys.stdout, sys.stderr):  # nothing buffered is written twice
             stream.flush()
-        proc = ctx.Process(target=_side_main, args=(send, config, s, ks), daemon=True)
+        proc = ctx.Process(target=_side_main, args=(send, config, s, starts), daemon=True)
         proc.start()
         send.close()
         return cls(proc, recv)
@@ -347,8 +390,8 @@ def run(
     with pg.stage("gain conditions"):
         checks += structural_checks(config)
         L0 = initial_laplacian(config)
-    ks = list(range(s.perturbations))
-    side = _Side.start(config, s, ks[: len(ks) // 2]) if _parallel(s) else None
+    starts = _Starts.make(s.perturbations, shared=_parallel(s))
+    side = _Side.start(config, s, starts) if starts.shared else None
     if side is None:
         with pg.stage("certificates"):
             certs: list[Check] = _timed(timings, "certificates", _certificates, config)
@@ -370,17 +413,13 @@ def run(
     runs: list[dict[str, Any]] | Exception = []
     if s.perturbations > 0:
         with pg.stage("perturbed starts"):  # one batched simulation (simulate_batch) per process
-            try:
-                mine = ks if side is None else ks[len(ks) // 2 :]
-                runs = _timed(timings, "perturbed", perturbed_runs, _idealised(config), s, mine)
-            except Exception as exc:
-                runs = exc
+            runs = _timed(timings, "perturbed", starts.runs, config, s)
     if side is not None:
         with pg.stage("certificates"), pg.stage("proof obligations"):
             certs, audit, side_runs, side_timings = side.result()
         timings.update(certificates=side_timings["certificates"], audit=side_timings["audit"],
                        side_process=side_timings["total"])  # fmt: skip
-        if isinstance(runs, list):
+        if not isinstance(runs, Exception):
             runs = side_runs if isinstance(side_runs, Exception) else side_runs + runs
     if not any(c.id.startswith("reference.realisable") for c in certs):
         checks.append(realisability_check(config))

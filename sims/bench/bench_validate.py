@@ -14,8 +14,10 @@ The baseline is the same command on another source tree in the same run: ``--bas
 two trees (ABBA) so that both see the same background load.  ``--baseline none`` skips it.
 
 Printed, per tree, scenario, mode and deployment on/off: the best of ``--reps`` wall and CPU
-(user + system of the process), and the per-stage CPU of the run with the least CPU (stages as
-:func:`hyswarm.validate.run` times them, plus ``imports``: process start to the first stage).
+(user + system of the process and of the side process validate forks), and for the run with the
+least CPU its stage wall times as :func:`hyswarm.validate.run` records them (``meta.timings_s``;
+``side_process`` is the forked process's whole time) plus ``imports``: the CPU from process
+start to the first stage.
 The load average is printed at start and end: on the shared 2-core machine wall time is only
 meaningful when it is low; CPU time is the steadier figure.  Also ``hyswarm --help``.
 """
@@ -35,24 +37,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ("sims/formation_pass.toml", "sims/paper_fig4_7_certified.toml")
 
-# runs inside the measured process: stage CPU by wrapping validate's stage functions (looked up
-# as module globals by validate.run at call time), the deployment stage optionally removed
+# runs inside the measured process: CPU from start to validate.run ("imports"), the deployment
+# stage optionally removed (validate.run looks its stage functions up as module globals)
 CHILD = r"""
 import json, sys, time
-T0 = time.perf_counter()
 import hyswarm.validate as V
 from hyswarm.cli import main
 out, nodep = sys.argv[1], sys.argv[2] == "off"
-cpu = {}
-def wrap(name, key):
-    fn = getattr(V, name)
-    def timed(*a, **k):
-        c = time.process_time()
-        try:
-            return fn(*a, **k)
-        finally:
-            cpu[key] = cpu.get(key, 0.0) + time.process_time() - c
-    setattr(V, name, timed)
 first = []
 run = V.run
 def run_timed(*a, **k):
@@ -61,21 +52,19 @@ def run_timed(*a, **k):
 V.run = run_timed
 if nodep:
     V._deployment = lambda *a, **k: []
-for name, key in (("_certificates", "certificates"), ("_audit", "audit"),
-                  ("_simulate", "simulation"), ("tracking_check", "tracking"),
-                  ("_deployment", "deployment"), ("perturbation_check", "perturbed")):
-    wrap(name, key)
-code = main(["validate", *sys.argv[3:]])
-cpu["imports"] = first[0] if first else float("nan")
-json.dump({"exit": code, "cpu": cpu}, open(out, "w"))
+code = main(["validate", "--json", out + ".result.json", *sys.argv[3:]])
+timings = json.load(open(out + ".result.json"))["meta"]["timings_s"]
+json.dump({"exit": code, "imports": first[0] if first else None, "timings": timings},
+          open(out, "w"))
 """
 
 
 def _run(tree: Path, scenario: str, quick: bool, dep: str) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree), MPLBACKEND="Agg", OMP_NUM_THREADS="1",
                OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")  # fmt: skip
-    with tempfile.NamedTemporaryFile(suffix=".json") as fh:
-        args = [sys.executable, "-c", CHILD, fh.name, dep, *(["--quick"] if quick else []),
+    with tempfile.TemporaryDirectory() as tmp:
+        name = str(Path(tmp) / "measure.json")
+        args = [sys.executable, "-c", CHILD, name, dep, *(["--quick"] if quick else []),
                 str(tree / scenario)]  # fmt: skip
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
@@ -85,11 +74,12 @@ def _run(tree: Path, scenario: str, quick: bool, dep: str) -> dict:
         if proc.returncode not in (0, 1, 3):
             raise SystemExit(f"{tree}: validate {scenario} exited {proc.returncode}:\n"
                              f"{proc.stderr[-2000:]}")  # fmt: skip
-        res = json.loads(Path(fh.name).read_text())
+        res = json.loads(Path(name).read_text())
     verdict = next((ln.split()[1] for ln in proc.stdout.splitlines()
                     if ln.startswith("verdict:")), "?")  # fmt: skip
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return {"wall": wall, "cpu": cpu, "stages": res["cpu"], "verdict": verdict}
+    stages = {"imports (CPU)": res["imports"], **res["timings"]}
+    return {"wall": wall, "cpu": cpu, "stages": stages, "verdict": verdict}
 
 
 def _help_time(tree: Path, reps: int) -> float:
@@ -137,12 +127,12 @@ def main() -> None:
         print(f"best of {a.reps} (wall, CPU = user + sys of the process, seconds):")
         for (name, sc, quick, dep), m in best.items():
             st = m["stages"]
-            stages = ", ".join(f"{k} {st[k]:.2f}" for k in ("imports", "certificates", "audit",
-                               "simulation", "tracking", "deployment", "perturbed") if k in st)  # fmt: skip
+            stages = ", ".join(f"{k} {v:.2f}" for k, v in st.items() if k != "total")
             print(
                 f"  {name:18s} {Path(sc).stem:24s} {'quick' if quick else 'full ':5s} "
                 f"deployment {dep:3s}: wall {m['wall_best']:6.2f}  CPU {m['cpu']:6.2f}  "
-                f"verdict {m['verdict']}\n      stage CPU: {stages}"
+                f"verdict {m['verdict']}\n      stages (wall; side_process: the forked one): "
+                f"{stages}"
             )
         for name, tree in trees.items():
             print(f"  {name:18s} hyswarm --help: {_help_time(tree, 5):.3f} s wall (best of 5)")
