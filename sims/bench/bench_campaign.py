@@ -1,6 +1,7 @@
 """Benchmark: campaign throughput on 1 vs 2 Dask workers, and falsification vs random sampling.
 
 Run:  python sims/bench/bench_campaign.py [--trials 200] [--reps 3] [--budget 200]
+            [--config sims/campaign_small.toml] [--no-falsify]
 
 1. The same 200-trial campaign (CPU-bound numpy simulations of ~0.2-0.5 s) runs on a
    LocalCluster of 1 and on one of 2 single-threaded worker processes
@@ -9,7 +10,9 @@ Run:  python sims/bench/bench_campaign.py [--trials 200] [--reps 3] [--budget 20
    load; prints trials/s and the speed-up (target >= 1.6x on a 2-core machine; other
    processes on the machine lower it — the load average is printed).  Cluster
    start-up is excluded; the records of both runs are checked to be identical
-   (figures bit for bit).
+   (figures bit for bit).  ``--config FILE`` runs that scenario's ``[campaign]`` instead of
+   the built-in 10-agent one (issue 11's target is on ``sims/campaign_small.toml``: 200 trials/s
+   on 2 workers).
 2. A case with a known violation: 4 agents, complete graph, Gamma = 0.2 I far
    from (1 + nu) I, and ranges B in [0.1, 2.0], Delta in [0, 0.3].  Psi rises only
    in the corner where B is small *and* Delta is nearly 0.  Random sampling of the
@@ -95,14 +98,21 @@ def _warm() -> None:
     import hyswarm.simulate  # noqa: F401
 
 
-def throughput(trials: int, tmp: Path, *, slices: int = 4) -> dict[int, dict]:
+def throughput(
+    trials: int, tmp: Path, *, slices: int = 4, config_path: str | None = None
+) -> dict[int, dict]:
     """The same campaign on 1 and on 2 workers, run in interleaved slices (ABBA order).
 
     Other processes on the machine come and go; alternating slices of the two runs
     exposes both to the same load.  Returns per worker count: trials/s, figures by
     trial index, mean in-task time per trial, busy fraction of the workers.
     """
-    config = config_from_dict(copy.deepcopy(THROUGHPUT))
+    if config_path is not None:
+        from hyswarm.config import load_config
+
+        config = load_config(config_path)
+    else:
+        config = config_from_dict(copy.deepcopy(THROUGHPUT))
     per = -(-trials // slices)
     out: dict[int, dict] = {1: {"wall": 0.0}, 2: {"wall": 0.0}}
     with dask_client(workers=1) as c1, dask_client(workers=2) as c2:
@@ -168,15 +178,17 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=200)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--budget", type=int, default=200)
+    ap.add_argument("--config", default=None, help="a scenario with a [campaign] section")
+    ap.add_argument("--no-falsify", action="store_true", help="throughput only")
     a = ap.parse_args()
     print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        m = throughput(a.trials, Path(tmp))
+        m = throughput(a.trials, Path(tmp), config_path=a.config)
         r1, r2 = m[1]["rate"], m[2]["rate"]
         same = m[1]["figs"] == m[2]["figs"]
         print(
-            f"{a.trials}-trial campaign, interleaved slices ({time.perf_counter() - t0:.0f} s in all):"
+            f"{a.trials}-trial campaign {a.config or '(built-in, 8-14 agents)'}, interleaved slices ({time.perf_counter() - t0:.0f} s in all):"
         )
         for k in (1, 2):
             print(
@@ -190,6 +202,9 @@ def main() -> None:
         )
         print(f"  records identical on 1 and 2 workers (figures bit for bit): {same}")
     print(f"load average now: {os.getloadavg()[0]:.2f}")
+    if a.no_falsify:
+        print(json.dumps({"speedup": r2 / r1, "trials_per_s": [r1, r2]}))
+        return
     print(f"falsification on a case with a known violation (budget {a.budget} per repetition):")
     res = falsification(a.reps, a.budget, 2)
     means = {}
