@@ -62,8 +62,9 @@ class Settings:
     """Settings of a validation run; :meth:`for_mode` picks the quick or full defaults."""
 
     quick: bool = False
-    perturbations: int = 8
-    """Number of perturbed initial conditions (4 with ``quick``)."""
+    perturbations: int = 64
+    """Number of perturbed initial conditions (4 with ``quick``; 8 before 64 fitted in a full
+    run's time)."""
     perturb_t_end: float | None = None
     """Horizon of the perturbed runs: ``None`` the scenario's ``sim.t_end``; ``0`` (quick) the
     end of the first constant-f* interval or a quarter of the run, whichever is later."""
@@ -90,7 +91,7 @@ class Settings:
 
     @classmethod
     def for_mode(cls, quick: bool, **overrides: Any) -> Settings:
-        base: dict[str, Any] = {"quick": quick, "perturbations": 4 if quick else 8}
+        base: dict[str, Any] = {"quick": quick, "perturbations": 4 if quick else 64}
         if quick:
             base.update(audit_budget_s=10.0, perturb_t_end=0.0)
         base.update({k: v for k, v in overrides.items() if v is not None})
