@@ -139,3 +139,34 @@ def test_no_fork_beside_another_thread_or_with_one_worker(tmp_path) -> None:
         tmp_path,
     )
     assert out.split() == ["False", "False", "True"]
+
+
+def test_full_mode_runs_64_seeded_starts_and_says_so() -> None:
+    from hyswarm.config import config_from_dict
+    from hyswarm.validate import Settings
+    from hyswarm.validate.batch import perturbation_check
+
+    raw = {
+        "name": "tiny",
+        "swarm": {"n": 3, "initial": {"kind": "random", "box": [-2.0, 2.0], "seed": 3,
+                                      "min_separation": 0.5}},
+        "network": {"topology": "complete"},
+        "estimator": {"kind": "pi", "gamma": 0.0},
+        "gains": {"B": 2.0, "Delta": 0.0, "Gamma": 2.0, "nu": 1.0},
+        "reference": {"waypoints": [{"t": 0.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0,
+                                     "theta": 0.0}]},
+        "sim": {"t_end": 0.2, "max_step": 0.01},
+    }  # fmt: skip
+    cfg = config_from_dict(raw)
+    full, quick = Settings.for_mode(False, workers=1), Settings.for_mode(True, workers=1)
+    assert (full.perturbations, quick.perturbations, Settings().perturbations) == (64, 4, 64)
+    chk, runs = perturbation_check(cfg, full)
+    assert chk.detail.startswith("64 perturbed starts") and chk.data["seeds"] == list(range(64))
+    assert [r["k"] for r in runs] == list(range(64)) and "nominal_position_seeds" in chk.data
+    again, _ = perturbation_check(cfg, full)  # seeded: the same starts, the same figures
+    assert [r["min_distance"] for r in again.data["runs"]] == [r["min_distance"] for r in runs]
+    shifted, _ = perturbation_check(cfg, Settings.for_mode(False, workers=1, seed=1))
+    assert shifted.data["seeds"] == list(range(1, 65))
+    assert [r["min_distance"] for r in shifted.data["runs"]][:-1] == [
+        r["min_distance"] for r in runs
+    ][1:]  # run k of seed 1 is run k + 1 of seed 0
