@@ -65,7 +65,8 @@ def _run(body: str, tmp_path) -> str:
 
 
 needs_fork = pytest.mark.skipif(
-    not hasattr(os, "fork") or (os.cpu_count() or 1) < 2, reason="the side process forks"
+    not sys.platform.startswith("linux") or (os.cpu_count() or 1) < 2,
+    reason="the side process forks (Linux only)",
 )
 
 

@@ -217,13 +217,15 @@ def report_meta(config: Config, settings: Settings, L0: Any) -> dict[str, Any]:
 
 def _parallel(s: Settings) -> bool:
     """Whether :func:`run` may fork a side process (:class:`_Side`): ``s.workers`` allows two,
-    the platform forks, and no other thread could hold a lock the child would need (a tqdm
-    monitor thread only sleeps); never from a daemon process (a Dask worker)."""
+    the platform is Linux (macOS system libraries are not fork-safe; Windows cannot fork), and
+    no other thread could hold a lock the child would need (a tqdm monitor thread only sleeps);
+    never from a daemon process (a Dask worker)."""
     import multiprocessing as mp
+    import sys
     import threading
 
     workers = min(2, os.cpu_count() or 1) if s.workers is None else s.workers
-    if workers < 2 or "fork" not in mp.get_all_start_methods() or mp.current_process().daemon:
+    if workers < 2 or not sys.platform.startswith("linux") or mp.current_process().daemon:
         return False
     others = [t for t in threading.enumerate()
               if t is not threading.current_thread() and type(t).__name__ != "TMonitor"]  # fmt: skip
