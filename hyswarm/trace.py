@@ -41,11 +41,16 @@ XI_TOL = 0.05
 """Final-Ξ reference value of the ``sim.final-xi`` info row (it no longer decides: the target
 is judged in shape space by ``sim.target-reached``, :mod:`hyswarm.target`)."""
 
-PSI_RTOL = 1e-9
-"""A rise of Ψ below ``PSI_RTOL`` times the scale of :func:`psi_roundoff_scale` (the
-magnitude of Ψ's terms before cancellation, largest on the interval) is round-off, not a
-rise.  The scale is Ψ's own (it is at least Ψ): no absolute floor, so a run scaled to
-Ψ ~ 1e-6 is judged as the same run at Ψ ~ 1."""
+PSI_RTOL = 2.0**-40
+"""A rise of Ψ below ``PSI_RTOL`` (about 9.1e-13, 4096 units in the last place) times the
+scale of :func:`psi_roundoff_scale` (the magnitude of Ψ's terms before cancellation,
+largest on the interval) is round-off, not a rise.  The scale is Ψ's own (it is at least
+Ψ): no absolute floor, so a run scaled to Ψ ~ 1e-6 is judged as the same run at Ψ ~ 1.
+The floor is a few thousand ulps, not more: the scale grows like |p|², so a wider floor
+hid a genuine 9% rise of a swarm 1000 m from the origin (found by review; it was 1e-9).
+A rise above the floor is not failed on that alone: it fails only if it survives halving
+the step (:data:`hyswarm.simulate.HALVING_SURVIVES`), and is inconclusive when it neither
+survives nor shrinks like RK4's error, which is what round-off noise does."""
 
 _ARRAYS = (
     "t", "p", "v", "x", "f", "f_star", "mode", "target", "xi", "V", "U", "psi",

@@ -17,8 +17,8 @@ from hyswarm.simulate import simulate
 from hyswarm.trace import PSI_RTOL, trace_checks
 
 
-def _cfg(eps: float, Gamma: list[float]):
-    P = np.array([[0.0, 0.0], [1.0, 0.2], [0.1, 1.0], [1.2, 1.1]])
+def _cfg(eps: float, Gamma: list[float], shift: tuple[float, float] = (0.0, 0.0)):
+    P = np.array([[0.0, 0.0], [1.0, 0.2], [0.1, 1.0], [1.2, 1.1]]) + np.asarray(shift)
     rng = np.random.default_rng(0)
     V = eps * rng.normal(size=(4, 2))
     f = moments.swarm_moments(P)
@@ -56,3 +56,16 @@ def test_round_off_is_not_a_rise() -> None:
     assert tr.analysis.increase_max > PSI_RTOL * tr.psi.max()  # a Ψ-relative floor would fail
     c = {k.id: k for k in trace_checks(tr, cfg)}["sim.psi-decrease"]
     assert c.status == "pass", c.detail
+
+
+
+def test_a_rise_far_from_the_origin_is_not_hidden_by_the_floor() -> None:
+    """Found by review: the floor is relative to the size of Ψ's terms, which grow like |p|²,
+    so shifting the whole swarm by 1000 m widened it.  With eps = 1e-3 the rise (2.4e-6, 9%
+    of Ψ(0) = 2.6e-5, scaling exactly as eps²: genuine) sat under a floor of 1e-9 x 5.3e3
+    and passed; the real round-off of Ψ at that scale is about 1e-12."""
+    cfg = _cfg(1e-3, [1.0, 1.0, 8.0, 0.5, 8.0], shift=(1000.0, 0.0))
+    tr = simulate(cfg)
+    assert tr.analysis.increase_max > 0.05 * tr.psi[0]
+    c = {k.id: k for k in trace_checks(tr, cfg)}["sim.psi-decrease"]
+    assert c.status == "fail", c.detail
