@@ -374,7 +374,8 @@ def _wait_for(db: Path, k: int, proc: subprocess.Popen, timeout: float = 60.0) -
 def test_killed_worker_and_killed_campaign_resume_to_exactly_n(tmp_path: Path) -> None:
     from distributed import Client, LocalCluster
 
-    N = 30
+    N = 200  # enough that the campaign cannot finish before it is killed (30 raced once the
+    # compiled loop made trials fast: the process had ended when the test came to kill it)
     path = tmp_path / "c.toml"
     doc = copy.deepcopy(BASE)
     doc["campaign"]["t_end"] = 1.0
