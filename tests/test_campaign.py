@@ -4,6 +4,7 @@ and resuming after a killed worker and a killed campaign process."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
 import os
@@ -12,6 +13,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -371,6 +373,23 @@ def _wait_for(db: Path, k: int, proc: subprocess.Popen, timeout: float = 60.0) -
     raise AssertionError(f"no {k} trials after {timeout} s")
 
 
+@contextlib.contextmanager
+def _closing(cluster: Any) -> Iterator[Any]:
+    """Close a LocalCluster whose worker was SIGKILLed by the test.  distributed's
+    ``SpecCluster._update_worker_status`` can see the killed worker's removal after the
+    scheduler already forgot it and raise ``KeyError(address)`` from ``close()`` (seen once
+    in CI: every assertion of the test had passed).  That is distributed's bookkeeping of
+    the worker this test killed on purpose, not hyswarm's; any other error still fails."""
+    try:
+        yield cluster
+    finally:
+        try:
+            cluster.close()
+        except KeyError as e:
+            if not str(e).strip("'").startswith("tcp://"):
+                raise
+
+
 def test_killed_worker_and_killed_campaign_resume_to_exactly_n(tmp_path: Path) -> None:
     from distributed import Client, LocalCluster
 
@@ -382,12 +401,8 @@ def test_killed_worker_and_killed_campaign_resume_to_exactly_n(tmp_path: Path) -
     path.write_text(_toml(doc))
     db = tmp_path / "k.sqlite"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    with (
-        LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
-        ) as cluster,
-        Client(cluster) as client,
-    ):
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    with _closing(cluster), Client(cluster) as client:
         cmd = [sys.executable, "-m", "hyswarm", "campaign", str(path), "--trials", str(N)]
         cmd += ["--db", str(db), "--scheduler", cluster.scheduler_address, "--no-progress"]
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
