@@ -111,14 +111,51 @@ def law(y, fs, B, G, Delta, kind, x, a):  # pragma: no cover - compiled
         a[i, 1] = ay
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def _ramp_local(y, a, i, out):  # pragma: no cover - compiled
+    """(14)'s own-agent terms of row ``i``: + d²φ(p_i)/dt² (shared by both estimator kernels)."""
+    px = y[i, 0]
+    py = y[i, 1]
+    vx = y[i, 2]
+    vy = y[i, 3]
+    axi = a[i, 0]
+    ayi = a[i, 1]
+    out[i, 9] += axi
+    out[i, 10] += ayi
+    out[i, 11] += 2.0 * px * axi + 2.0 * vx * vx
+    out[i, 12] += py * axi + px * ayi + 2.0 * vx * vy
+    out[i, 13] += 2.0 * py * ayi + 2.0 * vy * vy
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _consensus_local(y, gamma, kind, i, s0, s1, s2, s3, s4, out):  # pragma: no cover - compiled
+    """Row ``i`` of (17) or (13) from its Laplacian sums ``s``: -s, then -γ w_i (17) or
+    + Dφ(p_i) v_i (13) (shared by both estimator kernels)."""
+    px = y[i, 0]
+    py = y[i, 1]
+    vx = y[i, 2]
+    vy = y[i, 3]
+    out[i, 4] = -s0
+    out[i, 5] = -s1
+    out[i, 6] = -s2
+    out[i, 7] = -s3
+    out[i, 8] = -s4
+    if kind == PI:
+        g = gamma[i, 0]
+        for k in range(5):
+            out[i, 4 + k] -= g * y[i, 4 + k]
+    else:  # (13): + Dphi(p) v
+        out[i, 4] += vx
+        out[i, 5] += vy
+        out[i, 6] += 2.0 * px * vx
+        out[i, 7] += py * vx + px * vy
+        out[i, 8] += 2.0 * py * vy
+
+
 @njit(cache=True, fastmath=False)
 def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  # pragma: no cover
     N = y.shape[0]
     for i in range(N):
-        px = y[i, 0]
-        py = y[i, 1]
-        vx = y[i, 2]
-        vy = y[i, 3]
         if kind == RAMP:
             al = alpha[i, 0]
             for k in range(5):
@@ -133,13 +170,7 @@ def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  #
                     s += data[q] * u
                 out[i, 4 + k] = y[i, 9 + k]
                 out[i, 9 + k] = -s
-            axi = a[i, 0]
-            ayi = a[i, 1]
-            out[i, 9] += axi
-            out[i, 10] += ayi
-            out[i, 11] += 2.0 * px * axi + 2.0 * vx * vx
-            out[i, 12] += py * axi + px * ayi + 2.0 * vx * vy
-            out[i, 13] += 2.0 * py * ayi + 2.0 * vy * vy
+            _ramp_local(y, a, i, out)
             continue
         s0 = 0.0
         s1 = 0.0
@@ -155,21 +186,7 @@ def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  #
             s2 += w * u[j, 2]
             s3 += w * u[j, 3]
             s4 += w * u[j, 4]
-        out[i, 4] = -s0
-        out[i, 5] = -s1
-        out[i, 6] = -s2
-        out[i, 7] = -s3
-        out[i, 8] = -s4
-        if kind == PI:
-            g = gamma[i, 0]
-            for k in range(5):
-                out[i, 4 + k] -= g * y[i, 4 + k]
-        else:  # (13): + Dphi(p) v
-            out[i, 4] += vx
-            out[i, 5] += vy
-            out[i, 6] += 2.0 * px * vx
-            out[i, 7] += py * vx + px * vy
-            out[i, 8] += 2.0 * py * vy
+        _consensus_local(y, gamma, kind, i, s0, s1, s2, s3, s4, out)
 
 
 @njit(cache=True, fastmath=False)
@@ -178,10 +195,6 @@ def estimator_ideal(y, x, a, indptr, indices, data, gamma, alpha, kind, out):  #
     the same sums in the same order, without the per-neighbour branch."""
     N = y.shape[0]
     for i in range(N):
-        px = y[i, 0]
-        py = y[i, 1]
-        vx = y[i, 2]
-        vy = y[i, 3]
         if kind == RAMP:
             al = alpha[i, 0]
             for k in range(5):
@@ -191,13 +204,7 @@ def estimator_ideal(y, x, a, indptr, indices, data, gamma, alpha, kind, out):  #
                     s += data[q] * (2.0 * al * y[j, 9 + k] + al * al * y[j, 4 + k])
                 out[i, 4 + k] = y[i, 9 + k]
                 out[i, 9 + k] = -s
-            axi = a[i, 0]
-            ayi = a[i, 1]
-            out[i, 9] += axi
-            out[i, 10] += ayi
-            out[i, 11] += 2.0 * px * axi + 2.0 * vx * vx
-            out[i, 12] += py * axi + px * ayi + 2.0 * vx * vy
-            out[i, 13] += 2.0 * py * ayi + 2.0 * vy * vy
+            _ramp_local(y, a, i, out)
             continue
         s0 = 0.0
         s1 = 0.0
@@ -212,21 +219,7 @@ def estimator_ideal(y, x, a, indptr, indices, data, gamma, alpha, kind, out):  #
             s2 += w * x[j, 2]
             s3 += w * x[j, 3]
             s4 += w * x[j, 4]
-        out[i, 4] = -s0
-        out[i, 5] = -s1
-        out[i, 6] = -s2
-        out[i, 7] = -s3
-        out[i, 8] = -s4
-        if kind == PI:
-            g = gamma[i, 0]
-            for k in range(5):
-                out[i, 4 + k] -= g * y[i, 4 + k]
-        else:  # (13): + Dphi(p) v
-            out[i, 4] += vx
-            out[i, 5] += vy
-            out[i, 6] += 2.0 * px * vx
-            out[i, 7] += py * vx + px * vy
-            out[i, 8] += 2.0 * py * vy
+        _consensus_local(y, gamma, kind, i, s0, s1, s2, s3, s4, out)
 
 
 @njit(cache=True)
