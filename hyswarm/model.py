@@ -535,13 +535,16 @@ class ClosedLoop:
             rows.append(np.broadcast_to(idx if P.shape[1] == n else idx[:1], P.shape[:2]).ravel())
             pts.append(P.reshape(-1, 2))
         r = np.concatenate(rows)
-        at_rest = (np.arange(r.size) >= N)[:, None]
+        v = np.zeros((r.size, 2))  # the first N samples are the state, the others at rest on target
+        v[:N] = y[:, 2:4]
+        e = np.zeros((r.size, 5))
+        e[:N] = err
         brake = np.zeros(r.size)
         if av is not None and av.safety_radius > 0:
             brake[hybrid.active] = (av.k_brake + av.k_gyro) / av.safety_radius
-        return rate_bound(np.concatenate(pts), self.B[r], self.Gamma_agent[r],
-                          None if self.Delta is None else self.Delta[r],
-                          v=np.where(at_rest, 0.0, y[r, 2:4]), err=np.where(at_rest, 0.0, err[r]),
+        # gains as tables with each sample's row (no (samples, 5, 5) copies)
+        return rate_bound(np.concatenate(pts), self.B, self.Gamma, self.Delta, v=v, err=e,
                           kind=self.kind.value, gamma=self.gamma[r, 0], alpha=self.alpha[r, 0],
-                          lam_max=lam, brake=brake, groups=self.run_of[r], n_groups=K)  # fmt: skip
+                          lam_max=lam, brake=brake, groups=self.run_of[r], n_groups=K,
+                          b_index=r, gamma_index=self.run_of[r], delta_index=r)  # fmt: skip
 

@@ -55,37 +55,19 @@ __all__ = ["formations", "rate_bound", "stable_step"]
 
 Array = NDArray[np.float64]
 
-# dDphi/dx and dDphi/dy (5x2): Dphi = [[1,0],[0,1],[2x,0],[y,x],[0,2y]]
-_EX = np.array([[0.0, 0.0], [0.0, 0.0], [2.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
-_EY = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 2.0]])
+def _table(a: Any, m: int, shape: tuple[int, ...], index: ArrayLike | None) -> tuple[Array, NDArray[np.int64]]:
+    """A gain as a table of matrices and the row of each sample: one matrix (``shape``),
+    one per sample (``(m, *shape)``), or a table with ``index`` (m,) given."""
+    arr = np.ascontiguousarray(np.asarray(a, dtype=float))
+    if index is not None:
+        return arr.reshape(-1, *shape), np.ascontiguousarray(np.asarray(index, dtype=np.int64))
+    if arr.ndim == len(shape):
+        return arr.reshape(1, *shape), np.zeros(m, np.int64)
+    return arr, np.arange(m, dtype=np.int64)
 
 
-def _gram_norm(G: Array) -> Array:
-    """``sqrt(λmax)`` of symmetric PSD 2x2 matrices ``(..., 2, 2)`` in closed form."""
-    a, b, c = G[..., 0, 0], 0.5 * (G[..., 0, 1] + G[..., 1, 0]), G[..., 1, 1]
-    lam = 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)
-    return np.asarray(np.sqrt(np.maximum(lam, 0.0)))
-
-
-def _norm_cols2(M: Array) -> Array:
-    """2-norm of ``(..., r, 2)`` matrices (Gram ``MᵀM`` is 2x2)."""
-    return _gram_norm(np.einsum("...ki,...kj->...ij", M, M))
-
-
-def _norm_rows2(M: Array) -> Array:
-    """2-norm of ``(..., 2, r)`` matrices (Gram ``MMᵀ`` is 2x2)."""
-    return _gram_norm(np.einsum("...ik,...jk->...ij", M, M))
-
-
-def _per_sample(a: Any, m: int, shape: tuple[int, ...]) -> Array:
-    arr = np.asarray(a, dtype=float)
-    return np.asarray(np.broadcast_to(arr, (m, *shape)) if arr.ndim == len(shape) else arr)
-
-
-def _group_max(x: Array, groups: NDArray[np.int64], n_groups: int) -> Array:
-    out = np.zeros(n_groups)
-    np.maximum.at(out, groups, np.nan_to_num(x, nan=np.inf))
-    return out
+def _per_sample(a: Any, m: int) -> Array:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float).reshape(-1), (m,)))
 
 
 def rate_bound(
@@ -103,6 +85,9 @@ def rate_bound(
     brake: ArrayLike = 0.0,
     groups: ArrayLike | None = None,
     n_groups: int = 1,
+    b_index: ArrayLike | None = None,
+    gamma_index: ArrayLike | None = None,
+    delta_index: ArrayLike | None = None,
 ) -> Array:
     r"""Bound on the spectral radius of the closed loop's Jacobian (1/s) (module docstring).
 
@@ -111,7 +96,9 @@ def rate_bound(
     p : array_like (m, 2)
         Agent positions sampled [m] (agents of one state, or of several states).
     B : array_like (2, 2) or (m, 2, 2); Gamma (5, 5) or (m, 5, 5); Delta (5, 5), (m, 5, 5) or None
-        The gains of the agent of each sample.
+        The gains of the agent of each sample; with ``b_index`` (``gamma_index``,
+        ``delta_index``) of shape (m,) given, a table ``(u, 2, 2)`` (``(u, 5, 5)``) and the
+        row of each sample (nothing of size (m, 5, 5) is built).
     v : array_like (m, 2), optional
         Velocities [m/s] (default at rest).
     err : array_like (m, 5), optional
@@ -130,74 +117,54 @@ def rate_bound(
     Returns
     -------
     ndarray (n_groups,)
+
+    The per-sample block norms are one compiled loop (:func:`hyswarm._numba_stiffness.block_norms`).
     """
-    P = np.asarray(p, dtype=float).reshape(-1, 2)
+    from . import _numba_stiffness as ns
+
+    P = np.ascontiguousarray(np.asarray(p, dtype=float).reshape(-1, 2))
     m = P.shape[0]
-    grp = np.zeros(m, np.int64) if groups is None else np.asarray(groups, dtype=np.int64)
-    V = np.zeros((m, 2)) if v is None else np.asarray(v, dtype=float).reshape(m, 2)
-    E = np.zeros((m, 5)) if err is None else np.asarray(err, dtype=float).reshape(m, 5)
-    Bm = _per_sample(B, m, (2, 2))
-    G = _per_sample(Gamma, m, (5, 5))
-    J = moments.dphi(P)  # (m, 5, 2)
-    Jv = np.einsum("mkj,mj->mk", J, V)
-    C = Bm.copy()
-    kp = np.zeros((m, 2, 2))
+    grp = np.zeros(m, np.int64) if groups is None else np.ascontiguousarray(np.asarray(groups, dtype=np.int64))
+    V = np.zeros((m, 2)) if v is None else np.ascontiguousarray(np.asarray(v, dtype=float).reshape(m, 2))
+    E = np.zeros((m, 5)) if err is None else np.ascontiguousarray(np.asarray(err, dtype=float).reshape(m, 5))
+    Bt, bi = _table(B, m, (2, 2), b_index)
+    Gt, gi = _table(Gamma, m, (5, 5), gamma_index)
+    St, si = _sqrt_gamma(Gt)
+    si = np.ascontiguousarray(si[gi])
     if Delta is not None:
-        D = _per_sample(Delta, m, (5, 5))
-        DJ = np.einsum("mkl,mlj->mkj", D, J)
-        C = C + np.einsum("mki,mkj->mij", J, DJ)
-        DJv = np.einsum("mkl,ml->mk", D, Jv)
-        for col, Ej in enumerate((_EX, _EY)):  # d/dp_j of Dphi^T Delta Dphi v
-            Ejv = np.einsum("kj,mj->mk", Ej, V)
-            kp[:, :, col] += np.einsum("ki,mk->mi", Ej, DJv)
-            kp[:, :, col] += np.einsum("mki,mkl,ml->mi", J, D, Ejv)
-    ge = np.einsum("mkl,ml->mk", G, E)  # Gamma (x - f*)
-    kp[:, 0, 0] += 2.0 * ge[:, 2]  # sum_k ge_k Hess(phi_k)
-    kp[:, 0, 1] += ge[:, 3]
-    kp[:, 1, 0] += ge[:, 3]
-    kp[:, 1, 1] += 2.0 * ge[:, 4]
-    S = _sqrt_gamma(G)
-    c = np.asarray(_norm_cols2(C) + np.broadcast_to(np.asarray(brake, dtype=float), (m,)))
-    k = _norm_cols2(kp)
-    s = _norm_cols2(np.einsum("mkl,mlj->mkj", S, J))  # |Gamma^(1/2) Dphi| = g = b
-    gam = np.broadcast_to(np.asarray(gamma, dtype=float).reshape(-1), (m,))
+        Dt, di = _table(Delta, m, (5, 5), delta_index)
+    else:
+        Dt, di = np.zeros((1, 5, 5)), np.zeros(m, np.int64)
+    out = np.zeros((n_groups, ns.NCOL))
+    ns.block_norms(P, V, E, Bt, bi, Gt, gi, St, si, Dt, di, Delta is not None,
+                   _per_sample(brake, m), _per_sample(gamma, m), _per_sample(alpha, m),
+                   kind == "ramp", kind == "pi", grp, out)  # fmt: skip
     lmax = np.broadcast_to(np.asarray(lam_max, dtype=float).reshape(-1), (n_groups,))
-    dJv = np.stack([np.einsum("kj,mj->mk", Ej, V) for Ej in (_EX, _EY)], axis=-1)  # (m, 5, 2)
-    sdJv = _norm_cols2(np.einsum("mkl,mlj->mkj", S, dJv))
-
-    def mx(x: Array) -> Array:
-        return _group_max(x, grp, n_groups)
-
+    k, c, s = out[:, ns.K_], out[:, ns.C_], out[:, ns.S_]
     if kind == "ramp":
-        al = np.broadcast_to(np.asarray(alpha, dtype=float).reshape(-1), (m,))
-        acc = -np.einsum("mij,mj->mi", C, V) - np.einsum("mki,mk->mi", J, ge)
-        dJa = np.stack([np.einsum("kj,mj->mk", Ej, acc) for Ej in (_EX, _EY)], axis=-1)
         N = np.zeros((n_groups, 4, 4))
         N[:, 0, 1] = 1.0
-        N[:, 1, 0], N[:, 1, 1], N[:, 1, 2] = mx(k), mx(c), mx(s)
+        N[:, 1, 0], N[:, 1, 1], N[:, 1, 2] = k, c, s
         N[:, 2, 3] = 1.0
-        N[:, 3, 0] = mx(s * k + _norm_cols2(np.einsum("mkl,mlj->mkj", S, dJa)))
-        N[:, 3, 1] = mx(s * c + 2.0 * sdJv)  # dH(v)/dv = 2 [E_x v, E_y v]
-        N[:, 3, 2] = mx(al * al + s * s)
-        N[:, 3, 3] = mx(2.0 * al)
+        N[:, 3, 0], N[:, 3, 1] = out[:, ns.R30], out[:, ns.R31]
+        N[:, 3, 2], N[:, 3, 3] = out[:, ns.R32], out[:, ns.R33]
     else:
         N = np.zeros((n_groups, 3, 3))
         N[:, 0, 1] = 1.0
-        N[:, 1, 0], N[:, 1, 1], N[:, 1, 2] = mx(k), mx(c), mx(s)
-        q = gam * s + sdJv if kind == "pi" else sdJv
-        N[:, 2, 0], N[:, 2, 1] = mx(q), mx(s)
-        N[:, 2, 2] = (mx(gam) if kind == "pi" else 0.0) + lmax
+        N[:, 1, 0], N[:, 1, 1], N[:, 1, 2] = k, c, s
+        N[:, 2, 0], N[:, 2, 1] = out[:, ns.Q_], s
+        N[:, 2, 2] = (out[:, ns.GAM_] if kind == "pi" else 0.0) + lmax
     bad = ~np.all(np.isfinite(N), axis=(1, 2))
     N[bad] = 0.0
-    out = np.max(np.abs(np.linalg.eigvals(N)), axis=-1)
-    out[bad] = np.inf
-    return np.asarray(out)
+    res = np.max(np.abs(np.linalg.eigvals(N)), axis=-1)
+    res[bad] = np.inf
+    return np.asarray(res)
 
 
-def _sqrt_gamma(G: Array) -> Array:
-    """Γ^(1/2) of every sample (the x coordinates are scaled by it: Γ is one matrix per
-    run, so it commutes with ``L ⊗ I``); the identity where Γ is not positive definite.
-    One Γ for all samples (the usual case) is factored once."""
+def _sqrt_gamma(G: Array) -> tuple[Array, NDArray[np.int64]]:
+    """Γ^(1/2) of every row of the table ``G`` (u, 5, 5), as a table of the distinct ones and
+    the row of each (the x coordinates are scaled by it: Γ is one matrix per run, so it
+    commutes with ``L ⊗ I``); the identity where Γ is not positive definite."""
     m = G.shape[0]
     if m == 0 or np.all(G == G[0]):
         Gu, inv = G[:1].reshape(-1, 25), np.zeros(m, np.int64)
@@ -207,7 +174,7 @@ def _sqrt_gamma(G: Array) -> Array:
     w, Q = np.linalg.eigh(0.5 * (Gs + Gs.transpose(0, 2, 1)))
     R = np.einsum("uij,uj,ukj->uik", Q, np.sqrt(np.maximum(w, 0.0)), Q)
     R[~np.all(w > 0, axis=1)] = np.eye(5)
-    return np.asarray(R[np.asarray(inv).reshape(-1)])
+    return np.ascontiguousarray(R), np.asarray(inv, dtype=np.int64).reshape(-1)
 
 
 def formations(p0: ArrayLike, f_star: ArrayLike) -> Array:

@@ -133,3 +133,48 @@ def test_formation_pass_step_within_4x_of_the_largest_finite(monkeypatch) -> Non
 
     assert finite(h)
     assert not finite(4.0 * h)
+
+
+def test_gain_tables_with_indices_equal_per_sample_gains_and_groups_are_separate() -> None:
+    """The engine passes its gains as tables with each sample's row (no (m, 5, 5) copies):
+    the same bound as the gains written out per sample, each group its own, a non-finite
+    sample makes only its group unbounded."""
+    rng = np.random.default_rng(11)
+    m = 40
+    P, V, E = rng.normal(size=(m, 2)), rng.normal(size=(m, 2)), rng.normal(size=(m, 5))
+    Bt = rng.normal(size=(3, 2, 2)) + 2 * np.eye(2)
+    Gt = np.stack([a @ a.T + 0.1 * np.eye(5) for a in rng.normal(size=(2, 5, 5))])
+    Dt = np.stack([a @ a.T for a in rng.normal(size=(3, 5, 5))])
+    bi, gi, di = rng.integers(0, 3, m), rng.integers(0, 2, m), rng.integers(0, 3, m)
+    grp = (np.arange(m) >= 25).astype(np.int64)
+    for kind in ("pi", "dynamic", "ramp"):
+        kw = {"v": V, "err": E, "kind": kind, "gamma": 0.4, "alpha": 0.8, "lam_max": [3.0, 5.0],
+              "groups": grp, "n_groups": 2}  # fmt: skip
+        table = rate_bound(P, Bt, Gt, Dt, b_index=bi, gamma_index=gi, delta_index=di, **kw)
+        full = rate_bound(P, Bt[bi], Gt[gi], Dt[di], **kw)
+        np.testing.assert_array_equal(table, full)
+        for g in (0, 1):  # each group alone
+            s = grp == g
+            alone = rate_bound(P[s], Bt[bi[s]], Gt[gi[s]], Dt[di[s]], v=V[s], err=E[s], kind=kind,
+                               gamma=0.4, alpha=0.8, lam_max=[3.0, 5.0][g])[0]  # fmt: skip
+            assert alone == table[g]
+        Pn = P.copy()
+        Pn[30, 0] = np.nan
+        out = rate_bound(Pn, Bt, Gt, Dt, b_index=bi, gamma_index=gi, delta_index=di, **kw)
+        assert out[0] == table[0] and out[1] == np.inf
+
+
+def test_batch_bound_equals_each_runs_solo_bound() -> None:
+    """ClosedLoop.fastest_linear_rate of a batch of runs with different Γ and Δ is each run's
+    solo bound (a batch run equals its solo run)."""
+    rng = np.random.default_rng(12)
+    cfgs = [_cfg(kind, rng) for kind in ("pi", "pi", "pi")]
+    model = ClosedLoop.from_configs(cfgs)
+    y0 = model.initial_state(np.concatenate([np.asarray(c.swarm.p0) for c in cfgs]),
+                             np.concatenate([np.asarray(c.swarm.v0) for c in cfgs]))  # fmt: skip
+    batch = model.fastest_linear_rate(y0, model.initial_hybrid(y0))
+    for k, c in enumerate(cfgs):
+        solo = ClosedLoop.from_configs([c])
+        ys = y0[k * c.n:(k + 1) * c.n]
+        assert solo.fastest_linear_rate(ys, solo.initial_hybrid(ys))[0] == batch[k]
+    assert len(set(batch.tolist())) == 3
