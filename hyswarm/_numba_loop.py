@@ -539,68 +539,125 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
     """Pairs ``i < j`` of each run with ``hypot(p_j - p_i) <= rc``, rows sorted (the order of
     :func:`hyswarm._kernels.radius_pairs`), from a cell list of cell size ``rc``.  Returns
     ``(ok, pairs)``; ``ok`` is False when a run is so spread out that its cell grid would
-    exceed ``4 n + 64`` cells (the caller then uses the k-d tree)."""
+    exceed ``4 n + 64`` cells (the caller then uses the k-d tree).
+
+    Each pair is tested once (a cell against itself and its four forward neighbours, the
+    agents' coordinates gathered cell by cell), then the pairs are ordered by a counting sort
+    on ``i`` and an insertion sort of each (short) row.  The distance test is
+    :func:`_linked`'s (the square decides outside a relative 1e-12 band around ``rc²``,
+    ``hypot`` inside it), so the pairs are ``hypot``'s."""
     N = p.shape[0]
-    cnt = np.zeros(N, np.int64)
-    off = np.zeros(N + 1, np.int64)
-    out = np.empty((0, 2), np.int64)
-    fill = np.empty(N, np.int64)
-    for ps in range(2):
-        if ps == 1:
-            for i in range(N):
-                off[i + 1] = off[i] + cnt[i]
-            out = np.empty((off[N], 2), np.int64)
-            for i in range(N):
-                fill[i] = off[i]
-        for k in range(K):
-            lo = k * n
-            xmin = np.inf
-            ymin = np.inf
-            xmax = -np.inf
-            ymax = -np.inf
-            for i in range(lo, lo + n):
-                xmin = min(xmin, p[i, 0])
-                xmax = max(xmax, p[i, 0])
-                ymin = min(ymin, p[i, 1])
-                ymax = max(ymax, p[i, 1])
-            fx = (xmax - xmin) / rc
-            fy = (ymax - ymin) / rc
-            if not (fx + 1.0) * (fy + 1.0) <= 4.0 * n + 64.0:
-                return False, out
-            ncx = int(fx) + 1
-            ncy = int(fy) + 1
-            cell = np.empty(n, np.int64)
-            start = np.zeros(ncx * ncy + 1, np.int64)
-            for q in range(n):
-                i = lo + q
-                cx = min(int((p[i, 0] - xmin) / rc), ncx - 1)
-                cy = min(int((p[i, 1] - ymin) / rc), ncy - 1)
-                cell[q] = cx + ncx * cy
-                start[cell[q] + 1] += 1
-            for c in range(ncx * ncy):
-                start[c + 1] += start[c]
-            items = np.empty(n, np.int64)
-            pos = start[:-1].copy()
-            for q in range(n):
-                items[pos[cell[q]]] = lo + q
-                pos[cell[q]] += 1
-            for q in range(n):
-                i = lo + q
-                cx = cell[q] % ncx
-                cy = cell[q] // ncx
-                for gy in range(max(cy - 1, 0), min(cy + 2, ncy)):
-                    for gx in range(max(cx - 1, 0), min(cx + 2, ncx)):
+    r_in2 = (rc * (1.0 - 1e-12)) ** 2
+    r_out2 = (rc * (1.0 + 1e-12)) ** 2
+    cap = max(64, 4 * N)
+    pa = np.empty(cap, np.int64)
+    pb = np.empty(cap, np.int64)
+    w = 0
+    for k in range(K):
+        lo = k * n
+        xmin = np.inf
+        ymin = np.inf
+        xmax = -np.inf
+        ymax = -np.inf
+        for i in range(lo, lo + n):
+            xmin = min(xmin, p[i, 0])
+            xmax = max(xmax, p[i, 0])
+            ymin = min(ymin, p[i, 1])
+            ymax = max(ymax, p[i, 1])
+        fx = (xmax - xmin) / rc
+        fy = (ymax - ymin) / rc
+        if not (fx + 1.0) * (fy + 1.0) <= 4.0 * n + 64.0:
+            return False, np.empty((0, 2), np.int64)
+        ncx = int(fx) + 1
+        ncy = int(fy) + 1
+        cell = np.empty(n, np.int64)
+        start = np.zeros(ncx * ncy + 1, np.int64)
+        for q in range(n):
+            i = lo + q
+            cx = min(int((p[i, 0] - xmin) / rc), ncx - 1)
+            cy = min(int((p[i, 1] - ymin) / rc), ncy - 1)
+            cell[q] = cx + ncx * cy
+            start[cell[q] + 1] += 1
+        for c in range(ncx * ncy):
+            start[c + 1] += start[c]
+        items = np.empty(n, np.int64)
+        xs = np.empty(n)
+        ys = np.empty(n)
+        pos = start[:-1].copy()
+        for q in range(n):
+            d = pos[cell[q]]
+            items[d] = lo + q
+            xs[d] = p[lo + q, 0]
+            ys[d] = p[lo + q, 1]
+            pos[cell[q]] += 1
+        for cy in range(ncy):
+            for cx in range(ncx):
+                c = cx + ncx * cy
+                a0 = start[c]
+                a1 = start[c + 1]
+                if a0 == a1:
+                    continue
+                room = 0  # at most this many pairs from this cell
+                for nb in range(5):
+                    gx = cx + (0, 1, -1, 0, 1)[nb]
+                    gy = cy + (0, 0, 1, 1, 1)[nb]
+                    if 0 <= gx < ncx and gy < ncy:
                         g = gx + ncx * gy
-                        for r in range(start[g], start[g + 1]):
-                            j = items[r]
-                            if j > i and np.hypot(p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]) <= rc:
-                                if ps == 0:
-                                    cnt[i] += 1
-                                else:
-                                    out[fill[i], 0] = i
-                                    out[fill[i], 1] = j
-                                    fill[i] += 1
-    for i in range(N):  # each row's partners in ascending order (insertion sort: short rows)
+                        room += start[g + 1] - start[g]
+                room *= a1 - a0
+                if w + room > cap:
+                    cap = max(2 * cap, w + room)
+                    na = np.empty(cap, np.int64)
+                    nb_ = np.empty(cap, np.int64)
+                    na[:w] = pa[:w]
+                    nb_[:w] = pb[:w]
+                    pa = na
+                    pb = nb_
+                for a in range(a0, a1):
+                    i = items[a]
+                    xi = xs[a]
+                    yi = ys[a]
+                    for nb in range(5):
+                        gx = cx + (0, 1, -1, 0, 1)[nb]
+                        gy = cy + (0, 0, 1, 1, 1)[nb]
+                        if not (0 <= gx < ncx and gy < ncy):
+                            continue
+                        g = gx + ncx * gy
+                        b0 = a + 1 if nb == 0 else start[g]
+                        for b in range(b0, start[g + 1]):
+                            j = items[b]
+                            dx = xs[b] - xi
+                            dy = ys[b] - yi
+                            d2 = dx * dx + dy * dy
+                            if d2 > r_out2:
+                                continue
+                            if d2 >= r_in2:  # the band: hypot of p_j - p_i decides
+                                lo_, hi_ = (i, j) if i < j else (j, i)
+                                ex = p[hi_, 0] - p[lo_, 0]
+                                ey = p[hi_, 1] - p[lo_, 1]
+                                if not np.hypot(ex, ey) <= rc:
+                                    continue
+                            if i < j:
+                                pa[w] = i
+                                pb[w] = j
+                            else:
+                                pa[w] = j
+                                pb[w] = i
+                            w += 1
+    # rows in order of i (counting sort), each row's partners ascending (insertion sort)
+    off = np.zeros(N + 1, np.int64)
+    for q in range(w):
+        off[pa[q] + 1] += 1
+    for i in range(N):
+        off[i + 1] += off[i]
+    fill = off[:-1].copy()
+    out = np.empty((w, 2), np.int64)
+    for q in range(w):
+        i = pa[q]
+        out[fill[i], 0] = i
+        out[fill[i], 1] = pb[q]
+        fill[i] += 1
+    for i in range(N):
         for a in range(off[i] + 1, off[i + 1]):
             v = out[a, 1]
             b = a - 1

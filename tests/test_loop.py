@@ -427,6 +427,33 @@ def test_verlet_kernel_is_radius_pairs(seed, K, spread):
     np.testing.assert_array_equal(pairs, radius_pairs(p, rc, n, K))
 
 
+@pytest.mark.parametrize(("rc", "ties"), [(0.5, True), (0.75, True), (1.3, False)])
+def test_verlet_kernel_is_hypot_on_exact_ties(rc, ties):
+    """Agents on a lattice of 0.25 m, many pairs exactly at distance ``rc`` (a 3-4-5 pair
+    too): the pairs are those of ``hypot(p_j - p_i) <= rc`` over all pairs, in row order,
+    per run; a radius one ulp smaller drops exactly the ties."""
+    rng = np.random.default_rng(7)
+    n, K = 60, 2
+    p = np.round(rng.uniform(-2, 2, size=(K * n, 2)) * 4) / 4
+
+    def brute(r):
+        out = []
+        for k in range(K):
+            i, j = np.triu_indices(n, 1)
+            d = p[k * n + j] - p[k * n + i]
+            m = np.hypot(d[:, 0], d[:, 1]) <= r
+            out.append(np.stack([i[m], j[m]], axis=1) + k * n)
+        return np.concatenate(out)
+
+    ok, pairs = nl.verlet_pairs(p, n, K, rc)
+    assert ok
+    np.testing.assert_array_equal(pairs, brute(rc))
+    below = np.nextafter(rc, 0.0)
+    ok, fewer = nl.verlet_pairs(p, n, K, below)
+    np.testing.assert_array_equal(fewer, brute(below))
+    assert (fewer.shape[0] < pairs.shape[0]) == ties  # 1.3 m is no lattice distance
+
+
 def test_verlet_kernel_declines_a_run_too_spread_out_for_its_cells():
     p = np.array([[0.0, 0.0], [1e6, 1e6], [0.5, 0.0]])
     ok, _ = nl.verlet_pairs(p, 3, 1, 1.0)
