@@ -106,6 +106,9 @@ as unevaluated, never as a contact or a clearance."""
 
 _BLOCK = 200_000
 """Swept balls per k-d tree (blocks of steps)."""
+PAIR_BRUTE_MAX_N = 64
+"""Up to this many agents the pair screen tests every pair of every step (compiled); above
+it, stacked k-d trees."""
 _SHELL_BLOCK = 20_000
 """Screened (agent, step, target) couples per block of the shell-guard search (memory bound)."""
 
@@ -266,17 +269,48 @@ def swept_balls(t: Array, p: Array, v: Array) -> tuple[IntArray, Array, Array, A
     """Steps with positive length and, per step and agent, a ball holding the interpolant.
 
     Returns ``steps (K,)`` (sample index of each step's start), ``h (K,)``, centres
-    ``(K, n, 2)`` and radii ``(K, n)`` (convex hull of the Bézier control points).
+    ``(K, n, 2)`` and radii ``(K, n)`` (convex hull of the Bézier control points
+    ``p0, p0 + h v0/3, p1 - h v1/3, p1``: the centre of their bounding box and the distance
+    to the farthest; one compiled loop, :func:`hyswarm._numba_safety.swept_balls`).
     """
+    from . import _numba_safety
+
+    t = np.ascontiguousarray(t, dtype=float)
     k = _steps(t)
     h = t[k + 1] - t[k]
-    p0, p1 = p[k], p[k + 1]
-    b1 = p0 + (h[:, None, None] / 3.0) * v[k]
-    b2 = p1 - (h[:, None, None] / 3.0) * v[k + 1]
-    ctrl = np.stack([p0, b1, b2, p1], axis=0)  # (4, K, n, 2)
-    centre = 0.5 * (ctrl.min(axis=0) + ctrl.max(axis=0))
-    radius = np.max(np.linalg.norm(ctrl - centre[None], axis=-1), axis=0)
+    n = p.shape[1]
+    centre = np.empty((k.size, n, 2))
+    radius = np.empty((k.size, n))
+    _numba_safety.swept_balls(t, np.ascontiguousarray(p, dtype=float),
+                              np.ascontiguousarray(v, dtype=float), k, centre, radius)  # fmt: skip
     return k, h, centre, radius
+
+
+@dataclass
+class _Balls:
+    """The swept balls of one run, computed once for all of :func:`assess`'s screens, and
+    each obstacle's lower bound ``sd(c) - R`` on them (memoised)."""
+
+    steps: IntArray
+    h: Array
+    centre: Array
+    radius: Array
+    ok: NDArray[np.bool_]
+    _ob: dict[tuple[int, int], Array] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, t: Array, p: Array, v: Array) -> _Balls:
+        steps, h, centre, radius = swept_balls(t, p, v)
+        return cls(steps, h, centre, radius, _judgeable(centre, radius).ravel())
+
+    def obstacle_lb(self, obstacles: ObstacleSet, ob_k: int) -> Array:
+        key = (id(obstacles.obstacles[ob_k]), ob_k)
+        if key not in self._ob:
+            cf = self.centre.reshape(-1, 2)
+            with np.errstate(all="ignore"):
+                self._ob[key] = (obstacles.nearest(np.where(self.ok[:, None], cf, 0.0), ob_k)[1]
+                                 - self.radius.ravel())  # fmt: skip
+        return self._ob[key]
 
 
 def _sampled_pair_min(p: Array) -> Array:
@@ -308,6 +342,11 @@ def _close_pairs(
     Balls that are not :func:`_judgeable` are left out (the caller counts them).
     """
     K, n = radius.shape
+    if n <= PAIR_BRUTE_MAX_N and thr >= 0:  # every pair of every step, compiled: the same bound, sorted
+        from . import _numba_safety
+
+        return tuple(_numba_safety.close_pairs(np.ascontiguousarray(centre),
+                                               np.ascontiguousarray(radius), float(thr)))  # type: ignore[return-value]
     ok = _judgeable(centre, radius)
     out_k: list[IntArray] = []
     out_i: list[IntArray] = []
@@ -342,7 +381,8 @@ def _close_pairs(
 
 
 def pair_minimum(
-    t: Array, p: Array, v: Array, *, threshold: float = 0.0, sampled: Array | None = None
+    t: Array, p: Array, v: Array, *, threshold: float = 0.0, sampled: Array | None = None,
+    balls: _Balls | None = None,
 ) -> Approach:
     """Minimum pair distance over every step's interpolant (see the module docstring).
 
@@ -353,6 +393,7 @@ def pair_minimum(
         Contact distance (the safety radius): couples coming within it are counted.
     sampled : (T,) array, optional
         The nearest-neighbour distance at each sample (computed if not given).
+    balls : the run's swept balls (:class:`_Balls`), optional (computed if not given).
     """
     t = np.asarray(t, dtype=float)
     p = np.asarray(p, dtype=float)
@@ -363,10 +404,11 @@ def pair_minimum(
     base = Approach(best, float(t[k0]), None, None, best, threshold)
     if t.size < 2 or p.shape[1] < 2:
         return base
-    steps, h, centre, radius = swept_balls(t, p, v)
+    b = _Balls.of(t, p, v) if balls is None else balls
+    steps, h = b.steps, b.h
     thr = max(best, threshold) * (1.0 + 1e-9) + 1e-300
-    kk, i, j = _close_pairs(centre, radius, thr)
-    lost = int(np.sum(~_judgeable(centre, radius)))
+    kk, i, j = _close_pairs(b.centre, b.radius, thr)
+    lost = int(np.sum(~b.ok))
     if kk.size == 0:
         return dataclasses.replace(base, unevaluated=lost)
     s0 = steps[kk]
@@ -446,18 +488,20 @@ def _sampled_clearance(p: Array, obstacles: ObstacleSet) -> Array:
 
 
 def obstacle_minimum(
-    t: Array, p: Array, v: Array, obstacles: ObstacleSet, *, threshold: float = 0.0
+    t: Array, p: Array, v: Array, obstacles: ObstacleSet, *, threshold: float = 0.0,
+    balls: _Balls | None = None,
 ) -> Approach:
     """Minimum signed obstacle clearance over every step's interpolant (module docstring).
 
     ``who`` is ``(agent, obstacle index)``.  Without obstacles ``distance`` is ``inf``.
     """
     with np.errstate(all="ignore"):  # a run that blew up: overflowed steps are reported
-        return _obstacle_minimum(t, p, v, obstacles, threshold)
+        return _obstacle_minimum(t, p, v, obstacles, threshold, balls)
 
 
 def _obstacle_minimum(
-    t: Array, p: Array, v: Array, obstacles: ObstacleSet, threshold: float
+    t: Array, p: Array, v: Array, obstacles: ObstacleSet, threshold: float,
+    balls: _Balls | None,
 ) -> Approach:
     t = np.asarray(t, dtype=float)
     p = np.asarray(p, dtype=float)
@@ -474,13 +518,12 @@ def _obstacle_minimum(
     out_w: list[tuple[IntArray, IntArray, IntArray]] = []
     lost = 0
     if T >= 2:
-        steps, h, centre, radius = swept_balls(t, p, v)
+        b = _Balls.of(t, p, v) if balls is None else balls
+        steps, h, okb = b.steps, b.h, b.ok
         thr = max(best, threshold) + 1e-9 * max(abs(best), abs(threshold), 1e-300)
-        cf = centre.reshape(-1, 2)
-        okb = _judgeable(centre, radius).ravel()
         lost = int(np.sum(~okb)) * obstacles.k
         for ob_k in range(obstacles.k):
-            lb = obstacles.nearest(np.where(okb[:, None], cf, 0.0), ob_k)[1] - radius.ravel()
+            lb = b.obstacle_lb(obstacles, ob_k)
             idx = np.flatnonzero((lb < thr) & okb)
             if idx.size == 0:
                 continue
@@ -568,6 +611,7 @@ def shell_misses(
     alpha_s: float,
     agents_as_obstacles: bool,
     switch_times: dict[int, Array] | None = None,
+    balls: _Balls | None = None,
 ) -> ShellMiss:
     """Detection-shell entries inside a step that the run did not see (module docstring).
 
@@ -581,18 +625,16 @@ def shell_misses(
     T, n, _ = p.shape
     if T < 2:
         return ShellMiss(0)
-    steps, h, centre, radius = swept_balls(t, p, v)
+    bl = _Balls.of(t, p, v) if balls is None else balls
+    steps, h, centre, radius = bl.steps, bl.h, bl.centre, bl.radius
     free = (target[steps] < 0) & (target[steps + 1] < 0)  # (K, n): N at both ends
     # screened couples (step, agent, target id): n + k for obstacle k, j < n for agent j
     ks: list[IntArray] = []
     ags: list[IntArray] = []
     tgs: list[IntArray] = []
-    cf = centre.reshape(-1, 2)
-    okb = _judgeable(centre, radius).ravel()
     for ob_k in range(obstacles.k):
-        with np.errstate(all="ignore"):
-            lb = obstacles.nearest(np.where(okb[:, None], cf, 0.0), ob_k)[1] - radius.ravel()
-        idx = np.flatnonzero((lb < r_s) & free.ravel() & okb)
+        lb = bl.obstacle_lb(obstacles, ob_k)
+        idx = np.flatnonzero((lb < r_s) & free.ravel() & bl.ok)
         ks.append(idx // n)
         ags.append(idx % n)
         tgs.append(np.full(idx.size, n + ob_k, dtype=np.int64))
@@ -701,14 +743,15 @@ def assess(
     obstacles = ObstacleSet(avoidance.obstacles if avoidance is not None else ())
     dt = np.diff(t)
     every = bool(dt.size == 0 or float(dt.max()) <= max_step * (1.0 + 1e-9))
-    pair = pair_minimum(t, p, v, threshold=safety_r, sampled=sampled)
-    obst = obstacle_minimum(t, p, v, obstacles, threshold=safety_r)
+    balls = _Balls.of(t, np.asarray(p, dtype=float), np.asarray(v, dtype=float)) if t.size >= 2 else None
+    pair = pair_minimum(t, p, v, threshold=safety_r, sampled=sampled, balls=balls)
+    obst = obstacle_minimum(t, p, v, obstacles, threshold=safety_r, balls=balls)
     shell: dict[str, Any] | None = None
     if avoidance is not None and target is not None:
         sm = shell_misses(t, p, v, np.asarray(target), obstacles, r_s=avoidance.r_s,
                           alpha_s=avoidance.alpha_s,
                           agents_as_obstacles=avoidance.agents_as_obstacles,
-                          switch_times=switch_times)  # fmt: skip
+                          switch_times=switch_times, balls=balls)  # fmt: skip
         shell = {"count": sm.count, "first": sm.first, "screened": sm.screened}
     sweep, notes = sweep_notes(t, v, safety_radius=safety_r,
                                r_s=avoidance.r_s if avoidance is not None else None,

@@ -312,3 +312,57 @@ def test_a_run_that_blew_up_is_unevaluated_not_safe(big):
     checks = {c.id: c for c in safety.safety_checks(data)}
     assert checks["sim.collision"].status == "inconclusive"
     assert checks["sim.clearance"].status == "inconclusive"
+
+
+def _numpy_balls(t, p, v):
+    """swept_balls as the numpy formula it compiles (the reference)."""
+    k = np.flatnonzero(np.diff(t) > 0)
+    h = t[k + 1] - t[k]
+    p0, p1 = p[k], p[k + 1]
+    b1 = p0 + (h[:, None, None] / 3.0) * v[k]
+    b2 = p1 - (h[:, None, None] / 3.0) * v[k + 1]
+    ctrl = np.stack([p0, b1, b2, p1], axis=0)
+    centre = 0.5 * (ctrl.min(axis=0) + ctrl.max(axis=0))
+    return k, h, centre, np.max(np.linalg.norm(ctrl - centre[None], axis=-1), axis=0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_screens_equal_the_numpy_balls_and_the_kd_tree(seed, monkeypatch):
+    """The compiled swept balls are the numpy formula's bit for bit; the compiled all-pairs
+    screen keeps exactly the couples of the k-d tree screen (sorted), also with a repeated
+    sample time, balls that overflowed (not judgeable) and pairs whose bound is exactly at the
+    threshold (kept only strictly below it)."""
+    t, p, v = _random_run(seed)
+    t = np.insert(t, 3, t[3])  # an event at a sample time: a zero-length step, skipped
+    p = np.insert(p, 3, p[3], axis=0)
+    v = np.insert(v, 3, v[3], axis=0)
+    with np.errstate(all="ignore"):
+        p[5, 1] = 1e200
+        v[7, 2] = np.nan
+    with np.errstate(all="ignore"):
+        ref = _numpy_balls(t, p, v)
+        got = safety.swept_balls(t, p, v)
+    for a, b in zip(got, ref, strict=True):
+        np.testing.assert_array_equal(a, b)
+    k, h, centre, radius = got
+    # a threshold equal to one couple's bound: that couple is not kept (strict <)
+    lb = (np.linalg.norm(centre[2, :, None] - centre[2, None, :], axis=-1)
+          - radius[2, :, None] - radius[2, None, :])  # fmt: skip
+    i0, j0 = np.argwhere(np.triu(lb > 0, 1))[0]
+    d = float(lb[i0, j0])
+    for thr in (0.05, 0.5, d, np.nextafter(d, np.inf)):
+        fast = np.stack(safety._close_pairs(centre, radius, thr), axis=1)
+        monkeypatch.setattr(safety, "PAIR_BRUTE_MAX_N", 0)
+        with np.errstate(all="ignore"):
+            tree = np.stack(safety._close_pairs(centre, radius, thr), axis=1)
+        monkeypatch.undo()
+        tree = tree[np.lexsort(tree.T[::-1])]  # the tree's couples in (step, i, j) order
+        np.testing.assert_array_equal(fast, tree)
+        kept = bool(np.any((fast[:, 0] == 2) & (fast[:, 1] == i0) & (fast[:, 2] == j0)))
+        assert kept == (thr > d) or thr < d
+    # the balls that overflowed (agent 1 in the steps from samples 4 and 5, agent 2 in those
+    # from samples 6 and 7: step positions 3-4 and 5-6) are in no couple
+    for steps_, agent in (((3, 4), 1), ((5, 6), 2)):
+        bad = np.isin(fast[:, 0], steps_) & ((fast[:, 1] == agent) | (fast[:, 2] == agent))
+        assert not bad.any()
+        assert not np.all(np.isfinite(radius[list(steps_), agent]))
