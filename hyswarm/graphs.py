@@ -46,6 +46,10 @@ TOPOLOGIES: tuple[str, ...] = ("complete", "path", "cycle", "star", "radius", "e
 #: Largest ``n`` for which :func:`lambda2` / :func:`lambda_max` use a dense ``eigh``.
 DENSE_MAX = 500
 
+#: Up to this ``n`` :func:`lambda2` decides everything on the dense matrix (no sparse
+#: conversions: campaign trials and small batch runs call it once per graph change).
+SMALL_MAX = 64
+
 _NAMED = ("complete", "path", "cycle", "star")
 
 
@@ -440,6 +444,48 @@ def _weak_cut_upper(lap: sp.csr_array, rel: float = 1e-6) -> float | None:
     return cut * n / (s_size * (n - s_size))
 
 
+def dense_block(L: Any, start: int, n: int) -> NDArray[np.float64]:
+    """The dense ``n x n`` diagonal block of the CSR matrix ``L`` at rows/columns
+    ``start:start + n`` (a run of a batch), read from its arrays (no sparse slicing)."""
+    csr = L if isinstance(L, sp.csr_array | sp.csr_matrix) else sp.csr_array(L)
+    a, b = int(csr.indptr[start]), int(csr.indptr[start + n])
+    cols = np.asarray(csr.indices[a:b], dtype=np.int64) - start
+    rows = np.repeat(np.arange(n), np.diff(csr.indptr[start : start + n + 1]))
+    keep = (cols >= 0) & (cols < n)
+    out = np.zeros((n, n))
+    np.add.at(out, (rows[keep], cols[keep]), np.asarray(csr.data[a:b], dtype=float)[keep])
+    return out
+
+
+def _lambda2_small(D: NDArray[np.float64]) -> float | None:
+    """:func:`lambda2`'s answer on a small dense Laplacian when it is the plain estimate
+    (connected, no weak edges, estimate above the resolution), else ``None`` (the caller
+    takes the general path).  The same decisions on the same numbers: connectivity from the
+    non-zero off-diagonal pattern, ``scale`` the largest absolute row sum accumulated in
+    column order (as the sparse row sum does), ``eigvalsh`` of the same matrix."""
+    n = D.shape[0]
+    if not np.all(np.isfinite(D)):
+        return None
+    adj = D != 0
+    np.fill_diagonal(adj, False)
+    seen = np.zeros(n, bool)
+    seen[0] = True
+    front = seen.copy()
+    while front.any():
+        nxt = adj[front].any(axis=0) & ~seen
+        seen |= nxt
+        front = nxt
+    if not seen.all():
+        return 0.0
+    off = D[adj]
+    w = -off[off < 0]
+    if w.size == 0 or np.any(w < 1e-6 * float(w.max())):  # weak edges: the general path
+        return None
+    scale = float(np.cumsum(np.abs(D), axis=1)[:, -1].max())
+    est = float(np.linalg.eigvalsh(D)[1])
+    return est if est > 8.0 * n * np.finfo(float).eps * scale else None
+
+
 def lambda2(L: Any, *, method: str = "auto", tol: float = 1e-10) -> float:
     r"""Algebraic connectivity :math:`\lambda_2(L)` (second-smallest eigenvalue).
 
@@ -464,12 +510,23 @@ def lambda2(L: Any, *, method: str = "auto", tol: float = 1e-10) -> float:
         :func:`lambda2_lower_bound` instead — a small honest number, never
         :math:`\lambda_3`.
     """
+    small = method in ("auto", "dense")  # the dense path: decided on the dense matrix
+    if (small and isinstance(L, np.ndarray) and L.ndim == 2 and L.shape[0] == L.shape[1]
+            and 2 <= L.shape[0] <= SMALL_MAX):  # fmt: skip
+        fast = _lambda2_small(np.asarray(L, dtype=np.float64))
+        if fast is not None:
+            return fast
+        small = False
     lap = _as_laplacian(L)
     n = lap.shape[0]
     if n < 2:
         raise ConfigError("L", f"lambda2 needs at least 2 nodes, got n={n}")
     if method not in ("auto", "dense", "sparse"):
         raise ConfigError("method", f"expected 'auto', 'dense' or 'sparse', got {method!r}")
+    if small and n <= SMALL_MAX:
+        fast = _lambda2_small(lap.toarray())
+        if fast is not None:
+            return fast
     if not is_connected(lap):
         return 0.0
     scale = float(abs(lap).sum(axis=1).max())

@@ -473,6 +473,9 @@ class _Recorder:
 
 
 def _lambda2_block(L: Any, rows: slice, max_n: int) -> float:
+    n = rows.stop - rows.start
+    if 2 <= n <= min(max_n, graphs.SMALL_MAX):  # a small run: its dense block, no sparse slicing
+        return graphs.lambda2(graphs.dense_block(L, rows.start, n))
     blk = L[rows][:, rows]
     n = blk.shape[0]
     if n < 2:

@@ -173,6 +173,27 @@ def test_drawn_trials_respect_ranges_and_build_valid_configs() -> None:
         assert graphs.is_connected(L)
 
 
+def test_build_config_leaves_the_base_alone_and_keeps_its_section_order() -> None:
+    """build_config copies only the sections it does not replace: the base document is
+    unchanged after many trials (a trial must not leak into the next), the trial's document
+    keeps the base's section order, and its values are the trial's."""
+    import copy as _copy
+    import json as _json
+
+    c = cfg(BASE)
+    s = parse_spec(c.campaign, c)
+    base = dict(c.raw)
+    before = _json.dumps(_copy.deepcopy(base), sort_keys=False, default=str)
+    for i in range(10):
+        _, _, p = draw_trial(s, c, 3, i)
+        conf = build_config(base, p)
+        conf.raw["gains"]["B"] = "mutated"  # the trial's own document, not the base's
+        conf.raw["reference"]["waypoints"].append("mutated")
+        assert list(conf.raw) == [k for k in base if k != "campaign"]
+        assert conf.raw["swarm"]["initial"]["positions"] == p["p0"]
+    assert _json.dumps(base, sort_keys=False, default=str) == before
+
+
 # --------------------------------------------------------------------------- database
 
 

@@ -377,3 +377,55 @@ def test_certificates_never_call_a_connected_near_cut_disconnected() -> None:
     ev = np.linalg.eigvalsh(cut.toarray())
     got = certs.per_mode_checks("pi", ev, connected=graphs.is_connected(cut))[0]
     assert got.status == "fail" and "disconnected" in got.detail
+
+
+def _small_cases():
+    rng = np.random.default_rng(21)
+    out = []
+    for n in (2, 5, 12, 40, 64):
+        e = graphs.topology_edges("cycle", n)
+        out.append(("unit cycle", graphs.laplacian(e, n=n)))
+        A = (rng.uniform(size=(n, n)) < 0.3) * rng.uniform(0.1, 3.0, size=(n, n))
+        A = np.triu(A, 1)
+        A = A + A.T
+        out.append(("weighted", np.diag(A.sum(axis=1)) - A))
+    two = np.zeros((6, 6))
+    two[:3, :3] = graphs.laplacian(graphs.topology_edges("complete", 3), n=3).toarray()
+    two[3:, 3:] = two[:3, :3]
+    out.append(("disconnected", two))
+    weak = two.copy()
+    weak[2, 3] = weak[3, 2] = -1e-12
+    weak[2, 2] += 1e-12
+    weak[3, 3] += 1e-12
+    out.append(("weak bridge", weak))
+    return out
+
+
+@pytest.mark.parametrize("case", range(len(_small_cases())))
+def test_small_dense_lambda2_is_the_general_paths(case, monkeypatch):
+    """Up to SMALL_MAX agents lambda2 decides on the dense matrix (no sparse conversions):
+    the same value, bit for bit, as the general path, dense or sparse input, disconnected
+    (0) and weakly bridged (the general path's proved bound) included."""
+    name, L = _small_cases()[case]
+    D = np.asarray(L.toarray() if sp.issparse(L) else L, dtype=float)
+    fast_dense = graphs.lambda2(D)
+    fast_sparse = graphs.lambda2(sp.csr_array(D))
+    monkeypatch.setattr(graphs, "SMALL_MAX", 0)
+    general = graphs.lambda2(sp.csr_array(D))
+    assert fast_dense == general and fast_sparse == general, name
+    if name == "disconnected":
+        assert general == 0.0
+    if name == "weak bridge":
+        assert 0.0 < general < 1e-9
+
+
+def test_dense_block_is_the_sliced_block():
+    rng = np.random.default_rng(3)
+    blocks = []
+    for n in (7, 7, 7):
+        A = np.triu((rng.uniform(size=(n, n)) < 0.5) * rng.uniform(0.5, 2.0, size=(n, n)), 1)
+        blocks.append(np.diag((A + A.T).sum(axis=1)) - (A + A.T))
+    L = sp.csr_array(sp.block_diag(blocks))
+    for k in range(3):
+        rows = slice(7 * k, 7 * k + 7)
+        np.testing.assert_array_equal(graphs.dense_block(L, 7 * k, 7), L[rows][:, rows].toarray())
