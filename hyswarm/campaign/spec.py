@@ -515,7 +515,7 @@ def build_config(base_raw: Mapping[str, Any], params: Mapping[str, Any]) -> Conf
     """The trial's scenario: the base document with the trial's values written in."""
     # the sections written below are replaced whole: copy the others only (the campaign
     # section's value lists are the bulk of the document)
-    raw = {k: (None if k in ("swarm", "network") else copy.deepcopy(v))
+    raw: dict[str, Any] = {k: (None if k in ("swarm", "network") else copy.deepcopy(v))
            for k, v in base_raw.items() if k != "campaign"}  # fmt: skip  (same key order)
     raw["swarm"] = {
         "n": params["n"],
