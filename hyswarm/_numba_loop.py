@@ -489,7 +489,9 @@ def rk4_closed_loop(y, hrow, fs_tab, m, run, B, G, D, kind, gamma, alpha, indptr
 def build_csr(cand, on, N, indptr, indices, data):  # pragma: no cover
     """The Laplacian of the links ``cand[on]`` in CSR, as :meth:`hyswarm.model.Graph.build`
     builds it: rows of sorted columns with the diagonal (the degree) in place, off-diagonal
-    entries ``-1``.  ``cand`` is sorted (``i < j``, rows lexicographic)."""
+    entries ``-1``.  ``cand`` is sorted (``i < j``, rows lexicographic), so one pass fills
+    both halves in order: row ``j``'s columns ``i < j`` arrive in ascending ``i``, row
+    ``i``'s columns ``j > i`` in ascending ``j``."""
     low = np.zeros(N, np.int64)
     deg = np.zeros(N, np.int64)
     for c in range(cand.shape[0]):
@@ -500,26 +502,25 @@ def build_csr(cand, on, N, indptr, indices, data):  # pragma: no cover
     indptr[0] = 0
     for i in range(N):
         indptr[i + 1] = indptr[i] + deg[i] + 1
-    pos = np.empty(N, np.int64)
+    up = np.empty(N, np.int64)  # next slot of row i's upper part (low reused for the lower)
     for i in range(N):
         d = indptr[i] + low[i]
         indices[d] = i
         data[d] = float(deg[i])
-        pos[i] = indptr[i]
-    for c in range(cand.shape[0]):  # lower parts: rows j, columns i < j in ascending order
-        if on[c]:
-            j = cand[c, 1]
-            indices[pos[j]] = cand[c, 0]
-            data[pos[j]] = -1.0
-            pos[j] += 1
-    for i in range(N):
-        pos[i] = indptr[i] + low[i] + 1
-    for c in range(cand.shape[0]):  # upper parts: rows i, columns j > i in ascending order
+        up[i] = d + 1
+        low[i] = indptr[i]
+    for c in range(cand.shape[0]):
         if on[c]:
             i = cand[c, 0]
-            indices[pos[i]] = cand[c, 1]
-            data[pos[i]] = -1.0
-            pos[i] += 1
+            j = cand[c, 1]
+            q = low[j]
+            indices[q] = i
+            data[q] = -1.0
+            low[j] = q + 1
+            q = up[i]
+            indices[q] = j
+            data[q] = -1.0
+            up[i] = q + 1
 
 
 @njit(cache=True, error_model="numpy")
