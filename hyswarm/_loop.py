@@ -22,19 +22,23 @@ from .model import ClosedLoop, EstimatorKind, FixedGraph, Hybrid
 __all__ = ["AGENT_PAIRS_MAX_N", "CompiledLoop", "Stretch", "clearance", "pack_obstacles"]
 
 # counters of hyswarm._numba_loop.advance
-STEPS, RECORDS, CHANGES, CODE, REASON = 0, 1, 2, 3, 4
+STEPS, RECORDS, CHANGES, CODE, REASON, EVENTS, LOCATED, NFEV = 0, 1, 2, 3, 4, 5, 6, 7
 # why a step went to the reference path (counters[REASON] with STOP_PYTHON)
-WHY_SWITCH, WHY_AMBIGUOUS, WHY_NONFINITE, WHY_REBUILD, WHY_BUFFER = 1, 2, 3, 4, 5
+WHY_SWITCH, WHY_NONFINITE, WHY_REBUILD, WHY_BUFFER = 1, 3, 4, 5
 # why it returned
 STOP_CHUNK = 0
 """Every step of the chunk was committed."""
 STOP_PYTHON = 1
-"""Step ``counters[STEPS]`` was not committed: a switch, an ambiguous guard, a non-finite
-state, a Verlet rebuild, or too many link changes for the buffer; the reference path does it."""
+"""Step ``counters[STEPS]`` was not committed for any run: a Verlet rebuild beyond the skin or
+a full buffer; the reference path does it.  (A run whose own step needs the reference path
+waits with ``Stretch.to_python`` set while the other runs go on.)"""
 STOP_RECORDS = 2
 """The record buffer is full (the last step was committed and recorded)."""
 STOP_LAMBDA2 = 3
 """The last committed step was recorded after a graph change: Python computes λ2 for it."""
+STOP_PAUSED = 4
+"""Enough runs wait (after a located switch, or for the reference path: ``to_python``), or
+no run has a step left in the chunk."""
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -65,6 +69,19 @@ class Stretch:
     target: IntArray
     records: int
     """Rows written at the recorder's :meth:`~hyswarm.simulate._Recorder.room` (not committed)."""
+    mode: NDArray[np.int8]
+    ev_step: IntArray
+    """Mode switches located in the kernel: row of the schedule, agent, from, to, time."""
+    ev_agent: IntArray
+    ev_from: NDArray[np.int8]
+    ev_to: NDArray[np.int8]
+    ev_t: Array
+    located: int
+    """Rows of the schedule with a located switch."""
+    nfev: int
+    """Right-hand-side evaluations, counted as the reference path counts them."""
+    to_python: NDArray[np.bool_]
+    """Runs waiting at a step that the reference path does."""
     ch_step: IntArray
     ch_pairs: IntArray
     ch_on: NDArray[np.bool_]
@@ -108,6 +125,32 @@ def clearance(obstacles: ObstacleSet, p: Array) -> Array:
     return out
 
 
+def pack_references(refs: Any) -> tuple[Array, Array, IntArray, Array, Array, IntArray]:
+    """Each run's reference in the layout of :func:`hyswarm._numba_loop.fstar_at`: waypoint
+    times ``(K, P)`` and shapes ``(K, P, 5)`` with counts, constant intervals ``(K, Q, 2)`` with
+    numpy's values there ``(K, Q, 5)`` and counts."""
+    K = len(refs)
+    P = max(len(r._t) for r in refs)
+    cons = [r.constant_intervals() for r in refs]
+    Q = max(1, max(len(c) for c in cons))
+    wt = np.zeros((K, P))
+    ws = np.zeros((K, P, 5))
+    nw = np.zeros(K, np.int64)
+    ci = np.zeros((K, Q, 2))
+    cv = np.zeros((K, Q, 5))
+    nq = np.zeros(K, np.int64)
+    for k, r in enumerate(refs):
+        m = len(r._t)
+        wt[k, :m] = r._t
+        ws[k, :m] = r._shape
+        nw[k] = m
+        for q, (a, b) in enumerate(cons[k]):
+            ci[k, q] = (a, b)
+            cv[k, q] = np.asarray(r.f_star(a))
+        nq[k] = len(cons[k])
+    return wt, ws, nw, ci, cv, nq
+
+
 class CompiledLoop:
     """The model's arrays in the kernel's layout (see the module docstring)."""
 
@@ -132,6 +175,8 @@ class CompiledLoop:
         N = model.N
         self.fixed_csr: tuple[IntArray, IntArray, Array] | None = None
         self.ch_cap = max(1024, 16 * N)
+        self.ev_cap = max(256, 4 * N)
+        self.fsd = pack_references(model.references)
 
     def rk4(self, t: Array, y: Array, h: Array, hyb: Hybrid) -> Array:
         """One RK4 step of every run (run ``k`` by ``h[k]``): :func:`hyswarm.solver.rk4_step` of
@@ -183,11 +228,12 @@ class CompiledLoop:
         return indptr, indices, data
 
     def stretch(self, *, y: Array, hyb: Hybrid, t: Array, h: Array, t_end: Array, finish: Array,
-                done: NDArray[np.bool_], hold_until: Array, tracker: Any,
+                done: NDArray[np.bool_], zeno: Any, tracker: Any,
                 stale: NDArray[np.bool_], last_rec: Array, record_every: float | None,
-                chunk: int, recorder: Any) -> Stretch:  # fmt: skip
-        """Run the kernel on the next ``chunk`` steps (``y``, ``last_rec`` are updated in place;
-        samples are written at ``recorder.room(R)``)."""
+                chunk: int, recorder: Any, locate: bool, tol: float, max_events: int,
+                n_mode: IntArray) -> Stretch:  # fmt: skip
+        """Run the kernel on the next ``chunk`` steps (``y``, ``last_rec``, ``n_mode`` and the
+        ``zeno`` arrays are updated in place; samples are written at ``recorder.room(R)``)."""
         nl, model = self.nl, self.model
         K = model.K
         ts = np.empty((chunk, K))
@@ -199,6 +245,8 @@ class CompiledLoop:
         m = int(nl.schedule(t, h, t_end, finish, done, ts, hs, th, t1, live, ended))
         ts, hs, th, t1, live, ended = ts[:m], hs[:m], th[:m], t1[:m], live[:m], ended[:m]
         fs_tab = model.f_star_steps(ts, th, t1)
+        ts, hs, th, t1 = (np.ascontiguousarray(a) for a in (ts, hs, th, t1))
+        live, ended = np.ascontiguousarray(live), np.ascontiguousarray(ended)
         if self.fixed_csr is None or tracker is not None:
             csr = self._csr(hyb, tracker)
             if tracker is None:
@@ -211,6 +259,7 @@ class CompiledLoop:
             span = float(np.max(t1[-1] - ts[0]))
             R = min(m, K * (int(span / record_every) + 2))
         R = max(1, min(R, recorder.free()))  # the recorder grows only when it is full
+        mode = hyb.mode.copy()
         target = hyb.target.copy()
         if tracker is not None:
             cand, on, p_build = tracker.cand, tracker.on.copy(), tracker.p_build
@@ -225,23 +274,39 @@ class CompiledLoop:
         ch_j = np.empty(C, np.int64)
         ch_on = np.empty(C, np.bool_)
         ch_y = np.empty((C, 2, 2, 4))
+        E = self.ev_cap if self.shell_on else 0
+        ev_step = np.empty(E, np.int64)
+        ev_agent = np.empty(E, np.int64)
+        ev_from = np.empty(E, np.int8)
+        ev_to = np.empty(E, np.int8)
+        ev_t = np.empty(E)
+        to_python = np.zeros(K, np.bool_)
+        z_first = np.full(model.N, np.nan)
         dirty = stale.copy()
         rec_t, rec_y, rec_mode, rec_target, rec_mask = recorder.room(R)
-        counters = np.zeros(5, np.int64)
+        counters = np.zeros(8, np.int64)
         r_s, alpha_s, band_r, band_alpha = self.shell
+        pause_stop = max(1, K // 4)
         cand, on, p_build, _, _, rebuilds = nl.advance(y, model.run_of, model.n, ts, hs, th, t1, live, ended, m, fs_tab,
                    model.B, self.G, self.D, self.kind, model.gamma, model.alpha, *csr,
-                   hyb.mode, target, hold_until,
+                   mode, target, zeno.hold_until,
                    self.shell_on, r_s, alpha_s, band_r, band_alpha, self.agents_obs, *self.gains,
                    self.ob_kind, self.ob_circ, self.ob_verts, self.ob_voff,
                    self.radius_on, cand, on, p_build, radius, r_cand, half,
                    ch_step, ch_i, ch_j, ch_on, ch_y, dirty,
                    -1.0 if record_every is None else float(record_every), last_rec,
-                   np.zeros(K), rec_t, rec_y, rec_mode, rec_target, rec_mask, counters)  # fmt: skip
-        s, r, c = int(counters[0]), int(counters[1]), int(counters[2])
+                   np.zeros(K), rec_t, rec_y, rec_mode, rec_target, rec_mask,
+                   bool(locate), float(tol), finish, self.fsd, int(max_events), n_mode,
+                   zeno.ring, zeno.pos, float(zeno.window), float(zeno.dwell), z_first,
+                   ev_step, ev_agent, ev_from, ev_to, ev_t, to_python, pause_stop,
+                   counters)  # fmt: skip
+        for a in np.flatnonzero(~np.isnan(z_first)).tolist():
+            zeno.regularised.setdefault(a, float(z_first[a]))
+        s, r, c, e = int(counters[STEPS]), int(counters[RECORDS]), int(counters[CHANGES]), int(counters[EVENTS])
         radius_graph = tracker is not None
-        return Stretch(s, int(counters[3]), int(counters[4]), ts[:s], hs[:s], live[:s], ended[:s],
-                       y, target, r,
+        return Stretch(s, int(counters[CODE]), int(counters[REASON]), ts[:s], hs[:s], live[:s],
+                       ended[:s], y, target, r, mode, ev_step[:e], ev_agent[:e], ev_from[:e],
+                       ev_to[:e], ev_t[:e], int(counters[LOCATED]), int(counters[NFEV]), to_python,
                        ch_step[:c], np.stack([ch_i[:c], ch_j[:c]], axis=1), ch_on[:c], ch_y[:c],
                        cand if radius_graph else None, on if radius_graph else None,
                        p_build if radius_graph else None, int(rebuilds))  # fmt: skip

@@ -1,13 +1,16 @@
-r"""The compiled quiet stretch of the simulator (numba, ``cache=True``; see :mod:`hyswarm.simulate`).
+r"""The compiled loop of the simulator (numba, ``cache=True``; see :mod:`hyswarm.simulate`).
 
-:func:`advance` integrates many RK4 steps of the closed loop with the hybrid state held
-(modes, avoidance targets; the radius graph is maintained), and returns to Python when
-something needs Python: a step after which some agent's mode would change, a non-finite
-state, a Verlet rebuild of the radius graph, a λ2 to compute, a full buffer or the end of
-the chunk.  The step that needs Python is *not* committed: :mod:`hyswarm.simulate` then
-does that one step on its reference path (event location, blends, Zeno bookkeeping) and
-calls :func:`advance` again.  Everything here is the compiled twin of a numpy reference
-and is tested against it:
+:func:`advance` integrates many RK4 steps of the closed loop (the radius graph is
+maintained) and locates the mode switches itself: when an agent of a run would switch
+during a step, :func:`locate_run` finds the crossing (the method of
+:func:`hyswarm.events.locate_exact`), the run advances to it, switches, and waits for the
+next chunk (its later steps start from the located time).  Each run of a batch is handled
+on its own.  A run whose step needs the reference path (a non-finite state, a switch in
+``batch`` event location, the event budget) waits at that step while the others go on;
+only a Verlet rebuild beyond the skin or a full buffer stops the whole batch.
+:mod:`hyswarm.simulate` then does those steps on its reference path and calls
+:func:`advance` again.  Everything here is the compiled twin of a numpy reference and is
+tested against it:
 
 * one RK4 step (:func:`rk4_closed_loop`) is :func:`hyswarm.solver.rk4_step` applied to
   :meth:`hyswarm.model.ClosedLoop.rhs` (law (16) and estimators (13)/(17):
@@ -16,11 +19,13 @@ and is tested against it:
   order, so the states agree bit for bit;
 * the guard (:func:`select_agent`) is :func:`hyswarm.events.full_selection` (shell test
   with hysteresis, circles, convex polygons, agents as obstacles: :func:`hyswarm.avoidance.
-  candidates` and :func:`~hyswarm.avoidance.select`).  numpy's ``arctan2``/``arcsin`` may
-  differ from libm's in the last bit, so the kernel also reports a decision as
-  *ambiguous* when any quantity it rests on (a guard value, a side test, a ranking, the
-  in-cone test of an obstacle) is within :data:`AMBIGUOUS` of its threshold; an ambiguous
-  step goes to Python like a switching one, so the decisions are always numpy's;
+  candidates` and :func:`~hyswarm.avoidance.select`), with ``atan2``/``asin`` from libm on
+  both sides (:mod:`hyswarm._libm`), so every guard value and decision is numpy's bit for
+  bit, on a threshold too;
+* the event location (:func:`locate_run`) is :func:`hyswarm.events.locate_exact` for one
+  run: the same Illinois (:func:`illinois_trial`, :func:`illinois_update`: the iteration of
+  :func:`hyswarm.solver.illinois`) on the same Hermite estimate and re-integrations, with
+  f* from :func:`fstar_at` (:meth:`hyswarm.config.Reference.f_star`);
 * the radius-graph links are :class:`hyswarm.simulate._RadiusTracker`'s (``hypot <= r``
   on the Verlet candidates), and the Laplacian is rebuilt in CSR exactly as
   :meth:`hyswarm.model.Graph.build` builds it (same entries in the same order).
@@ -41,14 +46,17 @@ from numba import njit
 from ._loop import (
     CHANGES,
     CODE,
+    EVENTS,
+    LOCATED,
+    NFEV,
     REASON,
     RECORDS,
     STEPS,
     STOP_CHUNK,
     STOP_LAMBDA2,
+    STOP_PAUSED,
     STOP_PYTHON,
     STOP_RECORDS,
-    WHY_AMBIGUOUS,
     WHY_BUFFER,
     WHY_NONFINITE,
     WHY_REBUILD,
@@ -61,9 +69,11 @@ MIN_DISTANCE = 1e-9
 """As :data:`hyswarm.avoidance.MIN_DISTANCE`."""
 DIVERGED = 1e100
 """As :data:`hyswarm.simulate.DIVERGED`."""
-AMBIGUOUS = 1e-9
-"""Relative margin (of ``r_s`` for lengths, of 1 rad for angles) within which a guard
-decision is left to the numpy reference."""
+FAR_SLACK = 1e-9
+"""The guard's shortcut for an agent far from everything (no candidate within ``r_out``)
+is taken only beyond ``r_out (1 + FAR_SLACK)`` (the shortcut gives what the full test gives)."""
+TINY = 1e-300
+"""As :data:`hyswarm.events._TINY`."""
 
 @njit(cache=True, error_model="numpy")
 def schedule(t, h, t_end, finish, done, ts, hs, th, t1, live, ended):  # pragma: no cover
@@ -237,9 +247,9 @@ def _ray_entry(px, py, ux, uy, k, ob_kind, ob_circ, ob_verts, ob_voff):  # pragm
 
 
 @njit(cache=True, error_model="numpy")
-def obstacle_candidate(px, py, vx, vy, alpha, k, ob_kind, ob_circ, ob_verts, ob_voff, eps_ang,
-                       eps_len, r_out):  # pragma: no cover
-    """``(d, beta, gap, ambiguous)`` of obstacle ``k`` for one agent
+def obstacle_candidate(px, py, vx, vy, alpha, k, ob_kind, ob_circ, ob_verts,
+                       ob_voff):  # pragma: no cover
+    """``(d, beta, gap)`` of obstacle ``k`` for one agent
     (:func:`hyswarm.avoidance._obstacle_candidates`)."""
     qx, qy, d_obj = nearest(px, py, k, ob_kind, ob_circ, ob_verts, ob_voff)
     beta = _angle(vx, vy, qx - px, qy - py)
@@ -269,10 +279,6 @@ def obstacle_candidate(px, py, vx, vy, alpha, k, ob_kind, ob_circ, ob_verts, ob_
         gap = 0.0
     d = d_obj
     speed = np.hypot(vx, vy)
-    amb = False
-    if d_obj <= r_out + eps_len:  # only a candidate that can be in the shell can decide
-        if abs(d_obj) <= eps_len or abs(abs(beta) - alpha) <= eps_ang or abs(gap - alpha) <= eps_ang:
-            amb = True
     if (not inside) and abs(beta) >= alpha and gap < alpha and speed > 0:
         ux = vx / speed
         uy = vy / speed
@@ -287,17 +293,23 @@ def obstacle_candidate(px, py, vx, vy, alpha, k, ob_kind, ob_circ, ob_verts, ob_
         d = min(sl, sr)
         if not np.isfinite(d):
             d = d_obj
-    return d, beta, gap, amb
+    return d, beta, gap
 
 
 # ------------------------------------------------------------------------------- the guard
 
 
 @njit(cache=True, error_model="numpy")
-def select_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha, agents_obs,
-                 ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
-    """``(mode, target, ambiguous)`` of agent ``i`` as :func:`hyswarm.events.full_selection`
-    decides it at state ``y`` with the held ``mode``/``target`` (module docstring)."""
+def guard_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha, agents_obs,
+                ob_kind, ob_circ, ob_verts, ob_voff, partners, npart):  # pragma: no cover
+    """``(mode, target, G, beta)`` of agent ``i`` as :func:`hyswarm.events.full_selection`
+    decides it at state ``y`` with the held ``mode``/``target`` (module docstring), with the
+    shell guard ``G`` (min over the candidates, ``inf`` without) and the approach angle of the
+    selected candidate (``nan`` without): the two numbers :func:`hyswarm.avoidance.consistency`
+    reads.  ``npart < 0``: the other agents of the run are the candidates within ``r_out`` (and an
+    agent far from everything returns at once, ``G = inf``); ``npart >= 0``: they are
+    ``partners[:npart]`` whatever their distance (the fixed candidate list of an event location,
+    :func:`hyswarm.events.locate_exact`)."""
     px = y[i, 0]
     py = y[i, 1]
     vx = y[i, 2]
@@ -307,48 +319,46 @@ def select_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha
     r_out = r_s * (1.0 + band_r)
     a_held = alpha_s + band_alpha
     speed = np.hypot(vx, vy)
-    eps_len = AMBIGUOUS * r_s
-    eps_ang = AMBIGUOUS
+    slack = FAR_SLACK * r_s
     shrink = 1.0 - min(band_r, 0.99)
-    amb = False
     best = np.inf
-    second = np.inf
     bt = -1
-    bbeta = 0.0
+    bbeta = np.nan
+    G = np.inf
     nob = ob_kind.shape[0]
     kk = run[i]
     jlo = kk * n
-    if hm == N_MODE and ht < 0:  # far from everything: no candidate's guard is near 0 (g >= d - r_out)
+    if npart < 0 and hm == N_MODE and ht < 0:  # far from everything: no guard near 0 (g >= d - r_out)
         far = True
         for c in range(nob):
-            if nearest(px, py, c, ob_kind, ob_circ, ob_verts, ob_voff)[2] <= r_out + eps_len:
+            if nearest(px, py, c, ob_kind, ob_circ, ob_verts, ob_voff)[2] <= r_out + slack:
                 far = False
                 break
         if far and agents_obs:
             for j in range(jlo, jlo + n):
-                if j != i and np.hypot(y[j, 0] - px, y[j, 1] - py) <= r_out + eps_len:
+                if j != i and np.hypot(y[j, 0] - px, y[j, 1] - py) <= r_out + slack:
                     far = False
                     break
         if far:
-            return N_MODE, -1, False
-    for c in range(nob + n - 1):
+            return N_MODE, -1, G, bbeta
+    nag = (n - 1 if npart < 0 else npart) if agents_obs else 0
+    for c in range(nob + nag):
         if c < nob:
             tg = N + c
             al = a_held if ht == tg else alpha_s
-            d, beta, gap, a1 = obstacle_candidate(px, py, vx, vy, al, c, ob_kind, ob_circ,
-                                                  ob_verts, ob_voff, eps_ang, eps_len, r_out)
-            if a1:
-                amb = True
+            d, beta, gap = obstacle_candidate(px, py, vx, vy, al, c, ob_kind, ob_circ, ob_verts,
+                                              ob_voff)
         else:
-            if not agents_obs:
-                break
-            # directed pairs (i, j) in the order of hyswarm._kernels.near_pairs: j > i, then j < i
             q = c - nob
-            j = i + 1 + q if i + 1 + q < jlo + n else jlo + (q - (jlo + n - i - 1))
+            if npart < 0:
+                # directed pairs (i, j) in the order of hyswarm._kernels.near_pairs: j > i, then j < i
+                j = i + 1 + q if i + 1 + q < jlo + n else jlo + (q - (jlo + n - i - 1))
+            else:
+                j = partners[q]
             rx = y[j, 0] - px
             ry = y[j, 1] - py
             d = np.hypot(rx, ry)
-            if not d <= r_out:
+            if npart < 0 and not d <= r_out:
                 continue
             tg = j
             beta = _angle(vx, vy, rx, ry)
@@ -358,43 +368,63 @@ def select_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha
         a_eff = a_held if held else alpha_s
         b = gap if speed > 0 else np.pi
         g = max(d - r_eff, r_eff * (b - a_eff))
-        if abs(g) <= eps_len:
-            amb = True
+        if g < G:
+            G = g
         if g < 0:
             rank = d * shrink if (held and band_r > 0) else d
             if rank < best:
-                second = best
                 best = rank
                 bt = tg
                 bbeta = beta
-            elif rank < second:
-                second = rank
     if bt < 0:
-        return N_MODE, -1, amb
-    if second - best <= AMBIGUOUS * max(abs(best), eps_len):
-        amb = True
+        return N_MODE, -1, G, np.nan
     if hm == TLB:
         thr = band_alpha
     elif hm == TRB:
         thr = -band_alpha
     else:
         thr = 0.0
-    if abs(bbeta - thr) <= eps_ang:
-        amb = True
-    return (TRB if bbeta > thr else TLB), bt, amb
+    return (TRB if bbeta > thr else TLB), bt, G, bbeta
+
+
+_NO_PARTNERS = np.zeros(0, np.int64)
+
+
+@njit(cache=True, error_model="numpy")
+def select_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha, agents_obs,
+                 ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
+    """``(mode, target)`` of agent ``i`` (:func:`guard_agent`, candidates within ``r_out``)."""
+    m, t, _, _ = guard_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha,
+                                agents_obs, ob_kind, ob_circ, ob_verts, ob_voff, _NO_PARTNERS, -1)
+    return m, t
+
+
+@njit(cache=True, error_model="numpy")
+def signed_margin(md, held, G, beta, band_alpha):  # pragma: no cover
+    """:func:`hyswarm.events._signed` of :func:`hyswarm.avoidance.consistency` for one agent: positive
+    while the held mode is valid, ``<= -1e-300`` once it is not."""
+    b = 0.0 if np.isnan(beta) else beta
+    if held == N_MODE:
+        marg = G if np.isfinite(G) else 1.0
+    else:
+        negG = -G if np.isfinite(G) else -1.0
+        marg = min(negG, band_alpha - b if held == TLB else b + band_alpha)
+    if md == held:
+        return max(marg, TINY)
+    return min(marg, -TINY)
 
 
 @njit(cache=True, error_model="numpy")
 def select_all(y, mode, target, run, n, r_s, alpha_s, band_r, band_alpha, agents_obs, ob_kind,
-               ob_circ, ob_verts, ob_voff, sel_mode, sel_target, sel_amb):  # pragma: no cover
-    """:func:`select_agent` for every agent (into ``sel_*``)."""
+               ob_circ, ob_verts, ob_voff, sel_mode, sel_target, sel_G):  # pragma: no cover
+    """:func:`guard_agent` for every agent (into ``sel_*``; ``sel_G`` the shell guard)."""
     N = y.shape[0]
     for i in range(N):
-        m, t, a = select_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha,
-                               agents_obs, ob_kind, ob_circ, ob_verts, ob_voff)
+        m, t, g, _ = guard_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha,
+                                 agents_obs, ob_kind, ob_circ, ob_verts, ob_voff, _NO_PARTNERS, -1)
         sel_mode[i] = m
         sel_target[i] = t
-        sel_amb[i] = a
+        sel_G[i] = g
 
 
 # ------------------------------------------------------------------------------- dynamics
@@ -669,7 +699,322 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
     return True, out
 
 
+# ------------------------------------------------------------------------------- event location
+
+
+@njit(cache=True, error_model="numpy")
+def illinois_trial(a, b, fa, fb, tol, it, bisect_after):  # pragma: no cover
+    """The trial point of iteration ``it`` of :func:`hyswarm.solver.illinois` on one bracket
+    (secant; bisection for non-finite or equal end values or after ``bisect_after``
+    iterations; kept ``tol/2`` inside the bracket)."""
+    c = b - fb * (b - a) / (fb - fa)
+    if not (np.isfinite(c) and np.isfinite(fa) and np.isfinite(fb)) or fa == fb or it > bisect_after:
+        c = 0.5 * (a + b)
+    return min(max(c, a + 0.5 * tol), b - 0.5 * tol)
+
+
+@njit(cache=True, error_model="numpy")
+def illinois_update(a, b, fa, fb, side, c, fc):  # pragma: no cover
+    """:func:`hyswarm.solver.illinois`'s bracket update with ``f(c) = fc``: returns
+    ``(a, b, fa, fb, side, left)`` (``left``: ``c`` is the new right end, its payload is kept)."""
+    right = fc > 0.0
+    if right:
+        if side == 1:
+            fb = 0.5 * fb
+        return c, b, fc, fb, 1, False
+    if side == -1:
+        fa = 0.5 * fa
+    return a, c, fa, fc, -1, True
+
+
+@njit(cache=True, error_model="numpy")
+def fstar_at(t, k, wt, ws, nw, ci, cv, nq, out):  # pragma: no cover
+    """f*(t) of run ``k`` into ``out`` (5,): :meth:`hyswarm.config.Reference.f_star` (``np.interp``
+    of the shape variables, then eq. (9)).  Inside a constant interval the interval's value
+    (numpy's, bit for bit); elsewhere libm's ``cos``/``sin`` may differ from numpy's in the
+    last bit (used only inside a located step, see :func:`locate_run`)."""
+    for q in range(nq[k]):
+        if ci[k, q, 0] <= t <= ci[k, q, 1]:
+            for c in range(5):
+                out[c] = cv[k, q, c]
+            return
+    m = nw[k]
+    s = np.empty(5)
+    j = 0
+    while j + 1 < m and wt[k, j + 1] <= t:
+        j += 1
+    for c in range(5):
+        if m == 1 or t < wt[k, 0]:
+            s[c] = ws[k, 0, c]
+        elif j == m - 1:
+            s[c] = ws[k, m - 1, c]
+        elif wt[k, j] == t:
+            s[c] = ws[k, j, c]
+        else:
+            slope = (ws[k, j + 1, c] - ws[k, j, c]) / (wt[k, j + 1] - wt[k, j])
+            r = slope * (t - wt[k, j]) + ws[k, j, c]
+            if np.isnan(r):
+                r = slope * (t - wt[k, j + 1]) + ws[k, j + 1, c]
+                if np.isnan(r) and ws[k, j, c] == ws[k, j + 1, c]:
+                    r = ws[k, j, c]
+            s[c] = r
+    mx = s[0]
+    my = s[1]
+    a1 = s[2]
+    a2 = s[3]
+    th = s[4]
+    c2 = np.cos(2.0 * th)
+    d = a1 - a2
+    out[0] = mx
+    out[1] = my
+    out[2] = 0.5 * (2.0 * mx * mx + a1 + a2 + d * c2)
+    out[3] = mx * my + d * np.sin(th) * np.cos(th)
+    out[4] = 0.5 * (2.0 * my * my + a1 + a2 - d * c2)
+
+
+@njit(cache=True, error_model="numpy")
+def _hermite_rows(y0, d0, y1, d1, h, s, out):  # pragma: no cover
+    """:func:`hyswarm.solver.hermite` of every row at the fraction ``s`` (same operations)."""
+    u = 1.0 - s
+    h00 = (1.0 + 2.0 * s) * u * u
+    h10 = s * u * u
+    h01 = s * s * (3.0 - 2.0 * s)
+    h11 = s * s * (s - 1.0)
+    a = h10 * h
+    b = h11 * h
+    for i in range(y0.shape[0]):
+        for c in range(y0.shape[1]):
+            out[i, c] = h00 * y0[i, c] + a * d0[i, c] + h01 * y1[i, c] + b * d1[i, c]
+
+
+@njit(cache=True, error_model="numpy")
+def _rows_of(A, lo, hi):  # pragma: no cover
+    """``A`` itself when shared by every agent (one row), else a copy of rows ``lo:hi``."""
+    if A.shape[0] <= 1:
+        return A
+    return A[lo:hi].copy()
+
+
+@njit(cache=True, error_model="numpy")
+def _phi(Y, changed, nchg, partners, npart, mode, target, run, n, r_s, alpha_s, band_r,
+         band_alpha, agents_obs, ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
+    """``min`` over the changed agents of their signed consistency margin at state ``Y`` (one run,
+    local indices): the function ``phi`` of :func:`hyswarm.events.locate_exact`."""
+    out = np.inf
+    for q in range(nchg):
+        i = changed[q]
+        md, _, G, beta = guard_agent(i, Y, mode, target, run, n, n, r_s, alpha_s, band_r,
+                                        band_alpha, agents_obs, ob_kind, ob_circ, ob_verts,
+                                        ob_voff, partners[q], npart[q])
+        v = signed_margin(md, mode[i], G, beta, band_alpha)
+        if v < out:
+            out = v
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def locate_run(k, n, t, h, tol, y, y1, fs0, fs1, fsd, B, G, D, kind, gamma, alpha, indptr,
+               indices, data, mode, target, changed, nchg, shell, agents_obs, k_gyro, k_brake,
+               ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
+    """Earliest crossing in ``[0, h]`` of the changed agents of run ``k`` (global indices
+    ``changed[:nchg]``): :func:`hyswarm.events.locate_exact` for one run, the same method.
+
+    ``phi(s)`` (:func:`_phi`) on the step's cubic Hermite dense output gives a first root,
+    Illinois (:func:`illinois_trial`/:func:`illinois_update`, the stopping rule of
+    :func:`hyswarm.solver.illinois`) to ``tol``; a bracket of true re-integrations of the step
+    from its start with step ``s`` is grown around it geometrically, then narrowed by
+    Illinois to ``tol``.  The re-integrations take f* at the stage times from
+    :func:`fstar_at` (``fs0`` at the step start is the schedule's).  Returns ``(s, Y)``: the
+    right end of the final bracket (``phi <= 0`` there) and the run's state there (``n`` rows).
+    ``fs0``, ``fs1`` (5,) f* at ``t`` and ``t + h``; ``fsd = (wt, ws, nw, ci, cv, nq)``.
+    """
+    N, W = y.shape
+    r_s, alpha_s, band_r, band_alpha = shell
+    wt, ws, nw, ci, cv, nq = fsd
+    lo = k * n
+    hi = lo + n
+    y0l = y[lo:hi].copy()
+    y1l = y1[lo:hi].copy()
+    ml = mode[lo:hi].copy()
+    tl = np.empty(n, np.int64)
+    for q in range(n):
+        tg = target[lo + q]
+        tl[q] = tg - lo if (0 <= tg < N) else (tg - N + n if tg >= N else -1)
+    nact = 0
+    for q in range(n):
+        if tl[q] >= 0:
+            nact += 1
+    act = np.empty(nact, np.int64)
+    nact = 0
+    for q in range(n):
+        if tl[q] >= 0:
+            act[nact] = q
+            nact += 1
+    Bl = _rows_of(B, lo, hi)
+    Gl = _rows_of(G, lo, hi)
+    Dl = _rows_of(D, lo, hi)
+    gl = _rows_of(gamma, lo, hi)
+    al = _rows_of(alpha, lo, hi)
+    p0 = indptr[lo]
+    ip = indptr[lo:hi + 1] - p0
+    ix = indices[p0:indptr[hi]] - lo
+    dt = data[p0:indptr[hi]].copy()
+    runl = np.zeros(n, np.int64)
+    chl = np.empty(nchg, np.int64)
+    for q in range(nchg):
+        chl[q] = changed[q] - lo
+    # candidate agents of each changed agent: within r_out + twice the run's largest
+    # displacement bound at the step end (hyswarm.events._pairs_for)
+    disp = 0.0
+    for q in range(n):
+        dd = np.hypot(y1l[q, 0] - y0l[q, 0], y1l[q, 1] - y0l[q, 1]) + h * np.hypot(
+            y1l[q, 2] - y0l[q, 2], y1l[q, 3] - y0l[q, 3])
+        disp = max(disp, dd)
+    reach = r_s * (1.0 + band_r) + (2.0 * disp + 1e-9)
+    partners = np.empty((nchg, max(n - 1, 1)), np.int64)
+    npart = np.zeros(nchg, np.int64)
+    if agents_obs:
+        for q in range(nchg):
+            i = chl[q]
+            for j in range(n):
+                if j != i and np.hypot(y1l[j, 0] - y1l[i, 0], y1l[j, 1] - y1l[i, 1]) <= reach:
+                    partners[q, npart[q]] = j
+                    npart[q] += 1
+    # scratch of the re-integrations
+    x = np.empty((n, 5))
+    a = np.empty((n, 2))
+    fsN = np.empty((n, 5))
+    s1 = np.empty((n, W))
+    s2 = np.empty((n, W))
+    s3 = np.empty((0, W))
+    ys = np.empty((n, W))
+    hrow = np.empty(n)
+    fs_tab = np.empty((1, 3, 1, 5))
+    for c in range(5):
+        fs_tab[0, 0, 0, c] = fs0[c]
+    fsr = np.empty(5)
+
+    def_args = (ml, tl, runl, n, r_s, alpha_s, band_r, band_alpha, agents_obs, ob_kind, ob_circ,
+                ob_verts, ob_voff)
+    fa = _phi(y0l, chl, nchg, partners, npart, *def_args)
+    fb = _phi(y1l, chl, nchg, partners, npart, *def_args)
+    if fa <= 0.0:  # inconsistent at the start (a dwell hold expired): switch now
+        return 0.0, y0l
+    if fb > 0.0:
+        return h, y1l
+    # the dense estimate: Hermite between (y, k1) and (y1, f(t + h, y1))
+    k1 = np.empty((n, W))
+    f1 = np.empty((n, W))
+    closed_loop_rhs(y0l, fs0.reshape(1, 5), Bl, Gl, Dl, kind, gl, al, ip, ix, dt, ml, tl, act,
+                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k1)
+    closed_loop_rhs(y1l, fs1.reshape(1, 5), Bl, Gl, Dl, kind, gl, al, ip, ix, dt, ml, tl, act,
+                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, f1)
+    Yd = np.empty((n, W))
+    fa0 = max(fa, TINY)
+    A = 0.0
+    Bk = h
+    FA = fa0
+    FB = fb
+    side = 0
+    it = 0
+    while Bk - A > tol and it < 200:
+        it += 1
+        c = illinois_trial(A, Bk, FA, FB, tol, it, 60)
+        _hermite_rows(y0l, k1, y1l, f1, h, c / h if h > 0 else c, Yd)
+        fc = _phi(Yd, chl, nchg, partners, npart, *def_args)
+        A, Bk, FA, FB, side, _ = illinois_update(A, Bk, FA, FB, side, c, fc)
+    r = Bk
+
+    # true re-integrations of the step with step s
+    def real(s):
+        for q in range(n):
+            hrow[q] = s
+        fstar_at(t + 0.5 * s, k, wt, ws, nw, ci, cv, nq, fsr)
+        for c in range(5):
+            fs_tab[0, 1, 0, c] = fsr[c]
+        fstar_at(t + s, k, wt, ws, nw, ci, cv, nq, fsr)
+        for c in range(5):
+            fs_tab[0, 2, 0, c] = fsr[c]
+        out = np.empty((n, W))
+        rk4_closed_loop(y0l, hrow, fs_tab, 0, runl, Bl, Gl, Dl, kind, gl, al, ip, ix, dt, ml, tl,
+                        act, k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, out, s1, s2,
+                        s3, s3, ys, x, a, fsN)
+        return _phi(out, chl, nchg, partners, npart, *def_args), out
+
+    A = 0.0
+    Bk = h
+    ya = fa0
+    yb = fb
+    Yb = y1l
+    delta = max(4.0 * tol, 1e-8 * h)
+    for _ in range(4):
+        lo_ = max(r - delta, A)
+        hi_ = min(r + delta, Bk)
+        if lo_ > A:
+            f_lo, y_lo = real(lo_)
+            if f_lo > 0.0:
+                A = lo_
+                ya = f_lo
+            else:
+                Bk = lo_
+                yb = f_lo
+                Yb = y_lo
+        if hi_ < Bk:
+            f_hi, y_hi = real(hi_)
+            if f_hi <= 0.0:
+                Bk = hi_
+                yb = f_hi
+                Yb = y_hi
+            else:
+                A = hi_
+                ya = f_hi
+        if A >= r - delta and Bk <= r + delta:
+            break
+        delta = delta * 16.0
+    side = 0
+    it = 0
+    while Bk - A > tol and it < 200:
+        it += 1
+        c = illinois_trial(A, Bk, ya, yb, tol, it, 60)
+        fc, yc = real(c)
+        A, Bk, ya, yb, side, left = illinois_update(A, Bk, ya, yb, side, c, fc)
+        if left:
+            Yb = yc
+    return Bk, Yb
+
+
 # ------------------------------------------------------------------------------- the stretch
+
+
+@njit(cache=True, error_model="numpy")
+def active_agents(target):  # pragma: no cover
+    """Agents with an avoidance target, ascending (:attr:`hyswarm.model.Hybrid.active`)."""
+    nact = 0
+    for i in range(target.shape[0]):
+        if target[i] >= 0:
+            nact += 1
+    act = np.empty(nact, np.int64)
+    q = 0
+    for i in range(target.shape[0]):
+        if target[i] >= 0:
+            act[q] = i
+            q += 1
+    return act
+
+
+@njit(cache=True, error_model="numpy")
+def _pause(k, m, t_now, n, y, y1, ts, hs, th, t1, live, ended):  # pragma: no cover
+    """Run ``k`` takes no step from row ``m`` of the schedule on (its state stays ``y``)."""
+    for r in range(m, ts.shape[0]):
+        live[r, k] = False
+        ended[r, k] = False
+        ts[r, k] = t_now
+        th[r, k] = t_now
+        t1[r, k] = t_now
+        hs[r, k] = 0.0
+    for i in range(k * n, (k + 1) * n):
+        for c in range(y.shape[1]):
+            y1[i, c] = y[i, c]
 
 
 @njit(cache=True, error_model="numpy")
@@ -681,12 +1026,29 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
             radius_on, cand, on, p_build, radius, r_cand, half_skin,
             ch_step, ch_i, ch_j, ch_on, ch_y, dirty,
             rec_every, last_rec, l2, rec_t, rec_y, rec_mode, rec_target, rec_mask,
+            locate, tol, finish, fsd, max_events, n_mode, z_ring, z_pos, z_window, z_dwell, z_first,
+            ev_step, ev_agent, ev_from, ev_to, ev_t, to_python, pause_stop,
             counters):  # pragma: no cover
     """Advance ``y`` (in place) by up to ``nsteps`` steps of the schedule (module docstring).
 
-    ``counters`` (int64): ``[STEPS]`` steps committed, ``[RECORDS]`` rows written to the
-    ``rec_*`` buffers, ``[CHANGES]`` link changes written to the ``ch_*`` buffers, ``[CODE]``
-    why it returned (``[REASON]`` why a step went to Python).  ``target`` is updated in place.
+    ``counters`` (int64): ``[STEPS]`` rows of the schedule committed, ``[RECORDS]`` rows written
+    to the ``rec_*`` buffers, ``[CHANGES]`` link changes written to the ``ch_*`` buffers,
+    ``[EVENTS]`` mode switches written to the ``ev_*`` buffers, ``[LOCATED]`` rows with a
+    located switch, ``[NFEV]`` right-hand-side evaluations as the reference path counts them
+    (4 per step of the batch, 1 per step with a located switch), ``[CODE]`` why it returned (``[REASON]`` why a step went to Python).
+    ``mode`` and ``target`` are updated in place.
+
+    Each run is handled on its own (nothing crosses runs of a batch): when an agent of run
+    ``k`` would switch during step ``m`` and ``locate`` is set, the crossing is located
+    (:func:`locate_run`), run ``k`` advances to it, every switch found there is applied and
+    logged (the dwell regularisation ``z_*`` and the switch count ``n_mode`` are updated as
+    :class:`hyswarm.simulate._Zeno` does), and the run then waits (its remaining rows of the
+    schedule are emptied: the caller plans its next steps from the located time).  A run
+    whose step needs the reference path (a non-finite state, a switch without ``locate``, the event budget) waits at that step with ``to_python[k]`` set; the
+    other runs go on.  The kernel returns once ``pause_stop`` runs wait (code
+    :data:`~hyswarm._loop.STOP_PAUSED`) or no run has a step left.  Only a Verlet rebuild
+    beyond the skin or a full buffer stops every run (:data:`~hyswarm._loop.STOP_PYTHON`).
+
     For a radius graph the Verlet list is maintained as :class:`hyswarm.simulate._RadiusTracker`
     does it (rebuilt at the step start, with :func:`verlet_pairs`, once an agent has moved more
     than half the skin since the last build); returns ``(cand, on, p_build, indices, data,
@@ -707,16 +1069,7 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
     hrow = np.empty(N)
     sel_mode = np.empty(N, np.int8)
     sel_target = np.empty(N, np.int64)
-    nact = 0
-    for i in range(N):
-        if target[i] >= 0:
-            nact += 1
-    act = np.empty(nact, np.int64)
-    q = 0
-    for i in range(N):
-        if target[i] >= 0:
-            act[q] = i
-            q += 1
+    act = active_agents(target)
     m_c = cand.shape[0]
     changed = np.empty(m_c, np.int64)
     newon = np.empty(m_c, np.bool_)
@@ -724,41 +1077,111 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
     r_in2 = (radius * (1.0 - 1e-12)) ** 2
     r_out2 = (radius * (1.0 + 1e-12)) ** 2
     rmask = np.empty(K, np.bool_)
+    switch = np.zeros(K, np.bool_)
+    located = np.zeros(K, np.bool_)
+    s_loc = np.zeros(K)
+    n_sw = np.zeros(K, np.int64)
+    chg = np.empty(n, np.int64)
+    shell = (r_s, alpha_s, band_r, band_alpha)
     R = rec_t.shape[0]
     C = ch_step.shape[0]
+    E = ev_step.shape[0]
+    Zc = z_ring.shape[1]
     counters[STEPS] = 0
     counters[RECORDS] = 0
     counters[CHANGES] = 0
+    counters[EVENTS] = 0
+    counters[LOCATED] = 0
+    counters[NFEV] = 0
+    waiting = 0
     for m in range(nsteps):
         for i in range(N):
             hrow[i] = hs[m, run[i]]
         rk4_closed_loop(y, hrow, fs_tab, m, run, B, G, D, kind, gamma, alpha, indptr, indices,
                         data, mode, target, act, k_gyro, k_brake, ob_kind, ob_circ, ob_verts,
                         ob_voff, y1, k1, k2, k3, k4, ys, x, a, fsN)
-        # a non-finite (or diverged) state goes to Python
+        # a non-finite (or diverged) state: that run's step goes to Python
         for i in range(N):
+            k = run[i]
+            if not live[m, k]:
+                continue
             for c in range(W):
                 if not abs(y1[i, c]) <= DIVERGED:
-                    counters[CODE] = STOP_PYTHON
+                    _pause(k, m, ts[m, k], n, y, y1, ts, hs, th, t1, live, ended)
+                    to_python[k] = True
                     counters[REASON] = WHY_NONFINITE
-                    return (cand, on, p_build, indices, data, rebuilds)
+                    waiting += 1
+                    break
         # the guard at the step end, with the modes/targets held during the step
         if shell_on:
+            for k in range(K):
+                switch[k] = False
+                located[k] = False
             for i in range(N):
                 k = run[i]
+                sel_mode[i] = mode[i]
+                sel_target[i] = target[i]
                 if not live[m, k] or hold_until[i] > ts[m, k]:
-                    sel_mode[i] = mode[i]
-                    sel_target[i] = target[i]
                     continue
-                md, tg, amb = select_agent(i, y1, mode, target, run, n, N, r_s, alpha_s, band_r,
+                md, tg = select_agent(i, y1, mode, target, run, n, N, r_s, alpha_s, band_r,
                                            band_alpha, agents_obs, ob_kind, ob_circ, ob_verts,
                                            ob_voff)
-                if amb or md != mode[i]:
-                    counters[CODE] = STOP_PYTHON
-                    counters[REASON] = WHY_AMBIGUOUS if md == mode[i] else WHY_SWITCH
-                    return (cand, on, p_build, indices, data, rebuilds)
                 sel_mode[i] = md
                 sel_target[i] = tg
+                if md != mode[i]:
+                    switch[k] = True
+            for k in range(K):
+                if not live[m, k] or not switch[k]:
+                    continue
+                if not locate:
+                    _pause(k, m, ts[m, k], n, y, y1, ts, hs, th, t1, live, ended)
+                    to_python[k] = True
+                    counters[REASON] = WHY_SWITCH
+                    waiting += 1
+                    continue
+                nchg = 0
+                for i in range(k * n, (k + 1) * n):
+                    if sel_mode[i] != mode[i]:
+                        chg[nchg] = i
+                        nchg += 1
+                s, Yk = locate_run(k, n, ts[m, k], hs[m, k], tol, y, y1, fs_tab[m, 0, k],
+                                   fs_tab[m, 2, k], fsd, B, G, D, kind, gamma, alpha,
+                                   indptr, indices, data, mode, target, chg, nchg, shell,
+                                   agents_obs, k_gyro, k_brake, ob_kind, ob_circ, ob_verts,
+                                   ob_voff)
+                lo = k * n
+                for q in range(n):
+                    for c in range(W):
+                        y1[lo + q, c] = Yk[q, c]
+                # every switch found at the located state (held agents keep their modes)
+                nsw = 0
+                for i in range(lo, lo + n):
+                    if hold_until[i] > ts[m, k]:
+                        continue
+                    md, tg = select_agent(i, y1, mode, target, run, n, N, r_s, alpha_s, band_r,
+                                             band_alpha, agents_obs, ob_kind, ob_circ, ob_verts,
+                                             ob_voff)
+                    sel_mode[i] = md
+                    sel_target[i] = tg
+                    if md != mode[i]:
+                        nsw += 1
+                if n_mode[k] + nsw > max_events:  # the budget's last step: the reference path
+                    _pause(k, m, ts[m, k], n, y, y1, ts, hs, th, t1, live, ended)
+                    to_python[k] = True
+                    counters[REASON] = WHY_SWITCH
+                    waiting += 1
+                    continue
+                located[k] = True
+                s_loc[k] = s
+                n_sw[k] = nsw
+            nev = 0
+            for k in range(K):
+                if located[k]:
+                    nev += n_sw[k]
+            if counters[EVENTS] + nev > E:
+                counters[CODE] = STOP_PYTHON
+                counters[REASON] = WHY_BUFFER
+                return (cand, on, p_build, indices, data, rebuilds)
         # the radius graph at the step end
         nch = 0
         rebuilt = False
@@ -806,22 +1229,49 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 return (cand, on, p_build, indices, data, rebuilds)
         # commit
         if shell_on:
+            anyloc = False
+            for k in range(K):
+                if not located[k]:
+                    continue
+                anyloc = True
+                te = ts[m, k] + s_loc[k]
+                for i in range(k * n, (k + 1) * n):
+                    if sel_mode[i] == mode[i]:
+                        continue
+                    w = counters[EVENTS]
+                    ev_step[w] = m
+                    ev_agent[w] = i
+                    ev_from[w] = mode[i]
+                    ev_to[w] = sel_mode[i]
+                    ev_t[w] = te
+                    counters[EVENTS] = w + 1
+                    # hyswarm.simulate._Zeno.switched
+                    oldest = z_ring[i, z_pos[i]]
+                    z_ring[i, z_pos[i]] = te
+                    z_pos[i] = (z_pos[i] + 1) % Zc
+                    if te - oldest < z_window:
+                        hold_until[i] = te + z_dwell
+                        if np.isnan(z_first[i]):
+                            z_first[i] = te
+                n_mode[k] += n_sw[k]
+                hs[m, k] = s_loc[k]
+                t1[m, k] = te
+                ended[m, k] = te >= finish[k]
+                _pause(k, m + 1, te, n, y, y, ts, hs, th, t1, live, ended)
+                waiting += 1
+            if anyloc:
+                counters[LOCATED] += 1
+                counters[NFEV] += 1
             retarget = False
             for i in range(N):
-                if sel_target[i] != target[i]:
+                if not live[m, run[i]]:
+                    continue
+                if sel_mode[i] != mode[i] or sel_target[i] != target[i]:
+                    mode[i] = sel_mode[i]
                     target[i] = sel_target[i]
                     retarget = True
             if retarget:
-                nact = 0
-                for i in range(N):
-                    if target[i] >= 0:
-                        nact += 1
-                act = np.empty(nact, np.int64)
-                q = 0
-                for i in range(N):
-                    if target[i] >= 0:
-                        act[q] = i
-                        q += 1
+                act = active_agents(target)
         if rebuilt:
             cand = cand_n
             on = on_n
@@ -849,15 +1299,20 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                         ch_y[w, s, 1, col] = y1[ag, col]
             counters[CHANGES] = base + nch
             build_csr(cand, on, N, indptr, indices, data)
+        for k in range(K):
+            if live[m, k]:
+                counters[NFEV] += 4  # a step of some run was committed (the reference's count)
+                break
         for i in range(N):
-            for c in range(W):
-                y[i, c] = y1[i, c]
+            if live[m, run[i]]:
+                for c in range(W):
+                    y[i, c] = y1[i, c]
         counters[STEPS] = m + 1
         # recording
         anyrec = False
         for k in range(K):
             rm = live[m, k] and (rec_every < 0 or t1[m, k] - last_rec[k] >= rec_every - 1e-12
-                                 or ended[m, k])
+                                 or ended[m, k] or (shell_on and located[k]))
             rmask[k] = rm
             if rm:
                 anyrec = True
@@ -882,6 +1337,16 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 return (cand, on, p_build, indices, data, rebuilds)
             if r + 1 >= R:
                 counters[CODE] = STOP_RECORDS
+                return (cand, on, p_build, indices, data, rebuilds)
+        if waiting:
+            more = False
+            if m + 1 < nsteps:
+                for k in range(K):
+                    if live[m + 1, k]:
+                        more = True
+                        break
+            if waiting >= pause_stop or not more:
+                counters[CODE] = STOP_PAUSED
                 return (cand, on, p_build, indices, data, rebuilds)
     counters[CODE] = STOP_CHUNK
     return (cand, on, p_build, indices, data, rebuilds)

@@ -152,7 +152,9 @@ def approach_angle(v: ArrayLike, r: ArrayLike) -> Array:
     r = np.asarray(r, dtype=float)
     cross = v[..., 0] * r[..., 1] - v[..., 1] * r[..., 0]
     dot = np.einsum("...i,...i->...", v, r)
-    return np.asarray(np.arctan2(cross, dot))
+    from ._libm import atan2  # libm's, as the compiled guard's (hyswarm._libm)
+
+    return np.asarray(atan2(cross, dot))
 
 
 def shell_guard(d: ArrayLike, gap: ArrayLike, speed: ArrayLike, r_s: Any, alpha_s: Any) -> Array:
@@ -263,7 +265,9 @@ def _obstacle_candidates(
         w = ob.center - p
         dc = np.hypot(w[:, 0], w[:, 1])
         bc = approach_angle(v, w)
-        half = np.arcsin(np.minimum(ob.radius / np.maximum(dc, 1e-300), 1.0))
+        from ._libm import asin  # libm's, as the compiled guard's (hyswarm._libm)
+
+        half = asin(np.minimum(ob.radius / np.maximum(dc, 1e-300), 1.0))
         lo, hi = bc - half, bc + half
     else:
         vert = ob.vertices

@@ -16,17 +16,20 @@ Integrator (:mod:`hyswarm.solver`)
     is re-evaluated at every stage) and the communication graph are held fixed
     (:class:`hyswarm.model.Hybrid`).
 
-Compiled quiet stretches (:mod:`hyswarm._numba_loop`, ``Settings.loop = "auto"``)
-    Between events the steps run in one numba kernel: the same RK4 of the same
-    right-hand side, the guard of every agent at each step end, the radius
-    graph's Verlet list and link changes, and the recording, for estimators
-    (17)/(13) (the LU solve of (14) stays here).  The kernel returns before
-    committing a step after which some agent would switch (or whose guard is
-    within a relative 1e-9 of a threshold, or whose state is non-finite); that
-    one step is done by the reference path below (event location, blends, Zeno
-    bookkeeping) and the kernel resumes.  Link changes are located afterwards,
-    all at once, on each step's Hermite interpolant exactly as below.  The
-    trace is the reference path's bit for bit (``loop="python"``, tested).
+Compiled loop (:mod:`hyswarm._numba_loop`, ``Settings.loop = "auto"``)
+    The steps run in one numba kernel: the same RK4 of the same right-hand side, the guard of
+    every agent at each step end, the radius graph's Verlet list and link changes, and the
+    recording, for estimators (17)/(13) (the LU solve of (14) stays here).  Mode switches are
+    located in the kernel too, by the method of ``event_location="exact"`` below (the same
+    Illinois on the same Hermite estimate and re-integrations, :func:`hyswarm.events.
+    locate_exact`); the guards use libm's ``atan2``/``asin`` on both paths
+    (:mod:`hyswarm._libm`), so every decision is the same.  Each run of a batch is handled on
+    its own: after a located switch a run waits for the next chunk, and a run whose step needs
+    the reference path (a non-finite state, a switch under ``"batch"`` location, the event
+    budget) waits for it while the other runs go on.  Link changes are located afterwards,
+    all at once, on each step's Hermite interpolant exactly as below.  The trace is the
+    reference path's (``loop="python"``; tested: bit for bit on this machine, and at least
+    the same switches within ``event_tol``).
 
 Stiffness, predicted (:meth:`hyswarm.model.ClosedLoop.fastest_linear_rate`)
     Before integrating, the fastest linear mode is bounded
@@ -111,7 +114,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _io, _kernels, controller, graphs, moments
-from ._loop import CHUNK_MAX, CHUNK_MIN, STOP_LAMBDA2, STOP_PYTHON, CompiledLoop, Stretch, clearance
+from ._loop import (
+    CHUNK_MAX,
+    CHUNK_MIN,
+    STOP_LAMBDA2,
+    STOP_PAUSED,
+    STOP_PYTHON,
+    CompiledLoop,
+    Stretch,
+    clearance,
+)
 from .config import check_step_budget
 from .errors import ConfigError
 from .events import locate_batch, locate_exact, scheduled_step
@@ -568,24 +580,29 @@ def _integrate(
     shell = model.shell
     finish = t_end * (1 - 1e-14) - 1e-15
     fast = CompiledLoop(model) if settings.loop == "auto" and CompiledLoop.supports(model) else None
-    force_python = False  # the compiled loop stopped on a step that the reference path does
+    python_runs: NDArray[np.bool_] | None = None  # runs whose next step the reference path does
     chunk = CHUNK_MIN
     y = np.array(y, dtype=float, order="C")  # the compiled loop advances it in place
     with np.errstate(all="ignore"):
         while not done.all():
-            if fast is not None and not force_python:
+            if fast is not None and python_runs is None:
                 st = fast.stretch(y=y, hyb=hyb, t=t, h=h, t_end=t_end, finish=finish, done=done,
-                                  hold_until=zeno.hold_until, tracker=tracker,
-                                  stale=l2_version != run_version, last_rec=last_rec,
-                                  record_every=settings.record_every, chunk=chunk, recorder=rec)  # fmt: skip
+                                  zeno=zeno, tracker=tracker, stale=l2_version != run_version,
+                                  last_rec=last_rec, record_every=settings.record_every,
+                                  chunk=chunk, recorder=rec, locate=not batch, tol=tol,
+                                  max_events=max_events, n_mode=n_mode)  # fmt: skip
                 if st.steps:
                     y = st.y
                     t = st.ts[-1] + st.hs[-1]
                     steps += st.live.sum(axis=0)
                     done |= st.ended.any(axis=0)
-                    nfev += 4 * st.steps
-                    if not np.array_equal(st.target, hyb.target):
-                        hyb = hyb.with_selection(hyb.mode, st.target)
+                    nfev += st.nfev
+                    if not (np.array_equal(st.target, hyb.target) and np.array_equal(st.mode, hyb.mode)):
+                        hyb = hyb.with_selection(st.mode, st.target)
+                    cols = zip(st.ev_t.tolist(), st.ev_agent.tolist(), st.ev_from.tolist(),
+                               st.ev_to.tolist(), strict=True)  # fmt: skip
+                    for tt, a, fm, tm in cols:
+                        events[a // n].append(Event(tt, a % n, fm, tm, cause_of(fm, tm)))
                     l2_rows = np.repeat(l2[None], st.records, axis=0)
                     if tracker is not None:
                         assert st.cand is not None and st.on is not None and st.p_build is not None
@@ -602,11 +619,21 @@ def _integrate(
                     rec.commit(st.records, l2_rows)
                     if bar is not None:
                         bar.update(float(np.sum(np.min(np.where(st.live, st.hs, np.inf), axis=1))))
-                force_python = st.code == STOP_PYTHON
-                chunk = CHUNK_MIN if force_python else min(2 * chunk, CHUNK_MAX)
+                if st.code == STOP_PYTHON:
+                    python_runs = ~done
+                elif st.to_python.any():
+                    python_runs = st.to_python & ~done
+                if python_runs is not None and not python_runs.any():
+                    python_runs = None
+                if python_runs is not None:
+                    chunk = CHUNK_MIN
+                elif st.code == STOP_PAUSED:
+                    chunk = min(max(CHUNK_MIN, 2 * st.steps), CHUNK_MAX)
+                else:
+                    chunk = min(2 * chunk, CHUNK_MAX)
                 continue
-            force_python = False
-            live = ~done
+            live = ~done if python_runs is None else python_runs & ~done
+            python_runs = None
             hs = np.where(live, np.minimum(h, t_end - t), 0.0)
             model.prefetch(t, hs)
             k1 = model.rhs(t, y, hyb)

@@ -1,9 +1,17 @@
-"""The compiled quiet stretch (hyswarm._numba_loop) against the reference path.
+"""The compiled loop (hyswarm._numba_loop) against the reference path.
 
-Traces of ``loop="auto"`` and ``loop="python"`` must be the same run (times, states, modes,
-targets, λ2, events, run info); the kernels are compiled twins of the numpy reference
-(:func:`hyswarm.solver.rk4_step` of :meth:`ClosedLoop.rhs`, :func:`hyswarm.events.full_selection`,
-:meth:`hyswarm.model.Graph.build`) and are compared with it on random states.
+Runs without mode switches: traces of ``loop="auto"`` and ``loop="python"`` must be the same
+run (times, states, modes, targets, λ2, events, run info).  Runs with switches: the kernel
+locates them itself (the same Illinois on the same Hermite estimate and re-integrations as
+:func:`hyswarm.events.locate_exact`, but f* and the guard's ``arctan2``/``arcsin`` from libm,
+which can differ from numpy's in the last bit), so the two paths give the same mode
+sequence, switch times within ``event_tol`` (the final bracket's width: a secant point that
+lands on the root within round-off is stepped over by ``tol/2`` on one side or the other),
+and states within :data:`STATE_RTOL` (:func:`_close`); the compiled path replays itself bit
+for bit.  The kernels are compiled twins of the numpy reference (:func:`hyswarm.solver.rk4_step`
+of :meth:`ClosedLoop.rhs`, :func:`hyswarm.events.full_selection`, :meth:`hyswarm.model.Graph.build`,
+:func:`hyswarm.solver.illinois`, :meth:`hyswarm.config.Reference.f_star`) and are compared with
+it on random states.
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ from hypothesis import strategies as st
 
 from hyswarm import _numba_loop as nl
 from hyswarm import moments
-from hyswarm._loop import CompiledLoop
+from hyswarm._loop import STOP_PYTHON, CompiledLoop
 from hyswarm.config import config_from_dict, load_config
 from hyswarm.errors import ConfigError
 from hyswarm.events import full_selection
@@ -59,7 +67,48 @@ def _same(a, b, *, nfev: bool = True) -> None:
         assert ra.nfev == rb.nfev
 
 
-LAST = {"rebuilds": 0}
+STATE_RTOL = 1e-6
+"""States of the two paths of a run with switches, relative to each quantity's scale.  A
+switch located ``δ <= event_tol = 1e-9 s`` apart changes the avoidance force's onset by ``δ``:
+the velocity by ``|ΔF| δ`` (``|ΔF| <= 10 m/s²`` here) and then everything downstream, by at
+most a factor ``e^{λT}`` with the closed loop's growth over the rest of the run; 1e-6 of the
+scale allows ``|ΔF| e^{λT} T <= 10³`` (measured: 3e-11 on the paper scenario).  A missed or
+extra switch moves states by O(1) of their scale."""
+
+
+def _close(a, b, *, tol: float, nfev: bool = True) -> None:
+    """Two traces of a run with switches on the two paths (module docstring): same mode
+    sequence, switch times within ``tol``, states within :data:`STATE_RTOL` of their scale."""
+    assert a.run.status is b.run.status, (a.run.message, b.run.message)
+    assert a.t.shape == b.t.shape
+    np.testing.assert_allclose(a.t, b.t, rtol=0, atol=tol + 1e-12)
+    for name in ("p", "v", "x"):
+        A, B = getattr(a, name), getattr(b, name)
+        scale = float(np.max(np.abs(B))) or 1.0
+        np.testing.assert_allclose(A, B, rtol=0, atol=STATE_RTOL * scale, err_msg=name)
+    np.testing.assert_array_equal(a.mode, b.mode)
+    np.testing.assert_array_equal(a.target, b.target)
+    assert len(a.events) == len(b.events)
+    for ea, eb in zip(a.events, b.events, strict=True):
+        assert (ea.agent, ea.from_mode, ea.to_mode, ea.cause) == (eb.agent, eb.from_mode, eb.to_mode,
+                                                                  eb.cause)  # fmt: skip
+        assert abs(ea.t - eb.t) <= tol + 1e-12
+    ra, rb = a.run, b.run
+    assert (ra.steps, ra.graph_changes, ra.graph_events_logged, ra.late_switches) == (
+        rb.steps, rb.graph_changes, rb.graph_events_logged, rb.late_switches)
+    if nfev:
+        assert ra.nfev == rb.nfev
+
+
+def _identical(a, b) -> None:
+    """The same trace bit for bit (a compiled run replayed)."""
+    for name in ("t", "p", "v", "x", "mode", "target", "psi"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.events == b.events
+    assert a.run.steps == b.run.steps and a.run.regularised == b.run.regularised
+
+
+LAST = {"rebuilds": 0, "python": 0, "located": 0}
 """Verlet rebuilds made inside the compiled loop during the last :func:`_both`."""
 
 
@@ -68,12 +117,14 @@ def _both(cfg, *, compiled_share=0.5, **kw):
     kw = {"check_halving": False, "assess_safety": False, **kw}
     committed = []
     stretch = CompiledLoop.stretch
-    LAST["rebuilds"] = 0
+    LAST.update(rebuilds=0, python=0, located=0)
 
     def counting(self, **a):
         out = stretch(self, **a)
         committed.append(out.steps)
         LAST["rebuilds"] += out.rebuilds
+        LAST["python"] += int(out.code == STOP_PYTHON or out.to_python.any())
+        LAST["located"] += out.located
         return out
 
     CompiledLoop.stretch = counting
@@ -122,11 +173,13 @@ def _avoid(obstacles, *, agents=False, hyst_r=0.0, hyst_deg=0.0, r_s=1.2, alpha_
 # ------------------------------------------------------------------------------ whole runs
 
 
-def test_paper_scenario_same_trace():
+def test_paper_scenario_same_run_switches_located_in_the_kernel():
     cfg = load_config(ROOT / "sims" / "paper_fig4_7_certified.toml")
     a, b = _both(cfg)
-    assert b.switches >= 10  # the scenario switches: the stops of the kernel are exercised
-    _same(a, b)
+    assert b.switches >= 10  # the scenario switches
+    assert LAST["python"] == 0 and LAST["located"] == b.switches  # every one located compiled
+    _close(a, b, tol=cfg.sim.event_tol)
+    _identical(a, simulate(cfg, check_halving=False, assess_safety=False))  # bit-exact replay
 
 
 def _grid(side, *, seed, vmax, t_end, radius=1.3, jitter=0.15):
@@ -168,16 +221,17 @@ def test_dynamic_estimator_with_obstacles_circle_and_polygon():
     a, b = _both(cfg)
     assert b.switches >= 4
     assert np.any(b.target[b.target >= 0] == 12) and np.any(b.target == 13)  # both obstacles react
-    _same(a, b)
+    _close(a, b, tol=cfg.sim.event_tol)
 
 
 def test_agents_as_obstacles_with_hysteresis():
     p, v = _swarm(16, 6, box=2.0, vmax=1.0)
     cfg = config_from_dict(_raw(16, p, v, t_end=4.0,
                                 avoidance=_avoid([DISC], agents=True, hyst_r=0.2, hyst_deg=10.0)))  # fmt: skip
-    a, b = _both(cfg, compiled_share=0.3)
+    a, b = _both(cfg, compiled_share=0.9)
     assert b.switches >= 10 and np.any((b.target >= 0) & (b.target < 16))
-    _same(a, b)
+    assert LAST["located"] > 0
+    _close(a, b, tol=cfg.sim.event_tol)
 
 
 def test_batch_of_perturbed_starts_with_different_ends():
@@ -194,12 +248,16 @@ def test_batch_of_perturbed_starts_with_different_ends():
                                cfg.sim.max_step))  # fmt: skip
     for a, b, te in zip(*runs, ends, strict=True):
         assert b.t[-1] == pytest.approx(te)
-        _same(a, b)
-    # and simulate_batch (equal ends) agrees with the solo runs
+        assert b.switches > 0
+        _close(a, b, tol=cfg.sim.event_tol, nfev=False)
+    # and simulate_batch (equal ends) agrees with the solo runs: bit for bit compiled (nothing
+    # crosses runs), within the tolerances on the reference path
     s = Settings(check_halving=False, assess_safety=False, t_end=19.0)
     batch = simulate_batch(cfg, p0=p0, v0=v0, settings=s)
+    for k in range(K):
+        _identical(batch[k], simulate(cfg, p0=p0[k], v0=v0[k], settings=s))
     solo = simulate(cfg, p0=p0[1], v0=v0[1], settings=dataclasses.replace(s, loop="python"))
-    _same(batch[1], solo, nfev=False)
+    _close(batch[1], solo, tol=cfg.sim.event_tol, nfev=False)
 
 
 def test_run_that_ends_nonfinite():
@@ -279,45 +337,58 @@ def _kernel_args(model):
     return cl, (*cl.shell, cl.agents_obs, cl.ob_kind, cl.ob_circ, cl.ob_verts, cl.ob_voff)
 
 
+def _kernel_guard(model, y, hyb):
+    _, args = _kernel_args(model)
+    N = model.N
+    sm, stg, G = np.empty(N, np.int8), np.empty(N, np.int64), np.empty(N)
+    nl.select_all(y, hyb.mode, hyb.target, model.run_of, model.n, *args, sm, stg, G)
+    return sm, stg, G
+
+
 @given(seed=st.integers(0, 2**31 - 1), agents=st.booleans(), K=st.sampled_from([1, 3]))
 def test_guard_kernel_is_full_selection(seed, agents, K):
     model = _model(14, agents=agents, K=K)
     y = _state(model, seed)
     hyb = _held(model, y, seed + 1)
     ref = full_selection(model, y, hyb)
-    _, args = _kernel_args(model)
-    N = model.N
-    sm, stg, amb = np.empty(N, np.int8), np.empty(N, np.int64), np.empty(N, np.bool_)
-    nl.select_all(y, hyb.mode, hyb.target, model.run_of, model.n, *args, sm, stg, amb)
-    ok = ~amb
-    assert ok.mean() > 0.8  # ambiguity is the exception (a margin of 1e-9 of r_s or 1 rad)
-    np.testing.assert_array_equal(sm[ok], ref.mode[ok])
-    np.testing.assert_array_equal(stg[ok], ref.target[ok])
+    sm, stg, G = _kernel_guard(model, y, hyb)
+    np.testing.assert_array_equal(sm, ref.mode)  # every agent: libm atan2/asin on both sides
+    np.testing.assert_array_equal(stg, ref.target)
+    ev = np.isfinite(ref.G)  # the agents the reference evaluated (others: far from everything)
+    assert np.array_equal(G[ev], ref.G[ev])
 
 
-def test_guard_kernel_flags_a_guard_on_its_threshold():
+def test_guard_kernel_on_its_threshold_decides_as_numpy():
     model = _model(2, obstacles=(DISC,), agents=False, hyst_r=0.0, hyst_deg=0.0)
     N = model.N
-    _, args = _kernel_args(model)
-    # agent 0 heads straight at the disc, exactly r_s from its boundary: g = 0 (ambiguous);
-    # 1e-6 nearer it is in the shell (TLB, head-on), 1e-6 farther it is not
+    # agent 0 heads at the disc's centre from exactly r_s off its boundary (g = 0: outside the
+    # open shell), one ulp nearer and farther, and with the velocity turned by 1e-16 rad steps
+    # (the side test beta > 0 on its threshold): the kernel decides each as numpy does
     cx, cy, r = 5.5, 3.0, 0.8
-    out = []
-    for gap in (0.0, -1e-6, 1e-6):
-        d = 1.5 + gap
-        p = np.array([[cx - r - d, cy], [0.0, -5.0]])
-        v = np.array([[1.0, 0.0], [0.0, -1.0]])
-        y = model.initial_state(p, v)
-        hyb = model.initial_hybrid(y)
-        hyb = hyb.with_selection(np.zeros(N, np.int8), np.full(N, -1, np.int64))
-        sm, stg, amb = np.empty(N, np.int8), np.empty(N, np.int64), np.empty(N, np.bool_)
-        nl.select_all(y, hyb.mode, hyb.target, model.run_of, model.n, *args, sm, stg, amb)
-        ref = full_selection(model, y, hyb)
-        out.append((int(sm[0]), int(stg[0]), bool(amb[0]), int(ref.mode[0])))
-    assert out[0][2]  # on the threshold: left to numpy
-    assert out[1][:3] == (1, N, True)  # head-on: beta = 0 is on the side threshold (ambiguous)
-    assert out[1][3] == 1
-    assert out[2] == (0, -1, False, 0)
+    seen = set()
+    for d in (np.nextafter(1.5, 0.0), 1.5, np.nextafter(1.5, 2.0), 1.5 - 1e-12, 1.5 + 1e-12):
+        for ang in (-2e-16, 0.0, 2e-16, 1e-9):
+            p = np.array([[cx - r - d, cy], [0.0, -5.0]])
+            v = np.array([[np.cos(ang), np.sin(ang)], [0.0, -1.0]])
+            y = model.initial_state(p, v)
+            hyb = model.initial_hybrid(y).with_selection(np.zeros(N, np.int8), np.full(N, -1))
+            ref = full_selection(model, y, hyb)
+            sm, stg, _ = _kernel_guard(model, y, hyb)
+            assert (sm[0], stg[0]) == (ref.mode[0], ref.target[0]), (d, ang)
+            seen.add(int(sm[0]))
+    assert seen == {0, 1, 2}  # outside, turn left and turn right all occur on these thresholds
+
+
+def test_libm_ufuncs_are_the_kernels_elementary_functions():
+    import math
+
+    from hyswarm._libm import asin, atan2
+
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=20000) * rng.choice([1e-8, 1.0, 1e8], size=20000)
+    b = rng.uniform(-4, 4, size=20000)
+    assert np.array_equal(atan2(a, b), [math.atan2(u, w) for u, w in zip(a, b, strict=True)])
+    assert np.array_equal(asin(b / 4), [math.asin(u) for u in b / 4])
 
 
 @given(seed=st.integers(0, 2**31 - 1), K=st.sampled_from([1, 2]))
@@ -514,7 +585,146 @@ def test_zeno_dwell_holds_same_trace():
     the compiled guard skips held agents exactly as the reference path does."""
     from tests.test_simulate import _sliding_cfg
 
-    a, b = _both(_sliding_cfg(0.0), compiled_share=0.2, max_events=5000)
+    cfg = _sliding_cfg(0.0)
+    a, b = _both(cfg, compiled_share=0.9, max_events=5000)
     assert b.run.regularised and b.switches > 50
-    assert a.run.regularised == b.run.regularised
-    _same(a, b)
+    assert [r[0] for r in a.run.regularised] == [r[0] for r in b.run.regularised]
+    for (_, ta), (_, tb) in zip(a.run.regularised, b.run.regularised, strict=True):
+        assert abs(ta - tb) <= cfg.sim.event_tol
+    _close(a, b, tol=cfg.sim.event_tol)
+
+
+# ------------------------------------------------------------------------------ event location
+
+
+def _illinois_compiled(f, a, b, fa, fb, tol, max_iter=200, bisect_after=60):
+    """:func:`hyswarm.solver.illinois`'s loop for one bracket, with the compiled trial and update."""
+    side, it = 0, 0
+    while b - a > tol and it < max_iter:
+        it += 1
+        c = nl.illinois_trial(a, b, fa, fb, tol, it, bisect_after)
+        a, b, fa, fb, side, _ = nl.illinois_update(a, b, fa, fb, side, c, f(c))
+    return a, b, fb
+
+
+@given(seed=st.integers(0, 2**31 - 1))
+def test_compiled_illinois_is_solver_illinois(seed):
+    from hyswarm.solver import illinois
+
+    rng = np.random.default_rng(seed)
+    k = 8
+    root = rng.uniform(0.05, 0.95, size=k)
+    curv = rng.normal(scale=5.0, size=k)
+    steep = rng.choice([1e-6, 1.0, 1e3], size=k)
+
+    def g(c, q):  # decreasing through the root, curved, flat or steep
+        return -steep[q] * (c - root[q]) * (1.0 + curv[q] * (c - root[q]) ** 2)
+
+    tol = 1e-9
+    fa = np.array([g(0.0, q) for q in range(k)])
+    fb = np.array([g(1.0, q) for q in range(k)])
+    ok = (fa > 0) & (fb <= 0)
+    assert ok.any()
+    ref = illinois(lambda c: (np.array([g(c[q], q) for q in range(k)]), ()), np.zeros(k),
+                   np.ones(k), np.where(ok, fa, 1.0), np.where(ok, fb, -1.0), tol)  # fmt: skip
+    for q in np.flatnonzero(ok):
+        a, b, fbq = _illinois_compiled(lambda c, q=q: g(c, q), 0.0, 1.0, fa[q], fb[q], tol)
+        assert (a, b, fbq) == (ref[0][q], ref[1][q], ref[2][q])  # the same iterates, bit for bit
+        assert b - a <= tol and a <= root[q] + 1e-12 and b >= root[q] - 1e-12
+
+
+def test_fstar_kernel_is_reference_f_star():
+    from hyswarm._loop import pack_references
+
+    cfgs = [load_config(ROOT / "sims" / "paper_fig4_7_certified.toml"),
+            config_from_dict(_raw(3, *_swarm(3, 1), t_end=4.0))]  # fmt: skip
+    fsd = pack_references([c.reference for c in cfgs])
+    rng = np.random.default_rng(0)
+    out = np.empty(5)
+    for k, c in enumerate(cfgs):
+        wp = np.asarray(c.reference._t)
+        ts = np.concatenate([rng.uniform(-1.0, 70.0, 3000), wp, np.nextafter(wp, -1), [0.0, 1e9]])
+        ref = np.asarray(c.reference.f_star(ts))
+        for t, want in zip(ts, ref, strict=True):
+            nl.fstar_at(t, k, *fsd, out)
+            assert np.array_equal(out, want), t
+
+
+def _recorded_locations(cfg, **kw):
+    """Inputs and results of every :func:`hyswarm.events.locate_exact` of a reference run."""
+    import importlib
+
+    sim = importlib.import_module("hyswarm.simulate")
+    calls = []
+    orig = sim.locate_exact
+
+    def rec(model, hyb, t, y, h, k1, y1, changed, tol, step=None):
+        out = orig(model, hyb, t, y, h, k1, y1, changed, tol, step=step)
+        calls.append((model, hyb, t.copy(), y.copy(), h.copy(), y1.copy(), changed.copy(), tol, out))
+        return out
+
+    sim.locate_exact = rec
+    try:
+        simulate(cfg, loop="python", check_halving=False, assess_safety=False, **kw)
+    finally:
+        sim.locate_exact = orig
+    return calls
+
+
+@pytest.mark.parametrize("case", ["paper", "agents"])
+def test_locate_run_is_locate_exact(case):
+    if case == "paper":
+        cfg = load_config(ROOT / "sims" / "paper_fig4_7_certified.toml")
+        calls = _recorded_locations(cfg, t_end=16.0)
+    else:
+        p, v = _swarm(16, 6, box=2.0, vmax=1.0)
+        cfg = config_from_dict(_raw(16, p, v, t_end=2.0, avoidance=_avoid(
+            [DISC], agents=True, hyst_r=0.2, hyst_deg=10.0)))  # fmt: skip
+        calls = _recorded_locations(cfg)
+    assert len(calls) >= 8
+    inside = 0
+    for model, hyb, t, y, h, y1, changed, tol, (s_ref, y_ref) in calls:
+        cl = CompiledLoop(model)
+        fs = model.f_star_steps(t[None], (t + 0.5 * h)[None], (t + h)[None])
+        L = hyb.graph.L
+        csr = (np.asarray(L.indptr, np.int64), np.asarray(L.indices, np.int64), np.array(L.data))
+        s, Y = nl.locate_run(0, model.n, t[0], h[0], tol, y, y1, fs[0, 0, 0], fs[0, 2, 0], cl.fsd,
+                             model.B, cl.G, cl.D, cl.kind, model.gamma, model.alpha, *csr,
+                             hyb.mode, hyb.target, changed, changed.size, cl.shell, cl.agents_obs,
+                             *cl.gains, cl.ob_kind, cl.ob_circ, cl.ob_verts, cl.ob_voff)  # fmt: skip
+        assert s == s_ref[0] and np.array_equal(Y, y_ref)  # the same method, bit for bit
+        inside += 0.0 < s < h[0]
+    assert inside >= len(calls) // 2  # most crossings are inside the step
+
+
+def test_batch_with_agent_avoidance_stays_compiled_and_equals_its_solo_runs():
+    """A switch in one run of a batch does not stop the others: no step of any run goes to
+    the reference path, and each run is its solo run bit for bit."""
+    p, v = _swarm(10, 9, box=2.0, vmax=1.0)
+    cfg = config_from_dict(_raw(10, p, v, t_end=3.0, avoidance=_avoid(
+        [DISC], agents=True, hyst_r=0.2, hyst_deg=10.0)))  # fmt: skip
+    rng = np.random.default_rng(3)
+    K = 6
+    p0 = np.asarray(cfg.swarm.p0)[None] + rng.normal(scale=0.2, size=(K, cfg.n, 2))
+    v0 = np.repeat(np.asarray(cfg.swarm.v0)[None], K, axis=0)
+    s = Settings(check_halving=False, assess_safety=False)
+    python = []
+    stretch = CompiledLoop.stretch
+
+    def counting(self, **a):
+        out = stretch(self, **a)
+        python.append(int(out.code == STOP_PYTHON) + int(out.to_python.sum()))
+        return out
+
+    CompiledLoop.stretch = counting
+    try:
+        batch = simulate_batch(cfg, p0=p0, v0=v0, settings=s)
+    finally:
+        CompiledLoop.stretch = stretch
+    assert sum(python) == 0
+    assert all(tr.switches >= 5 for tr in batch)
+    assert len({tr.switches for tr in batch}) > 1  # the runs switch at different steps
+    for k in range(K):
+        _identical(batch[k], simulate(cfg, p0=p0[k], v0=v0[k], settings=s))
+    ref = simulate(cfg, p0=p0[2], v0=v0[2], settings=dataclasses.replace(s, loop="python"))
+    _close(batch[2], ref, tol=cfg.sim.event_tol, nfev=False)
