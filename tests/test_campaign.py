@@ -197,6 +197,25 @@ def test_build_config_leaves_the_base_alone_and_keeps_its_section_order() -> Non
 # --------------------------------------------------------------------------- database
 
 
+def test_db_stores_a_tasks_trials_in_one_transaction_all_or_none(tmp_path: Path) -> None:
+    """insert_trials: a task's records in one transaction; an already stored trial (a
+    redelivered task) is skipped; a record that cannot be written rolls the whole task back
+    (nothing of it is stored, so --resume reruns all of it)."""
+    c = cfg(BASE)
+    with CampaignDB(tmp_path / "c.sqlite") as store:
+        cid = store.open_campaign("x", c.raw, 3, 10, resume=False)
+        recs = [(i, tr.random_trial(c.raw, c.campaign, 3, i)) for i in range(3)]
+        assert store.insert_trial(cid, "random", 1, 3, recs[1][1]) is not None
+        ids = store.insert_trials(cid, "random", 3, recs)
+        assert ids[0] is not None and ids[1] is None and ids[2] is not None
+        assert store.done_indices(cid) == {0, 1, 2}
+        bad = [(5, recs[0][1]), (6, {"params": {}})]  # no outcome: the insert raises
+        with pytest.raises(KeyError):
+            store.insert_trials(cid, "random", 3, bad)
+        assert store.done_indices(cid) == {0, 1, 2}  # trial 5 rolled back with 6
+        assert store.integrity() == "ok"
+
+
 def test_db_records_each_trial_once_and_checks_resume(tmp_path: Path) -> None:
     c = cfg(BASE)
     db = tmp_path / "c.sqlite"

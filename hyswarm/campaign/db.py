@@ -1,8 +1,10 @@
 """The campaign database (SQLite): every trial recorded exactly once, never left corrupt.
 
-* WAL journal, ``synchronous = FULL``: a killed process loses at most the trial
+* WAL journal, ``synchronous = FULL``: a killed process loses at most the trials
   being written, and a reader never sees half a transaction.
-* One transaction per trial insert; ``UNIQUE(campaign_id, kind, trial_index)``
+* One transaction per trial insert, or per finished task of the campaign run
+  (:meth:`CampaignDB.insert_trials`: its trials all stored or none; one ``fsync`` per
+  task instead of one per trial, about 3 ms each here); ``UNIQUE(campaign_id, kind, trial_index)``
   with ``INSERT OR IGNORE``: a trial delivered twice (a rescheduled Dask task,
   a resumed run) is stored once.  ``kind`` is ``random`` (the campaign's trials,
   index ``0..N-1``), ``falsify`` (violations found by the search) or ``shrunk``
@@ -20,7 +22,7 @@ import hashlib
 import json
 import sqlite3
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -189,34 +191,47 @@ class CampaignDB:
         parent_id: int | None = None,
     ) -> int | None:
         """Store one trial record in its own transaction; ``None`` if it was already stored."""
-        f = rec.get("figures") or {}
         with self._tx() as con:
-            cur = con.execute(
-                "INSERT OR IGNORE INTO trials (campaign_id, kind, trial_index, seed, params_json,"
-                " outcome, failed, psi_increase_max, min_distance, min_clearance, xi_final, wall_s,"
-                " figures_json, checks_json, error, parent_id, created)"
-                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (
-                    campaign_id,
-                    kind,
-                    int(index),
-                    int(seed),
-                    _dumps(rec["params"]),
-                    rec["outcome"],
-                    _dumps(list(rec.get("failed", []))),
-                    f.get("psi_increase_max"),
-                    f.get("min_distance"),
-                    f.get("min_clearance"),
-                    f.get("Xi"),
-                    rec.get("wall_s"),
-                    _dumps(f),
-                    _dumps(rec.get("checks", [])),
-                    rec.get("error"),
-                    parent_id,
-                    time.time(),
-                ),
-            )
-            return int(cur.lastrowid) if cur.rowcount == 1 and cur.lastrowid else None
+            return self._insert(con, campaign_id, kind, index, seed, rec, parent_id)
+
+    def insert_trials(
+        self, campaign_id: int, kind: str, seed: int, recs: Sequence[tuple[int, Mapping[str, Any]]]
+    ) -> list[int | None]:
+        """Store the records ``(index, rec)`` of one finished task in one transaction (all of
+        them or, if the process dies while writing, none); ``None`` for each already stored."""
+        with self._tx() as con:
+            return [self._insert(con, campaign_id, kind, i, seed, rec, None) for i, rec in recs]
+
+    @staticmethod
+    def _insert(con: sqlite3.Connection, campaign_id: int, kind: str, index: int, seed: int,
+                rec: Mapping[str, Any], parent_id: int | None) -> int | None:  # fmt: skip
+        f = rec.get("figures") or {}
+        cur = con.execute(
+            "INSERT OR IGNORE INTO trials (campaign_id, kind, trial_index, seed, params_json,"
+            " outcome, failed, psi_increase_max, min_distance, min_clearance, xi_final, wall_s,"
+            " figures_json, checks_json, error, parent_id, created)"
+            " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (
+                campaign_id,
+                kind,
+                int(index),
+                int(seed),
+                _dumps(rec["params"]),
+                rec["outcome"],
+                _dumps(list(rec.get("failed", []))),
+                f.get("psi_increase_max"),
+                f.get("min_distance"),
+                f.get("min_clearance"),
+                f.get("Xi"),
+                rec.get("wall_s"),
+                _dumps(f),
+                _dumps(rec.get("checks", [])),
+                rec.get("error"),
+                parent_id,
+                time.time(),
+            ),
+        )
+        return int(cur.lastrowid) if cur.rowcount == 1 and cur.lastrowid else None
 
     def done_indices(self, campaign_id: int, kind: str = "random") -> set[int]:
         rows = self.con.execute(

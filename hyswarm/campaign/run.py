@@ -4,7 +4,7 @@
 campaign in the database, submits the trials not yet recorded to Dask — a
 ``LocalCluster(n_workers=K, threads_per_worker=1, processes=True)`` started for
 the run, or an existing scheduler — with a bounded number in flight, and stores
-each finished trial in its own transaction.  A killed worker's task is
+the trials of each finished task in one transaction (all or none).  A killed worker's task is
 rescheduled by Dask (and resubmitted here if Dask gives up on it); a killed
 campaign process loses only the trials in flight, which ``--resume`` reruns.
 Then failing trials are shrunk and, on request, the falsification search runs.
@@ -228,11 +228,12 @@ def _submit_all(
                     "error": f"task lost: {type(exc).__name__}: {exc}",
                     "wall_s": None,
                 } for i in chunk]  # fmt: skip
-            for i, rec in zip(chunk, recs, strict=True):
-                if db.insert_trial(cid, "random", i, seed, rec) is not None:
+            ids = db.insert_trials(cid, "random", seed, list(zip(chunk, recs, strict=True)))
+            for rec, rid in zip(recs, ids, strict=True):
+                if rid is not None:
                     stored += 1
                     failures += rec["outcome"] == "fail"
-                bar.update(1)
+            bar.update(len(chunk))
             bar.set_postfix(failures=failures)
             nxt = next(queue, None)
             if nxt is not None:

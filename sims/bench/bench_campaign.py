@@ -134,9 +134,11 @@ def throughput(
                 out[k]["wall"] += res.wall_s
     for k in (1, 2):
         con = sqlite3.connect(tmp / f"w{k}.sqlite")
-        out[k]["figs"] = dict(con.execute("SELECT trial_index, figures_json FROM trials"))
-        busy = float(con.execute("SELECT SUM(wall_s) FROM trials").fetchone()[0])
-        n = int(con.execute("SELECT COUNT(*) FROM trials").fetchone()[0])
+        # the random trials only (a failing trial's shrink steps are stored too, after the clock)
+        q = " FROM trials WHERE kind = 'random'"
+        out[k]["figs"] = dict(con.execute("SELECT trial_index, figures_json" + q))
+        busy = float(con.execute("SELECT SUM(wall_s)" + q).fetchone()[0])
+        n = int(con.execute("SELECT COUNT(*)" + q).fetchone()[0])
         con.close()
         assert n == trials, (k, n)
         out[k].update(rate=n / out[k]["wall"], task=busy / n, busy=busy / (k * out[k]["wall"]))
