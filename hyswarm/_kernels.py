@@ -45,13 +45,25 @@ def _exact(p: Array, i: IntArray, j: IntArray, radius: float) -> NDArray[np.bool
 
 
 def radius_pairs(p: Array, radius: float, n: int, K: int) -> IntArray:
-    """Undirected edges ``|p_i - p_j| <= radius`` within each run, ``i < j``, rows sorted."""
+    """Undirected edges ``|p_i - p_j| <= radius`` within each run, ``i < j``, rows sorted.
+
+    The distance test is ``hypot(p_j - p_i) <= radius`` (as the radius graph's link test):
+    by the compiled cell list :func:`hyswarm._numba_loop.verlet_pairs` when the runs are
+    compact enough for it (10^5 agents: 19 ms against 150 ms for the k-d tree), else by the
+    k-d tree with every candidate re-decided by ``hypot``."""
     if p.shape[0] < 2:
         return np.zeros((0, 2), dtype=np.int64)
+    r = float(radius)
+    if r > 0 and np.isfinite(r) and np.all(np.isfinite(p)):
+        from . import _numba_loop
+
+        ok, pairs = _numba_loop.verlet_pairs(np.ascontiguousarray(p, dtype=float), n, K, r)
+        if ok:
+            return np.asarray(pairs)
     q = _shifted(p, n, K, radius)
-    r = radius if K == 1 else radius + _slack(radius, p, K)
+    r = radius * (1.0 + 1e-12) + _slack(radius, p, K)  # a superset, then hypot decides
     pr = cKDTree(q).query_pairs(r, output_type="ndarray").astype(np.int64)
-    if K > 1 and pr.size:
+    if pr.size:
         pr = pr[_exact(p, pr[:, 0], pr[:, 1], radius)]
     if pr.size:
         pr = np.sort(pr, axis=1)
@@ -97,6 +109,11 @@ def min_distance_runs(p: Array, n: int, K: int) -> Array:
         _jit().min_pair_distance(np.ascontiguousarray(P), out)
         return out
     out = np.empty(K)
+    if np.all(np.isfinite(P)):  # a compiled cell list (10^5 agents: ~20 ms, the k-d tree ~300 ms)
+        from . import _numba_safety
+
+        if _numba_safety.min_pair_distance_cells(np.ascontiguousarray(P, dtype=float), out):
+            return out
     for k in range(K):
         dk, jk = cKDTree(P[k]).query(P[k], k=2)
         j = jk[:, 1]

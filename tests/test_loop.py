@@ -487,7 +487,19 @@ def test_trace_psi_is_controller_psi():
 
 @given(seed=st.integers(0, 2**31 - 1), K=st.sampled_from([1, 3]), spread=st.sampled_from([2.0, 8.0]))
 def test_verlet_kernel_is_radius_pairs(seed, K, spread):
-    from hyswarm._kernels import radius_pairs
+    from hyswarm._kernels import _exact
+
+    def radius_pairs(p, r, n, K):  # the k-d tree, every candidate decided by hypot
+        from scipy.spatial import cKDTree
+
+        out = []
+        for k in range(K):
+            q = p[k * n:(k + 1) * n]
+            pr = cKDTree(q).query_pairs(r * 1.001, output_type="ndarray").astype(np.int64)
+            pr = pr[_exact(q, pr[:, 0], pr[:, 1], r)] + k * n
+            pr = np.sort(pr, axis=1)
+            out.append(pr[np.lexsort((pr[:, 1], pr[:, 0]))])
+        return np.concatenate(out)
 
     rng = np.random.default_rng(seed)
     n = 40
@@ -523,6 +535,30 @@ def test_verlet_kernel_is_hypot_on_exact_ties(rc, ties):
     ok, fewer = nl.verlet_pairs(p, n, K, below)
     np.testing.assert_array_equal(fewer, brute(below))
     assert (fewer.shape[0] < pairs.shape[0]) == ties  # 1.3 m is no lattice distance
+
+
+@pytest.mark.parametrize("K", [1, 2])
+def test_radius_pairs_is_hypot_on_ties_with_the_kd_tree_too(K):
+    """radius_pairs decides every pair by hypot, by the cell list or (a run too spread out
+    for its cells: one agent 10^6 m away) by the k-d tree: on a 0.25 m lattice with many
+    pairs exactly at 0.5 m both give the brute-force hypot pairs (a batch run equals its solo
+    run on ties too)."""
+    from hyswarm._kernels import radius_pairs
+
+    rng = np.random.default_rng(9)
+    n = 50
+    p = np.round(rng.uniform(-2, 2, size=(K * n, 2)) * 4) / 4
+    far = p.copy()
+    far[n - 1] = [1e6, 1e6]
+    assert nl.verlet_pairs(far, n, K, 0.5)[0] is False
+    for pts in (p, far):
+        out = []
+        for k in range(K):
+            i, j = np.triu_indices(n, 1)
+            d = pts[k * n + j] - pts[k * n + i]
+            m = np.hypot(d[:, 0], d[:, 1]) <= 0.5
+            out.append(np.stack([i[m], j[m]], axis=1) + k * n)
+        np.testing.assert_array_equal(radius_pairs(pts, 0.5, n, K), np.concatenate(out))
 
 
 def test_verlet_kernel_declines_a_run_too_spread_out_for_its_cells():

@@ -366,3 +366,33 @@ def test_compiled_screens_equal_the_numpy_balls_and_the_kd_tree(seed, monkeypatc
         bad = np.isin(fast[:, 0], steps_) & ((fast[:, 1] == agent) | (fast[:, 2] == agent))
         assert not bad.any()
         assert not np.all(np.isfinite(radius[list(steps_), agent]))
+
+
+@pytest.mark.parametrize("case", ["random", "lattice", "line", "clustered"])
+def test_min_distance_runs_cell_list_is_the_all_pairs_minimum(case):
+    """Above 64 agents the sampled minimum distance comes from a compiled cell list: the
+    smallest hypot over all pairs of each run (brute force here), per run of a batch, for
+    scattered, lattice (many equal distances), collinear and clustered runs; a run too spread
+    out for cells (one agent 10^6 m away) takes the k-d tree and gives the same minimum."""
+    from hyswarm._kernels import min_distance_runs
+
+    rng = np.random.default_rng(4)
+    n, K = 150, 3
+    if case == "random":
+        P = rng.uniform(-20, 20, size=(K, n, 2))
+    elif case == "lattice":
+        P = np.round(rng.uniform(-10, 10, size=(K, n, 2)) * 2) / 2 + 0.25 * np.arange(K)[:, None, None]
+    elif case == "line":
+        P = np.stack([rng.uniform(0, 100, size=(K, n)), np.zeros((K, n))], axis=-1)
+    else:
+        P = np.concatenate([rng.normal(scale=1e-3, size=(K, 5, 2)),
+                            rng.uniform(500, 900, size=(K, n - 5, 2))], axis=1)  # fmt: skip
+    i, j = np.triu_indices(n, 1)
+    d = P[:, j] - P[:, i]
+    brute = np.hypot(d[..., 0], d[..., 1]).min(axis=1)
+    np.testing.assert_array_equal(min_distance_runs(P.reshape(-1, 2), n, K), brute)
+    far = P.copy()
+    far[0, 0] = [1e6, 1e6]
+    d = far[:, j] - far[:, i]
+    np.testing.assert_array_equal(min_distance_runs(far.reshape(-1, 2), n, K),
+                                  np.hypot(d[..., 0], d[..., 1]).min(axis=1))  # fmt: skip
