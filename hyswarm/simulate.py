@@ -130,7 +130,7 @@ from .events import locate_batch, locate_exact, scheduled_step
 from .hybrid import Event, cause_of, chattering
 from .model import ClosedLoop, FixedGraph, Hybrid
 from .safety import assess_trace
-from .solver import hermite, illinois, rk4_step
+from .solver import rk4_step
 from .stiffness import stable_step
 from .trace import (
     PsiAnalysis,
@@ -347,19 +347,16 @@ def _link_times(y0: Array, y1: Array, k0: Array, k1: Array, h: Array, pairs: Int
 
 def _link_times_rel(d0: Array, w0: Array, d1: Array, w1: Array, hp: Array, radius: float,
                     tol: float) -> Array:  # fmt: skip
-    """:func:`_link_times` from the pairs' relative positions ``d`` and velocities ``w`` at both ends."""
-    args = (d0, w0, d1, w1)
-    g0 = np.hypot(*args[0].T) - radius
-    sg = np.where(g0 > 0, 1.0, -1.0)
+    """:func:`_link_times` from the pairs' relative positions ``d`` and velocities ``w`` at both
+    ends: the root of ``|d(s)| - radius`` on the Hermite interpolant by the Illinois iteration
+    of :func:`hyswarm.solver.illinois`, compiled (:func:`hyswarm._numba_graph.link_times`)."""
+    from . import _numba_graph
 
-    def g(s: Array) -> tuple[Array, tuple[Array, ...]]:
-        r = hermite(*args, hp, s / np.where(hp > 0, hp, 1.0))
-        return sg * (np.hypot(r[:, 0], r[:, 1]) - radius), ()
-
-    fa = np.maximum(np.abs(g0), 1e-300)
-    fb = np.minimum(g(hp)[0], -1e-300)
-    _, b, _, _ = illinois(g, np.zeros(len(hp)), hp.copy(), fa, fb, tol)
-    return b
+    kernel: Any = _numba_graph.link_times
+    out = np.empty(len(hp))
+    kernel(*(np.ascontiguousarray(a, dtype=float) for a in (d0, w0, d1, w1, hp)), float(radius),
+           float(tol), out)  # fmt: skip
+    return out
 
 
 def _log_links(st: Stretch, run: IntArray, n: int, radius: float, tol: float, budget: int,
