@@ -55,6 +55,10 @@ __all__ = ["formations", "rate_bound", "stable_step"]
 
 Array = NDArray[np.float64]
 
+GAMMA_PSD_RTOL = 1e-12
+"""A computed eigenvalue of Γ above ``-GAMMA_PSD_RTOL`` times Γ's 2-norm is round-off of a
+PSD Γ (:func:`_sqrt_gamma`)."""
+
 def _table(a: Any, m: int, shape: tuple[int, ...], index: ArrayLike | None) -> tuple[Array, NDArray[np.int64]]:
     """A gain as a table of matrices and the row of each sample: one matrix (``shape``),
     one per sample (``(m, *shape)``), or a table with ``index`` (m,) given."""
@@ -162,9 +166,16 @@ def rate_bound(
 
 
 def _sqrt_gamma(G: Array) -> tuple[Array, NDArray[np.int64]]:
-    """Γ^(1/2) of every row of the table ``G`` (u, 5, 5), as a table of the distinct ones and
+    r"""Γ^(1/2) of every row of the table ``G`` (u, 5, 5), as a table of the distinct ones and
     the row of each (the x coordinates are scaled by it: Γ is one matrix per run, so it
-    commutes with ``L ⊗ I``); the identity where Γ is not positive definite."""
+    commutes with ``L ⊗ I``).
+
+    A singular PSD Γ (test scaffolding: first moments only) gets its PSD square root: the
+    bound of the similarity :math:`T_\epsilon = \Gamma^{1/2} + \sqrt\epsilon P_{ker}`
+    is valid for every ε > 0 and tends to it as ε -> 0.  A Γ with an eigenvalue below
+    ``-GAMMA_PSD_RTOL`` times its 2-norm (round-off of a PSD one stays above) raises
+    :class:`ValueError`: no such scaling exists, and the identity in its place (the old
+    fallback) bounds the Γ coupling ``|DφᵀΓ|`` by ``|Dφ|``, too small for a large Γ."""
     m = G.shape[0]
     if m == 0 or np.all(G == G[0]):
         Gu, inv = G[:1].reshape(-1, 25), np.zeros(m, np.int64)
@@ -172,8 +183,14 @@ def _sqrt_gamma(G: Array) -> tuple[Array, NDArray[np.int64]]:
         Gu, inv = np.unique(G.reshape(m, 25), axis=0, return_inverse=True)
     Gs = Gu.reshape(-1, 5, 5)
     w, Q = np.linalg.eigh(0.5 * (Gs + Gs.transpose(0, 2, 1)))
+    floor = -GAMMA_PSD_RTOL * np.max(np.abs(w), axis=1)
+    bad = ~np.all(w >= floor[:, None], axis=1)
+    if np.any(bad):
+        raise ValueError(
+            "gains.Gamma: the rate bound needs a positive-semidefinite Gamma, got smallest "
+            f"eigenvalue {float(w[bad].min()):.6g}"
+        )
     R = np.einsum("uij,uj,ukj->uik", Q, np.sqrt(np.maximum(w, 0.0)), Q)
-    R[~np.all(w > 0, axis=1)] = np.eye(5)
     return np.ascontiguousarray(R), np.asarray(inv, dtype=np.int64).reshape(-1)
 
 
