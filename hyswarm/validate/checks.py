@@ -20,16 +20,12 @@ from ..verdict import Check
 
 __all__ = [
     "LAMBDA2_RTOL",
-    "LAMBDA2_TOL",
     "graph_check",
     "initial_laplacian",
     "make",
     "realisability_check",
     "structural_checks",
 ]
-
-LAMBDA2_TOL = 1e-9
-"""Laplacian eigenvalues below this are the consensus mode (``validate.tracking``'s filter)."""
 
 LAMBDA2_RTOL = 1e-12
 """A connected graph (decided on its edge set) whose lambda2 is below this fraction of its

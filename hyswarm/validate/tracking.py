@@ -36,11 +36,24 @@ from numpy.typing import NDArray
 from .. import graphs, moments
 from ..config import Config
 from ..verdict import Check
-from .checks import LAMBDA2_TOL, make
+from .checks import make
 
 __all__ = ["TRACKING_CLASS", "steady_error", "tracking_check", "estimator_poles"]
 
 Array = NDArray[np.float64]
+
+EIG_RTOL = 1e-12
+r"""A Laplacian eigenvalue at most this fraction of :math:`\lambda_{max}(L)` (the scale of the
+computed spectrum: a symmetric eigensolver's error is about :math:`n u \lambda_{max}`) is a
+consensus mode, dropped from the poles and the modal table.  Relative, so a graph whose weights
+are 1e-10 keeps its modes and one whose weights are 1e10 loses its zero mode (computed as
+about 1e-6); the graph's connectivity is decided on its edge set, not by this filter."""
+
+
+def _modes(lam: Array) -> NDArray[np.bool_]:
+    """The eigenvalues ``lam`` that are not consensus modes (:data:`EIG_RTOL`)."""
+    scale = float(np.max(np.abs(lam))) if lam.size else 0.0
+    return np.asarray(lam > EIG_RTOL * scale)
 
 TRACKING_CLASS = {
     "dynamic": "type 1: zero error on steps, c/lambda_k on ramps",
@@ -111,7 +124,7 @@ def estimator_poles(
 ) -> Array:
     """Poles ``(m, 2)`` (real, imaginary) of the error dynamics of every mode with lambda > 0."""
     lam = np.asarray(eigenvalues, dtype=float)
-    lam = lam[lam > LAMBDA2_TOL]
+    lam = lam[_modes(lam)]
     if kind == "dynamic" or (kind == "pi" and gamma == 0.0):
         s = -lam.astype(complex)
     elif kind == "pi":
@@ -169,9 +182,10 @@ def _modal(L: Any, zdot: Array, top: int = 5) -> list[dict[str, float]]:
     lam, U = np.linalg.eigh(Ld)
     c = U.T @ _perp(zdot)  # (n, 5): mode coefficients
     rows = []
+    live = _modes(lam)
     for k in range(1, lam.size):
         ck = float(np.linalg.norm(c[k]))
-        if lam[k] > LAMBDA2_TOL:
+        if live[k]:
             rows.append(
                 {"k": k + 1, "lambda": float(lam[k]), "c": ck, "c_over_lambda": ck / lam[k]}
             )
@@ -188,6 +202,21 @@ def _tracked_class(config: Config, trace: Any | None) -> str:
     res = tracking_class(_laplacian_at(config, p), est.kind, alpha=est.alpha, gamma=est.gamma,
                          method="closed")  # fmt: skip
     return str(res.tracked)
+
+
+def _spread(config: Config, t: float) -> float:
+    r"""The scale of the error [m²]: the reference's :math:`a_1 + a_2` at ``t``; for a point
+    target (0) the largest :math:`a_1 + a_2` of any waypoint, else the start formation's
+    :math:`\operatorname{tr}\Sigma_0` (0 only if every agent starts at one point)."""
+    shape = config.reference.shape_at(t)
+    spread = float(shape[2] + shape[3])
+    if spread > 0:
+        return spread
+    spread = max(float(w.a1 + w.a2) for w in config.reference.waypoints)
+    if spread > 0:
+        return spread
+    p0 = np.asarray(config.swarm.p0, dtype=float)
+    return float(np.sum(np.var(p0, axis=0)))
 
 
 def tracking_check(config: Config, trace: Any | None, *, tol: float = 0.1) -> Check:
@@ -216,12 +245,11 @@ def tracking_check(config: Config, trace: Any | None, *, tol: float = 0.1) -> Ch
         if static:  # the reference is held after the last waypoint: steady state is at rest
             v, acc = np.zeros_like(v), np.zeros_like(acc)
         L = _laplacian_at(config, p)
-        lam2 = float(graphs.lambda2(L))
-        shape = config.reference.shape_at(t)
-        spread = float(shape[2] + shape[3])
+        lam2 = float(graphs.lambda2(L))  # exactly 0.0 iff disconnected (edge set)
+        spread = _spread(config, t)
         row: dict[str, Any] = {"t": t, "where": label, "lambda2": lam2, "spread": spread,
                                "measured_rms": measured}  # fmt: skip
-        if lam2 <= LAMBDA2_TOL:
+        if lam2 == 0.0:
             row.update(rel=np.inf, predicted_rms=np.inf)
             rows.append(row)
             continue
@@ -231,14 +259,15 @@ def tracking_check(config: Config, trace: Any | None, *, tol: float = 0.1) -> Ch
         zddot = np.einsum("nij,nj->ni", J, acc) + moments.hessian_terms(v)
         e = steady_error(est.kind, L, z, zdot, zddot, gamma=est.gamma, alpha=est.alpha)
         rms = float(np.sqrt(np.mean(np.sum(e * e, axis=-1))))
-        row.update(predicted_rms=rms, rel=rms / max(spread, 1e-12), modes=_modal(L, zdot))
+        rel = rms / spread if spread > 0 else (0.0 if rms == 0 else np.inf)
+        row.update(predicted_rms=rms, rel=rel, modes=_modal(L, zdot))
         rows.append(row)
     worst = max(rows, key=lambda r: r["rel"])
     tracked = _tracked_class(config, trace)
     rel = float(worst["rel"])
     ok = rel <= tol
     ramp_text = "ramps on " + ", ".join(f"[{a:g}, {b:g}]" for a, b in ramps) if ramps else "no ramp"
-    if not np.isfinite(rel):
+    if worst["lambda2"] == 0.0:
         detail = f"graph disconnected at t = {worst['t']:.3g}: the estimates cannot reach consensus"
     else:
         meas = worst["measured_rms"]
