@@ -147,7 +147,9 @@ def shaped(value: Any, path: str, shape: tuple[int, ...], what: str) -> Array:
 
 
 def symmetric(m: Array, path: str, what: str) -> None:
-    if not np.allclose(m, np.swapaxes(m, -1, -2), rtol=1e-12, atol=1e-12):
+    # exactly: the definiteness that follows is decided on the decimals written, and a
+    # tolerance here (it was allclose with atol 1e-12) let a near-symmetric matrix through
+    if not np.array_equal(m, np.swapaxes(m, -1, -2)):
         raise ConfigError(
             path, f"expected a symmetric {what}, got a non-symmetric matrix {m.tolist()}"
         )

@@ -482,6 +482,9 @@ def _estimator(data: Any, n: int) -> Estimator:
 
 
 def _gains(data: Any, n: int) -> Gains:
+    from .rigorous.definite import SCREEN_RTOL as _SCREEN
+    from .rigorous.definite import definite as _definite
+
     sec = _Section(data, "gains")
     sec.reject_unknown()
     # B: scalar, 2x2, n scalars, or n 2x2 matrices
@@ -500,12 +503,13 @@ def _gains(data: Any, n: int) -> Gains:
             f"expected a scalar, a 2x2 matrix, {n} scalars or {n} 2x2 matrices, got shape {b.shape}",
         )
     sym = B + np.swapaxes(B, -1, -2)
-    eig = np.linalg.eigvalsh(sym).min(axis=-1)
-    if np.any(eig <= 0):
+    if not _definite(B, strict=True, symmetrise=True, screen_rtol=_SCREEN):
+        eig = np.linalg.eigvalsh(sym).min(axis=-1)
         a = int(np.argmin(eig))
         raise ConfigError(
             "gains.B",
-            f"expected B_i + B_i^T positive definite, got eigenvalue {eig[a]:.6g} for agent {a}",
+            f"expected B_i + B_i^T positive definite, got eigenvalue {eig[a]:.6g} for agent {a} "
+            "(decided exactly on the decimals written)",
         )
     # Delta: scalar, 5 diagonal entries, 5x5, or n 5x5
     d = _array(sec.get("Delta"), "gains.Delta")
@@ -523,11 +527,12 @@ def _gains(data: Any, n: int) -> Gains:
             f"expected a scalar, 5 diagonal entries, a 5x5 matrix or {n} 5x5 matrices, got shape {d.shape}",
         )
     _symmetric(D, "gains.Delta", "positive-semidefinite 5x5 matrix")
-    dmin = float(np.linalg.eigvalsh(D).min())
-    if dmin < -1e-12:
+    if not _definite(D, strict=False, screen_rtol=_SCREEN):
+        dmin = float(np.linalg.eigvalsh(D).min())
         raise ConfigError(
             "gains.Delta",
-            f"expected a symmetric positive-semidefinite 5x5 matrix, got eigenvalue {dmin:.6g}",
+            f"expected a symmetric positive-semidefinite 5x5 matrix, got eigenvalue {dmin:.6g} "
+            "(decided exactly on the decimals written)",
         )
     g = _array(sec.get("Gamma", required=True), "gains.Gamma")
     if g.shape == ():
@@ -542,11 +547,12 @@ def _gains(data: Any, n: int) -> Gains:
             f"expected a scalar, 5 diagonal entries or a 5x5 matrix, got shape {g.shape}",
         )
     _symmetric(G, "gains.Gamma", "positive-definite 5x5 matrix")
-    gmin = _min_eig(G)
-    if gmin <= 0:
+    if not _definite(G, strict=True, screen_rtol=_SCREEN):
+        gmin = _min_eig(G)
         raise ConfigError(
             "gains.Gamma",
-            f"expected a symmetric positive-definite 5x5 matrix, got eigenvalue {gmin:.6g}",
+            f"expected a symmetric positive-definite 5x5 matrix, got eigenvalue {gmin:.6g} "
+            "(decided exactly on the decimals written)",
         )
     nu = _positive(sec.get("nu"), "gains.nu")
     return Gains(_ro(B), _ro(D), _ro(G), nu)

@@ -64,18 +64,9 @@ def _exactly_definite(mats: np.ndarray, *, strict: bool, symmetrise: bool = Fals
     """Every distinct matrix of the stack ``mats`` (..., k, k) is PSD (PD if ``strict``),
     decided by exact rational LDL^T of the decimals the config wrote (round-off cannot move it).
     ``symmetrise`` decides it for ``M + M^T`` (formed exactly)."""
-    from ..rigorous.exact import ldl_psd, matrix, transpose
+    from ..rigorous.definite import definite
 
-    k = mats.shape[-1]
-    for m in np.unique(mats.reshape(-1, k, k), axis=0):
-        a = matrix(m, decimal=True)
-        if symmetrise:
-            at = transpose(a)
-            a = [[x + y for x, y in zip(r, rt, strict=True)] for r, rt in zip(a, at, strict=True)]
-        r = ldl_psd(a)
-        if not r.psd or (strict and r.rank < k):
-            return False
-    return True
+    return definite(mats, strict=strict, symmetrise=symmetrise)
 
 
 def structural_checks(config: Config) -> list[Check]:
