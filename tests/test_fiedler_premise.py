@@ -121,3 +121,26 @@ def test_the_premise_is_re_checked_without_numpy_or_flint(radius_cfg: Path, tmp_
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     assert "Fiedler, re-checked" in r.stdout and "REJECTED data.lam2_lower" in r.stdout
+
+
+def test_every_certificate_of_a_radius_network_verifies_against_its_config(
+    radius_cfg: Path, tmp_path: Path
+) -> None:
+    """`hyswarm check`'s certificates of a radius network rest on one premise, Fiedler's bound
+    for every connected graph on n agents; the estimator_modes one used the initial graph's
+    lambda2 (above that bound), so ``verify-certificate --config`` rejected it."""
+    from hyswarm import load_config
+    from hyswarm.certificates import run_checks
+    from hyswarm.certificates.portable import write_certificates
+    from hyswarm.rigorous.certificate import verify_file
+
+    cfg = load_config(radius_cfg)
+    checks = run_checks(cfg)
+    paths = write_certificates(checks, cfg, tmp_path / "certs")
+    kinds = {json.loads(p.read_text())["kind"]: p for p in paths}
+    assert {"estimator_modes", "psi_decrease"} <= set(kinds)
+    for p in paths:
+        verify_file(p, config=radius_cfg)
+    modes = json.loads(kinds["estimator_modes"].read_text())
+    assert Fraction(modes["data"]["lam2_lower"]) <= path_lambda2_lower(N)
+    assert modes["data"]["lam2_premise"] == {"fiedler_n": N}

@@ -188,7 +188,25 @@ def _connected(lap: Any) -> bool:
     return bool(lap.shape[0] <= 1 or is_connected(lap))
 
 
-def _mode_evidence(checks: list[Check], kind: str, est: Any, c2: Check) -> list[Check]:
+def _lam2_premise(config: Any, c2: Check) -> tuple[float, str]:
+    r"""The :math:`\lambda_2` lower bound every claim of :func:`run_checks` rests on, and its
+    evidence: the initial graph's proved bound (``spectral.lambda2``), or for a radius network
+    Fiedler's :math:`2(1-\cos(\pi/n))`, the bound of every connected graph on ``n`` agents
+    (the graph changes as agents move; a rational verified in ball arithmetic, rounded down),
+    the premise ``verify-certificate --config`` accepts for it.  ``0.0`` when unproved."""
+    lam2 = float(c2.data["t"]) if c2.status == "pass" else 0.0
+    if config.network.topology != "radius" or lam2 <= 0:
+        return lam2, c2.evidence
+    from ..rigorous.bounds import path_lambda2_lower
+
+    q = path_lambda2_lower(int(config.swarm.n))
+    f = float(q)
+    return (f if f <= q else float(np.nextafter(f, 0.0))), "interval"
+
+
+def _mode_evidence(
+    checks: list[Check], kind: str, est: Any, c2: Check, lam2_lower: float
+) -> list[Check]:
     r"""Evidence of the per-mode checks: an exact argument when lambda2 > 0 is proved.
 
     Every error mode has :math:`\lambda \ge \lambda_2 > 0` and its realisation is Hurwitz
@@ -196,7 +214,8 @@ def _mode_evidence(checks: list[Check], kind: str, est: Any, c2: Check) -> list[
     with :math:`\gamma \ge 0` (17), and for (14) the 2x2 companion matrix with trace
     :math:`-2\alpha\kappa < 0` and determinant :math:`\alpha^2\kappa > 0`,
     :math:`\kappa = \lambda/(1+\lambda) > 0`, :math:`\alpha > 0`.  So with a proved
-    :math:`\lambda_2` bound the Lyapunov pass is a proof (the solver's P is not needed).
+    :math:`\lambda_2` bound the Lyapunov pass is a proof (the solver's P is not needed); its
+    certificate states the premise ``lam2_lower`` (:func:`_lam2_premise`).
     The H-infinity / steady-error figures do not bear on the verdict: ``info``.
     """
     out = []
@@ -222,7 +241,7 @@ def _mode_evidence(checks: list[Check], kind: str, est: Any, c2: Check) -> list[
                     "estimator": kind,
                     "alpha": str(decimal_fraction(est.alpha)),
                     "gamma": str(decimal_fraction(est.gamma)),
-                    "lam2_lower": str(Fraction(float(c2.data["t"]))),
+                    "lam2_lower": str(Fraction(lam2_lower)),
                 },
             }
         elif c.id.endswith("modes_hinf") and c.status == "pass":
@@ -240,6 +259,7 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
     checks.append(c2)
     checks.append(lambda_max_check(lap, float(certify_lambda_max(lap).t), id="spectral.lambda_max"))
     lam2_lower = float(c2.data["t"]) if c2.status == "pass" else 0.0
+    lam2_claim, lam2_ev = _lam2_premise(config, c2)
     checks.extend(waypoints_checks(config.reference))
 
     est = config.estimator
@@ -276,6 +296,7 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
             kind,
             est,
             c2,
+            lam2_claim,
         )
     )
     if kind == "pi" and est.gamma == 0.0:
@@ -324,23 +345,11 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
             )
         )
     else:
-        lam2_gain = lam2_lower
-        lam2_ev = c2.evidence
-        if config.network.topology == "radius" and lam2_lower > 0:
-            # the radius graph changes as agents move: the initial lambda2 says nothing about
-            # later graphs; every connected graph on n nodes has lambda2 >= that of the path
-            # (a rational bound verified in ball arithmetic, so the chain stays rigorous)
-            from ..rigorous.bounds import path_lambda2_lower
-
-            lam2_gain = float(path_lambda2_lower(n))
-            if float(lam2_gain) > path_lambda2_lower(n):  # float() rounded up: step below
-                lam2_gain = float(np.nextafter(lam2_gain, 0.0))
-            lam2_ev = "interval"
         checks.append(
             gain_condition_check(
                 g.Delta,
                 g.Gamma,
-                lam2_gain,
+                lam2_claim,
                 nu=float(g.nu),
                 p=config.swarm.p0,
                 L=lap,
