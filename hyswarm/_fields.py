@@ -147,12 +147,19 @@ def shaped(value: Any, path: str, shape: tuple[int, ...], what: str) -> Array:
 
 
 def symmetric(m: Array, path: str, what: str) -> None:
-    # exactly: the definiteness that follows is decided on the decimals written, and a
-    # tolerance here (it was allclose with atol 1e-12) let a near-symmetric matrix through
-    if not np.array_equal(m, np.swapaxes(m, -1, -2)):
+    """Each matrix of the stack ``m`` equal to its transpose to ``SYMMETRY_RTOL`` of its largest
+    entry (relative: it was ``allclose(atol=1e-12)``, which took any matrix of entries below
+    1e-12 for symmetric).  Definiteness is then decided on the symmetric part, exactly."""
+    d = np.abs(m - np.swapaxes(m, -1, -2)).max(axis=(-2, -1))
+    if np.any(d > SYMMETRY_RTOL * np.abs(m).max(axis=(-2, -1))):
         raise ConfigError(
             path, f"expected a symmetric {what}, got a non-symmetric matrix {m.tolist()}"
         )
+
+
+SYMMETRY_RTOL = 1e-12
+"""Asymmetry allowed in a symmetric gain, relative to the matrix's largest entry (round-off of
+a matrix computed in floating point, e.g. ``A @ A.T``)."""
 
 
 def min_eig(m: Array) -> float:

@@ -527,7 +527,7 @@ def _gains(data: Any, n: int) -> Gains:
             f"expected a scalar, 5 diagonal entries, a 5x5 matrix or {n} 5x5 matrices, got shape {d.shape}",
         )
     _symmetric(D, "gains.Delta", "positive-semidefinite 5x5 matrix")
-    if not _definite(D, strict=False, screen_rtol=_SCREEN):
+    if not _definite(D, strict=False, symmetrise=True, screen_rtol=_SCREEN):
         dmin = float(np.linalg.eigvalsh(D).min())
         raise ConfigError(
             "gains.Delta",
@@ -547,7 +547,7 @@ def _gains(data: Any, n: int) -> Gains:
             f"expected a scalar, 5 diagonal entries or a 5x5 matrix, got shape {g.shape}",
         )
     _symmetric(G, "gains.Gamma", "positive-definite 5x5 matrix")
-    if not _definite(G, strict=True, screen_rtol=_SCREEN):
+    if not _definite(G, strict=True, symmetrise=True, screen_rtol=_SCREEN):
         gmin = _min_eig(G)
         raise ConfigError(
             "gains.Gamma",

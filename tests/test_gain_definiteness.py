@@ -3,7 +3,9 @@
 Before: Δ's floating-point eigenvalue against an absolute −1e-12 (an eigenvalue of −1e-13
 loaded; an exactly PSD rank-one Δ of entries ~1e5, whose computed eigenvalue is −1.7e-10, was
 refused), and symmetry by ``allclose(atol=1e-12)`` (a near-symmetric Δ loaded, then the exact
-``gains.Delta`` check raised ``ValueError: matrix is not exactly symmetric``)."""
+``gains.Delta`` check raised ``ValueError: matrix is not exactly symmetric``; and a Δ of
+entries ~1e-13 passed as symmetric whatever its entries).  Symmetry is now relative to each
+matrix's largest entry and definiteness is decided on the exact symmetric part."""
 
 from __future__ import annotations
 
@@ -49,9 +51,20 @@ def test_exactly_psd_rank_one_delta_of_large_entries_loads_and_passes() -> None:
         _with(Delta=D2.tolist())
 
 
-def test_near_symmetric_delta_is_refused_not_a_crash() -> None:
+def test_near_symmetric_delta_is_decided_on_its_symmetric_part_not_a_crash() -> None:
     D = np.diag([3.83, 3.83, 0.0, 0.0, 0.0])
-    D[0, 1], D[1, 0] = 0.5, 0.5000000000001
+    D[0, 1], D[1, 0] = 0.5, 0.5000000000001  # round-off of a computed matrix: loads
+    by = {c.id: c for c in structural_checks(_with(Delta=D.tolist()))}
+    assert by["gains.Delta"].status == "pass" and by["gains.Delta"].evidence == "exact"
+    D[0, 0] = D[1, 1] = 0.5  # the symmetric part is just indefinite (det -1e-13 / 4)
+    with pytest.raises(ConfigError, match="gains.Delta"):
+        _with(Delta=D.tolist())
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-13])
+def test_non_symmetric_delta_is_refused_at_every_scale(scale: float) -> None:
+    D = np.diag([3.83, 3.83, 0.0, 0.0, 0.0]) * scale
+    D[0, 1], D[1, 0] = 0.5 * scale, 0.6 * scale
     with pytest.raises(ConfigError, match="gains.Delta.*symmetric"):
         _with(Delta=D.tolist())
 

@@ -95,7 +95,7 @@ def structural_checks(config: Config) -> list[Check]:
         make(
             "gains.Gamma",
             "Gamma symmetric positive definite (15)",
-            _exactly_definite(np.asarray(g.Gamma), strict=True),
+            _exactly_definite(np.asarray(g.Gamma), strict=True, symmetrise=True),
             eg,
             f"min eigenvalue of Gamma = {eg:.4g}; Gamma = (1+nu)I would cancel the cross term of dPsi/dt"
             if eg > 0
@@ -109,7 +109,7 @@ def structural_checks(config: Config) -> list[Check]:
         make(
             "gains.Delta",
             "Delta_i symmetric positive semidefinite (16)",
-            _exactly_definite(np.asarray(g.Delta), strict=False),
+            _exactly_definite(np.asarray(g.Delta), strict=False, symmetrise=True),
             ed,
             "Delta = 0: the second damping term of (16) is off (as in the paper's simulations)"
             if dmax == 0.0
