@@ -11,8 +11,8 @@ r"""numba kernels of the closed loop (see :mod:`hyswarm._kernels`; compiled with
     deployment stage's delayed messages): the Laplacian product is
     ``L_ii u_i + sum_{j != i} L_ij seen_j``.
 ``estimator_ideal(y, x, a, indptr, indices, data, gamma, alpha, kind, out)``
-    The same for the ideal loop (``seen`` is ``x``, or the state for (14)): the same sums in
-    the same order, without the per-neighbour branch.
+    The same for the ideal loop (``seen`` is ``x``, or the state for (14)): ``estimator``
+    itself with ``seen = None``, one neighbour loop compiled without its per-neighbour branch.
 """
 
 from __future__ import annotations
@@ -154,17 +154,22 @@ def _consensus_local(y, gamma, kind, i, s0, s1, s2, s3, s4, out):  # pragma: no 
 
 @njit(cache=True, fastmath=False)
 def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  # pragma: no cover
+    # ``seen is None`` (the ideal loop, :func:`estimator_ideal`) is decided when numba compiles
+    # the specialisation (dead-branch pruning on a None argument): one neighbour loop, and the
+    # ideal one carries no per-neighbour branch.  (A helper returning either array, or an array
+    # variable reassigned in the loop, costs 5-30x here: reference counting.)
     N = y.shape[0]
     for i in range(N):
         if kind == RAMP:
             al = alpha[i, 0]
             for k in range(5):
-                # L (2 alpha xdot + alpha^2 x), neighbours from ``seen``
-                s = 0.0
+                s = 0.0  # L (2 alpha xdot + alpha^2 x): own values y[:, 4:], else as received
                 for q in range(indptr[i], indptr[i + 1]):
                     j = indices[q]
-                    if j == i:
-                        u = 2.0 * al * y[i, 9 + k] + al * al * y[i, 4 + k]
+                    if seen is None:
+                        u = 2.0 * al * y[j, 9 + k] + al * al * y[j, 4 + k]
+                    elif j == i:
+                        u = 2.0 * al * y[j, 9 + k] + al * al * y[j, 4 + k]
                     else:
                         u = 2.0 * al * seen[j, 5 + k] + al * al * seen[j, k]
                     s += data[q] * u
@@ -180,46 +185,31 @@ def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  #
         for q in range(indptr[i], indptr[i + 1]):
             j = indices[q]
             w = data[q]
-            u = x if j == i else seen
-            s0 += w * u[j, 0]
-            s1 += w * u[j, 1]
-            s2 += w * u[j, 2]
-            s3 += w * u[j, 3]
-            s4 += w * u[j, 4]
+            u0 = x[j, 0]
+            u1 = x[j, 1]
+            u2 = x[j, 2]
+            u3 = x[j, 3]
+            u4 = x[j, 4]
+            if seen is not None:
+                if j != i:  # a neighbour's value as received
+                    u0 = seen[j, 0]
+                    u1 = seen[j, 1]
+                    u2 = seen[j, 2]
+                    u3 = seen[j, 3]
+                    u4 = seen[j, 4]
+            s0 += w * u0
+            s1 += w * u1
+            s2 += w * u2
+            s3 += w * u3
+            s4 += w * u4
         _consensus_local(y, gamma, kind, i, s0, s1, s2, s3, s4, out)
 
 
 @njit(cache=True, fastmath=False)
 def estimator_ideal(y, x, a, indptr, indices, data, gamma, alpha, kind, out):  # pragma: no cover
     """:func:`estimator` with ``seen`` the loop's own values (``x``; the state for (14)):
-    the same sums in the same order, without the per-neighbour branch."""
-    N = y.shape[0]
-    for i in range(N):
-        if kind == RAMP:
-            al = alpha[i, 0]
-            for k in range(5):
-                s = 0.0
-                for q in range(indptr[i], indptr[i + 1]):
-                    j = indices[q]
-                    s += data[q] * (2.0 * al * y[j, 9 + k] + al * al * y[j, 4 + k])
-                out[i, 4 + k] = y[i, 9 + k]
-                out[i, 9 + k] = -s
-            _ramp_local(y, a, i, out)
-            continue
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        s3 = 0.0
-        s4 = 0.0
-        for q in range(indptr[i], indptr[i + 1]):
-            j = indices[q]
-            w = data[q]
-            s0 += w * x[j, 0]
-            s1 += w * x[j, 1]
-            s2 += w * x[j, 2]
-            s3 += w * x[j, 3]
-            s4 += w * x[j, 4]
-        _consensus_local(y, gamma, kind, i, s0, s1, s2, s3, s4, out)
+    the same loop, compiled for ``seen = None`` (no per-neighbour branch)."""
+    estimator(y, x, a, None, indptr, indices, data, gamma, alpha, kind, out)
 
 
 @njit(cache=True)
