@@ -23,6 +23,33 @@ from numba import njit
 PI, DYNAMIC, RAMP = 0, 1, 2
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def _mv5(m, v0, v1, v2, v3, v4):  # pragma: no cover - compiled
+    """``m @ v`` of a 5x5 ``m``, every term written out (0 * inf is nan: none is skipped)."""
+    r0 = 0.0 + m[0, 0] * v0 + m[0, 1] * v1 + m[0, 2] * v2 + m[0, 3] * v3 + m[0, 4] * v4
+    r1 = 0.0 + m[1, 0] * v0 + m[1, 1] * v1 + m[1, 2] * v2 + m[1, 3] * v3 + m[1, 4] * v4
+    r2 = 0.0 + m[2, 0] * v0 + m[2, 1] * v1 + m[2, 2] * v2 + m[2, 3] * v3 + m[2, 4] * v4
+    r3 = 0.0 + m[3, 0] * v0 + m[3, 1] * v1 + m[3, 2] * v2 + m[3, 3] * v3 + m[3, 4] * v4
+    r4 = 0.0 + m[4, 0] * v0 + m[4, 1] * v1 + m[4, 2] * v2 + m[4, 3] * v3 + m[4, 4] * v4
+    return r0, r1, r2, r3, r4
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _sub_jt(ax, ay, j20, j30, j31, j41, u0, u1, u2, u3, u4):  # pragma: no cover - compiled
+    """``(ax, ay) - Dφᵀ u``, every term written out, in the order of the rows of Dφ."""
+    ax -= 1.0 * u0
+    ax -= 0.0 * u1
+    ax -= j20 * u2
+    ax -= j30 * u3
+    ax -= 0.0 * u4
+    ay -= 0.0 * u0
+    ay -= 1.0 * u1
+    ay -= 0.0 * u2
+    ay -= j31 * u3
+    ay -= j41 * u4
+    return ax, ay
+
+
 @njit(cache=True, fastmath=False)
 def law(y, fs, B, G, Delta, kind, x, a):  # pragma: no cover - compiled
     # Dphi(p) = J = [[1, 0], [0, 1], [2 px, 0], [py, px], [0, 2 py]]; every product with J is
@@ -65,25 +92,11 @@ def law(y, fs, B, G, Delta, kind, x, a):  # pragma: no cover - compiled
         e2 = x2 - fs[fi, 2]
         e3 = x3 - fs[fi, 3]
         e4 = x4 - fs[fi, 4]
-        g = G[gi]
-        ge0 = 0.0 + g[0, 0] * e0 + g[0, 1] * e1 + g[0, 2] * e2 + g[0, 3] * e3 + g[0, 4] * e4
-        ge1 = 0.0 + g[1, 0] * e0 + g[1, 1] * e1 + g[1, 2] * e2 + g[1, 3] * e3 + g[1, 4] * e4
-        ge2 = 0.0 + g[2, 0] * e0 + g[2, 1] * e1 + g[2, 2] * e2 + g[2, 3] * e3 + g[2, 4] * e4
-        ge3 = 0.0 + g[3, 0] * e0 + g[3, 1] * e1 + g[3, 2] * e2 + g[3, 3] * e3 + g[3, 4] * e4
-        ge4 = 0.0 + g[4, 0] * e0 + g[4, 1] * e1 + g[4, 2] * e2 + g[4, 3] * e3 + g[4, 4] * e4
+        ge0, ge1, ge2, ge3, ge4 = _mv5(G[gi], e0, e1, e2, e3, e4)
         bi = 0 if nB == 1 else i
         ax = -(B[bi, 0, 0] * vx + B[bi, 0, 1] * vy)
         ay = -(B[bi, 1, 0] * vx + B[bi, 1, 1] * vy)
-        ax -= 1.0 * ge0
-        ax -= 0.0 * ge1
-        ax -= j20 * ge2
-        ax -= j30 * ge3
-        ax -= 0.0 * ge4
-        ay -= 0.0 * ge0
-        ay -= 1.0 * ge1
-        ay -= 0.0 * ge2
-        ay -= j31 * ge3
-        ay -= j41 * ge4
+        ax, ay = _sub_jt(ax, ay, j20, j30, j31, j41, ge0, ge1, ge2, ge3, ge4)
         if nD > 0:
             di = 0 if nD == 1 else i
             jv0 = 1.0 * vx + 0.0 * vy
@@ -91,22 +104,8 @@ def law(y, fs, B, G, Delta, kind, x, a):  # pragma: no cover - compiled
             jv2 = j20 * vx + 0.0 * vy
             jv3 = j30 * vx + j31 * vy
             jv4 = 0.0 * vx + j41 * vy
-            dm = Delta[di]
-            d0 = 0.0 + dm[0, 0] * jv0 + dm[0, 1] * jv1 + dm[0, 2] * jv2 + dm[0, 3] * jv3 + dm[0, 4] * jv4
-            d1 = 0.0 + dm[1, 0] * jv0 + dm[1, 1] * jv1 + dm[1, 2] * jv2 + dm[1, 3] * jv3 + dm[1, 4] * jv4
-            d2 = 0.0 + dm[2, 0] * jv0 + dm[2, 1] * jv1 + dm[2, 2] * jv2 + dm[2, 3] * jv3 + dm[2, 4] * jv4
-            d3 = 0.0 + dm[3, 0] * jv0 + dm[3, 1] * jv1 + dm[3, 2] * jv2 + dm[3, 3] * jv3 + dm[3, 4] * jv4
-            d4 = 0.0 + dm[4, 0] * jv0 + dm[4, 1] * jv1 + dm[4, 2] * jv2 + dm[4, 3] * jv3 + dm[4, 4] * jv4
-            ax -= 1.0 * d0
-            ax -= 0.0 * d1
-            ax -= j20 * d2
-            ax -= j30 * d3
-            ax -= 0.0 * d4
-            ay -= 0.0 * d0
-            ay -= 1.0 * d1
-            ay -= 0.0 * d2
-            ay -= j31 * d3
-            ay -= j41 * d4
+            d0, d1, d2, d3, d4 = _mv5(Delta[di], jv0, jv1, jv2, jv3, jv4)
+            ax, ay = _sub_jt(ax, ay, j20, j30, j31, j41, d0, d1, d2, d3, d4)
         a[i, 0] = ax
         a[i, 1] = ay
 
