@@ -12,10 +12,10 @@ from hyswarm.config import config_from_dict
 from hyswarm.validate.tracking import estimator_poles, tracking_check
 
 
-def _ramp(s: float, topology: str) -> object:
+def _ramp(s: float, topology: str, final_size: float = 1.0) -> object:
     """The sparse-graph ramp of test_validate, every length multiplied by ``s`` (areas by s²)."""
-    wp = [{"t": t, "mu": [mx * s, 0.0], "a1": s * s, "a2": s * s, "theta": 0.0}
-          for t, mx in ((0.0, 0.0), (10.0, 2.0))]  # fmt: skip
+    wp = [{"t": t, "mu": [mx * s, 0.0], "a1": z * s * s, "a2": z * s * s, "theta": 0.0}
+          for t, mx, z in ((0.0, 0.0, 1.0), (10.0, 2.0, final_size))]  # fmt: skip
     return config_from_dict({
         "name": "scaled",
         "swarm": {"n": 5, "initial": {"kind": "random", "box": [-2.0 * s, 2.0 * s], "seed": 7,
@@ -40,25 +40,11 @@ def test_tracking_verdict_and_relative_error_do_not_depend_on_the_scale(s: float
 
 
 def test_point_target_is_measured_against_the_waypoints_size() -> None:
-    cfg = _ramp(1.0, "path")
-    raw_wp = [{"t": 0.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0, "theta": 0.0},
-              {"t": 10.0, "mu": [2.0, 0.0], "a1": 0.0, "a2": 0.0, "theta": 0.0}]  # fmt: skip
-    pt = config_from_dict({**_raw(cfg), "reference": {"waypoints": raw_wp}})
-    c = tracking_check(pt, None)
-    assert np.isfinite(c.margin) and c.status in ("pass", "fail")
-    assert all(r["spread"] > 0 for r in c.data["evaluations"])
-
-
-def _raw(cfg: object) -> dict:
-    return {
-        "name": "pt",
-        "swarm": {"n": 5, "initial": {"kind": "random", "box": [-2.0, 2.0], "seed": 7,
-                                      "min_separation": 0.5}},
-        "network": {"topology": "path"},
-        "estimator": {"kind": "dynamic"},
-        "gains": {"B": 2.0, "Delta": 0.0, "Gamma": 2.0, "nu": 1.0},
-        "sim": {"t_end": 10.0, "max_step": 0.01},
-    }  # fmt: skip
+    # the final waypoint is a point (a1 = a2 = 0): the error is measured against the first
+    # waypoint's a1 + a2 = 2 m², not against 1e-12 m² (a relative error of ~1e11)
+    c = tracking_check(_ramp(1.0, "complete", final_size=0.0), None)
+    assert [r["spread"] for r in c.data["evaluations"]] == [2.0, 2.0]
+    assert c.status == "pass" and 0 < c.margin < 0.1
 
 
 @pytest.mark.parametrize("w", [1e-10, 1.0, 1e10])

@@ -229,10 +229,11 @@ def tracking_check(config: Config, trace: Any | None, *, tol: float = 0.1) -> Ch
     key = _class_key(est.kind, est.gamma)
     title = "estimator tracking class vs reference (steady error per Laplacian mode)"
     ramps = _moving_segments(config)
-    times = [(b - 1e-9, f"end of ramp [{a:g}, {b:g}]") for a, b in ramps]
-    times.append((config.sim.t_end, "end of run"))
+    # (evaluation time, time of the target whose size is the scale, label)
+    times = [(b - 1e-9, b, f"end of ramp [{a:g}, {b:g}]") for a, b in ramps]
+    times.append((config.sim.t_end, config.sim.t_end, "end of run"))
     rows = []
-    for t, label in times:
+    for t, t_size, label in times:
         static = label == "end of run"
         if trace is not None:
             p, v, acc, k = _state_at(trace, t)
@@ -246,7 +247,7 @@ def tracking_check(config: Config, trace: Any | None, *, tol: float = 0.1) -> Ch
             v, acc = np.zeros_like(v), np.zeros_like(acc)
         L = _laplacian_at(config, p)
         lam2 = float(graphs.lambda2(L))  # exactly 0.0 iff disconnected (edge set)
-        spread = _spread(config, t)
+        spread = _spread(config, t_size)
         row: dict[str, Any] = {"t": t, "where": label, "lambda2": lam2, "spread": spread,
                                "measured_rms": measured}  # fmt: skip
         if lam2 == 0.0:
