@@ -595,8 +595,12 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
             xmax = max(xmax, p[i, 0])
             ymin = min(ymin, p[i, 1])
             ymax = max(ymax, p[i, 1])
-        fx = (xmax - xmin) / rc
-        fy = (ymax - ymin) / rc
+        # cells a relative 1e-9 wider than rc: two agents within rc are then never two cells
+        # apart (with cells of exactly rc, a pair within an ulp of rc could round to cells
+        # k - 1e-16 and k + 1 and be missed; each cell index's own round-off is ~u * cells)
+        cs = rc * (1.0 + 1e-9)
+        fx = (xmax - xmin) / cs
+        fy = (ymax - ymin) / cs
         if not (fx + 1.0) * (fy + 1.0) <= 4.0 * n + 64.0:
             return False, np.empty((0, 2), np.int64)
         ncx = int(fx) + 1
@@ -605,8 +609,8 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
         start = np.zeros(ncx * ncy + 1, np.int64)
         for q in range(n):
             i = lo + q
-            cx = min(int((p[i, 0] - xmin) / rc), ncx - 1)
-            cy = min(int((p[i, 1] - ymin) / rc), ncy - 1)
+            cx = min(int((p[i, 0] - xmin) / cs), ncx - 1)
+            cy = min(int((p[i, 1] - ymin) / cs), ncy - 1)
             cell[q] = cx + ncx * cy
             start[cell[q] + 1] += 1
         for c in range(ncx * ncy):
