@@ -3,6 +3,7 @@
 Run:  python sims/bench/bench_campaign.py [--trials 200] [--reps 3] [--budget 200]
             [--config sims/campaign_small.toml] [--no-falsify]
 
+0. Trials per CPU-second in one process (no Dask, no database; best of 3).
 1. The same 200-trial campaign (CPU-bound numpy simulations of ~0.2-0.5 s) runs on a
    LocalCluster of 1 and on one of 2 single-threaded worker processes
    (OMP/OPENBLAS_NUM_THREADS=1), each into its own database, in 4 interleaved slices
@@ -145,6 +146,26 @@ def throughput(
     return out
 
 
+def in_process(trials: int, config_path: str | None, repeat: int = 3) -> float:
+    """Trials per CPU-second in this process (``time.process_time``, best of ``repeat``): the
+    campaign's tasks of up to TRIALS_PER_TASK trials run one after another, no Dask, no
+    database — the per-core figure two workers would each reach on free cores."""
+    from hyswarm.campaign import trials as tr
+    from hyswarm.campaign.run import TRIALS_PER_TASK
+    from hyswarm.config import load_config
+
+    config = load_config(config_path) if config_path else config_from_dict(copy.deepcopy(THROUGHPUT))
+    base, spec = dict(config.raw), dict(config.campaign or {})
+    tr.random_trials(base, spec, 0, list(range(4)))  # warm (imports, compiled kernels)
+    best = float("inf")
+    for _ in range(repeat):
+        c0 = time.process_time()
+        for a in range(0, trials, TRIALS_PER_TASK):
+            tr.random_trials(base, spec, 0, list(range(a, min(a + TRIALS_PER_TASK, trials))))
+        best = min(best, time.process_time() - c0)
+    return trials / best
+
+
 def falsification(reps: int, budget: int, workers: int) -> dict[str, list]:
     config = config_from_dict(copy.deepcopy(CORNER))
     spec = sp.parse_spec(config.campaign, config)
@@ -184,6 +205,9 @@ def main() -> None:
     ap.add_argument("--no-falsify", action="store_true", help="throughput only")
     a = ap.parse_args()
     print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    rate = in_process(a.trials, a.config)
+    print(f"in one process: {rate:.1f} trials per CPU-second ({a.trials} trials in tasks of up to "
+          "128, best of 3)")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         m = throughput(a.trials, Path(tmp), config_path=a.config)
@@ -205,7 +229,7 @@ def main() -> None:
         print(f"  records identical on 1 and 2 workers (figures bit for bit): {same}")
     print(f"load average now: {os.getloadavg()[0]:.2f}")
     if a.no_falsify:
-        print(json.dumps({"speedup": r2 / r1, "trials_per_s": [r1, r2]}))
+        print(json.dumps({"speedup": r2 / r1, "trials_per_s": [r1, r2], "per_cpu_s": rate}))
         return
     print(f"falsification on a case with a known violation (budget {a.budget} per repetition):")
     res = falsification(a.reps, a.budget, 2)
