@@ -1,9 +1,9 @@
 """Python side of the compiled quiet stretch (:mod:`hyswarm._numba_loop`), used by :mod:`hyswarm.simulate`.
 
-:class:`CompiledLoop` packs the model's arrays once per run, and :meth:`CompiledLoop.stretch`
-plans the next chunk of steps (:func:`~hyswarm._numba_loop.schedule`, f* at every stage time
-in one vectorised call: :meth:`hyswarm.model.ClosedLoop.f_star_steps`), runs
-:func:`~hyswarm._numba_loop.advance` and returns what it did (:class:`Stretch`); the driver
+:class:`CompiledLoop` packs the model's arrays once per run (the references for
+:func:`~hyswarm._numba_loop.fstar_at`: :func:`pack_references`), and :meth:`CompiledLoop.stretch`
+runs :func:`~hyswarm._numba_loop.advance` on the next chunk of rows of steps and returns what
+it did (:class:`Stretch`); the driver
 (:func:`hyswarm.simulate._integrate`) then logs the link changes, records the samples and, if
 the kernel stopped on a step that needs Python, does that step on its reference path.
 """
@@ -33,7 +33,8 @@ STOP_PYTHON = 1
 a full buffer; the reference path does it.  (A run whose own step needs the reference path
 waits with ``Stretch.to_python`` set while the other runs go on.)"""
 STOP_RECORDS = 2
-"""The record buffer is full (the last step was committed and recorded)."""
+"""The record buffer is full (the last step was committed and recorded), or the switch buffer
+would overflow in the next row (not committed)."""
 STOP_LAMBDA2 = 3
 """The last committed step was recorded after a graph change: Python computes λ2 for it."""
 STOP_PAUSED = 4
@@ -65,6 +66,11 @@ class Stretch:
     hs: Array
     live: NDArray[np.bool_]
     ended: NDArray[np.bool_]
+    t: Array
+    """Each run's time after the stretch."""
+    done: NDArray[np.bool_]
+    steps_run: IntArray
+    """Steps each run took."""
     y: Array
     target: IntArray
     records: int
@@ -175,7 +181,7 @@ class CompiledLoop:
         N = model.N
         self.fixed_csr: tuple[IntArray, IntArray, Array] | None = None
         self.ch_cap = max(1024, 16 * N)
-        self.ev_cap = max(256, 4 * N)
+        self.ev_cap = max(1024, 16 * N)
         self.fsd = pack_references(model.references)
 
     def rk4(self, t: Array, y: Array, h: Array, hyb: Hybrid) -> Array:
@@ -242,11 +248,10 @@ class CompiledLoop:
         t1 = np.empty((chunk, K))
         live = np.empty((chunk, K), np.bool_)
         ended = np.empty((chunk, K), np.bool_)
-        m = int(nl.schedule(t, h, t_end, finish, done, ts, hs, th, t1, live, ended))
-        ts, hs, th, t1, live, ended = ts[:m], hs[:m], th[:m], t1[:m], live[:m], ended[:m]
-        fs_tab = model.f_star_steps(ts, th, t1)
-        ts, hs, th, t1 = (np.ascontiguousarray(a) for a in (ts, hs, th, t1))
-        live, ended = np.ascontiguousarray(live), np.ascontiguousarray(ended)
+        m = chunk
+        t = np.array(t, dtype=float)
+        done = np.array(done, dtype=np.bool_)
+        steps = np.zeros(K, np.int64)
         if self.fixed_csr is None or tracker is not None:
             csr = self._csr(hyb, tracker)
             if tracker is None:
@@ -256,7 +261,7 @@ class CompiledLoop:
         if record_every is None:
             R = m
         else:
-            span = float(np.max(t1[-1] - ts[0]))
+            span = m * float(np.max(h))
             R = min(m, K * (int(span / record_every) + 2))
         R = max(1, min(R, recorder.free()))  # the recorder grows only when it is full
         mode = hyb.mode.copy()
@@ -287,7 +292,7 @@ class CompiledLoop:
         counters = np.zeros(8, np.int64)
         r_s, alpha_s, band_r, band_alpha = self.shell
         pause_stop = max(1, K // 4)
-        cand, on, p_build, _, _, rebuilds = nl.advance(y, model.run_of, model.n, ts, hs, th, t1, live, ended, m, fs_tab,
+        cand, on, p_build, _, _, rebuilds = nl.advance(y, model.run_of, model.n, t, h, t_end, finish, done, steps, ts, hs, th, t1, live, ended, m,
                    model.B, self.G, self.D, self.kind, model.gamma, model.alpha, *csr,
                    mode, target, zeno.hold_until,
                    self.shell_on, r_s, alpha_s, band_r, band_alpha, self.agents_obs, *self.gains,
@@ -296,7 +301,7 @@ class CompiledLoop:
                    ch_step, ch_i, ch_j, ch_on, ch_y, dirty,
                    -1.0 if record_every is None else float(record_every), last_rec,
                    np.zeros(K), rec_t, rec_y, rec_mode, rec_target, rec_mask,
-                   bool(locate), float(tol), finish, self.fsd, int(max_events), n_mode,
+                   bool(locate), float(tol), self.fsd, int(max_events), n_mode,
                    zeno.ring, zeno.pos, float(zeno.window), float(zeno.dwell), z_first,
                    ev_step, ev_agent, ev_from, ev_to, ev_t, to_python, pause_stop,
                    counters)  # fmt: skip
@@ -305,7 +310,7 @@ class CompiledLoop:
         s, r, c, e = int(counters[STEPS]), int(counters[RECORDS]), int(counters[CHANGES]), int(counters[EVENTS])
         radius_graph = tracker is not None
         return Stretch(s, int(counters[CODE]), int(counters[REASON]), ts[:s], hs[:s], live[:s],
-                       ended[:s], y, target, r, mode, ev_step[:e], ev_agent[:e], ev_from[:e],
+                       ended[:s], t, done, steps, y, target, r, mode, ev_step[:e], ev_agent[:e], ev_from[:e],
                        ev_to[:e], ev_t[:e], int(counters[LOCATED]), int(counters[NFEV]), to_python,
                        ch_step[:c], np.stack([ch_i[:c], ch_j[:c]], axis=1), ch_on[:c], ch_y[:c],
                        cand if radius_graph else None, on if radius_graph else None,

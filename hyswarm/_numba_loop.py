@@ -75,39 +75,6 @@ is taken only beyond ``r_out (1 + FAR_SLACK)`` (the shortcut gives what the full
 TINY = 1e-300
 """As :data:`hyswarm.events._TINY`."""
 
-@njit(cache=True, error_model="numpy")
-def schedule(t, h, t_end, finish, done, ts, hs, th, t1, live, ended):  # pragma: no cover
-    """The steps of the next chunk, exactly as :func:`hyswarm.simulate._integrate` takes them.
-
-    ``hs = min(h, t_end - t)`` for live runs (0 otherwise), ``t <- t + hs``, a run ends once
-    ``t >= finish``.  Fills rows of ``ts, hs, th = t + h/2, t1 = t + h`` (M, K) and the
-    ``live``/``ended`` masks; returns the number of rows (fewer than M once every run ended).
-    """
-    M, K = ts.shape
-    tt = t.copy()
-    dn = done.copy()
-    for m in range(M):
-        alldone = True
-        for k in range(K):
-            lv = not dn[k]
-            live[m, k] = lv
-            hk = min(h[k], t_end[k] - tt[k]) if lv else 0.0
-            ts[m, k] = tt[k]
-            hs[m, k] = hk
-            th[m, k] = tt[k] + 0.5 * hk
-            t1[m, k] = tt[k] + hk
-            tt[k] = tt[k] + hk
-            en = lv and tt[k] >= finish[k]
-            ended[m, k] = en
-            if en:
-                dn[k] = True
-            if not dn[k]:
-                alldone = False
-        if alldone:
-            return m + 1
-    return M
-
-
 # ------------------------------------------------------------------------------- obstacles
 
 
@@ -828,7 +795,7 @@ def locate_run(k, n, t, h, tol, y, y1, fs0, fs1, fsd, B, G, D, kind, gamma, alph
     :func:`hyswarm.solver.illinois`) to ``tol``; a bracket of true re-integrations of the step
     from its start with step ``s`` is grown around it geometrically, then narrowed by
     Illinois to ``tol``.  The re-integrations take f* at the stage times from
-    :func:`fstar_at` (``fs0`` at the step start is the schedule's).  Returns ``(s, Y)``: the
+    :func:`fstar_at` (``fs0`` at the step start is the step's).  Returns ``(s, Y)``: the
     right end of the final bracket (``phi <= 0`` there) and the run's state there (``n`` rows).
     ``fs0``, ``fs1`` (5,) f* at ``t`` and ``t + h``; ``fsd = (wt, ws, nw, ci, cv, nq)``.
     """
@@ -1007,22 +974,22 @@ def active_agents(target):  # pragma: no cover
 
 
 @njit(cache=True, error_model="numpy")
-def _pause(k, m, t_now, n, y, y1, ts, hs, th, t1, live, ended):  # pragma: no cover
-    """Run ``k`` takes no step from row ``m`` of the schedule on (its state stays ``y``)."""
-    for r in range(m, ts.shape[0]):
-        live[r, k] = False
-        ended[r, k] = False
-        ts[r, k] = t_now
-        th[r, k] = t_now
-        t1[r, k] = t_now
-        hs[r, k] = 0.0
+def _hold(k, m, n, y, y1, ts, hs, th, t1, live, ended, to_python):  # pragma: no cover
+    """Run ``k`` takes no step in row ``m`` (its state stays ``y``) and waits for the reference
+    path (``to_python[k]``): no step in the later rows either."""
+    to_python[k] = True
+    live[m, k] = False
+    ended[m, k] = False
+    th[m, k] = ts[m, k]
+    t1[m, k] = ts[m, k]
+    hs[m, k] = 0.0
     for i in range(k * n, (k + 1) * n):
         for c in range(y.shape[1]):
             y1[i, c] = y[i, c]
 
 
 @njit(cache=True, error_model="numpy")
-def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
+def advance(y, run, n, t, h, t_end, finish, done, steps, ts, hs, th, t1, live, ended, nsteps,
             B, G, D, kind, gamma, alpha, indptr, indices, data,
             mode, target, hold_until,
             shell_on, r_s, alpha_s, band_r, band_alpha, agents_obs, k_gyro, k_brake,
@@ -1030,10 +997,16 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
             radius_on, cand, on, p_build, radius, r_cand, half_skin,
             ch_step, ch_i, ch_j, ch_on, ch_y, dirty,
             rec_every, last_rec, l2, rec_t, rec_y, rec_mode, rec_target, rec_mask,
-            locate, tol, finish, fsd, max_events, n_mode, z_ring, z_pos, z_window, z_dwell, z_first,
+            locate, tol, fsd, max_events, n_mode, z_ring, z_pos, z_window, z_dwell, z_first,
             ev_step, ev_agent, ev_from, ev_to, ev_t, to_python, pause_stop,
             counters):  # pragma: no cover
-    """Advance ``y`` (in place) by up to ``nsteps`` steps of the schedule (module docstring).
+    """Advance ``y`` (in place) by up to ``nsteps`` rows of steps (module docstring).
+
+    Row ``m`` takes one step of every live run, each from its own time ``t[k]`` with
+    ``h_k = min(h[k], t_end[k] - t[k])`` (f* at the stage times from :func:`fstar_at`); a run
+    is done once ``t >= finish``.  ``t``, ``done`` and ``steps`` (per run) are updated in
+    place, and the rows' times ``ts, hs, th, t1`` and masks ``live``/``ended`` ``(M, K)`` are
+    written out.
 
     ``counters`` (int64): ``[STEPS]`` rows of the schedule committed, ``[RECORDS]`` rows written
     to the ``rec_*`` buffers, ``[CHANGES]`` link changes written to the ``ch_*`` buffers,
@@ -1046,8 +1019,7 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
     ``k`` would switch during step ``m`` and ``locate`` is set, the crossing is located
     (:func:`locate_run`), run ``k`` advances to it, every switch found there is applied and
     logged (the dwell regularisation ``z_*`` and the switch count ``n_mode`` are updated as
-    :class:`hyswarm.simulate._Zeno` does), and the run then waits (its remaining rows of the
-    schedule are emptied: the caller plans its next steps from the located time).  A run
+    :class:`hyswarm.simulate._Zeno` does), and the run's next step starts there.  A run
     whose step needs the reference path (a non-finite state, a switch without ``locate``, the event budget) waits at that step with ``to_python[k]`` set; the
     other runs go on.  The kernel returns once ``pause_stop`` runs wait (code
     :data:`~hyswarm._loop.STOP_PAUSED`) or no run has a step left.  Only a Verlet rebuild
@@ -1098,10 +1070,32 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
     counters[LOCATED] = 0
     counters[NFEV] = 0
     waiting = 0
+    f_wt, f_ws, f_nw, f_ci, f_cv, f_nq = fsd
+    fs_row = np.zeros((1, 3, K, 5))
     for m in range(nsteps):
+        # the row's steps, as hyswarm.simulate._integrate takes them: h_k = min(h, t_end - t)
+        # for the live runs, a run ends once t >= finish; f* at the three stage times
+        anylive = False
+        for k in range(K):
+            lv = not done[k] and not to_python[k]
+            hk = min(h[k], t_end[k] - t[k]) if lv else 0.0
+            ts[m, k] = t[k]
+            hs[m, k] = hk
+            th[m, k] = t[k] + 0.5 * hk
+            t1[m, k] = t[k] + hk
+            live[m, k] = lv
+            ended[m, k] = lv and t1[m, k] >= finish[k]
+            if lv:
+                anylive = True
+                fstar_at(ts[m, k], k, f_wt, f_ws, f_nw, f_ci, f_cv, f_nq, fs_row[0, 0, k])
+                fstar_at(th[m, k], k, f_wt, f_ws, f_nw, f_ci, f_cv, f_nq, fs_row[0, 1, k])
+                fstar_at(t1[m, k], k, f_wt, f_ws, f_nw, f_ci, f_cv, f_nq, fs_row[0, 2, k])
+        if not anylive:
+            counters[CODE] = STOP_PAUSED
+            return (cand, on, p_build, indices, data, rebuilds)
         for i in range(N):
             hrow[i] = hs[m, run[i]]
-        rk4_closed_loop(y, hrow, fs_tab, m, run, B, G, D, kind, gamma, alpha, indptr, indices,
+        rk4_closed_loop(y, hrow, fs_row, 0, run, B, G, D, kind, gamma, alpha, indptr, indices,
                         data, mode, target, act, k_gyro, k_brake, ob_kind, ob_circ, ob_verts,
                         ob_voff, y1, k1, k2, k3, k4, ys, x, a, fsN)
         # a non-finite (or diverged) state: that run's step goes to Python
@@ -1111,8 +1105,7 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 continue
             for c in range(W):
                 if not abs(y1[i, c]) <= DIVERGED:
-                    _pause(k, m, ts[m, k], n, y, y1, ts, hs, th, t1, live, ended)
-                    to_python[k] = True
+                    _hold(k, m, n, y, y1, ts, hs, th, t1, live, ended, to_python)
                     counters[REASON] = WHY_NONFINITE
                     waiting += 1
                     break
@@ -1138,8 +1131,7 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 if not live[m, k] or not switch[k]:
                     continue
                 if not locate:
-                    _pause(k, m, ts[m, k], n, y, y1, ts, hs, th, t1, live, ended)
-                    to_python[k] = True
+                    _hold(k, m, n, y, y1, ts, hs, th, t1, live, ended, to_python)
                     counters[REASON] = WHY_SWITCH
                     waiting += 1
                     continue
@@ -1148,8 +1140,8 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                     if sel_mode[i] != mode[i]:
                         chg[nchg] = i
                         nchg += 1
-                s, Yk = locate_run(k, n, ts[m, k], hs[m, k], tol, y, y1, fs_tab[m, 0, k],
-                                   fs_tab[m, 2, k], fsd, B, G, D, kind, gamma, alpha,
+                s, Yk = locate_run(k, n, ts[m, k], hs[m, k], tol, y, y1, fs_row[0, 0, k],
+                                   fs_row[0, 2, k], fsd, B, G, D, kind, gamma, alpha,
                                    indptr, indices, data, mode, target, chg, nchg, shell,
                                    agents_obs, k_gyro, k_brake, ob_kind, ob_circ, ob_verts,
                                    ob_voff)
@@ -1170,8 +1162,7 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                     if md != mode[i]:
                         nsw += 1
                 if n_mode[k] + nsw > max_events:  # the budget's last step: the reference path
-                    _pause(k, m, ts[m, k], n, y, y1, ts, hs, th, t1, live, ended)
-                    to_python[k] = True
+                    _hold(k, m, n, y, y1, ts, hs, th, t1, live, ended, to_python)
                     counters[REASON] = WHY_SWITCH
                     waiting += 1
                     continue
@@ -1182,8 +1173,8 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
             for k in range(K):
                 if located[k]:
                     nev += n_sw[k]
-            if counters[EVENTS] + nev > E:
-                counters[CODE] = STOP_PYTHON
+            if counters[EVENTS] + nev > E:  # the caller empties the buffer and calls again
+                counters[CODE] = STOP_RECORDS if counters[EVENTS] else STOP_PYTHON
                 counters[REASON] = WHY_BUFFER
                 return (cand, on, p_build, indices, data, rebuilds)
         # the radius graph at the step end
@@ -1261,8 +1252,6 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 hs[m, k] = s_loc[k]
                 t1[m, k] = te
                 ended[m, k] = te >= finish[k]
-                _pause(k, m + 1, te, n, y, y, ts, hs, th, t1, live, ended)
-                waiting += 1
             if anyloc:
                 counters[LOCATED] += 1
                 counters[NFEV] += 1
@@ -1312,6 +1301,12 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 for c in range(W):
                     y[i, c] = y1[i, c]
         counters[STEPS] = m + 1
+        for k in range(K):
+            if live[m, k]:
+                t[k] = t1[m, k]
+                steps[k] += 1
+                if ended[m, k]:
+                    done[k] = True
         # recording
         anyrec = False
         for k in range(K):
@@ -1344,11 +1339,10 @@ def advance(y, run, n, ts, hs, th, t1, live, ended, nsteps, fs_tab,
                 return (cand, on, p_build, indices, data, rebuilds)
         if waiting:
             more = False
-            if m + 1 < nsteps:
-                for k in range(K):
-                    if live[m + 1, k]:
-                        more = True
-                        break
+            for k in range(K):
+                if not done[k] and not to_python[k]:
+                    more = True
+                    break
             if waiting >= pause_stop or not more:
                 counters[CODE] = STOP_PAUSED
                 return (cand, on, p_build, indices, data, rebuilds)

@@ -590,9 +590,9 @@ def _integrate(
                                   max_events=max_events, n_mode=n_mode)  # fmt: skip
                 if st.steps:
                     y = st.y
-                    t = st.ts[-1] + st.hs[-1]
-                    steps += st.live.sum(axis=0)
-                    done |= st.ended.any(axis=0)
+                    t = st.t
+                    steps += st.steps_run
+                    done = st.done
                     nfev += st.nfev
                     if not (np.array_equal(st.target, hyb.target) and np.array_equal(st.mode, hyb.mode)):
                         hyb = hyb.with_selection(st.mode, st.target)

@@ -759,6 +759,19 @@ def test_batch_with_agent_avoidance_stays_compiled_and_equals_its_solo_runs():
         CompiledLoop.stretch = stretch
     assert sum(python) == 0
     assert all(tr.switches >= 5 for tr in batch)
+    # a switch buffer of 3 switches: the kernel returns before a row that would overflow it
+    # (nothing committed) and is called again; the same runs
+    def small(self, **a):
+        self.ev_cap = 3
+        return stretch(self, **a)
+
+    CompiledLoop.stretch = small
+    try:
+        again = simulate_batch(cfg, p0=p0, v0=v0, settings=s)
+    finally:
+        CompiledLoop.stretch = stretch
+    for a, b in zip(again, batch, strict=True):
+        _identical(a, b)
     assert len({tr.switches for tr in batch}) > 1  # the runs switch at different steps
     for k in range(K):
         _identical(batch[k], simulate(cfg, p0=p0[k], v0=v0[k], settings=s))
