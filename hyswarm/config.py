@@ -660,7 +660,8 @@ def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> C
     reference = _reference(top.get("reference", required=True))
     sim = _sim(top.get("sim", required=True))
     deployment = (
-        parse_deployment(top.get("deployment"), t_end=sim.t_end, estimator=estimator.kind)
+        parse_deployment(top.get("deployment"), t_end=sim.t_end, estimator=estimator.kind,
+                         max_step=sim.max_step)
         if top.has("deployment")
         else None
     )

@@ -35,7 +35,9 @@ Hybrid state (:class:`Hybrid`, frozen)
     * ``seen`` (N, w'): the neighbours' estimator values *as received* (delayed or
       lost messages: the last value that arrived), used in every Laplacian product
       of the estimator, ``(L u)_i = L_ii u_i + sum_{j != i} L_ij seen_j``; ``w' = 5``
-      (the estimates ``x``) for (17) and (13), ``10`` (``x, ẋ``) for (14).
+      (the estimates ``x``) for (17) and (13), ``10`` (``x, ẋ``) for (14);
+    * ``accel_max`` (N,): the command saturated in norm inside the right-hand side
+      (continuous control with a saturating actuator).
 
 Graph providers (:class:`FixedGraph`, :class:`RadiusGraph`) build the block-diagonal
 graph of a batch and, for radius graphs, detect its changes incrementally
@@ -68,6 +70,7 @@ __all__ = [
     "Graph",
     "Hybrid",
     "RadiusGraph",
+    "saturate",
 ]
 
 Array = NDArray[np.float64]
@@ -144,6 +147,10 @@ class Hybrid:
     blend: Blend | None = None
     accel_hold: Array | None = None
     seen: Array | None = None
+    accel_max: Array | None = None
+    r"""(N,) norm bound of each agent's acceleration (deployment, issue 15): the command is
+    saturated inside the right-hand side, :math:`u \mapsto u\min(1, a_{max}/|u|)`
+    (``inf`` rows are unlimited); ``None`` in the idealised model."""
 
     @functools.cached_property
     def active(self) -> IntArray:
@@ -173,6 +180,14 @@ class RadiusGraph:
 
 _NO_DELTA = np.zeros((0, 5, 5))
 _KIND = {"pi": 0, "dynamic": 1, "ramp": 2}
+
+
+def saturate(a: Array, amax: Array) -> None:
+    """Scale each row of ``a`` (N, 2) in place to norm at most ``amax`` (N,) (``inf``: none)."""
+    un = np.hypot(a[:, 0], a[:, 1])
+    over = un > amax
+    if over.any():
+        a[over] *= (amax[over] / un[over])[:, None]
 
 
 def _same_reference(a: Any, b: Any) -> bool:
@@ -456,6 +471,8 @@ class ClosedLoop:
             return np.array(hybrid.accel_hold, dtype=float)
         _, a = self._law(t, y)
         self._avoidance(y, hybrid, a)
+        if hybrid.accel_max is not None:
+            saturate(a, hybrid.accel_max)
         return a
 
     def rhs(self, t: Any, y: Array, hybrid: Hybrid) -> Array:
@@ -471,6 +488,8 @@ class ClosedLoop:
             a = np.array(hybrid.accel_hold, dtype=float)
         else:
             self._avoidance(y, hybrid, a)
+        if hybrid.accel_max is not None:
+            saturate(a, hybrid.accel_max)
         out = np.empty_like(y)
         out[:, 0:2] = y[:, 2:4]
         out[:, 2:4] = a

@@ -922,14 +922,14 @@ def simulate_batch(
     check_step_budget(te, h, "sim.t_end" if s.t_end is None else "t_end")
     deployed = [c.deployment is not None and not c.deployment.trivial for c in cfgs]
     if any(deployed):  # [deployment]: sampled, delayed, lossy, saturated (hyswarm.deployment)
-        from .deployment.sim import simulate_deployment
+        from .deployment.sim import simulate_deployment, simulate_deployment_batch
 
         if not all(deployed):
             raise ConfigError("deployment", "runs of a batch must all have a [deployment] "
                               "section or all be idealised")  # fmt: skip
-        dtraces = [simulate_deployment(c, t_end=te, max_step=h, p0=P0.reshape(K, -1, 2)[k],
-                                       v0=V0.reshape(K, -1, 2)[k], record_every=s.record_every)
-                   for k, c in enumerate(cfgs)]  # fmt: skip
+        # runs of equal shape as one state, each its solo run bit for bit (issue 15)
+        dtraces = simulate_deployment_batch(cfgs, t_end=te, max_step=h, p0=P0.reshape(K, -1, 2),
+                                            v0=V0.reshape(K, -1, 2), record_every=s.record_every)  # fmt: skip
         out: list[Trace] = []
         for tr, c in zip(dtraces, cfgs, strict=True):
             an = _analysis(tr, c, c.reference.constant_intervals(te))

@@ -63,7 +63,7 @@ def test_scalar_comm_delay_is_constant():
 @pytest.mark.parametrize(
     "key,value",
     [
-        ("control_period", "1e-7"),  # t_end = 1 s: the smallest period of the step budget
+        ("control_period", "1e-5"),  # t_end = 1 s: the smallest period of the sample budget
         ("actuation_delay", "1e-9"),
         ("comm_delay", "1e-9"),
         ("packet_loss", "1e-9"),
@@ -233,4 +233,36 @@ def test_a_period_beyond_the_step_budget_is_refused():
         parse_deployment({"control_period": 1e-300}, t_end=10.0)
     with pytest.raises(ConfigError, match="deployment.control_period"):
         parse_deployment({"control_period": 10.0 / MAX_STEPS * 0.99}, t_end=10.0)
-    assert parse_deployment({"control_period": 10.0 / MAX_STEPS}, t_end=10.0).control_period > 0
+
+
+def test_the_budget_counts_controller_samples():
+    """control_period = 1e-7 with t_end = 0.5 s was within the 10^7-step budget yet ran for
+    minutes (the deployed loop goes sample by sample): refused, naming the key; the last
+    period within the sample budget is accepted."""
+    from hyswarm.deployment.config import SAMPLE_MAX, parse_deployment
+
+    with pytest.raises(ConfigError, match="deployment.control_period") as exc:
+        parse_deployment({"control_period": 1e-7}, t_end=0.5)
+    assert "5e+06 controller samples" in str(exc.value)
+    assert parse_deployment({"control_period": 0.5 / SAMPLE_MAX}, t_end=0.5).control_period > 0
+    with pytest.raises(ConfigError, match="deployment.control_period"):
+        parse_deployment({"control_period": 0.5 / SAMPLE_MAX * 0.999}, t_end=0.5)
+    # continuous control: a message exchange every max_step
+    with pytest.raises(ConfigError, match="sim.max_step"):
+        parse_deployment({"comm_delay": 0.01}, t_end=10.0, max_step=10.0 / SAMPLE_MAX * 0.999)
+    assert parse_deployment({"comm_delay": 0.01}, t_end=10.0, max_step=10.0 / SAMPLE_MAX).comm_delay
+    # an idealised section has no deployed loop: no sample budget
+    assert parse_deployment({"control_period": 0.0}, t_end=10.0, max_step=1e-6).trivial
+
+
+def test_cli_refuses_a_period_beyond_the_sample_budget(tmp_path):
+    import subprocess
+    import sys
+
+    text = BASE.replace("t_end = 1.0", "t_end = 0.5") + "\n[deployment]\ncontrol_period = 1e-7\n"
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    r = subprocess.run([sys.executable, "-m", "hyswarm", "simulate", str(path)],
+                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert "deployment.control_period" in r.stderr and "samples" in r.stderr

@@ -26,7 +26,16 @@ from .._fields import Section, check_limit, integer
 from .._schema import MAX_STEPS
 from ..errors import ConfigError
 
-__all__ = ["KEYS", "Deployment", "parse_deployment"]
+__all__ = ["KEYS", "SAMPLE_MAX", "Deployment", "check_sample_budget", "parse_deployment"]
+
+SAMPLE_MAX = 10**5
+"""Largest number of controller samples of one deployed run: ``t_end / control_period``, or
+``t_end / max_step`` with continuous control (``control_period = 0``; messages and position
+measurements every ``sim.max_step``).  The deployed loop (:mod:`.sim`) advances sample by
+sample (messages, loss, noise, the held command), about 0.3 ms a sample at 12 agents and 1 ms
+at 20 with sub-steps (loaded machine), so the budget is about 30-100 s; the idealised engine's
+:data:`hyswarm._schema.MAX_STEPS` (10^7 compiled steps) is far too many for it (found:
+``control_period = 1e-7`` with ``t_end = 0.5`` passed that budget and ran for minutes)."""
 
 KEYS: tuple[str, ...] = (
     "control_period",
@@ -81,6 +90,37 @@ class Deployment:
         return d
 
 
+def check_sample_budget(dep: Deployment, t_end: float, max_step: float | None, *,
+                        t_field: str = "sim.t_end", h_field: str = "sim.max_step") -> None:
+    """Refuse a deployed run of more than :data:`SAMPLE_MAX` controller samples.
+
+    Raises :class:`~hyswarm.errors.ConfigError` naming ``deployment.control_period`` (sampled
+    control) or ``h_field`` (continuous control: a message exchange every ``max_step``).
+    """
+    if dep.trivial:
+        return
+    T = dep.control_period if dep.control_period > 0 else max_step
+    if T is None or not T > 0:
+        return
+    samples = t_end / T
+    if samples <= SAMPLE_MAX:
+        return
+    if dep.control_period > 0:
+        raise ConfigError(
+            "deployment.control_period",
+            f"{t_field} = {t_end:g} s at control_period = {T:g} s is {samples:.3g} controller "
+            f"samples, more than the deployed loop's budget of {SAMPLE_MAX:.0e} "
+            "(hyswarm.deployment.config.SAMPLE_MAX); lengthen the period or shorten the run",
+        )
+    raise ConfigError(
+        h_field,
+        f"{t_field} = {t_end:g} s with continuous control (control_period = 0: messages every "
+        f"max_step = {T:g} s) is {samples:.3g} samples, more than the deployed loop's budget "
+        f"of {SAMPLE_MAX:.0e} (hyswarm.deployment.config.SAMPLE_MAX); lengthen {h_field} or "
+        "shorten the run",
+    )
+
+
 def _num(value: Any, path: str, *, allow_inf: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(path, f"expected a number, got {value!r}")
@@ -100,12 +140,14 @@ def _seconds(value: Any, path: str) -> float:
 
 
 def parse_deployment(
-    data: Any, *, t_end: float | None = None, estimator: str | None = None
+    data: Any, *, t_end: float | None = None, estimator: str | None = None,
+    max_step: float | None = None,
 ) -> Deployment:
     """Validate the ``[deployment]`` table ``data`` into a :class:`Deployment`.
 
     ``t_end`` (``sim.t_end``) bounds ``control_period``: a period longer than the run
-    is rejected.  ``estimator`` (``estimator.kind``): the deployed loop is simulated for (17)
+    is rejected, and so is a run of more than :data:`SAMPLE_MAX` controller samples
+    (:func:`check_sample_budget`; ``max_step``: ``sim.max_step``).  ``estimator`` (``estimator.kind``): the deployed loop is simulated for (17)
     and (13); (14) needs its neighbours' accelerations within a period and is refused.
 
     Raises
@@ -163,6 +205,8 @@ def parse_deployment(
         )
     seed = integer(sec.get("seed", 0), "deployment.seed", minimum=0)
     dep = Deployment(period, act, comm, loss, amax, noise, seed)
+    if t_end is not None:
+        check_sample_budget(dep, t_end, max_step)
     if estimator == "ramp" and not dep.trivial:
         raise ConfigError(
             "deployment",

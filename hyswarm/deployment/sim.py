@@ -17,10 +17,16 @@ Two controllers:
   (17)/(13) integrates with the values of the last exchange held, *its own broadcast value
   included* (so with an ideal radio every agent uses the same values and (17) keeps
   :math:`\sum_i w_i` exactly, as in continuous time);
-* ``control_period = 0``, continuous control: the estimator runs with its own state current
-  (the engine's state) and the neighbours' values as received, exchanged every
-  ``sim.max_step``; the law (16) runs continuously in the engine unless an actuation delay,
-  saturation or position noise needs the sampled command (then held over ``sim.max_step``).
+* ``control_period = 0``, continuous control: the law (16) and the estimator run
+  continuously in the engine.  The estimator's own state is current; its neighbours' values
+  are those received (exchanged every ``sim.max_step``), or the current ones with an ideal
+  radio (no delay, no loss: the engine's own consensus).  Saturation acts inside the
+  right-hand side (``Hybrid.accel_max``), position noise is drawn every ``sim.max_step`` and
+  held (the engine integrates the measured state), and shell switches are located
+  (:func:`_continuous_span`: :func:`hyswarm.events.locate_exact`, Illinois on the Hermite
+  dense output and re-integrations, to ``sim.event_tol``), as in the idealised engine.  Only
+  an actuation delay needs the sampled command (held over ``sim.max_step``; switches at
+  samples).
 
 One period :math:`T` (``control_period``; with ``control_period = 0`` the step
 ``sim.max_step``, at which rate messages are sent and positions measured) of every agent:
@@ -46,9 +52,10 @@ One period :math:`T` (``control_period``; with ``control_period = 0`` the step
 
 This is the loop whose linearisation is :func:`~.linear.sampled_matrix` (the margins'
 model).  Seeds: ``deployment.seed`` drives noise, losses and delays, in that order per period.
-Vectorised over agents and directed links.  Mode switches happen at samples (a sampled
-controller sees the shells only there); with ``control_period = 0`` that is every
-``sim.max_step``, not a located event time.  A config whose ``[deployment]`` section is
+Vectorised over agents, directed links and the runs of a batch
+(:func:`simulate_deployment_batch`).  With a sampled or delayed command, mode switches happen
+at samples (the controller sees the shells only there); with continuous control they are
+located.  A config whose ``[deployment]`` section is
 absent or idealised (:attr:`~.config.Deployment.trivial`) never reaches this module
 (:func:`hyswarm.simulate.simulate` keeps its own loop, bit for bit).
 """
@@ -57,6 +64,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -66,13 +74,14 @@ from scipy.spatial import cKDTree
 
 from .. import controller, graphs, moments
 from ..errors import ConfigError
+from ..events import locate_exact
 from ..hybrid import Event, cause_of
-from ..model import ClosedLoop, EstimatorKind, Graph, Hybrid
+from ..model import ClosedLoop, EstimatorKind, Graph, Hybrid, saturate
 from ..solver import rk4_step
 from ..trace import RunInfo, RunStatus, Trace
-from .config import Deployment
+from .config import Deployment, check_sample_budget
 
-__all__ = ["link_graph", "simulate_deployment"]
+__all__ = ["link_graph", "simulate_deployment", "simulate_deployment_batch"]
 
 Array = NDArray[np.float64]
 
@@ -185,6 +194,36 @@ def link_graph(N: int, recv: NDArray[np.int64], have: NDArray[np.bool_], *, own_
     return Graph(np.zeros((0, 2), np.int64), L, deg, None)
 
 
+LOCATE_MAX = 16
+"""Located switches per run and period at most (continuous control); beyond them the
+remaining switches of that period happen at its end (a chattering guard cannot stall a run)."""
+
+
+DIVERGED = 1e150
+"""A run whose state exceeds this in magnitude has diverged: it stops as non-finite (the
+radius graph's k-d tree and the guards overflow on such positions)."""
+
+
+def _bounded(a: Array, K: int) -> NDArray[np.bool_]:
+    """Per run: every value of ``a`` (rows grouped by run) finite and below :data:`DIVERGED`."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray(np.all(np.abs(a).reshape(K, -1) < DIVERGED, axis=1))
+
+
+def _ideal_radio(dep: Deployment) -> bool:
+    return dep.comm_delay_max == 0.0 and dep.packet_loss == 0.0
+
+
+def _group_key(c: Any) -> tuple[Any, ...]:
+    """Deployed runs with equal keys integrate as one state (:func:`simulate_deployment_batch`)."""
+    d: Deployment = c.deployment
+    net = c.network
+    return (c.n, c.estimator.kind, net.topology == "radius",
+            net.radius if net.topology == "radius" else None, repr(c.avoidance),
+            d.control_period, d.actuation_delay, _ideal_radio(d),
+            float(c.estimator.gamma) == 0.0, c.sim.event_tol)  # fmt: skip
+
+
 def simulate_deployment(
     config: Any,
     *,
@@ -198,172 +237,354 @@ def simulate_deployment(
     """Simulate ``config`` with its ``[deployment]`` section (see the module docstring).
 
     Returns a :class:`~hyswarm.trace.Trace` with one sample per period (or every
-    ``record_every`` seconds); ``Trace.deployment`` holds the section, the message statistics
-    and ``estimate_error``, the series ``t, max_i |x_i - f|, mean_i |x_i - f|``.
+    ``record_every`` seconds) and one at each located switch; ``Trace.deployment`` holds the
+    section, the message statistics and ``estimate_error``, the series
+    ``t, max_i |x_i - f|, mean_i |x_i - f|``.  The batch of one of
+    :func:`simulate_deployment_batch`.
     """
-    dep: Deployment = config.deployment
-    est = config.estimator
-    if est.kind == "ramp":
-        raise ConfigError(
-            "deployment",
-            "the deployment simulation supports estimator.kind 'pi' (17) and 'dynamic' (13); "
-            "(14) needs the neighbours' accelerations within a period",
-        )
+    return simulate_deployment_batch(
+        [config], t_end=t_end, max_step=max_step, p0=None if p0 is None else [p0],
+        v0=None if v0 is None else [v0], record_every=record_every)[0]  # fmt: skip
+
+
+def simulate_deployment_batch(
+    configs: Sequence[Any],
+    *,
+    t_end: float | None = None,
+    max_step: float | None = None,
+    p0: Any = None,
+    v0: Any = None,
+    record_every: float | None = None,
+) -> list[Trace]:
+    """K deployed runs; those of equal shape (:func:`_group_key`) integrate as one state.
+
+    Equal shape: the batch shape of :meth:`hyswarm.model.ClosedLoop.from_configs` plus the
+    same ``control_period``, ``actuation_delay``, radio kind (ideal or not), ``gamma = 0`` or
+    not and ``sim.event_tol``; loss, delays, noise, saturation, seeds, gains and starts may
+    differ.  Each run draws its losses, delays and noise from its own generator
+    (``deployment.seed``) in its solo order, and every operation on its rows is the solo
+    run's, so each trace equals :func:`simulate_deployment` of that run alone, bit for bit
+    (``wall_s`` is the group's wall time shared out).
+    """
+    cfgs = list(configs)
+    te = float(cfgs[0].sim.t_end if t_end is None else t_end)
+    h = float(cfgs[0].sim.max_step if max_step is None else max_step)
+    P0 = [np.array(c.swarm.p0 if p0 is None else p0[k], dtype=float) for k, c in enumerate(cfgs)]
+    V0 = [np.array(c.swarm.v0 if v0 is None else v0[k], dtype=float) for k, c in enumerate(cfgs)]
+    for c, p, v in zip(cfgs, P0, V0, strict=True):
+        if p.shape != (c.n, 2) or v.shape != (c.n, 2):
+            raise ConfigError("p0", f"expected arrays of shape ({c.n}, 2)")
+        if c.estimator.kind == "ramp":
+            raise ConfigError(
+                "deployment",
+                "the deployment simulation supports estimator.kind 'pi' (17) and 'dynamic' "
+                "(13); (14) needs the neighbours' accelerations within a period",
+            )
+        check_sample_budget(c.deployment, te, h, t_field="sim.t_end" if t_end is None else "t_end",
+                            h_field="sim.max_step" if max_step is None else "max_step")  # fmt: skip
+    groups: dict[tuple[Any, ...], list[int]] = {}
+    for k, c in enumerate(cfgs):
+        groups.setdefault(_group_key(c), []).append(k)
+    out: list[Trace | None] = [None] * len(cfgs)
+    for idx in groups.values():
+        trs = _run_group([cfgs[k] for k in idx], [P0[k] for k in idx], [V0[k] for k in idx],
+                         te, h, record_every)  # fmt: skip
+        for k, tr in zip(idx, trs, strict=True):
+            out[k] = tr
+    return [tr for tr in out if tr is not None]
+
+
+def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h: float,
+               record_every: float | None) -> list[Trace]:  # fmt: skip
+    """One batch of deployed runs of equal shape (see :func:`simulate_deployment_batch`)."""
     wall0 = time.perf_counter()
-    n = config.n
-    te = float(config.sim.t_end if t_end is None else t_end)
-    h = float(config.sim.max_step if max_step is None else max_step)
-    T = dep.control_period if dep.control_period > 0 else h
-    sampled = dep.control_period > 0  # a digital controller and estimator
-    # continuous control with an ideal actuator and sensor: the engine's law runs continuously
-    a_hold = sampled or dep.actuation_delay > 0 or math.isfinite(dep.accel_max) or (
-        dep.position_noise > 0
-    )
+    deps: list[Deployment] = [c.deployment for c in cfgs]
+    c0, d0 = cfgs[0], deps[0]
+    K, n = len(cfgs), c0.n
+    N = K * n
+    T = d0.control_period if d0.control_period > 0 else h
+    sampled = d0.control_period > 0  # a digital controller and estimator
+    # the command is sampled and held (a digital controller, or a delayed actuator); otherwise
+    # the law (16) runs continuously in the engine, saturated inside the right-hand side, and
+    # its shell switches are located (hyswarm.events.locate_exact)
+    held_law = sampled or d0.actuation_delay > 0
+    # an ideal radio with continuous control: the engine's own consensus (values current)
+    use_links = sampled or not _ideal_radio(d0)
     # with everything held over a span the right-hand side is a polynomial in time of degree
     # <= 3 (p quadratic, v linear, Dphi(p) v cubic; w of (17) with gamma = 0 has a constant
     # rate): one RK4 step is exact.  Otherwise steps of at most sim.max_step.
-    exact_span = sampled and float(est.gamma) == 0.0
+    exact_span = sampled and float(c0.estimator.gamma) == 0.0
     steps = int(math.ceil(te / T - 1e-9))
-    model = ClosedLoop.from_configs([config])
+    model = ClosedLoop.from_configs(cfgs)
     assert model.kind is not EstimatorKind.RAMP
-    net = config.network
-    radius_graph = net.topology == "radius"
-    rng = np.random.default_rng(dep.seed)
-    lo, hi = dep.comm_delay
-    slots = int(math.ceil(hi / T - 1e-9)) + 2
+    run = model.run_of
+    radius_graph = c0.network.topology == "radius"
+    rngs = [np.random.default_rng(d.seed) for d in deps]
+    lo = np.array([d.comm_delay[0] for d in deps])
+    hi = np.array([d.comm_delay[1] for d in deps])
+    loss = np.array([d.packet_loss for d in deps])
+    sigma = np.array([d.position_noise for d in deps])
+    noisy = bool(np.any(sigma > 0))
+    amax = np.repeat([d.accel_max for d in deps], n).astype(float)
+    saturating = bool(np.any(np.isfinite(amax)))
+    slots = int(math.ceil(float(hi.max()) / T - 1e-9)) + 2
     # actuation delay: tau = q T + r; commands u_{k-q-1} then u_{k-q} over period k
-    tau = dep.actuation_delay
+    tau = d0.actuation_delay
     q = int(math.floor(tau / T + 1e-9))
     r = tau - q * T
     if r < 1e-9 * T:
         r = 0.0
-    cmd = np.zeros((q + 2, n, 2))  # ring of the last q + 2 commands (zero before the first)
+    cmd = np.zeros((q + 2, N, 2))  # ring of the last q + 2 commands (zero before the first)
+    tol = float(c0.sim.event_tol)
 
-    p = np.array(config.swarm.p0 if p0 is None else p0, dtype=float)
-    v = np.array(config.swarm.v0 if v0 is None else v0, dtype=float)
-    if p.shape != (n, 2) or v.shape != (n, 2):
-        raise ConfigError("p0", f"expected arrays of shape ({n}, 2)")
-    y = model.initial_state(p, v)
+    y = model.initial_state(np.concatenate(p0s), np.concatenate(v0s))
     hyb = model.initial_hybrid(y)
-    links = _Links(n, slots)
+    links = _Links(N, slots)
     edges = hyb.graph.edges
     links.set_edges(edges)
     history = True  # the swarm rests before t = 0: receivers hold their neighbours' x(0)
-    noise = dep.position_noise
     obstacles = model.obstacles
+    shell = model.shell
 
-    rec: dict[str, list[Any]] = {k: [] for k in ("t", "p", "v", "x", "mode", "target",
-                                                  "min_distance", "clearance", "lambda2")}  # fmt: skip
-    events: list[Event] = []
-    sent = lost_total = 0
-    l2_cache: dict[str, float] = {}
+    keys = ("t", "p", "v", "x", "mode", "target", "min_distance", "clearance", "lambda2")
+    recs: list[dict[str, list[Any]]] = [{k: [] for k in keys} for _ in range(K)]
+    events: list[list[Event]] = [[] for _ in range(K)]
+    sent = np.zeros(K, dtype=np.int64)
+    lost_total = np.zeros(K, dtype=np.int64)
+    l2_cache: dict[int, float] = {}
 
-    def lam2() -> float:
-        key = "v"
-        if key not in l2_cache:
-            L = graphs.laplacian(edges, n=n) if len(edges) else None
-            l2_cache[key] = 0.0 if L is None else (graphs.lambda2(L) if n <= 2000 else
-                                                    (math.nan if graphs.is_connected(L) else 0.0))  # fmt: skip
-        return l2_cache[key]
+    def lam2(j: int) -> float:
+        if j not in l2_cache:
+            e = edges[edges[:, 0] // n == j] - j * n if len(edges) else edges
+            L = graphs.laplacian(e, n=n) if len(e) else None
+            l2_cache[j] = 0.0 if L is None else (graphs.lambda2(L) if n <= 2000 else
+                                                 (math.nan if graphs.is_connected(L) else 0.0))  # fmt: skip
+        return l2_cache[j]
 
-    def record(t: float, x: Array) -> None:
-        p = y[:, 0:2]
-        rec["t"].append(t)
-        rec["p"].append(p.copy())
-        rec["v"].append(y[:, 2:4].copy())
-        rec["x"].append(x.copy())
-        rec["mode"].append(hyb.mode.copy())
-        rec["target"].append(hyb.target.copy())
+    def record(j: int, t: float, yy: Array, x: Array, mode: Any, target: Any) -> None:
+        rows = slice(j * n, (j + 1) * n)
+        p = yy[rows, 0:2]
+        rc = recs[j]
+        rc["t"].append(t)
+        rc["p"].append(p.copy())
+        rc["v"].append(yy[rows, 2:4].copy())
+        rc["x"].append(x[rows].copy())
+        rc["mode"].append(np.array(mode[rows]))
+        tg = np.asarray(target[rows], dtype=np.int64)  # batch rows -> the run's own numbering
+        rc["target"].append(np.where(tg < 0, -1, np.where(tg >= N, tg - N + n, tg - j * n)))
         dd, _ = cKDTree(p).query(p, k=2)
-        rec["min_distance"].append(float(np.min(dd[:, 1])))
-        rec["clearance"].append(float(np.min(obstacles.clearance(p))) if obstacles.k else math.inf)
-        rec["lambda2"].append(lam2())
+        rc["min_distance"].append(float(np.min(dd[:, 1])))
+        rc["clearance"].append(float(np.min(obstacles.clearance(p))) if obstacles.k else math.inf)
+        rc["lambda2"].append(lam2(j))
 
-    status, message = "completed", ""
-    t = 0.0
-    last_rec = -math.inf
+    def switch_events(sel_mode: Any, held: Any, mask: Any, times: Array) -> None:
+        for a in np.flatnonzero((sel_mode != held) & mask).tolist():
+            fm, tm = int(held[a]), int(sel_mode[a])
+            events[a // n].append(Event(float(times[a // n]), a % n, fm, tm, cause_of(fm, tm)))
+
+    status = ["completed"] * K
+    message = [""] * K
+    alive = np.ones(K, dtype=bool)
+    steps_done = np.zeros(K, dtype=np.int64)
+    last_rec = np.full(K, -math.inf)
+    y_start = y.copy()
     k = 0
     with np.errstate(all="ignore"):
         for k in range(steps + 1):
             t = k * T if k < steps else te
+            off = np.zeros((N, 2))
+            for j in range(K):  # each run's own generator, in its solo order: noise first
+                if sigma[j] > 0:
+                    off[j * n:(j + 1) * n] = sigma[j] * rngs[j].standard_normal((n, 2))
             ym = y.copy()  # the measured state: noisy positions, true velocities and w
-            if noise > 0:
-                ym[:, 0:2] += noise * rng.standard_normal((n, 2))
+            if noisy:
+                ym[:, 0:2] += off
             x = model.estimates(ym)
-            if not (np.all(np.isfinite(y)) and np.all(np.isfinite(x))):
-                status = "nonfinite"
-                message = f"non-finite state at t = {t:.9g}"
+            fin = _bounded(y, K) & _bounded(x, K)
+            for j in np.flatnonzero(alive & ~fin).tolist():
+                status[j] = "nonfinite"
+                message[j] = f"non-finite state (or beyond {DIVERGED:.0e}) at t = {t:.9g}"
+                alive[j] = False
+                steps_done[j] = k
+                rows = slice(j * n, (j + 1) * n)  # frozen at its last finite sample
+                y[rows] = y_start[rows]
+                ym[rows] = y_start[rows]
+            if not alive.any():
                 break
-            if record_every is None or t - last_rec >= record_every - 1e-12 or k == steps:
-                record(t, x)
-                last_rec = t
+            x = model.estimates(ym)
+            due = alive & ((record_every is None) | (t - last_rec >= (record_every or 0.0) - 1e-12)
+                           | (k == steps))  # fmt: skip
+            for j in np.flatnonzero(due).tolist():
+                record(j, t, y, x, hyb.mode, hyb.target)
+                last_rec[j] = t
             if k == steps:
                 break
+            steps_done[alive] = k + 1
             dt = min(T, te - t)
-            # messages
+            # messages: each run's links are contiguous in the key order (receiver first)
             m_links = links.keys.size
-            lost = rng.random(m_links) < dep.packet_loss if dep.packet_loss > 0 else np.zeros(m_links, bool)
-            if hi > 0:
-                d = rng.uniform(lo, hi, m_links) if hi > lo else np.full(m_links, lo)
-                lag = np.ceil(d / T - 1e-9).astype(np.int64)
-            else:
-                lag = np.zeros(m_links, dtype=np.int64)
-            sent += m_links
-            lost_total += int(lost.sum())
+            bounds = np.searchsorted(links.keys, np.arange(K + 1) * n * N)
+            lost = np.zeros(m_links, dtype=bool)
+            lag = np.zeros(m_links, dtype=np.int64)
+            for j in range(K):
+                a, b = int(bounds[j]), int(bounds[j + 1])
+                mj = b - a
+                if loss[j] > 0:
+                    lost[a:b] = rngs[j].random(mj) < loss[j]
+                if hi[j] > 0:
+                    d = rngs[j].uniform(lo[j], hi[j], mj) if hi[j] > lo[j] else np.full(mj, lo[j])
+                    lag[a:b] = np.ceil(d / T - 1e-9).astype(np.int64)
+                if alive[j]:
+                    sent[j] += mj
+                    lost_total[j] += int(lost[a:b].sum())
             if history:
                 links.held[:] = x[links.send]
                 links.stamp[:] = -1
                 history = False
             links.exchange(k, x, lost, lag)
-            # command (16) + avoidance at the sample (measured state), saturated
-            if model.shell is not None:
-                sel = model.guards(ym, hyb)
-                for a in np.flatnonzero(sel.mode != hyb.mode):
-                    events.append(Event(t, int(a), int(hyb.mode[a]), int(sel.mode[a]),
-                                        cause_of(int(hyb.mode[a]), int(sel.mode[a]))))  # fmt: skip
-                hyb = hyb.with_selection(sel.mode, sel.target)
-            u = model.accel(t, ym, hyb)
-            if math.isfinite(dep.accel_max):
-                un = np.hypot(u[:, 0], u[:, 1])
-                scale = np.where(un > dep.accel_max, dep.accel_max / np.where(un > 0, un, 1.0), 1.0)
-                u = u * scale[:, None]
-            cmd = np.roll(cmd, 1, axis=0)
-            cmd[0] = u  # cmd[j] = u_{k-j}
-            # the engine over the period: u_{k-q-1} on [0, r), u_{k-q} on [r, dt); received
-            # values held (one per link)
-            have = links.stamp > NONE
-            lg = link_graph(n, links.recv, have, own_held=sampled)
-            seen = np.concatenate([np.zeros((n, 5)), links.held] + ([x] if sampled else []))
-            hold = a_hold
-            ts = t
-            for a_seg, span in ((cmd[q + 1], min(r, dt)), (cmd[q], dt - min(r, dt))):
-                if span <= 0:
-                    continue
-                stage = Hybrid(hyb.mode, hyb.target, lg, accel_hold=a_seg if hold else None,
-                               seen=seen)  # fmt: skip
-                m_sub = 1 if exact_span else max(int(math.ceil(span / h - 1e-9)), 1)
-                for _ in range(m_sub):
-                    y = rk4_step(model.stage_rhs, ts, y, span / m_sub, stages=(stage,) * 4)
-                    ts += span / m_sub
+            if use_links:
+                lg = link_graph(N, links.recv, links.stamp > NONE, own_held=sampled)
+                seen: Array | None = np.concatenate(
+                    [np.zeros((N, 5)), links.held] + ([x] if sampled else []))
+            else:
+                lg, seen = hyb.graph, None
+            live_rows = alive[run]
+            y_start = y.copy()
+            if held_law:
+                # command (16) + avoidance at the sample (measured state), saturated
+                if shell is not None:
+                    sel = model.guards(ym, hyb)
+                    switch_events(sel.mode, hyb.mode, live_rows, np.full(K, t))
+                    hyb = hyb.with_selection(np.where(live_rows, sel.mode, hyb.mode),
+                                             np.where(live_rows, sel.target, hyb.target))  # fmt: skip
+                u = model.accel(t, ym, hyb)
+                if saturating:
+                    saturate(u, amax)
+                cmd = np.roll(cmd, 1, axis=0)
+                cmd[0] = u  # cmd[j] = u_{k-j}
+                # the engine over the period: u_{k-q-1} on [0, r), u_{k-q} on [r, dt)
+                ts = np.full(K, t)
+                for a_seg, span in ((cmd[q + 1], min(r, dt)), (cmd[q], dt - min(r, dt))):
+                    if span <= 0:
+                        continue
+                    stage = Hybrid(hyb.mode, hyb.target, lg, accel_hold=a_seg, seen=seen)
+                    m_sub = 1 if exact_span else max(int(math.ceil(span / h - 1e-9)), 1)
+                    hstep = np.where(alive, span / m_sub, 0.0)
+                    for _ in range(m_sub):
+                        y = rk4_step(model.stage_rhs, ts, y, hstep, stages=(stage,) * 4, rows=run)
+                        ts = ts + hstep
+            else:
+                y, hyb = _continuous_span(model, y, ym, off if noisy else None, hyb, lg, seen,
+                                          amax if saturating else None, t, dt, alive, tol,
+                                          switch_events, record)  # fmt: skip
             if radius_graph:
-                e_new = model.graph_edges(y[:, 0:2])
+                ok = alive & _bounded(y, K)
+                if ok.all():
+                    e_new = model.graph_edges(y[:, 0:2])
+                else:  # a diverging run keeps its links (it stops at the next sample)
+                    pg = np.where(ok[run][:, None], y[:, 0:2], 0.0)
+                    e_new = model.graph_edges(pg)
+                    e_new = np.concatenate([e_new[ok[run[e_new[:, 0]]]],
+                                            edges[~ok[run[edges[:, 0]]]]])  # fmt: skip
+                    e_new = np.unique(e_new, axis=0) if len(e_new) else e_new
                 if not np.array_equal(e_new, edges):
                     old = {(int(i), int(j)) for i, j in edges}
                     new = {(int(i), int(j)) for i, j in e_new}
                     for i, j in sorted(new - old):
-                        events.append(Event(t + dt, i, 0, 1, "graph", j))
+                        if alive[i // n]:
+                            events[i // n].append(Event(t + dt, i % n, 0, 1, "graph", j % n))
                     for i, j in sorted(old - new):
-                        events.append(Event(t + dt, i, 1, 0, "graph", j))
+                        if alive[i // n]:
+                            events[i // n].append(Event(t + dt, i % n, 1, 0, "graph", j % n))
+                    for j in {i // n for i, _ in new ^ old}:
+                        l2_cache.pop(j, None)
                     edges = e_new
                     links.set_edges(edges)
                     hyb = model.regraph(hyb, edges)
-                    l2_cache.clear()
-    run = RunInfo(status=RunStatus(status), message=message, t_end=te, max_step=T,
-                  requested_step=h, steps=k, event_location="sampled")  # fmt: skip
-    return _trace(config, rec, events, time.perf_counter() - wall0, run, {
-        "section": dep.to_dict(), "period": T, "messages_sent": sent,
-        "messages_lost": lost_total, "engine": "hyswarm.model.ClosedLoop + hyswarm.solver.rk4_step",
-    })  # fmt: skip
+    wall = (time.perf_counter() - wall0) / K
+    out = []
+    for j, c in enumerate(cfgs):
+        info = RunInfo(status=RunStatus(status[j]), message=message[j], t_end=te, max_step=T,
+                       requested_step=h, steps=int(steps_done[j]),
+                       event_location="sampled" if held_law or shell is None else "exact")  # fmt: skip
+        out.append(_trace(c, recs[j], events[j], wall, info, {
+            "section": deps[j].to_dict(), "period": T, "messages_sent": int(sent[j]),
+            "messages_lost": int(lost_total[j]),
+            "engine": "hyswarm.model.ClosedLoop + hyswarm.solver.rk4_step",
+            "batch": K}))  # fmt: skip
+    return out
+
+
+def _continuous_span(
+    model: ClosedLoop, y: Array, ym: Array, off: Array | None, hyb: Hybrid, graph: Graph,
+    seen: Array | None, amax: Array | None, t: float, dt: float, alive: NDArray[np.bool_],
+    tol: float, switch_events: Any, record: Any,
+) -> tuple[Array, Hybrid]:
+    r"""One period of continuous control: the law (16) runs in the engine on the measured
+    state, saturated inside the right-hand side, and every shell switch is located.
+
+    The engine integrates the *measured* state :math:`z = y + o_k` (``off`` = the position
+    noise :math:`o_k` drawn at the sample, held over the period; :math:`\dot z = \dot y`), so
+    the guards the agents see are those of :math:`z` and
+    :func:`hyswarm.events.locate_exact` (Illinois on the step's Hermite dense output, then on
+    re-integrations, to ``sim.event_tol``) times each switch on it, as the idealised engine
+    does; the run switches there and integrates the rest of the period.  Returns the true
+    state at ``t + dt`` (positions :math:`z - o_k`) and the hybrid state.
+    """
+    K, n = model.K, model.n
+    run = model.run_of
+    shell = model.shell
+    z = ym if off is not None else y
+    if shell is not None and off is not None:  # the measurement jumped at the sample
+        sel = model.guards(z, hyb)
+        live = alive[run]
+        switch_events(sel.mode, hyb.mode, live, np.full(K, t))
+        hyb = hyb.with_selection(np.where(live, sel.mode, hyb.mode),
+                                 np.where(live, sel.target, hyb.target))  # fmt: skip
+    stage = Hybrid(hyb.mode, hyb.target, graph, seen=seen, accel_max=amax)
+    ts = np.full(K, t)
+    t1 = t + dt
+    located = np.zeros(K, dtype=np.int64)
+    rhs = model.stage_rhs
+    while True:
+        hs = np.where(alive & (ts < t1), t1 - ts, 0.0)
+        act = hs > 0
+        if not act.any():
+            break
+        k1 = rhs(ts, z, stage)
+        z1 = rk4_step(rhs, ts, z, hs, k1=k1, stages=(stage,) * 4, rows=run)
+        used = hs
+        if shell is not None:
+            ok = act & _bounded(z1, K)
+            sel = model.guards(z1, stage)
+            diff = (sel.mode != stage.mode) & ok[run]
+            changed = np.flatnonzero(diff & (located[run] < LOCATE_MAX))
+            if changed.size:
+                s_ev, z_ev = locate_exact(model, stage, ts, z, hs, k1, z1, changed, tol)
+                moved = s_ev < hs
+                if moved.any():
+                    z1, used = z_ev, np.where(moved, s_ev, hs)
+                    sel = model.guards(z1, stage)
+                located[np.unique(run[changed])] += 1
+            te_ev = ts + used
+            switch_events(sel.mode, stage.mode, ok[run], te_ev)
+            mid = ok & (used < hs) & ((sel.mode != stage.mode).reshape(K, n).any(axis=1))
+            stage = stage.with_selection(np.where(ok[run], sel.mode, stage.mode),
+                                         np.where(ok[run], sel.target, stage.target))  # fmt: skip
+            if mid.any():  # a sample at each located switch inside the period
+                yt = z1.copy()
+                if off is not None:
+                    yt[:, 0:2] -= off
+                xt = model.estimates(z1)
+                for j in np.flatnonzero(mid).tolist():
+                    record(j, float(te_ev[j]), yt, xt, stage.mode, stage.target)
+        z = z1
+        ts = np.where(act & (used >= hs), t1, ts + used)
+    hyb = hyb.with_selection(stage.mode, stage.target)
+    if off is not None:
+        z = z.copy()
+        z[:, 0:2] -= off
+    return z, hyb
 
 
 def _f_star(config: Any, t: float) -> Array:

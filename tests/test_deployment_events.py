@@ -1,0 +1,227 @@
+"""Issue 15, deployed runs: located shell switches with continuous control, saturation inside
+the right-hand side, and deployed batches (each run its solo run, bit for bit)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import tomllib
+
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.optimize
+
+import hyswarm
+from hyswarm.config import config_from_dict
+from hyswarm.deployment import Deployment, parse_deployment
+from hyswarm.deployment.sim import simulate_deployment, simulate_deployment_batch
+from tests.test_simulate import _linear_solution, _shell_entry_cfg
+
+
+def _deployed(cfg, **dep):
+    return dataclasses.replace(cfg, deployment=parse_deployment(dep, t_end=cfg.sim.t_end,
+                                                                max_step=cfg.sim.max_step))  # fmt: skip
+
+
+def _t_exact(cfg):
+    # agent 0 stays on the x axis and enters the shell when |p - c| - r = r_s, i.e. x = -3.5
+    return scipy.optimize.brentq(lambda t: _linear_solution(cfg, t)[0][0, 0] + 3.5, 0.1, 2.4,
+                                 xtol=1e-14)  # fmt: skip
+
+
+def test_saturation_that_never_binds_is_the_idealised_loop_with_located_switches():
+    """accel_max = 1e5 with continuous control: the saturation is part of the right-hand side
+    and never active, so the run is the idealised loop, and its shell entry is located as
+    the idealised engine locates it (2e-9 of the exact time; event_tol 1e-9).  Before, the
+    command was held over max_step and the switch happened at a sample (0.01 s grid)."""
+    base = _shell_entry_cfg()
+    t_ex = _t_exact(base)
+    tr = hyswarm.simulate(_deployed(base, accel_max=1e5), check_halving=False)
+    assert tr.run.event_location == "exact"
+    ev = [e for e in tr.events if e.agent == 0]
+    assert ev and ev[0].cause == "enter-shell"
+    assert abs(ev[0].t - t_ex) < 2e-9, (ev[0].t, t_ex)
+    assert abs(ev[0].t / 0.01 - round(ev[0].t / 0.01)) > 1e-3  # not on the sample grid
+    # the trace has a sample at the switch, on the shell boundary
+    k = int(np.argmin(np.abs(tr.t - ev[0].t)))
+    assert tr.t[k] == ev[0].t and abs(tr.p[k, 0, 0] + 3.5) < 1e-8
+
+
+@pytest.mark.parametrize("dep", [{"comm_delay": 0.015}, {"packet_loss": 0.3, "seed": 3},
+                                 {"comm_delay": [0.0, 0.03], "packet_loss": 0.2}])  # fmt: skip
+def test_continuous_control_with_a_real_radio_locates_the_shell_entry(dep):
+    """Delayed or lost messages change the trajectory (no exact solution), but agent 0 still
+    moves on the x axis, so its entry is where x = -3.5: the recorded state at the switch is
+    there to the event tolerance (speed ~2 m/s, tol 1e-9 s), not up to a step away."""
+    tr = hyswarm.simulate(_deployed(_shell_entry_cfg(), **dep), check_halving=False)
+    ev = [e for e in tr.events if e.agent == 0 and e.cause == "enter-shell"]
+    assert ev
+    k = int(np.flatnonzero(tr.t == ev[0].t)[0])
+    assert np.max(np.abs(tr.p[: k + 1, 0, 1])) < 1e-12  # on the axis
+    assert abs(tr.p[k, 0, 0] + 3.5) < 1e-8, tr.p[k, 0, 0]
+    assert abs(ev[0].t / 0.01 - round(ev[0].t / 0.01)) > 1e-3
+
+
+def test_sampled_control_still_switches_at_its_samples():
+    """A digital controller sees the shells at its samples only: the boundary just beyond
+    the located case, where a sample time is the right answer."""
+    tr = hyswarm.simulate(_deployed(_shell_entry_cfg(), control_period=0.02), check_halving=False)
+    ev = [e for e in tr.events if e.agent == 0]
+    assert ev and abs(ev[0].t / 0.02 - round(ev[0].t / 0.02)) < 1e-9
+    assert tr.run.event_location == "sampled"
+
+
+def test_saturation_is_applied_continuously_with_continuous_control():
+    """Only accel_max set: the applied acceleration is the saturated law at every instant
+    (not a command held over max_step).  Against an independent fine integration of the
+    saturated loop (scipy's DOP853 on the same right-hand side written out here)."""
+    base = _shell_entry_cfg()
+    cfg = dataclasses.replace(_deployed(base, accel_max=0.6),
+                              avoidance=None)  # fmt: skip
+    cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, t_end=1.0))
+    tr = hyswarm.simulate(cfg, check_halving=False)
+    n = cfg.n
+    B = float(np.asarray(cfg.gains.B)[0, 0, 0])
+    G = np.asarray(cfg.gains.Gamma)[:2, :2]
+    fs = np.asarray(cfg.reference.f_star(0.0))[:2]
+
+    def rhs(_t, s):
+        p, v, w = s[: 2 * n].reshape(n, 2), s[2 * n : 4 * n].reshape(n, 2), s[4 * n :].reshape(n, 2)
+        x = w + p  # first moments of (17): x_i = w_i + p_i (Gamma acts on them only)
+        u = -B * v - (x - fs) @ G.T
+        un = np.hypot(u[:, 0], u[:, 1])
+        u = u * np.minimum(1.0, 0.6 / un)[:, None]
+        lap = n * x - x.sum(axis=0)  # complete graph
+        return np.concatenate([v.ravel(), u.ravel(), (-lap).ravel()])
+
+    w0 = np.asarray(cfg.estimator.w0)[:, :2]
+    s0 = np.concatenate([np.asarray(cfg.swarm.p0).ravel(), np.asarray(cfg.swarm.v0).ravel(), w0.ravel()])
+    sol = scipy.integrate.solve_ivp(rhs, (0.0, 1.0), s0, method="DOP853", rtol=1e-12, atol=1e-12,
+                                    dense_output=True)  # fmt: skip
+    ref = sol.sol(tr.t)[: 2 * n].T.reshape(-1, n, 2)
+    err = float(np.max(np.abs(tr.p - ref)))
+    acc = np.diff(tr.v, axis=0) / np.diff(tr.t)[:, None, None]
+    assert np.max(np.hypot(acc[..., 0], acc[..., 1])) <= 0.6 * (1 + 1e-9)
+    assert np.max(np.hypot(acc[..., 0], acc[..., 1])) > 0.59  # the limit binds
+    # the held command (the old loop) is off by O(h): a control_period of max_step shows it
+    held = hyswarm.simulate(dataclasses.replace(cfg, deployment=Deployment(control_period=0.01,
+                                                                           accel_max=0.6)),
+                            check_halving=False)  # fmt: skip
+    err_held = float(np.max(np.abs(held.p - ref)))
+    assert err < err_held / 10, (err, err_held)
+    # and it converges: the saturation's kink inside a step costs RK4 its order there, but
+    # halving the step still shrinks the error (the held command's would stay O(T))
+    half = hyswarm.simulate(cfg, max_step=0.005, check_halving=False)
+    err_half = float(np.max(np.abs(half.p - sol.sol(half.t)[: 2 * n].T.reshape(-1, n, 2))))
+    assert err_half < err / 3, (err_half, err)
+
+
+# ----------------------------------------------------------------------------- batches
+
+BATCH = """
+name = "b"
+[swarm]
+n = 6
+initial = { kind = "random", box = [-3.0, 3.0], seed = 3, min_separation = 0.4 }
+[network]
+topology = "radius"
+radius = 3.5
+[estimator]
+kind = "pi"
+[gains]
+B = 2.0
+Gamma = 2.0
+nu = 1.0
+[avoidance]
+r_s = 1.0
+alpha_s_deg = 40.0
+k_gyro = 1.0
+k_brake = 0.5
+agents_as_obstacles = true
+obstacles = [{ kind = "circle", center = [2.0, 1.0], radius = 0.4 }]
+[reference]
+waypoints = [{ t = 0.0, mu = [0.5, 0.0], a1 = 1.5, a2 = 0.8, theta = 0.2 }]
+[sim]
+t_end = 3.0
+max_step = 0.01
+"""
+
+
+def _batch_cfgs(section_fmt, K):
+    out = []
+    for k in range(K):
+        raw = tomllib.loads(BATCH + section_fmt.format(k=k, loss=0.1 + 0.05 * (k % 8),
+                                                       noise=0.002 * (k % 3)))  # fmt: skip
+        raw["swarm"]["initial"]["seed"] = 3 + k
+        out.append(config_from_dict(raw))
+    return out
+
+
+FIELDS = ("t", "p", "v", "x", "mode", "target", "min_distance", "lambda2", "psi")
+
+
+@pytest.mark.parametrize("section", [
+    "[deployment]\ncontrol_period = 0.02\nactuation_delay = 0.013\ncomm_delay = [0.0, 0.05]\n"
+    "packet_loss = {loss}\nposition_noise = {noise}\naccel_max = 3.0\nseed = {k}\n",
+    "[deployment]\ncomm_delay = [0.0, 0.03]\npacket_loss = {loss}\nposition_noise = {noise}\n"
+    "accel_max = 2.0\nseed = {k}\n",
+], ids=["sampled", "continuous"])  # fmt: skip
+def test_a_deployed_batch_is_its_solo_runs_bit_for_bit(section):
+    """K runs with different starts, seeds, loss rates and noise levels as one state: every
+    trace (losses, delays and noise drawn from its own seed) equals its solo run exactly."""
+    cfgs = _batch_cfgs(section, 4)
+    batch = simulate_deployment_batch(cfgs)
+    assert batch[0].deployment["batch"] == 4
+    for c, tb in zip(cfgs, batch, strict=True):
+        ts = simulate_deployment(c)
+        assert ts.deployment["batch"] == 1
+        for f in FIELDS:
+            assert np.array_equal(getattr(ts, f), getattr(tb, f)), f
+        assert ts.events == tb.events
+        assert ts.deployment["messages_lost"] == tb.deployment["messages_lost"]
+    # the runs do differ (a batch of copies would pass the comparison trivially)
+    assert not np.array_equal(batch[0].p[-1], batch[1].p[-1])
+    assert any(len(tb.events) for tb in batch)
+
+
+def test_a_batch_of_different_periods_is_grouped_and_each_run_is_still_its_solo_run():
+    cfgs = _batch_cfgs("[deployment]\ncontrol_period = {period}\npacket_loss = 0.2\nseed = {k}\n"
+                       .replace("{period}", "0.02"), 2)  # fmt: skip
+    other = config_from_dict(tomllib.loads(BATCH + "[deployment]\ncontrol_period = 0.05\n"))
+    out = hyswarm.simulate_batch([cfgs[0], other, cfgs[1]], check_halving=False)
+    assert [tr.deployment["batch"] for tr in out] == [2, 1, 2]
+    solo = simulate_deployment(other)
+    assert np.array_equal(out[1].p, solo.p)
+
+
+def test_a_run_that_goes_non_finite_stops_alone():
+    """One run of a batch diverges (a huge gain, sampled far beyond its margin): it stops
+    non-finite at its solo time; the others run to the end as alone."""
+    good = _batch_cfgs("[deployment]\ncontrol_period = 0.05\nseed = {k}\n", 2)
+    bad = dataclasses.replace(good[1], gains=dataclasses.replace(good[1].gains,
+                                                                  B=np.asarray(good[1].gains.B) * 400))  # fmt: skip
+    out = simulate_deployment_batch([good[0], bad])
+    solo_bad = simulate_deployment(bad)
+    assert solo_bad.run.status.value == "nonfinite"
+    assert out[1].run.status.value == "nonfinite" and np.array_equal(out[1].t, solo_bad.t)
+    assert out[0].run.status.value == "completed"
+    assert np.array_equal(out[0].p, simulate_deployment(good[0]).p)
+
+
+def test_batch_is_faster_than_solo_runs():
+    """The point of batching: K = 8 sampled runs as one state cost less CPU than 8 solo runs
+    (measured: see the commit; here only that it is not slower, best of 2, loaded machine)."""
+    cfgs = _batch_cfgs("[deployment]\ncontrol_period = 0.02\npacket_loss = {loss}\nseed = {k}\n", 8)
+
+    def cpu(f):
+        best = np.inf
+        for _ in range(2):
+            t0 = time.process_time()
+            f()
+            best = min(best, time.process_time() - t0)
+        return best
+
+    solo = cpu(lambda: [simulate_deployment(c) for c in cfgs])
+    batch = cpu(lambda: simulate_deployment_batch(cfgs))
+    assert batch < solo, (batch, solo)
