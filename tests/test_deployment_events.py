@@ -225,3 +225,40 @@ def test_batch_is_faster_than_solo_runs():
     solo = cpu(lambda: [simulate_deployment(c) for c in cfgs])
     batch = cpu(lambda: simulate_deployment_batch(cfgs))
     assert batch < solo, (batch, solo)
+
+
+def test_campaign_batches_deployed_trials_and_each_record_is_its_solo_record(monkeypatch):
+    """Campaign groups of deployed trials (packet_loss drawn per trial) reach
+    simulate_deployment_batch as one state; every record equals the trial's solo record."""
+    from pathlib import Path
+
+    from hyswarm.campaign import spec as _spec
+    from hyswarm.campaign import trials as _trials
+    from hyswarm.config import load_config
+    from hyswarm.deployment import sim as dsim
+
+    base = load_config(Path(__file__).resolve().parents[1] / "sims" / "campaign_small.toml")
+    raw = {**dict(base.raw), "deployment": {"control_period": 0.05, "seed": 1}}
+    camp = {**dict(base.campaign), "n": [6, 6], "topology": ["complete"], "packet_loss": [0.0, 0.3],
+            "t_end": 1.0}  # fmt: skip
+    raw["campaign"] = camp
+    raw["sim"] = {**raw["sim"], "t_end": 1.0}
+    cfg = config_from_dict(raw)
+    sp = _spec.parse_spec(dict(cfg.campaign), cfg)
+    params = [_spec.draw_trial(sp, cfg, 7, i)[2] for i in range(6)]
+    assert len({p["deployment"]["packet_loss"] for p in params}) == 6
+    sizes = []
+    real = dsim._run_group
+
+    def spy(cfgs, *a, **k):
+        sizes.append(len(cfgs))
+        return real(cfgs, *a, **k)
+
+    monkeypatch.setattr(dsim, "_run_group", spy)
+    batch = _trials.evaluate_batch(raw, params, checks=sp.checks)
+    assert max(sizes) > 1  # deployed trials really shared a state
+    for p, rec in zip(params, batch, strict=True):
+        solo = _trials.evaluate(raw, p, checks=sp.checks)
+        assert rec["error"] is None, rec["error"]
+        assert rec["figures"] == solo["figures"]
+        assert rec["outcome"] == solo["outcome"]
