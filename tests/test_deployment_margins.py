@@ -483,15 +483,20 @@ def test_margins_above_80_agents_are_inconclusive_with_the_reason():
     assert rows["deployment.actuation_delay"].status == "info"  # value 0: nothing to bound
 
 
-@pytest.mark.parametrize("est", ['kind = "pi"\ngamma = 0.5', 'kind = "ramp"\nalpha = 1.0'])
-def test_estimators_without_derived_margins_say_why(est):
-    cfg = config_from_dict(tomllib.loads(TXT.replace('kind = "pi"', est)))
+def test_ramp_estimator_margins_say_why():
+    cfg = config_from_dict(tomllib.loads(TXT.replace('kind = "pi"', 'kind = "ramp"\nalpha = 1.0')))
     rows = {c.id: c for c in margin_checks(cfg)}
     assert "not derived" in rows["deployment.linearisation"].detail
     assert all(rows[c].status == "info" for c in ("deployment.sample_period", "deployment.actuation_delay"))
-    if "gamma" in est:  # with a value to bound: inconclusive, never pass
-        rows = {c.id: c for c in margin_checks(_with(cfg, control_period=0.01))}
-        assert rows["deployment.sample_period"].status == "inconclusive"
+
+
+def test_gamma_margins_are_derived_now():
+    """Was 'not derived' (and any value inconclusive); tests/test_deployment_gamma.py checks
+    the numbers against simulation."""
+    cfg = config_from_dict(tomllib.loads(TXT.replace('kind = "pi"', 'kind = "pi"\ngamma = 0.5')))
+    rows = {c.id: c for c in margin_checks(_with(cfg, control_period=0.01))}
+    assert "biased equilibrium" in rows["deployment.linearisation"].detail
+    assert rows["deployment.sample_period"].status == "pass"
 
 
 SAT = """

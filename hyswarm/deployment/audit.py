@@ -157,6 +157,28 @@ def audit_rows(config: Any, rows: dict[str, Check]) -> list[Check]:
         "numerically on random gain sets and graphs in the tests; with a symmetric part of K^v "
         "that is not positive definite the bound fails.", "exact",
     ))  # fmt: skip
+    est = config.estimator
+    if est.kind == "pi" and float(est.gamma) > 0:
+        cr = rows.get("deployment.comm_delay")
+        b = cr.data.get("bound") if cr is not None and cr.data else None
+        finite = isinstance(b, float) and math.isfinite(b)
+        crossing = next((c for c in (cr.data.get("crossings") or []) if c.get("tau") == b), None) if finite and cr is not None else None
+        out.append(_row(
+            "comm_delay_gamma",
+            "the theorem above extends to (17) with gamma > 0 (linearised at its biased "
+            "equilibrium): stable for every constant communication delay",
+            "refuted" if finite else "unknown", None,
+            (f"counterexample: this config (gamma = {float(est.gamma):g}) loses stability at a "
+             f"communication delay of {b:.6g} s"
+             + (f" (crossing frequency {crossing['omega']:.6g} rad/s)" if crossing else "")
+             + ": with gamma > 0 the position feedback H_i of the bias and the gamma J dp term "
+             "break the positive-real own loop the proof needs (deployment.comm_delay)")
+            if finite else
+            ("no crossing frequency found for these gains (deployment.comm_delay, sampled "
+             "scan); the proof does not cover gamma > 0 (other gains have finite margins: "
+             "tests/test_deployment_gamma.py)"),
+            "sampled", {"bound": b},
+        ))  # fmt: skip
     mi = mean_drift_identity()
     relied = dep is not None and (dep.comm_delay_max > 0 or dep.packet_loss > 0)
     out.append(_row(

@@ -65,10 +65,6 @@ def _supported(config: Any) -> str | None:
     if est.kind == "ramp":
         return ("estimator (14): not derived (the margins are for (17) and (13)); a [deployment] "
                 "section with (14) is refused by the config, so no verdict rests on them")
-    if est.kind == "pi" and est.gamma > 0:
-        return ("estimator (17) with gamma > 0: the forgetting biases the estimates (x_i != f* "
-                "at equilibrium) and the margins about that equilibrium are not derived (they "
-                "are for gamma = 0); a nonzero control_period or delay is inconclusive")
     return None
 
 
@@ -219,10 +215,12 @@ def _equilibria(config: Any, trace: Any) -> list[tuple[str, Any]]:
     """The equilibria the margins are taken about: the idealised run's end, if it settled,
     and the affine image of the start (:func:`~.linear.target_configuration`)."""
     out: list[tuple[str, Any]] = []
+    biased = config.estimator.kind == "pi" and float(config.estimator.gamma) > 0
     if trace is not None and trace.meta.get("status") == "completed" and trace.t.size:
         scale = max(float(np.max(np.abs(np.asarray(config.reference.waypoints[-1].f)))), 1.0)
         v_end = float(np.max(np.abs(trace.v[-1])))
-        if float(trace.xi[-1]) <= 1e-6 * scale**2 and v_end <= 1e-3:
+        # gamma > 0: the equilibrium is biased (Xi > 0 there); Newton starts from the run's end
+        if (biased or float(trace.xi[-1]) <= 1e-6 * scale**2) and v_end <= 1e-3:
             out.append(("the idealised run's last sample", np.asarray(trace.p[-1])))
     try:
         from .linear import target_configuration
@@ -255,18 +253,39 @@ def _linearisations(config: Any, trace: Any) -> tuple[list[tuple[str, Linearisat
     lins: list[tuple[str, Linearisation]] = []
     rows = []
     worst = -math.inf
+    biased = config.estimator.kind == "pi" and float(config.estimator.gamma) > 0
+    failed: list[str] = []
     for label, p in eqs:
-        lin = linearise(config, p)
+        try:
+            lin = linearise(config, p)
+        except ValueError as exc:  # the biased equilibrium was not found from this start
+            failed.append(f"{label}: {exc}")
+            continue
         ev = np.linalg.eigvals(lin.continuous())
         rmax = float(np.max(ev.real))
         scale = float(np.max(np.abs(ev)))
         worst = max(worst, rmax)
-        rows.append({"at": label, "p_eq": lin.p_eq.tolist(), "rightmost_real": rmax,
-                     "fastest": scale, "hurwitz": bool(rmax < -1e-9 * scale)})  # fmt: skip
+        row = {"at": label, "p_eq": lin.p_eq.tolist(), "rightmost_real": rmax,
+               "fastest": scale, "hurwitz": bool(rmax < -1e-9 * scale)}
+        if lin.x_bias is not None:
+            d = np.hypot(*(lin.p_eq[:, None, :] - lin.p_eq[None, :, :]).transpose(2, 0, 1))
+            d[np.arange(config.n), np.arange(config.n)] = np.inf
+            row.update(bias_max=float(np.max(np.abs(lin.x_bias))), closest_pair=float(d.min()))
+        rows.append(row)  # fmt: skip
         if rmax < -1e-9 * scale:
             lins.append((label, lin))
-    n_states = 7 * config.n
-    detail = (f"about f(p) = f*, v = 0, x_i = f* at {' and '.join(r['at'] for r in rows)}: "
+    if not rows:
+        return [], Check(cid, title, "info", None, "margins not computed: "
+                         + "; ".join(failed), {"failed": failed}, "floating-point")  # fmt: skip
+    n_states = (9 if biased else 7) * config.n
+    about = "f(p) = f*, v = 0, x_i = f*"
+    if biased:
+        about = (f"the biased equilibrium of (17) with gamma = {float(config.estimator.gamma):g} "
+                 "(v = 0, (gamma I + L) x = gamma phi(p), Dphi_i^T Gamma (x_i - f*) = 0: the "
+                 "estimates carry the forgetting's steady bias, largest |x_i - f*| = "
+                 f"{max(r['bias_max'] for r in rows):.3g}, closest pair of agents "
+                 f"{min(r['closest_pair'] for r in rows):.3g} m), linearised in (p, v, x)")  # fmt: skip
+    detail = (f"about {about} at {' and '.join(r['at'] for r in rows)}: "
               f"{n_states} states (v, x), rightmost eigenvalue real part {worst:.4g} 1/s; the "
               "equilibria form a manifold and the margins vary along it: "
               + ("each bound is the smaller of the two" if len(rows) > 1 else
@@ -274,7 +293,7 @@ def _linearisations(config: Any, trace: Any) -> tuple[list[tuple[str, Linearisat
     if len(lins) < len(rows):
         detail += " — not Hurwitz at some equilibrium: every margin is 0"
         lins = []
-    return lins, Check(cid, title, "info", worst, detail, {"equilibria": rows},
+    return lins, Check(cid, title, "info", worst, detail, {"equilibria": rows, "failed": failed},
                        "floating-point")  # fmt: skip
 
 
@@ -308,7 +327,7 @@ def margin_checks(config: Any, trace: Any = None, *, psi_decreases: bool | None 
         return out
     n = config.n
     # sample period, with the configured delays inside the one-period map
-    dim = 7 * n
+    dim = lins[0][1].per_agent * n
     if T > 0:
         m = math.ceil(tc / T - 1e-9) if tc > 0 else 0
         dim += (math.ceil(ta / T) + 1) * 2 * n + m * 5 * n

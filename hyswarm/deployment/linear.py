@@ -49,6 +49,7 @@ Sampled control (period :math:`T`, zero-order hold)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -59,6 +60,7 @@ from .. import graphs, moments
 
 __all__ = [
     "Linearisation",
+    "biased_equilibrium",
     "consensus_mode_quasi_polynomial",
     "linearise",
     "mode_matrix",
@@ -111,10 +113,36 @@ class Linearisation:
     p_eq: Array
     Gamma: Array | None = None
     """The (5, 5) weight of (16), for the communication-delay theorem's weighted norm."""
+    gamma: float = 0.0
+    r"""Forgetting factor of (17); with ``gamma > 0`` the state includes :math:`\delta p`."""
+    H: Array | None = None
+    r"""(n, 2, 2) position feedback :math:`\partial_p(D\phi(p)^T)\Gamma(\bar x_i - f^*)` of the
+    biased equilibrium (``gamma > 0``); ``None`` when the estimates are unbiased."""
+    x_bias: Array | None = None
+    r"""(n, 5) :math:`\bar x_i - f^*` at the biased equilibrium (``gamma > 0``)."""
 
     @property
     def n(self) -> int:
         return int(self.J.shape[0])
+
+    @property
+    def with_p(self) -> bool:
+        """Positions feed back (``gamma > 0``): the state is ``(δp, δv, δx)``, 9 per agent."""
+        return self.gamma > 0.0
+
+    @property
+    def per_agent(self) -> int:
+        """States per agent: 7 ``(δv, δx)``, or 9 ``(δp, δv, δx)`` with ``gamma > 0``."""
+        return 9 if self.with_p else 7
+
+    def H_block(self) -> Array:
+        """Block-diagonal :math:`H` (2n×2n) (zero when unbiased)."""
+        n = self.n
+        Hb = np.zeros((2 * n, 2 * n))
+        if self.H is not None:
+            for i in range(n):  # assembly only
+                Hb[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = self.H[i]
+        return Hb
 
     # ------------------------------------------------------------------ dense matrices
     def blocks(self) -> tuple[Array, Array, Array]:
@@ -134,25 +162,41 @@ class Linearisation:
         return np.asarray(np.kron(L, np.eye(5)), dtype=float)
 
     def continuous(self) -> Array:
-        """The delay-free closed loop ``A`` (7n×7n) in ``(δv, δx)``."""
+        """The delay-free closed loop ``A``: 7n×7n in ``(δv, δx)``, or with ``gamma > 0``
+        9n×9n in ``(δp, δv, δx)`` (module docstring)."""
         Kv, Kx, J = self.blocks()
-        return np.block([[-Kv, -Kx], [J, -self.laplacian_kron()]])
+        L5 = self.laplacian_kron()
+        if not self.with_p:
+            return np.block([[-Kv, -Kx], [J, -L5]])
+        n = self.n
+        g = self.gamma
+        Z = np.zeros
+        return np.block([
+            [Z((2 * n, 2 * n)), np.eye(2 * n), Z((2 * n, 5 * n))],
+            [-self.H_block(), -Kv, -Kx],
+            [g * J, J, -(g * np.eye(5 * n) + L5)],
+        ])  # fmt: skip
 
     # ------------------------------------------------------------------ loop transfer functions
     def actuation_loop(self, omega: Array) -> Array:
         r""":math:`G_a(i\omega) = K(i\omega I - A_0)^{-1}B_u`, ``(len(omega), 2n, 2n)``.
 
         Characteristic equation with actuation delay: :math:`\det(I - e^{-s\tau}G_a(s)) = 0`,
-        :math:`G_a(s) = -\frac1s\,[K^v + K^x (sI + L\otimes I_5)^{-1} J]`.
+        :math:`G_a(s) = -[\frac{H}{s^2} + \frac{K^v}{s}
+        + K^x (sI + \gamma I + L\otimes I_5)^{-1} J\,\frac{s + \gamma}{s^2}]`
+        (:math:`\gamma = 0`, :math:`H = 0`: :math:`-\frac1s[K^v + K^x(sI + L\otimes I_5)^{-1}J]`).
         """
         Kv, Kx, J = self.blocks()
         Uk = np.kron(self.U, np.eye(5))
         Jh = Uk.T @ J  # (5n, 2n)
         Kh = Kx @ Uk  # (2n, 5n)
-        lam5 = np.repeat(self.lam, 5)
+        lam5 = np.repeat(self.lam, 5) + self.gamma
         s = 1j * np.asarray(omega, dtype=float)
         inner = Kh[None, :, :] / (s[:, None, None] + lam5[None, None, :])
         G = Kv[None] + inner @ Jh[None]
+        if self.with_p:
+            G = G + (self.gamma / s)[:, None, None] * (inner @ Jh[None])
+            G = G + self.H_block()[None] / s[:, None, None]
         return np.asarray(-G / s[:, None, None])
 
     def comm_loop(self, omega: Array) -> Array:
@@ -160,16 +204,25 @@ class Linearisation:
 
         :math:`H` is block diagonal: agent ``i``'s resolvent of its own loop (neighbour values
         cut) from the neighbour input to :math:`\delta x_i`,
-        :math:`H_i(s) = (sI + d_iI + J_i(sI + K^v_i)^{-1}K^x_i)^{-1}`.  Characteristic
-        equation with communication delay: :math:`\det(I - e^{-s\tau}G_c(s)) = 0`.
+        :math:`H_i(s) = ((s + \gamma + d_i)I + (s + \gamma)J_i M_i(s)^{-1}K^x_i)^{-1}`,
+        :math:`M_i = s^2 I + sK^v_i + H_i` (:math:`\gamma = 0`, :math:`H_i = 0`:
+        :math:`((s + d_i)I + J_i(sI + K^v_i)^{-1}K^x_i)^{-1}`).  Characteristic equation with
+        communication delay: :math:`\det(I - e^{-s\tau}G_c(s)) = 0`.
         """
         n = self.n
         s = 1j * np.asarray(omega, dtype=float)
         I2, I5 = np.eye(2), np.eye(5)
-        inner = np.linalg.solve(
-            s[:, None, None, None] * I2 + self.Kv[None], self.Kx[None].astype(complex)
-        )  # (W, n, 2, 5)
-        M = (s[:, None] + self.deg[None, :])[:, :, None, None] * I5 + self.J[None] @ inner
+        g = self.gamma
+        if self.with_p:
+            Hp = self.H if self.H is not None else np.zeros((n, 2, 2))
+            Mi = (s * s)[:, None, None, None] * I2 + s[:, None, None, None] * self.Kv[None] + Hp[None]
+            inner = (s + g)[:, None, None, None] * np.linalg.solve(
+                Mi, np.broadcast_to(self.Kx[None].astype(complex), Mi.shape[:2] + (2, 5)))
+        else:
+            inner = np.linalg.solve(
+                s[:, None, None, None] * I2 + self.Kv[None], self.Kx[None].astype(complex)
+            )  # (W, n, 2, 5)
+        M = (s[:, None] + g + self.deg[None, :])[:, :, None, None] * I5 + self.J[None] @ inner
         H = np.linalg.inv(M)  # (W, n, 5, 5)
         A5 = np.kron(self.adj, I5)
         Hb = np.zeros((len(s), 5 * n, 5 * n), dtype=complex)
@@ -178,24 +231,95 @@ class Linearisation:
         return np.asarray(A5[None] @ Hb)
 
 
-def linearise(config: Any, p_eq: Any = None) -> Linearisation:
-    """The reduced linearisation of ``config`` about ``p_eq`` (default :func:`target_configuration`).
+def _laplacian_at(config: Any, p: Array) -> Array:
+    net = config.network
+    edges = np.asarray(net.edges) if net.edges is not None else graphs.radius_edges(p, net.radius)
+    return np.asarray(graphs.laplacian(edges.reshape(-1, 2), n=config.n).toarray())
 
-    Valid for estimator (17) with ``gamma = 0`` and (13) (identical in ``(δv, δx)``); the
-    callers refuse other estimators.  The communication graph is the configured one (for
+
+def _hessian_term(g: Array) -> Array:
+    r""":math:`\partial_p(D\phi(p)^T g) = [[2g_3, g_4], [g_4, 2g_5]]` per row of ``g`` (n, 5)."""
+    return np.stack([np.stack([2 * g[:, 2], g[:, 3]], -1), np.stack([g[:, 3], 2 * g[:, 4]], -1)], 1)
+
+
+BIAS_RTOL = 1e-12
+r"""Newton's stopping test for the biased equilibrium: the force residual relative to its scale
+:math:`\|\Gamma\|\,\max(1, \max|f^*|)\,\max(1, \max|p|)`."""
+
+
+def biased_equilibrium(config: Any, p_start: Any, *, max_iter: int = 60) -> tuple[Array, Array]:
+    r"""The equilibrium of (16) + (17) with :math:`\gamma > 0`: positions and estimates.
+
+    At rest :math:`\dot w = 0` gives :math:`(\gamma I + L)x = \gamma\phi(p)` (each Laplacian
+    mode of :math:`\phi` scaled by :math:`\gamma/(\gamma + \lambda_k)`: the steady bias of
+    MODEL.md; the mean is exact, :math:`\sum_i w_i = 0`), and :math:`\dot v = 0` gives
+    :math:`F_i(p) = D\phi(p_i)^T\Gamma(x_i(p) - f^*) = 0`: ``2n`` equations in ``p``, solved by
+    Newton from ``p_start`` with the exact Jacobian
+    :math:`\partial F_i/\partial p_j = \delta_{ij}H_i + \gamma[(\gamma I + L)^{-1}]_{ij}
+    D\phi_i^T\Gamma D\phi_j`.  The estimates are *not* :math:`f^*` there, so the loop is
+    linearised about this biased point (:func:`linearise`).  Raises ``ValueError`` when Newton
+    does not reach :data:`BIAS_RTOL`.
+
+    Found with it: the biased equilibria reached are *clustered* — agents coincide (the
+    12-agent example with :math:`\gamma = 1` simulated for 300 s: closest pair 7e-13 m, Ξ
+    settles at 0.147, not 0), so the forgetting factor both biases the estimates and merges
+    agents.  Several equilibria exist; the margins are those of the one found.
+    """
+    gam = float(config.estimator.gamma)
+    G = np.asarray(config.gains.Gamma, dtype=float)
+    f_star = np.asarray(config.reference.waypoints[-1].f, dtype=float)
+    p = np.array(p_start, dtype=float)
+    n = p.shape[0]
+    L = _laplacian_at(config, p)
+    R = gam * np.linalg.inv(gam * np.eye(n) + L)
+    scale0 = float(np.linalg.norm(G, 2)) * max(1.0, float(np.max(np.abs(f_star))))
+    best = math.inf
+    for _ in range(max_iter):
+        x = R @ moments.phi(p)
+        g = (x - f_star) @ G.T
+        J = moments.dphi(p)
+        F = np.einsum("nki,nk->ni", J, g)
+        res = float(np.max(np.abs(F)))
+        if res <= BIAS_RTOL * scale0 * max(1.0, float(np.max(np.abs(p)))):
+            return p, x
+        best = min(best, res)
+        K = np.einsum("nki,kl->nil", J, G)  # (n, 2, 5)
+        jac = np.einsum("ij,iak,jkb->iajb", R, K, J)
+        H = _hessian_term(g)
+        jac[np.arange(n), :, np.arange(n), :] += H
+        dp = np.linalg.solve(jac.reshape(2 * n, 2 * n), -F.reshape(-1)).reshape(n, 2)
+        p = p + dp
+    raise ValueError(f"the biased equilibrium (gamma = {gam:g}) was not found: Newton's force "
+                     f"residual {best:.3g} after {max_iter} iterations")  # fmt: skip
+
+
+def linearise(config: Any, p_eq: Any = None) -> Linearisation:
+    r"""The reduced linearisation of ``config`` about ``p_eq`` (default :func:`target_configuration`).
+
+    Estimator (17) with ``gamma = 0`` and (13) (identical in ``(δv, δx)``): about
+    :math:`f(\bar p) = f^*`, :math:`x_i = f^*`.  (17) with ``gamma > 0``: about the *biased*
+    equilibrium of :func:`biased_equilibrium` (started from ``p_eq``), whose estimates differ
+    from :math:`f^*`: the state includes :math:`\delta p` and the position feedback
+    :math:`H_i` (module docstring).  The communication graph is the configured one (for
     ``radius``, the graph of ``p_eq``).
     """
     p = target_configuration(config) if p_eq is None else np.asarray(p_eq, dtype=float)
+    gam = float(config.estimator.gamma) if config.estimator.kind == "pi" else 0.0
+    H = x_bias = None
+    if gam > 0.0:
+        p, x = biased_equilibrium(config, p)
+        f_star = np.asarray(config.reference.waypoints[-1].f, dtype=float)
+        x_bias = x - f_star
+        H = _hessian_term(x_bias @ np.asarray(config.gains.Gamma, dtype=float).T)
     g = config.gains
     J = moments.dphi(p)
     Kv = np.asarray(g.B) + np.einsum("nki,nkl,nlj->nij", J, np.asarray(g.Delta), J)
     Kx = np.einsum("nki,kl->nil", J, np.asarray(g.Gamma))
-    net = config.network
-    edges = np.asarray(net.edges) if net.edges is not None else graphs.radius_edges(p, net.radius)
-    L = graphs.laplacian(edges.reshape(-1, 2), n=config.n).toarray()
+    L = _laplacian_at(config, p)
     lam, U = np.linalg.eigh(L)
     adj = np.diag(np.diag(L)) - L
-    return Linearisation(Kv, Kx, J, adj, np.diag(L).copy(), lam, U, p, np.asarray(g.Gamma, dtype=float))
+    return Linearisation(Kv, Kx, J, adj, np.diag(L).copy(), lam, U, p,
+                         np.asarray(g.Gamma, dtype=float), gam, H, x_bias)  # fmt: skip
 
 
 def mode_matrix(Kv: Array, Kx: Array, J: Array, lam: float) -> Array:
@@ -226,13 +350,18 @@ def sampled_matrix(
 ) -> Array:
     r"""One-period map of the sampled loop (module docstring), augmented with held data.
 
-    State ``[δv, δx, u_{k-1}, ..., u_{k-q-1}, x_{k-1}, ..., x_{k-m}]`` where the actuation
-    delay is ``act_delay = q T + r`` (``0 <= r < T``; over the period the vehicle applies
-    ``u_{k-q-1}`` for ``r`` seconds then ``u_{k-q}``) and neighbours' values arrive
-    ``comm_steps = m`` periods late (the agent's own value is current).
+    State ``[(δp,) δv, δx, u_{k-1}, ..., u_{k-q-1}, x_{k-1}, ..., x_{k-m}]`` (``δp`` with
+    ``gamma > 0``) where the actuation delay is ``act_delay = q T + r`` (``0 <= r < T``; over
+    the period the vehicle applies ``u_{k-q-1}`` for ``r`` seconds then ``u_{k-q}``) and
+    neighbours' values arrive ``comm_steps = m`` periods late (the agent's own value is
+    current).  The estimator integrates :math:`\dot w = -\gamma w - (	ext{held Laplacian
+    term})` exactly over the period: :math:`w_{k+1} = e^{-\gamma T}w_k - c\,(\ldots)`,
+    :math:`c = (1 - e^{-\gamma T})/\gamma` (:math:`c = T` at :math:`\gamma = 0`), and
+    :math:`\delta x = \delta w + J\delta p`.
     """
     n = lin.n
     Kv, Kx, J = lin.blocks()
+    npp = 2 * n if lin.with_p else 0
     nv, nx = 2 * n, 5 * n
     q = int(np.floor(act_delay / T + 1e-12))
     r = act_delay - q * T
@@ -240,23 +369,27 @@ def sampled_matrix(
         r = 0.0
     nu_ = q + 1 if r > 0 else q  # held commands needed: u_{k-1}..u_{k-nu_}
     m = int(comm_steps)
-    dim = nv + nx + nu_ * nv + m * nx
+    base = npp + nv + nx
+    dim = base + nu_ * nv + m * nx
     Phi = np.zeros((dim, dim))
-    iv = slice(0, nv)
-    ix = slice(nv, nv + nx)
+    ip = slice(0, npp)
+    iv = slice(npp, npp + nv)
+    ix = slice(npp + nv, base)
 
     def iu(j: int) -> slice:  # u_{k-j}, j >= 1
-        a = nv + nx + (j - 1) * nv
+        a = base + (j - 1) * nv
         return slice(a, a + nv)
 
     def ixh(j: int) -> slice:  # x_{k-j}, j >= 1
-        a = nv + nx + nu_ * nv + (j - 1) * nx
+        a = base + nu_ * nv + (j - 1) * nx
         return slice(a, a + nx)
 
     # u_k as a row operator on the state
     U_k = np.zeros((nv, dim))
     U_k[:, iv] = -Kv
     U_k[:, ix] = -Kx
+    if lin.with_p:
+        U_k[:, ip] = -lin.H_block()
 
     def u_lag(j: int) -> Array:  # u_{k-j} as a row operator
         if j == 0:
@@ -277,15 +410,25 @@ def sampled_matrix(
     Vrow = np.zeros((nv, dim))
     Vrow[:, iv] = np.eye(nv)
     Phi[iv] = Vrow + dv
-    # estimator: w integrates -(d_i x_i - sum_j a_ij x_j) with the values of the exchange at
-    # the sample held (its own included; neighbours' from m periods ago), so
-    # x = w + phi(p) moves by T (that rate) + J (p(T) - p(0))
+    step_p = T * Vrow + dp  # p(T) - p(0)
+    if lin.with_p:
+        Prow = np.zeros((nv, dim))
+        Prow[:, ip] = np.eye(nv)
+        Phi[ip] = Prow + step_p
+    # estimator: w integrates -gamma w - (d_i x_i - sum_j a_ij x_j) with the values of the
+    # exchange at the sample held (its own included; neighbours' from m periods ago), so
+    # x = w + phi(p) moves by that + J (p(T) - p(0))
+    g = lin.gamma
+    decay = math.exp(-g * T) if g > 0 else 1.0
+    c = -math.expm1(-g * T) / g if g > 0 else T
     A5 = np.kron(lin.adj, np.eye(5))
     Xrow = np.zeros((nx, dim))
-    Xrow[:, ix] = np.diag(1.0 - T * np.repeat(lin.deg, 5))
+    Xrow[:, ix] = np.diag(decay - c * np.repeat(lin.deg, 5))
     src = ix if m == 0 else ixh(m)
-    Xrow[:, src] += T * A5
-    Phi[ix] = Xrow + J @ (T * Vrow + dp)
+    Xrow[:, src] += c * A5
+    if lin.with_p:  # w = x - J p decays: (1 - e^{-gamma T}) J p_k stays in x
+        Xrow[:, ip] += (1.0 - decay) * J
+    Phi[ix] = Xrow + J @ step_p
     # shift registers
     if nu_ >= 1:
         Phi[iu(1)] = U_k

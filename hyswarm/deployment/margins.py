@@ -161,7 +161,7 @@ def sample_period_margin(
         return spectral_radius(sampled_matrix(lin, T, act_delay=act_delay, comm_steps=m))
 
     n = lin.n
-    room = SAMPLED_DIM_MAX - 7 * n - 4 * n - 5 * n
+    room = SAMPLED_DIM_MAX - lin.per_agent * n - 4 * n - 5 * n
     delays = act_delay * 2 * n + comm_delay * 5 * n
     t_dim = 0.0 if delays == 0 else (delays / room if room > 0 else math.inf)
     safe = _safe_period(lin)
@@ -320,17 +320,48 @@ def _norms(lin: Linearisation) -> tuple[float, float, float, float]:
     return kv, kx, j, a
 
 
+def _h_norm(lin: Linearisation) -> float:
+    return float(np.max(np.linalg.norm(lin.H, 2, axis=(1, 2)))) if lin.H is not None else 0.0
+
+
 def _omega_bound_actuation(lin: Linearisation) -> float:
-    r""":math:`\|G_a(i\omega)\| \le (k_v + k_x j/\omega)/\omega < 1` for :math:`\omega` above this."""
+    r""":math:`\|G_a(i\omega)\| \le k_v/\omega + (k_x j + h)/\omega^2 < 1` above this.
+
+    (:meth:`~.linear.Linearisation.actuation_loop`: :math:`\|(i\omega + \gamma + L)^{-1}\|
+    \le 1/|i\omega + \gamma|`, so the estimator path is at most :math:`k_xj/\omega^2`;
+    :math:`h = \max_i\|H_i\|`, 0 when unbiased.)
+    """
     kv, kx, j, _ = _norms(lin)
-    return 0.5 * (kv + math.sqrt(kv * kv + 4.0 * kx * j)) * (1 + 1e-9)
+    c = kx * j + _h_norm(lin)
+    return 0.5 * (kv + math.sqrt(kv * kv + 4.0 * c)) * (1 + 1e-9)
 
 
 def _omega_bound_comm(lin: Linearisation) -> float:
-    r"""Above this, :math:`\|G_c(i\omega)\| \le a/(\omega - k_xj/(\omega - k_v)) < 1`."""
+    r"""Above this, :math:`\|G_c(i\omega)\| \le a/(\omega - (\omega + \gamma)k_xj/(\omega^2
+    - k_v\omega - h)) < 1`.
+
+    :math:`\sigma_{min}(H_i^{-1}) \ge |i\omega + \gamma + d_i| - |i\omega + \gamma|\,j\,k_x
+    \|M_i^{-1}\|` and :math:`\|M_i(i\omega)^{-1}\| \le 1/(\omega^2 - k_v\omega - h)`.  With
+    :math:`\gamma = h = 0` it is the root of :math:`\omega - k_xj/(\omega - k_v) = a`; otherwise
+    found by doubling, at a point beyond which the bound only decreases
+    (:math:`\omega^2 + 2\gamma\omega + h \ge k_v\gamma`, the derivative's sign).
+    """
     kv, kx, j, a = _norms(lin)
     c = kx * j
-    return 0.5 * ((a + kv) + math.sqrt((a - kv) ** 2 + 4.0 * c)) * (1 + 1e-9) + 1e-12
+    w0 = 0.5 * ((a + kv) + math.sqrt((a - kv) ** 2 + 4.0 * c)) * (1 + 1e-9) + 1e-12
+    g, h = lin.gamma, _h_norm(lin)
+    if g == 0.0 and h == 0.0:
+        return w0
+
+    def ok(w: float) -> bool:
+        den = w * w - kv * w - h
+        return (den > 0 and w - (w + g) * c / den > a * (1 + 1e-9)
+                and w * w + 2 * g * w + h >= kv * g)  # fmt: skip
+
+    w = max(w0, 1e-12)
+    while not ok(w):
+        w *= 1.25
+    return w
 
 
 def _delay_margin(loop: Any, omega_max: float, per_decade: int) -> DelayMargin:
@@ -355,7 +386,7 @@ def actuation_delay_margin(
             return spectral_radius(sampled_matrix(lin, period, act_delay=tau))
 
         n = lin.n
-        tau_max = period * max((SAMPLED_DIM_MAX - 7 * n) // (2 * n) - 1, 0)
+        tau_max = period * max((SAMPLED_DIM_MAX - lin.per_agent * n) // (2 * n) - 1, 0)
         if not rho(0.0) < 1.0:
             return DelayMargin(0.0, None, [], math.nan, "sampled", {"rho_at_zero": rho(0.0)})
         lo, hi, flo, fhi, k = _first_loss(rho, period * 0.05, tau_max, ratio=ratio)
@@ -404,7 +435,7 @@ def comm_delay_margin(
     """
     if period > 0:
         n = lin.n
-        m_max = max((SAMPLED_DIM_MAX - 7 * n) // (5 * n), 0)
+        m_max = max((SAMPLED_DIM_MAX - lin.per_agent * n) // (5 * n), 0)
         last_stable = -1
         for m in range(m_max + 1):
             if spectral_radius(sampled_matrix(lin, period, comm_steps=m)) < 1.0:
@@ -419,7 +450,8 @@ def comm_delay_margin(
         return DelayMargin(max(last_stable, 0) * period, None, [], math.nan, "sampled",
                            {"periods_stable": last_stable, "period": period})  # fmt: skip
     omega_max = _omega_bound_comm(lin)
-    if lin.Gamma is not None and lin.n > 1 and float(np.min(lin.deg)) > 0:
+    # the theorem is for the unbiased loop (gamma = 0, or (13)); with gamma > 0: the scan
+    if lin.Gamma is not None and lin.n > 1 and float(np.min(lin.deg)) > 0 and not lin.with_p:
         w = np.geomspace(omega_max * 1e-6, omega_max, 6 * per_decade + 1)
         b = comm_theorem_bound(lin, w)
         worst = float(np.max(b))
