@@ -113,6 +113,7 @@ __all__ = [
 Array = NDArray[np.float64]
 
 TUNABLE = (
+    "gains.B",
     "gains.Delta",
     "gains.Gamma",
     "gains.nu",
@@ -374,7 +375,9 @@ def synthesize(
             D = np.diag(_round_up(np.maximum(np.diag(D), 0.0)))
         else:
             w, v = np.linalg.eigh(D)
-            D = _round(sym(v @ np.diag(_round_up(np.maximum(w, 0.0))) @ v.T), 8)
+            # eigenvalues rounded up, entries kept at full precision: a Delta as ill-conditioned
+            # as a centred Gamma makes (T^T W T) loses its small directions to 8-digit entries
+            D = sym(v @ np.diag(_round_up(np.maximum(w, 0.0))) @ v.T)
     rc = gain_condition(D, G, lam2, nu=nu_out)
     cost_val = float(val(cost)) if not isinstance(cost, float) else 0.0
     status = "pass" if rc.status == "pass" else "inconclusive"
@@ -526,6 +529,87 @@ def settling_mode(config: Config) -> SettleMode | None:
     t_s = float(wl.t)
     return SettleMode(rate, t_s, max(float(config.sim.t_end) - t_s, 0.0),
                       (float(wl.mu[0]), float(wl.mu[1])))  # fmt: skip
+
+
+def centring(mu: Sequence[float]) -> Array:
+    r"""``T(mu)`` (5×5): raw moment deviations -> centred ones, linearised at the centre ``mu``.
+
+    With :math:`\Sigma = M_2 - \mu\mu^T`, :math:`\delta\Sigma = \delta M_2 - (\mu\delta\mu^T +
+    \delta\mu\mu^T)`: rows :math:`\delta\Sigma_{xx} = \delta M_{2x} - 2\mu_x\delta\mu_x`,
+    :math:`\delta\Sigma_{xy} = \delta M_{xy} - \mu_y\delta\mu_x - \mu_x\delta\mu_y`,
+    :math:`\delta\Sigma_{yy} = \delta M_{2y} - 2\mu_y\delta\mu_y` (order of :func:`hyswarm.moments.phi`).
+    ``T(mu) Dphi(p)`` is the Jacobian of the moments of ``p - mu``, so ``Gamma = T^T W T`` weights
+    the error in centre/covariance terms (well conditioned at ``mu`` whatever ``|mu|``), and
+    ``T(a) T(b)^{-1} = T(a - b)``."""
+    mx, my = float(mu[0]), float(mu[1])
+    t = np.eye(5)
+    t[2, 0] = -2.0 * mx
+    t[3, 0], t[3, 1] = -my, -mx
+    t[4, 1] = -2.0 * my
+    return t
+
+
+def linear_jacobian(p: Array, Gamma: Array, Delta: Array, B: Array, L: Array,
+                    gamma: float = 0.0) -> Array:  # fmt: skip
+    r"""Jacobian ``(9n, 9n)`` of law (16) with estimator (17) (or (13), the same loop at
+    ``gamma = 0``) at rest at ``p`` (n, 2), estimates at consensus on ``f(p) = f*``, every agent
+    in mode N, in the engine's state layout (per agent ``p, v, w``: :class:`hyswarm.model.ClosedLoop`).
+
+    ``dx_i = dw_i + Dphi_i dp_i``; ``dv' = -(B_i + Dphi_i^T Delta_i Dphi_i) dv - Dphi_i^T Gamma
+    dx_i`` (the Hessian and velocity terms vanish at rest on the target); ``dw' = -gamma dw -
+    (L (x) I) dx``.  The closed form of what :func:`settling_mode` takes by finite differences
+    of the engine (the tests check they agree): a few milliseconds at n = 20 instead of 360
+    right-hand sides, so gain searches can screen thousands of candidates with it.  ``B``
+    (n, 2, 2) or (2, 2), ``Delta`` (n, 5, 5) or (5, 5), ``L`` dense (n, n)."""
+    from .moments import dphi
+
+    n = p.shape[0]
+    D = dphi(p)  # (n, 5, 2)
+    Dl = np.broadcast_to(np.asarray(Delta, dtype=float), (n, 5, 5))
+    Bm = np.broadcast_to(np.asarray(B, dtype=float), (n, 2, 2))
+    C = Bm + np.einsum("nki,nkl,nlj->nij", D, Dl, D)
+    GD = np.einsum("kl,nlj->nkj", np.asarray(Gamma, dtype=float), D)
+    J = np.zeros((n, 9, n, 9))
+    i = np.arange(n)
+    J[i, 0:2, i, 2:4] = np.eye(2)
+    J[i, 2:4, i, 2:4] = -C
+    J[i, 2:4, i, 0:2] = -np.einsum("nki,nkj->nij", D, GD)
+    J[i, 2:4, i, 4:9] = -np.transpose(GD, (0, 2, 1))
+    for k in range(5):
+        J[:, 4 + k, :, 4 + k] = -L
+    J[i, 4:9, i, 4:9] -= gamma * np.eye(5)
+    J[:, 4:9, :, 0:2] = -L[:, None, :, None] * np.transpose(D, (1, 0, 2))[None]
+    return J.reshape(9 * n, 9 * n)
+
+
+def linear_modes(p: Array, Gamma: Array, Delta: Array, B: Array, L: Array,
+                 gamma: float = 0.0) -> tuple[Array, Array]:  # fmt: skip
+    """Eigenvalues of :func:`linear_jacobian` (for ``gamma = 0`` on the invariant subspace
+    ``sum_i dw_i = 0``, as :func:`settling_mode`) and for each whether it moves the moments
+    (:data:`MOMENT_MODE_RTOL`)."""
+    from .moments import dphi
+
+    n = p.shape[0]
+    D = dphi(p)
+    J2 = linear_jacobian(p, Gamma, Delta, B, L, gamma)
+    if gamma == 0.0:  # sum_i dw_i is conserved: restrict to sum dw = 0
+        cons = np.zeros((5, n, 9))
+        for k in range(5):
+            cons[k, :, 4 + k] = 1.0
+        basis = np.linalg.svd(cons.reshape(5, -1))[2][5:].T
+    else:
+        basis = np.eye(9 * n)
+    lam, z = np.linalg.eig(basis.T @ J2 @ basis)
+    dp = (basis @ z).reshape(n, 9, -1)[:, 0:2, :]
+    df = np.abs(np.einsum("nkj,njm->km", D, dp)).max(axis=0) / n
+    return lam, df > MOMENT_MODE_RTOL * float(df.max())
+
+
+def shape_rate(p: Array, Gamma: Array, Delta: Array, B: Array, L: Array,
+               gamma: float = 0.0) -> float:  # fmt: skip
+    """Decay rate (1/s) of the slowest moment-moving mode of :func:`linear_modes`."""
+    lam, moving = linear_modes(p, Gamma, Delta, B, L, gamma)
+    return float(np.min(-lam.real[moving])) if np.any(moving) else math.inf
 
 
 # ----------------------------------------------------------------------------- stage 4
@@ -928,24 +1012,50 @@ def _sweep_and_tune(config: Config, base: dict[str, Any], lam2: float, objective
     for p in pts:
         note(f"  {p.row()}")
     ok = [p for p in pts if p.target.status == "pass"]
+    cpts: list[SweepPoint] = []
+    if not ok and not {"nu", "Delta"} & set(fix):
+        note("weighting the error in centred coordinates instead (Gamma = T^T W T, W diagonal on "
+             "the centre and covariance errors; W, nu and B chosen for the fastest shape mode of "
+             "the loop linearised at the final formation, Delta the least (19) allows; nominal "
+             "runs)...")  # fmt: skip
+        cpts = centred_sweep(config, lam2, base)
+        for p in cpts:
+            note(f"  {p.row()}")
+        ok = [p for p in cpts if p.target.status == "pass"]
     if not ok:
-        taus = [p.tau for p in pts if math.isfinite(p.tau)]
+        taus = [p.tau for p in (*pts, *cpts) if math.isfinite(p.tau)]
         if taus:
             sm = settling_mode(config)
             window = sm.window if sm is not None else math.nan
+            best = min(taus)
+            left = math.exp(-window / best) if math.isfinite(window) else math.nan
             note(f"no swept gain set reaches the formation by sim.t_end: each leaves a shape "
                  f"error when the reference settles, and with Psi-decrease certified the "
-                 f"slowest shape mode at the final formation has tau >= {min(taus):.3g} s, "
+                 f"slowest shape mode at the final formation has tau >= {best:.3g} s, "
                  f"against the {window:g} s between the last waypoint and sim.t_end "
-                 f"(table above)")  # fmt: skip
+                 f"({100 * left:.0f}% of a shape error at the last waypoint is left at t_end; "
+                 f"table above)" + (CENTRED_WHY if cpts else ""))  # fmt: skip
         return out
-    best = min(ok, key=lambda p: len(p.bad))
-    note(f"tuning on from the swept gain set {best.row()}")
-    extra = {k: _toml_get(best.doc, k) for k in ("gains.Gamma", "gains.nu", "gains.Delta",
-                                                  "sim.max_step")}  # fmt: skip
+    best_p = min(ok, key=lambda p: len(p.bad))
+    note(f"tuning on from the swept gain set {best_p.row()}")
+    keys = ("gains.Gamma", "gains.nu", "gains.Delta", "gains.B", "sim.max_step")
+    extra = {k: _toml_get(best_p.doc, k) for k in keys
+             if k != "gains.B" or _toml_get(best_p.doc, k) != _toml_get(base, k)}  # fmt: skip
     cfg_v = config_from_dict(_with(base, extra), source=config.source)
     return _tune_variant(cfg_v, base, None, lam2, objective, (*fix, "Gamma", "nu", "Delta"),
                          quick, budget_s, note, extra)  # fmt: skip
+
+
+CENTRED_WHY = (
+    ". Why no certified gain is fast there: (19) needs Delta >= M^T M/(4(1+nu)lambda2), "
+    "M = (1+nu)I - Gamma, so Delta is small only where Gamma is near (1+nu)I; far from the "
+    "origin a Gamma that weights the centre and covariance errors (T^T W T) is as "
+    "ill-conditioned as T, its Delta over-damps the shape, and a nearly isotropic Gamma leaves "
+    "the shape to estimator (17)'s lag, which damps agent i by about "
+    "Dphi_i^T Gamma Dphi_i/lambda2 (the same scale as the stiffness Gamma f'(p): tau does not "
+    "depend on Gamma's size or on B)"
+)
+"""The mechanism behind a far target's blocker (README, issue 14)."""
 
 
 def _toml_get(doc: dict[str, Any], key: str) -> Any:
@@ -1084,14 +1194,13 @@ isotropic Γ), beside the configured ratio (:func:`target_sweep`)."""
 
 @dataclass(frozen=True)
 class SweepPoint:
-    """One gain set of :func:`target_sweep` and what its nominal run reached."""
+    """One gain set of :func:`target_sweep` or :func:`centred_sweep` and what its nominal run
+    reached."""
 
     doc: dict[str, Any]
-    gamma: tuple[float, float]
-    """Γ's centre and second-moment weights."""
+    label: str
+    """The gain set, in words (Γ, ν, Δ)."""
     nu: float
-    delta: tuple[float, float]
-    """The synthesised Δ's centre and second-moment entries."""
     step: float
     tau: float
     """:func:`settling_mode`'s time constant, s."""
@@ -1107,17 +1216,53 @@ class SweepPoint:
                f"off), a2 {fin['a2']:.3g} ({100 * e['a2_rel']:.0f}% off)"
                if e and "sim.finite" not in self.bad else
                f"the run stopped at t = {fin.get('t', math.nan):.3g} s (sim.finite)")  # fmt: skip
-        return (f"Gamma = [{self.gamma[0]:g} x2, {self.gamma[1]:.4g} x3], nu = {self.nu:.4g}, "
-                f"Delta = [{self.delta[0]:.4g} x2, {self.delta[1]:.4g} x3], max_step {self.step:g} "
-                f"s: tau = {self.tau:.3g} s; {'at t_end ' if 'sim.finite' not in self.bad else ''}{err}"
+        return (f"{self.label}, max_step {self.step:g} s: tau = {self.tau:.3g} s; "
+                f"{'at t_end ' if 'sim.finite' not in self.bad else ''}{err}"
                 + (f"; also failing {', '.join(others)}" if others else ""))  # fmt: skip
+
+
+def _candidate(doc: dict[str, Any], config: Config) -> tuple[dict[str, Any], Config, float, float] | None:
+    """``(doc, cfg, step, tau)``: ``doc`` with the step :func:`stable_step` needs and the
+    time constant of :func:`settling_mode`; ``None`` when the loop is too stiff to simulate."""
+    cfg = config_from_dict(doc, source=config.source)
+    h, _, _ = stable_step(cfg)
+    if h < MIN_STEP:
+        return None
+    doc = _with(doc, {"sim.max_step": h})
+    cfg = config_from_dict(doc, source=config.source)
+    sm = settling_mode(cfg)
+    return doc, cfg, h, sm.tau if sm is not None else math.nan
+
+
+def _simulate_points(config: Config, cands: Sequence[tuple[dict[str, Any], Config, str, float,
+                                                            float, float]]) -> list[SweepPoint]:  # fmt: skip
+    """Nominal runs of ``(doc, cfg, label, nu, step, tau)`` candidates, batched by step
+    (:func:`hyswarm.simulate.simulate_batch`), with their trace checks."""
+    from .simulate import simulate_batch
+    from .trace import trace_checks
+
+    out: list[SweepPoint] = []
+    for h in sorted({c[4] for c in cands}, reverse=True):
+        group = [c for c in cands if c[4] == h]
+        try:
+            traces = simulate_batch([c[1] for c in group], t_end=float(config.sim.t_end),
+                                    max_step=h, progress=False, check_halving=True)  # fmt: skip
+        except ConfigError:
+            continue
+        for (doc, cfg, label, nu, _, tau), tr in zip(group, traces, strict=True):
+            cks = list(trace_checks(tr, cfg))
+            tgt = next(c for c in cks if c.id == "sim.target-reached")
+            bad = tuple(c.id for c in cks if c.status in ("fail", "inconclusive"))
+            out.append(SweepPoint(doc, label, nu, h, tau, tgt, bad))
+    order = {id(c[0]): k for k, c in enumerate(cands)}
+    return sorted(out, key=lambda p: order.get(id(p.doc), 0))
 
 
 def target_sweep(config: Config, lam2: float, base: dict[str, Any],
                  ratios: Sequence[float] = SHAPE_RATIOS) -> list[SweepPoint]:  # fmt: skip
     """Diagonal Γ with the configured centre weight and second-moment weights at each ratio of
     ``ratios``, ν and Δ from :func:`synthesize` (Γ held), the step from :func:`stable_step`;
-    every candidate's nominal run, batched by step (:func:`hyswarm.simulate.simulate_batch`).
+    every candidate's nominal run, batched by step (:func:`_simulate_points`).
 
     Each point's row says what its nominal run reached at ``t_end`` and the time constant of
     its slowest shape mode at the final formation (:func:`settling_mode`): a shape error left
@@ -1127,14 +1272,11 @@ def target_sweep(config: Config, lam2: float, base: dict[str, Any],
     ``sims/paper_fig4_7.toml`` every point fails ``sim.target-reached`` with tau >= 375 s
     against the 9 s left after the last waypoint (README).  Candidates whose nominal run
     reaches the target are tuned on by :func:`tune`."""
-    from .simulate import simulate_batch
-    from .trace import trace_checks
-
     g0 = np.asarray(config.gains.Gamma, dtype=float)
     if np.count_nonzero(g0 - np.diag(np.diag(g0))):
         return []
     gmu = float(min(g0[0, 0], g0[1, 1]))
-    cands: list[tuple[dict[str, Any], Config, Synthesis, float, float]] = []
+    cands: list[tuple[dict[str, Any], Config, str, float, float, float]] = []
     for r in ratios:
         gm = float(_round(np.array(gmu * r)))
         doc = _with(base, {"gains.Gamma": [gmu, gmu, gm, gm, gm]})
@@ -1146,31 +1288,142 @@ def target_sweep(config: Config, lam2: float, base: dict[str, Any],
         if syn.status != "pass":
             continue
         doc = _with(doc, {"gains.Delta": np.diag(syn.Delta).tolist(), "gains.nu": syn.nu})
-        cfg = config_from_dict(doc, source=config.source)
-        h, _, _ = stable_step(cfg)
-        if h < MIN_STEP:
+        cand = _candidate(doc, config)
+        if cand is None:
             continue
-        doc = _with(doc, {"sim.max_step": h})
-        cfg = config_from_dict(doc, source=config.source)
-        sm = settling_mode(cfg)
-        cands.append((doc, cfg, syn, h, sm.tau if sm is not None else math.nan))
-    out: list[SweepPoint] = []
-    for h in sorted({c[3] for c in cands}, reverse=True):
-        group = [c for c in cands if c[3] == h]
+        dd = np.diag(syn.Delta)
+        label = (f"Gamma = [{gmu:g} x2, {gm:.4g} x3], nu = {syn.nu:.4g}, "
+                 f"Delta = [{dd[0]:.4g} x2, {dd[2]:.4g} x3]")  # fmt: skip
+        cands.append((cand[0], cand[1], label, syn.nu, cand[2], cand[3]))
+    return _simulate_points(config, cands)
+CENTRED_EVALS = 400
+"""Nelder-Mead evaluations of :func:`centred_design` (each one :func:`shape_rate`, ~20 ms at
+n = 20)."""
+B_MIN = 0.05
+"""Smallest velocity damping :func:`centred_design` picks, 1/s (B_i + B_i^T > 0 is all (19)
+needs; the rate of the moment-moving modes does not depend on it once Δ dominates)."""
+
+
+def _least_delta(G: Array, nu: float, lam2: float, margin: float) -> Array:
+    """The least Δ of (19) at ``(Gamma, nu)`` and ``lambda2 / (1 + margin)``: ``M^T M / (2c)``
+    (the closed form :func:`synthesize` writes, before rounding up)."""
+    from .certificates._sdp import EPS, sym
+
+    M = (1 + nu) * np.eye(5) - G
+    return sym(M.T @ M) / (2 * (2 * (1 + nu) * lam2 / (1 + margin) - nu * EPS))
+
+
+def _dense_laplacian(config: Config, p: Array) -> Array:
+    from .validate.tracking import _laplacian_at
+
+    return np.asarray(_laplacian_at(config, p).toarray(), dtype=float)
+
+
+@dataclass(frozen=True)
+class CentredDesign:
+    """A gain set of the centred family (:func:`centred_design`)."""
+
+    mu_T: tuple[float, float]
+    """Where the centre/covariance weights are linearised, m."""
+    W: Array
+    """Diagonal weights (5,) on (mu_x, mu_y, Sigma_xx, Sigma_xy, Sigma_yy)."""
+    nu: float
+    B: float
+    rate: float
+    """Linearised slowest shape-mode rate at the final formation, 1/s (:func:`shape_rate`)."""
+
+    @property
+    def Gamma(self) -> Array:
+        from .certificates._sdp import sym
+
+        t = centring(self.mu_T)
+        return np.asarray(sym(t.T @ np.diag(self.W) @ t))
+
+    def label(self) -> str:
+        w = ", ".join(f"{x:.4g}" for x in self.W)
+        return (f"Gamma = T^T diag([{w}]) T, T centred at ({self.mu_T[0]:g}, {self.mu_T[1]:g}) m, "
+                f"nu = {self.nu:.4g}, B = {self.B:.3g}")  # fmt: skip
+
+
+def centred_design(config: Config, lam2: float, mu_T: Sequence[float], *,
+                   margin: float = DEFAULT_MARGIN, evals: int = CENTRED_EVALS) -> CentredDesign:  # fmt: skip
+    r"""The gain set of the family :math:`\Gamma = T(\mu_T)^T W T(\mu_T)` (:func:`centring`, W
+    diagonal: weights on the centre and covariance errors), :math:`\nu`, :math:`B = bI` and Δ
+    the least one (19) allows at :math:`\lambda_2/(1+m)` (:func:`_least_delta`) that maximises
+    the slowest shape-mode rate of the loop linearised at the final formation
+    (:func:`shape_rate`; Nelder-Mead in log-parameters from W = (2, 2, 0.2, 0.4, 0.2),
+    ν = 0.1, b = 0.5; ν in [:data:`NU_MIN`, 10³], b in [:data:`B_MIN`, configured B]).
+
+    The family matters because the raw moments are ill-conditioned far from the origin
+    (``sim.moment-conditioning``): ``T Dphi`` is the Jacobian of the centred moments, so the
+    stiffness ``Dphi^T Gamma Dphi`` is well conditioned at ``mu_T``.  The certificate pulls
+    the other way: Δ >= M^T M / (4 (1+nu) lambda2) with M = (1+nu)I - Gamma is large when
+    Gamma is (T is ill-conditioned, |T| ~ 2 |mu_T|), and it damps the very mode the weights
+    were meant to speed up."""
+    from scipy.optimize import minimize
+
+    p = final_formation(config)
+    L = _dense_laplacian(config, p)
+    t = centring(mu_T)
+    gamma = float(config.estimator.gamma) if config.estimator.kind == "pi" else 0.0
+    b_max = max(float(np.linalg.eigvalsh(0.5 * (config.gains.B + np.swapaxes(config.gains.B, 1, 2)))
+                      .min()), B_MIN)  # fmt: skip
+    lo = np.array([-12.0] * 5 + [math.log(NU_MIN), math.log(B_MIN)])
+    hi = np.array([12.0] * 5 + [math.log(1e3), math.log(b_max)])
+
+    def unpack(z: Array) -> tuple[Array, float, float]:
+        z = np.clip(z, lo, hi)
+        return np.exp(z[:5]), float(math.exp(z[5])), float(math.exp(z[6]))
+
+    def cost(z: Array) -> float:
+        W, nu, b = unpack(z)
+        G = t.T @ np.diag(W) @ t
         try:
-            traces = simulate_batch([c[1] for c in group], t_end=float(config.sim.t_end),
-                                    max_step=h, progress=False, check_halving=True)  # fmt: skip
+            r = shape_rate(p, G, _least_delta(G, nu, lam2, margin), b * np.eye(2), L, gamma)
+        except np.linalg.LinAlgError:
+            return 1e3
+        return -math.log(r) if r > 0 and math.isfinite(r) else 1e3
+
+    z0 = np.log(np.array([2.0, 2.0, 0.2, 0.4, 0.2, NU_MIN, min(0.5, b_max)]))
+    res = minimize(cost, z0, method="Nelder-Mead", options={"maxfev": evals, "adaptive": True})
+    W, nu, b = unpack(res.x)
+    W = _round(W, 4)
+    nu = float(_round(np.array(nu), 4))
+    b = float(_round(np.array(b), 3))
+    G = t.T @ np.diag(W) @ t
+    rate = shape_rate(p, G, _least_delta(G, nu, lam2, margin), b * np.eye(2), L, gamma)
+    return CentredDesign((float(mu_T[0]), float(mu_T[1])), W, nu, b, rate)
+
+
+def centred_sweep(config: Config, lam2: float, base: dict[str, Any]) -> list[SweepPoint]:
+    """:func:`centred_design` linearised at the final centre and at the midpoint of the path
+    (first to last waypoint centre), ν and Δ certified by :func:`synthesize` (Γ and ν held),
+    the step from :func:`stable_step`, nominal runs batched by step (:func:`_simulate_points`).
+    Rows as :func:`target_sweep`'s; ``[]`` for the ramp estimator or more than
+    :data:`SETTLE_MAX_AGENTS` agents."""
+    if config.estimator.kind == "ramp" or config.n > SETTLE_MAX_AGENTS:
+        return []
+    mu_f = np.asarray(config.reference.waypoints[-1].mu, dtype=float)
+    mu_0 = np.asarray(config.reference.waypoints[0].mu, dtype=float)
+    cents = [tuple(mu_f)]
+    if np.linalg.norm(mu_f - mu_0) > 1e-9:
+        cents.append(tuple(0.5 * (mu_f + mu_0)))
+    cands: list[tuple[dict[str, Any], Config, str, float, float, float]] = []
+    for mu_T in cents:
+        d = centred_design(config, lam2, mu_T)
+        doc = _with(base, {"gains.Gamma": d.Gamma.tolist(), "gains.nu": d.nu, "gains.B": d.B})
+        try:
+            cfg = config_from_dict(doc, source=config.source)
         except ConfigError:
             continue
-        for (doc, cfg, syn, _, tau), tr in zip(group, traces, strict=True):
-            cks = list(trace_checks(tr, cfg))
-            tgt = next(c for c in cks if c.id == "sim.target-reached")
-            bad = tuple(c.id for c in cks if c.status in ("fail", "inconclusive"))
-            gd = np.diag(syn.Gamma)
-            dd = np.diag(syn.Delta)
-            out.append(SweepPoint(doc, (float(gd[0]), float(gd[2])), syn.nu,
-                                  (float(dd[0]), float(dd[2])), h, tau, tgt, bad))  # fmt: skip
-    return sorted(out, key=lambda p: -p.gamma[1])
+        syn = synthesize(cfg, lam2, fix=("Gamma", "nu"))
+        if syn.status != "pass":
+            continue
+        doc = _with(doc, {"gains.Delta": syn.Delta.tolist()})
+        cand = _candidate(doc, config)
+        if cand is not None:
+            cands.append((cand[0], cand[1], d.label(), syn.nu, cand[2], cand[3]))
+    return _simulate_points(config, cands)
 
 
 def _settle_note(config: Config) -> str:

@@ -366,3 +366,111 @@ def test_a_move_must_improve_by_more_than_round_off() -> None:
     assert _improves((1, -0.52), (1, -0.5))  # 2 cm more margin
     assert not _improves((1, -0.5000001), (1, -0.5))  # a halved step's round-off
     assert not _improves((1, -0.5049), (1, -0.5))  # just under 1%
+
+
+# --------------------------------------------------------------------------- centred weights
+
+
+def _engine_jacobian(cfg) -> tuple[np.ndarray, np.ndarray]:
+    """settling_mode's finite-difference Jacobian of the engine at the final formation."""
+    from hyswarm.model import ClosedLoop, Graph, Hybrid
+    from hyswarm.moments import phi
+    from hyswarm.tune import _fd_jacobian, final_formation
+
+    model = ClosedLoop.from_configs([cfg])
+    p = final_formation(cfg)
+    graph = Graph.build(model.graph_edges(p), model.N, ramp=False)
+    hyb = Hybrid(np.zeros(model.N, np.int8), np.full(model.N, -1, np.int64), graph)
+    y0 = model.initial_state(p, np.zeros_like(p))
+    y0[:, 4:9] = phi(p).mean(axis=0) - phi(p)
+    return _fd_jacobian(model, float(cfg.reference.waypoints[-1].t), y0, hyb), p
+
+
+@pytest.mark.parametrize("case", ["paper", "centred-full-delta", "cycle-gamma"])
+def test_linear_jacobian_is_the_engines(case) -> None:
+    """The closed-form linearisation tune screens with is the engine's own (finite differences
+    of ClosedLoop.rhs), with a full 5x5 Delta, per-agent B and gamma > 0; 1% off Delta is not."""
+    from hyswarm.tune import _dense_laplacian, centring, linear_jacobian
+
+    if case == "paper":
+        cfg = load_config(PAPER)
+    else:
+        doc = _at_final_waypoint(CYCLE if case == "cycle-gamma" else PAPER)
+        if case == "cycle-gamma":
+            doc["estimator"]["gamma"] = 0.3
+            doc["gains"]["B"] = [[[1.0 + 0.1 * i, 0.3], [-0.3, 2.0]] for i in range(12)]
+        else:
+            t = centring((17.0, 17.0))
+            g = t.T @ np.diag([2.0, 3.0, 0.3, 0.5, 0.25]) @ t
+            m = 1.2 * np.eye(5) - g
+            doc["gains"].update(Gamma=((g + g.T) / 2).tolist(), nu=0.2,
+                                Delta=(m.T @ m / 40.0).tolist())  # fmt: skip
+        cfg = config_from_dict(doc)
+    fd, p = _engine_jacobian(cfg)
+    L = _dense_laplacian(cfg, p)
+    g = cfg.gains
+    gam = cfg.estimator.gamma
+    jac = linear_jacobian(p, g.Gamma, g.Delta, g.B, L, gam)
+    scale = float(np.abs(fd).max())
+    assert np.abs(jac - fd).max() <= 1e-6 * scale, np.abs(jac - fd).max() / scale
+    off = linear_jacobian(p, g.Gamma, 1.01 * np.asarray(g.Delta) + 0.01, g.B, L, gam)
+    assert np.abs(off - fd).max() > 1e-4 * scale
+
+
+def test_centring_gives_the_jacobian_of_the_centred_moments() -> None:
+    from hyswarm.moments import dphi
+    from hyswarm.tune import centring
+
+    rng = np.random.default_rng(1)
+    p, mu, a = rng.normal(0, 9, (7, 2)), rng.normal(0, 9, 2), rng.normal(0, 9, 2)
+    np.testing.assert_allclose(centring(mu) @ dphi(p), dphi(p - mu), atol=1e-12 * 81)
+    np.testing.assert_allclose(centring(a) @ np.linalg.inv(centring(mu)), centring(a - mu),
+                               atol=1e-12 * 81)  # fmt: skip
+    assert not np.allclose(centring(mu) @ dphi(p), dphi(p - 1.01 * mu), atol=1e-3)
+
+
+def test_isotropic_gamma_is_slow_through_the_estimator_lag() -> None:
+    """Issue 14's tau ~ 1.6e4 s for Gamma = g I at (17, 17) m, whatever g and B: estimator (17)
+    lags the motion by e_i ~ Dphi_i v_i / lambda2, a damping Dphi_i^T Gamma Dphi_i / lambda2 that
+    grows with g like the stiffness Gamma * mean(Dphi Dphi^T) does.  The rate scales with
+    lambda2 (a 10x faster network is ~10x faster) and not with g or B."""
+    from hyswarm.tune import _dense_laplacian, final_formation, shape_rate
+
+    cfg = load_config(PAPER)
+    p = final_formation(cfg)
+    L = _dense_laplacian(cfg, p)
+    z = np.zeros((5, 5))
+    r = {(g, b, k): shape_rate(p, g * np.eye(5), z, b * np.eye(2), k * L)
+         for g, b, k in [(2.0, 4.0, 1), (40.0, 4.0, 1), (2.0, 0.5, 1), (2.0, 4.0, 10)]}  # fmt: skip
+    base = r[(2.0, 4.0, 1)]
+    assert 1e4 < 1 / base < 3e4
+    assert abs(r[(40.0, 4.0, 1)] / base - 1) < 0.05 and abs(r[(2.0, 0.5, 1)] / base - 1) < 0.05
+    assert 8 < r[(2.0, 4.0, 10)] / base < 12
+
+
+def test_centred_weights_are_faster_at_the_paper_target_and_still_certified() -> None:
+    """Gamma = T^T W T (centre/covariance weights at the final centre, the family tune searches
+    after the diagonal sweep): the slowest shape mode at (17, 17) m drops from the paper gains'
+    76 s to under 30 s, with (19) certified at the written values; the certificate's least
+    Delta is what limits it (2% less Delta and the certificate fails; the same Gamma without
+    Delta would be faster)."""
+    from hyswarm.tune import (_dense_laplacian, _least_delta, centred_design, final_formation,
+                              shape_rate, synthesize)  # fmt: skip
+
+    cfg = load_config(PAPER)
+    lam2 = _lam2(cfg)
+    d = centred_design(cfg, lam2, (17.0, 17.0))
+    assert 1 / d.rate < 30.0
+    doc = copy.deepcopy(dict(cfg.raw))
+    doc["gains"].update(Gamma=d.Gamma.tolist(), nu=d.nu, B=d.B)
+    c2 = config_from_dict(doc)
+    s = synthesize(c2, lam2, fix=("Gamma", "nu"))
+    assert s.status == "pass"
+    assert gain_condition(s.Delta, c2.gains.Gamma, lam2, nu=d.nu).status == "pass"
+    dmin = _least_delta(c2.gains.Gamma, d.nu, lam2, 0.0)
+    assert gain_condition(0.98 * dmin, c2.gains.Gamma, lam2, nu=d.nu).status != "pass"
+    p = final_formation(cfg)
+    L = _dense_laplacian(cfg, p)
+    with_delta = shape_rate(p, c2.gains.Gamma, s.Delta, c2.gains.B, L)
+    assert abs(1 / with_delta - 1 / d.rate) < 0.3 * (1 / d.rate)  # written values ~ designed
+    assert shape_rate(p, c2.gains.Gamma, np.zeros((5, 5)), c2.gains.B, L) > 3 * with_delta
