@@ -745,36 +745,50 @@ def avoidance_search(
 
     failing: dict[tuple[float, ...], list[str]] = {}
 
-    def score(vals: dict[str, float]) -> tuple[int, float]:
+    hard: list[int] = []
+    """Perturbed starts that failed an earlier candidate, in the order they first failed."""
+
+    def score(vals: dict[str, float], bound: float = math.inf) -> tuple[int, float]:
         """``(penalty, -worst distance margin)``: nominal failures weigh 10x the perturbed ones
-        (which only run once the nominal start passes); 0 = a candidate for validation."""
+        (which only run once the nominal start passes); 0 = a candidate for validation.  The
+        starts that failed before run first, as one batch: when their penalty alone exceeds
+        ``bound`` (the best candidate's) the candidate cannot improve and the rest is not run."""
         try:
             cfg = config_from_dict(_doc_of(raw, vals), source=config.source)
         except ConfigError:
             return (10**6, math.inf)
         log.evaluations += 1
         ((nbad, worst, bad),) = _score_run(cfg)
-        failing[tuple(vals.values())] = list(bad)
+        key = tuple(vals.values())
+        failing[key] = list(bad)
         say(f"  search {log.evaluations}: {_fmt_vals(vals)} -> "
             f"{'nominal start passes' if not nbad else 'fails ' + ', '.join(bad)}")  # fmt: skip
         if nbad or settings.perturbations <= 0:
             return (10 * (nbad + settings.perturbations), -worst)
         if over():
             return (10**6, math.inf)
-        # validate's own perturbed starts (same seeds and horizon), as one batch
-        starts = [perturbed_initial_conditions(cfg, k, settings)
-                  for k in range(settings.perturbations)]  # fmt: skip
-        log.evaluations += len(starts)
-        scores = _score_run(cfg, p0=np.stack([s[0] for s in starts]),
-                            v0=np.stack([s[1] for s in starts]), t_end=horizon)  # fmt: skip
+        # validate's own perturbed starts (same seeds and horizon): the hard ones first
+        rest = [k for k in range(settings.perturbations) if k not in hard]
         pen = 0
-        for k, (pb, w, bad) in enumerate(scores):
-            worst = min(worst, w)
-            if pb:
-                say(f"    perturbed start {k} fails {', '.join(bad)}")
-                pen += pb
-                failing[tuple(vals.values())] += [b for b in bad
-                                                  if b not in failing[tuple(vals.values())]]  # fmt: skip
+        for part in ([k for k in hard], rest):
+            if not part:
+                continue
+            starts = [perturbed_initial_conditions(cfg, k, settings) for k in part]
+            log.evaluations += len(starts)
+            scores = _score_run(cfg, p0=np.stack([s[0] for s in starts]),
+                                v0=np.stack([s[1] for s in starts]), t_end=horizon)  # fmt: skip
+            for k, (pb, w, bad) in zip(part, scores, strict=True):
+                worst = min(worst, w)
+                if pb:
+                    say(f"    perturbed start {k} fails {', '.join(bad)}")
+                    pen += pb
+                    failing[key] += [b for b in bad if b not in failing[key]]
+                    if k not in hard:
+                        hard.append(k)
+            if pen > bound and part is not rest:
+                say(f"    worse than the best on the {len(part)} start(s) that failed before: "
+                    f"the other {len(rest)} not run")  # fmt: skip
+                break
         return (pen, -worst)
 
     def candidates(vals: dict[str, float], nxt: int) -> list[dict[str, float]]:
@@ -815,7 +829,7 @@ def avoidance_search(
             if tuple(new.values()) in tried:
                 continue
             tried.add(tuple(new.values()))
-            sc = score(new)
+            sc = score(new, best[0])
             if _improves(sc, best) or sc[0] == 0:
                 changed = next((k for k in MOVE_KEYS if new[k] != cur[k]), None)
                 cur, best, moved = new, sc, True

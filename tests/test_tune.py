@@ -474,3 +474,49 @@ def test_centred_weights_are_faster_at_the_paper_target_and_still_certified() ->
     with_delta = shape_rate(p, c2.gains.Gamma, s.Delta, c2.gains.B, L)
     assert abs(1 / with_delta - 1 / d.rate) < 0.3 * (1 / d.rate)  # written values ~ designed
     assert shape_rate(p, c2.gains.Gamma, np.zeros((5, 5)), c2.gains.B, L) > 3 * with_delta
+
+
+def test_search_runs_the_starts_that_failed_before_first(monkeypatch) -> None:
+    """Full mode's 64 perturbed starts: once starts have failed, a candidate runs those first and
+    the other starts only if it is not already worse than the best; the document returned has
+    passed all 64 (a start that fails only among the rest still blocks)."""
+    import hyswarm.tune as tune_mod
+    import hyswarm.validate as val_mod
+
+    doc = copy.deepcopy(TINY)
+    doc["avoidance"] = {"r_s": 0.5, "alpha_s_deg": 30.0, "k_gyro": 1.0, "k_brake": 1.0,
+                        "obstacles": [{"kind": "circle", "center": [5.0, 5.0], "radius": 0.5}]}  # fmt: skip
+    cfg = config_from_dict(doc)
+    monkeypatch.setattr(val_mod, "perturbed_initial_conditions",
+                        lambda c, k, s: (np.full((c.n, 2), float(k)), np.zeros((c.n, 2))))  # fmt: skip
+    batches: list[list[int]] = []
+
+    def fake(config, p0=None, v0=None, t_end=None):
+        if p0 is None:
+            return [(0, 1.0, [])]
+        av, h = config.raw["avoidance"], config.sim.max_step
+        ks = [int(x[0, 0]) for x in p0]
+        batches.append(ks)
+        out = []
+        deg, r = av.get("hysteresis_deg", 0.0), av.get("hysteresis_r", 0.0)
+        for k in ks:  # start 9 needs 20 deg of hysteresis (more breaks it and 50), 5 needs
+            # hysteresis_r 0.25, 50 a step of 0.01 s
+            bad = (["sim.chattering"] if (k == 9 and deg != 20.0) or (k == 5 and r < 0.25)
+                   else ["sim.shell-guards"] if k == 50 and (h > 0.01 or deg > 20.0) else [])  # fmt: skip
+            out.append((len(bad), 1.0, bad))
+        return out
+
+    monkeypatch.setattr(tune_mod, "_score_run", fake)
+    found, log = tune_mod.avoidance_search(cfg, budget_s=600.0, quick=False,
+                                           accept=lambda d: True, say=lambda s: None)  # fmt: skip
+    assert found is not None
+    assert found["avoidance"]["hysteresis_deg"] == 20.0 and found["avoidance"]["hysteresis_r"] >= 0.25
+    assert found["sim"]["max_step"] <= 0.01
+    assert batches[0] == list(range(64))
+    assert sorted(batches[-2]) == [5, 9, 50] and len(batches[-1]) == 61  # the last: all 64
+    # 40 deg is worse than the best on the hard starts: it ran only those
+    short = [i for i, b in enumerate(batches[1:-1], 1)
+             if sorted(b) == [5, 9, 50] and len(batches[i + 1]) != 61]  # fmt: skip
+    assert short, [len(b) for b in batches]
+    candidates = sum(len(b) != 61 for b in batches)  # each opens with a full or a hard batch
+    assert sum(len(b) for b in batches) <= 64 * candidates - 61
