@@ -1045,7 +1045,8 @@ def _sweep_and_tune(config: Config, base: dict[str, Any], lam2: float, objective
             left = math.exp(-window / best) if math.isfinite(window) else math.nan
             note(f"no swept gain set reaches the formation by sim.t_end: each leaves a shape "
                  f"error when the reference settles, and with Psi-decrease certified the "
-                 f"slowest shape mode at the final formation has tau >= {best:.3g} s, "
+                 f"slowest shape mode at the final formation has tau >= {best:.3g} s (the "
+                 f"best of the gain sets searched, not a proof), "
                  f"against the {window:g} s between the last waypoint and sim.t_end "
                  f"({100 * left:.0f}% of a shape error at the last waypoint is left at t_end; "
                  f"table above)" + (CENTRED_WHY if cpts else ""))  # fmt: skip
@@ -1067,7 +1068,9 @@ CENTRED_WHY = (
     "ill-conditioned as T, its Delta over-damps the shape, and a nearly isotropic Gamma leaves "
     "the shape to estimator (17)'s lag, which damps agent i by about "
     "Dphi_i^T Gamma Dphi_i/lambda2 (the same scale as the stiffness Gamma f'(p): tau does not "
-    "depend on Gamma's size or on B)"
+    "depend on Gamma's size or on B). And T centred far from where the swarm starts is as "
+    "ill-conditioned there (T(a) T(b)^-1 = T(a - b)): the formation spreads during the ramp "
+    "(rows above)"
 )
 """The mechanism behind a far target's blocker (README, issue 14)."""
 

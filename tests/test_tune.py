@@ -295,6 +295,8 @@ def test_tune_end_to_end_near_target_passes_far_target_says_why(tmp_path: Path, 
     assert "blocked by sim.target-reached" in text.out and "sim.target-reached" in text.err
     assert "why, in numbers: the loop linearised at the final formation" in text.out
     assert "no swept gain set reaches the formation" in text.out
+    assert "weighting the error in centred coordinates" in text.out  # the second family
+    assert "T centred at (8.5, 8.5) m" in text.out and "not a proof" in text.out
     assert text.out.count("  Gamma = [20 x2, ") >= 3  # the sweep's rows
 
 
@@ -520,3 +522,25 @@ def test_search_runs_the_starts_that_failed_before_first(monkeypatch) -> None:
     assert short, [len(b) for b in batches]
     candidates = sum(len(b) != 61 for b in batches)  # each opens with a full or a hard batch
     assert sum(len(b) for b in batches) <= 64 * candidates - 61
+
+
+TUNED_CYCLE = REPO / "sims" / "examples" / "cycle12_tuned.toml"
+
+
+def test_shipped_cycle12_tuned_passes_and_only_tunable_keys_changed(tmp_path: Path) -> None:
+    """sims/examples/cycle12_tuned.toml: the full validate (64 perturbed starts) passes it, in
+    about 9 min on the loaded machine -- too long for the suite, so --quick here; it differs
+    from cycle12.toml only in TUNABLE keys; without the hysteresis the nominal run chatters."""
+    res = tmp_path / "v.json"
+    assert main(["validate", str(TUNED_CYCLE), "--quick", "--json", str(res)]) == 0
+    assert json.loads(res.read_text())["verdict"] == "pass"
+    a = tomllib.loads(CYCLE.read_text())
+    b = tomllib.loads(TUNED_CYCLE.read_text())
+    changed = {d["key"].split("[")[0] for d in _toml.key_diff(a, b)} - {"name", "description"}
+    assert changed and changed <= set(TUNABLE), changed - set(TUNABLE)
+    import hyswarm.tune as tune_mod
+
+    doc = copy.deepcopy(b)
+    doc["avoidance"].update(hysteresis_deg=0.0, hysteresis_r=0.0)
+    cks = {c.id: c for c in tune_mod._nominal_checks(config_from_dict(doc))}
+    assert cks["sim.chattering"].status == "fail"
