@@ -456,8 +456,14 @@ def test_centred_weights_are_faster_at_the_paper_target_and_still_certified() ->
     76 s to under 30 s, with (19) certified at the written values; the certificate's least
     Delta is what limits it (2% less Delta and the certificate fails; the same Gamma without
     Delta would be faster)."""
-    from hyswarm.tune import (_dense_laplacian, _least_delta, centred_design, final_formation,
-                              shape_rate, synthesize)  # fmt: skip
+    from hyswarm.tune import (
+        _dense_laplacian,
+        _least_delta,
+        centred_design,
+        final_formation,
+        shape_rate,
+        synthesize,
+    )
 
     cfg = load_config(PAPER)
     lam2 = _lam2(cfg)
