@@ -543,8 +543,9 @@ def _final_target(c: Mapping[str, Any], ctx: AdviceContext) -> tuple[str, dict, 
             f"The swarm settles away from the target formation ({'; '.join(missed)}). At the "
             f"final centre the raw moments are ill-conditioned (condition number {cond:.3g}, "
             "1 at the origin): a covariance error is traded for a small centre error, so the "
-            "shape converges slowly, and stronger second-moment weights of Γ do not speed it "
-            "up once Ψ-decrease is certified (the Δ they need damps that motion).",
+            "shape converges slowly, and neither stronger second-moment weights of Γ nor "
+            "weights on the centre and covariance errors (Γ = TᵀWT) speed it up enough once "
+            "Ψ-decrease is certified (the Δ they need damps that motion).",
             {},
             "a target centre nearer the origin, or a much longer sim.t_end; `hyswarm tune` "
             "prints the slow shape mode's time constant and sweeps Γ",
