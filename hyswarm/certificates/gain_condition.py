@@ -259,13 +259,18 @@ def minimal_delta(
 # --------------------------------------------------------------------------- counterexample
 
 
-def _psi(p: Array, v: Array, w: Array, f_star: Array, gamma_m: Array, nu: float) -> float:
+def _psi(
+    p: Array, v: Array, w: Array, f_star: Array, gamma_m: Array, nu: float, P: Array | None = None
+) -> float:
+    """Ψ (18), or Ψ_P = V + Σ e_iᵀPe_i when ``P`` is given (``None``: the paper's (1+ν)I)."""
     n = p.shape[0]
     ph = _phi(p)
     f = ph.mean(axis=0)
     x = w + ph
     xi = float((f - f_star) @ gamma_m @ (f - f_star))
-    return float(np.sum(v * v) + n * xi + (1 + nu) * np.sum((x - f) ** 2))
+    e = x - f
+    u = (1 + nu) * np.sum(e**2) if P is None else float(np.einsum("ni,ij,nj->", e, P, e))
+    return float(np.sum(v * v) + n * xi + u)
 
 
 def _field(
@@ -295,11 +300,13 @@ def psi_dot_fd(
     L: Array,
     nu: float,
     h: float = 1e-6,
+    P: Array | None = None,
 ) -> float:
-    """Central finite difference of Ψ along the closed-loop vector field (order h^2)."""
+    """Central finite difference of Ψ (or Ψ_P, ``P`` given) along the closed-loop vector field
+    (order h^2)."""
     dp, dv, dw = _field(p, v, w, f_star, Gamma, B, Delta, L)
-    plus = _psi(p + h * dp, v + h * dv, w + h * dw, f_star, Gamma, nu)
-    minus = _psi(p - h * dp, v - h * dv, w - h * dw, f_star, Gamma, nu)
+    plus = _psi(p + h * dp, v + h * dv, w + h * dw, f_star, Gamma, nu, P)
+    minus = _psi(p - h * dp, v - h * dv, w - h * dw, f_star, Gamma, nu, P)
     return (plus - minus) / (2 * h)
 
 
