@@ -529,3 +529,53 @@ def test_batched_trials_equal_single_trials_bit_for_bit():
         assert rec["figures"] == solo["figures"]
         assert rec["outcome"] == solo["outcome"] and rec["failed"] == solo["failed"]
         assert [c["margin"] for c in rec["checks"]] == [c["margin"] for c in solo["checks"]]
+
+
+def _asdict_reference(check: Any) -> dict:
+    """What Check.to_dict returned before it was written out by hand."""
+    import dataclasses
+
+    d = dataclasses.asdict(check)
+    if not d["data"]:
+        d.pop("data")
+    return d
+
+
+def test_check_to_dict_equals_asdicts_output_and_copies_deeply() -> None:
+    import dataclasses
+    from collections import namedtuple
+
+    from hyswarm.verdict import Check
+
+    @dataclasses.dataclass
+    class Inner:
+        a: float
+        b: list
+
+    Pair = namedtuple("Pair", "x y")
+    arr = np.arange(6.0).reshape(2, 3)
+    cases = [
+        Check("a", "t", "pass", None, "d"),
+        Check("b", "t", "fail", -0.5, "d", {}, "sampled"),
+        Check("c", "t", "info", np.float64(2.5), "d",
+              {"x": [1, 2.0, None, True], "n": {"deep": (1, [2, {"k": "v"}])},
+               "arr": arr, "np": np.int64(3), "pair": Pair(1, [2]),
+               "inner": Inner(1.0, [3, 4]), 5: "int key"}, "simulation"),  # fmt: skip
+    ]
+    # and every check a real trial makes
+    rec = tr.evaluate(BASE, draw_trial(parse_spec(BASE["campaign"], config_from_dict(BASE)),
+                                       config_from_dict(BASE), 0, 1)[2], keep_trace=True)  # fmt: skip
+    cases += list(rec["check_objects"])
+    assert len(cases) > 6
+    for c in cases:
+        got, want = c.to_dict(), _asdict_reference(c)
+        assert list(got) == list(want)  # same keys in the same order
+        assert json.dumps(got, default=str, sort_keys=False) == json.dumps(want, default=str)
+        for k in want:
+            assert type(got[k]) is type(want[k])
+    got = cases[2].to_dict()
+    assert got["data"]["arr"] is not arr and np.array_equal(got["data"]["arr"], arr)
+    assert got["data"]["inner"] == {"a": 1.0, "b": [3, 4]}
+    assert type(got["data"]["pair"]) is Pair
+    got["data"]["n"]["deep"][1][1]["k"] = "changed"  # a copy: the check is untouched
+    assert cases[2].data["n"]["deep"][1][1]["k"] == "v"
