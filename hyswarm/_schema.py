@@ -24,6 +24,7 @@ rendered reference.
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 from typing import Any
@@ -438,7 +439,13 @@ def lookup(path: str) -> Key | None:
 def declared(section: str, variant: str | None = None) -> tuple[str, ...]:
     """Names of the keys declared in ``section`` (for ``variant``, plus the common ones;
     ``variant="*"``: every variant's)."""
-    sec = normalize(section)
+    return _declared(normalize(section), variant)
+
+
+@functools.cache
+def _declared(sec: str, variant: str | None) -> tuple[str, ...]:
+    # SCHEMA is a constant tuple: one scan per (section, variant) per process (a campaign
+    # validates thousands of trial documents; the scan was ~4% of a trial)
     return tuple(
         k.name
         for k in SCHEMA

@@ -503,7 +503,9 @@ def _gains(data: Any, n: int) -> Gains:
             f"expected a scalar, a 2x2 matrix, {n} scalars or {n} 2x2 matrices, got shape {b.shape}",
         )
     sym = B + np.swapaxes(B, -1, -2)
-    if not _definite(B, strict=True, symmetrise=True, screen_rtol=_SCREEN):
+    # a broadcast B is n views of one matrix: decide that one (np.unique over n copies cost more)
+    if not _definite(B[:1] if b.ndim <= 2 else B, strict=True, symmetrise=True,
+                     screen_rtol=_SCREEN):  # fmt: skip
         eig = np.linalg.eigvalsh(sym).min(axis=-1)
         a = int(np.argmin(eig))
         raise ConfigError(
@@ -527,7 +529,8 @@ def _gains(data: Any, n: int) -> Gains:
             f"expected a scalar, 5 diagonal entries, a 5x5 matrix or {n} 5x5 matrices, got shape {d.shape}",
         )
     _symmetric(D, "gains.Delta", "positive-semidefinite 5x5 matrix")
-    if not _definite(D, strict=False, symmetrise=True, screen_rtol=_SCREEN):
+    if not _definite(D[:1] if d.ndim <= 2 else D, strict=False, symmetrise=True,
+                     screen_rtol=_SCREEN):  # fmt: skip
         dmin = float(np.linalg.eigvalsh(D).min())
         raise ConfigError(
             "gains.Delta",
@@ -680,6 +683,49 @@ def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> C
         sim=sim,
         campaign=campaign,
         raw=copy.deepcopy(dict(data)),
+        deployment=deployment,
+    )
+
+
+TRIAL_SECTIONS = ("swarm", "network", "estimator", "gains", "avoidance", "sim", "deployment")
+"""The sections a campaign trial may change (:func:`trial_config`)."""
+
+
+def trial_config(base: Config, data: dict[str, Any]) -> Config:
+    """:func:`config_from_dict` of ``data`` (with ``source=None``, no ``campaign``) for a
+    document that equals ``base.raw`` outside :data:`TRIAL_SECTIONS` — a campaign trial.
+
+    Those sections are validated in full, exactly as :func:`config_from_dict` does (a bad
+    value raises :class:`ConfigError` naming its field); ``name``, ``description`` and
+    ``reference`` are ``base``'s, already validated.  ``data`` becomes ``raw`` without a copy:
+    the caller hands over a document it built.
+    """
+    extra = sorted(set(data) - set(base.raw) - set(TRIAL_SECTIONS))
+    if extra:  # the document is not base's: a caller's bug, not a user's input
+        raise ValueError(f"trial_config: keys {extra} are not in the base document")
+    avoidance = _avoidance(data["avoidance"]) if "avoidance" in data else None
+    swarm = _swarm(data["swarm"], avoidance)
+    network = _network(data["network"], swarm.n)
+    estimator = _estimator(data.get("estimator"), swarm.n)
+    gains = _gains(data["gains"], swarm.n)
+    sim = _sim(data["sim"])
+    deployment = (
+        parse_deployment(data["deployment"], t_end=sim.t_end, estimator=estimator.kind)
+        if "deployment" in data
+        else None
+    )
+    return Config(
+        name=data["name"] if "name" in data else "scenario",  # as config_from_dict(source=None)
+        source=None,
+        swarm=swarm,
+        network=network,
+        estimator=estimator,
+        gains=gains,
+        avoidance=avoidance,
+        reference=base.reference,
+        sim=sim,
+        campaign=None,
+        raw=data,
         deployment=deployment,
     )
 

@@ -579,3 +579,77 @@ def test_check_to_dict_equals_asdicts_output_and_copies_deeply() -> None:
     assert type(got["data"]["pair"]) is Pair
     got["data"]["n"]["deep"][1][1]["k"] = "changed"  # a copy: the check is untouched
     assert cases[2].data["n"]["deep"][1][1]["k"] == "v"
+
+
+def _same_config(a: Any, b: Any, path: str = "config") -> None:
+    import dataclasses
+
+    if dataclasses.is_dataclass(a):
+        assert type(a) is type(b), path
+        for f in dataclasses.fields(a):
+            _same_config(getattr(a, f.name), getattr(b, f.name), f"{path}.{f.name}")
+    elif isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray) and a.dtype == b.dtype, path
+        np.testing.assert_array_equal(a, b, err_msg=path)
+    elif isinstance(a, tuple | list):
+        assert type(a) is type(b) and len(a) == len(b), path
+        for k, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same_config(x, y, f"{path}[{k}]")
+    elif isinstance(a, dict):
+        assert json.dumps(a, default=str) == json.dumps(b, default=str), path
+    else:
+        assert a == b or (a != a and b != b), (path, a, b)
+
+
+AVOIDING: dict[str, Any] = {
+    **BASE,
+    "avoidance": {"r_s": 0.4, "alpha_s_deg": 30.0, "k_brake": 2.0,
+                  "obstacles": [{"kind": "circle", "center": [9.0, 9.0], "radius": 0.5}]},  # fmt: skip
+    "campaign": {**BASE["campaign"], "k_brake": [1.0, 3.0], "B": [0.5, 2.0]},
+}
+
+
+@pytest.mark.parametrize("doc", ["base", "avoiding", "campaign_small"])
+def test_trial_fast_path_equals_full_validation(doc: str) -> None:
+    """build_config with the task's base Config (only the sections a trial changes validated)
+    gives the same Config as validating the whole trial document."""
+    from hyswarm.config import load_config
+
+    c = (load_config(REPO / "sims/campaign_small.toml") if doc == "campaign_small"
+         else cfg(BASE if doc == "base" else AVOIDING))  # fmt: skip
+    s = parse_spec(c.campaign, c)
+    for i in range(15):
+        p = draw_trial(s, c, 5, i)[2]
+        _same_config(build_config(c.raw, p, c), build_config(c.raw, p))
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"B": [[-1.0, 0.0], [0.0, 1.0]]}, "gains.B"),
+        ({"Gamma": [[1.0, 2.0], [3.0, 4.0]]}, "gains.Gamma"),
+        ({"Delta": -0.1}, "gains.Delta"),
+        ({"t_end": -1.0}, "sim.t_end"),
+        ({"max_step": 0.0}, "sim.max_step"),
+        ({"n": 1}, "swarm.n"),
+        ({"topology": "path", "edges": [[0, 99]]}, "network.edges"),
+        ({"k_brake": -2.0}, "avoidance.k_brake"),
+    ],
+)
+def test_trial_fast_path_refuses_what_full_validation_refuses(change: dict, field: str) -> None:
+    """A bad value in a section a trial changes is caught on the fast path too, with the
+    same message naming the field; in a task it makes that trial inconclusive, and
+    on the command line a bad [campaign] range still exits 2 (test_bad_campaign_section...)."""
+    c = cfg(AVOIDING)
+    s = parse_spec(c.campaign, c)
+    p = {**draw_trial(s, c, 5, 0)[2], **change}
+    msgs = []
+    for base in (c, None):
+        with pytest.raises(ConfigError) as ei:
+            build_config(c.raw, p, base)
+        msgs.append(str(ei.value))
+    assert msgs[0] == msgs[1] and msgs[0].startswith(field), msgs
+    good = draw_trial(s, c, 5, 1)[2]
+    recs = tr.evaluate_batch(c.raw, [p, good], checks=CHECKS, base=c)
+    assert recs[0]["outcome"] == "inconclusive" and field in recs[0]["error"]
+    assert recs[1]["error"] is None and recs[1]["outcome"] in ("pass", "fail")

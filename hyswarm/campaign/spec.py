@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from .. import testing
-from ..config import Config, config_from_dict
+from ..config import Config, config_from_dict, trial_config
 from ..errors import ConfigError
 
 __all__ = [
@@ -511,8 +511,14 @@ def draw_trial(
     return disc, u, decode(spec, base, disc, u)
 
 
-def build_config(base_raw: Mapping[str, Any], params: Mapping[str, Any]) -> Config:
-    """The trial's scenario: the base document with the trial's values written in."""
+def build_config(
+    base_raw: Mapping[str, Any], params: Mapping[str, Any], base: Config | None = None
+) -> Config:
+    """The trial's scenario: the base document with the trial's values written in.
+
+    With ``base`` (``config_from_dict(base_raw)``, validated once per task) only the sections
+    a trial changes are validated again (:func:`hyswarm.config.trial_config`); the result
+    equals the one without."""
     # the sections written below are replaced whole: copy the others only (the campaign
     # section's value lists are the bulk of the document)
     raw: dict[str, Any] = {k: (None if k in ("swarm", "network") else copy.deepcopy(v))
@@ -556,4 +562,6 @@ def build_config(base_raw: Mapping[str, Any], params: Mapping[str, Any]) -> Conf
         dep = dict(raw.get("deployment", {}))
         dep.update(params["deployment"])
         raw["deployment"] = dep
+    if base is not None:
+        return trial_config(base, raw)
     return config_from_dict(raw, source=None)

@@ -137,23 +137,30 @@ def evaluate_batch(
     params_list: Sequence[Mapping[str, Any]],
     *,
     checks: Sequence[str] | None = None,
+    base: Any = None,
 ) -> list[dict[str, Any]]:
     """:func:`evaluate` of several trials, those of equal shape integrated as one batch.
+
+    ``base``: ``config_from_dict(base_raw)`` if the caller has it (built here otherwise); the
+    trials' configs are built from it, validating only the sections a trial changes.
 
     Each record equals the one :func:`evaluate` gives for its trial alone (a run of a batch
     is its solo run bit for bit; ``wall_s`` is the group's wall time shared out), so a stored
     trial replays exactly.  A group whose batch cannot be built falls back to single trials.
     """
+    from ..config import config_from_dict
     from ..simulate import simulate_batch
 
     _single_thread()
+    if base is None:
+        base = config_from_dict(base_raw)
     recs: list[dict[str, Any]] = []
     groups: dict[tuple[Any, ...], list[tuple[int, Any]]] = {}
     for i, params in enumerate(params_list):
         rec: dict[str, Any] = {"params": dict(params), "error": None, "figures": {}, "checks": []}
         recs.append(rec)
         try:
-            config = _spec.build_config(base_raw, params)
+            config = _spec.build_config(base_raw, params, base)
         except ConfigError as exc:
             rec.update(outcome="inconclusive", failed=[], error=f"invalid trial: {exc}", wall_s=0.0)
             continue
@@ -254,7 +261,7 @@ def random_trials(
     base = config_from_dict(base_raw)
     spec = _spec.parse_spec(spec_dict, base)
     params = [_spec.draw_trial(spec, base, seed, i)[2] for i in indices]
-    recs = evaluate_batch(base_raw, params, checks=spec.checks)
+    recs = evaluate_batch(base_raw, params, checks=spec.checks, base=base)
     for i, rec in zip(indices, recs, strict=True):
         rec["index"] = i
     return recs
