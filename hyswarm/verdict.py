@@ -190,46 +190,7 @@ class Obligation:
             )
 
     def to_dict(self) -> dict[str, Any]:
-        """The check as a dict: what ``dataclasses.asdict`` gives (``data`` copied deeply,
-        left out when empty), written out by hand — ``asdict`` recursed through every value of
-        ``data`` generically and cost about 8% of a campaign trial."""
-        d: dict[str, Any] = {
-            "id": self.id,
-            "title": self.title,
-            "status": self.status,
-            "margin": _copied(self.margin),
-            "detail": self.detail,
-        }
-        if self.data:
-            d["data"] = _copied(self.data)
-        d["evidence"] = self.evidence
+        d = asdict(self)
+        if not d["data"]:
+            d.pop("data")
         return d
-
-
-_ATOMS = (str, int, float, bool, type(None))
-
-
-def _copied(x: Any) -> Any:
-    """``x`` copied as ``dataclasses.asdict`` copies a field's value (dicts, lists and tuples
-    rebuilt, dataclass instances turned into dicts, anything else ``copy.deepcopy``-ed), with
-    the immutable scalars passed through without the generic machinery."""
-    if type(x) in _ATOMS:
-        return x
-    if type(x) is dict:
-        return {_copied(k): _copied(v) for k, v in x.items()}
-    if type(x) is list:
-        return [_copied(v) for v in x]
-    if type(x) is tuple:
-        return tuple(_copied(v) for v in x)
-    if is_dataclass(x) and not isinstance(x, type):
-        return asdict(x)
-    if isinstance(x, tuple) and hasattr(x, "_fields"):  # a namedtuple, as asdict rebuilds it
-        return type(x)(*[_copied(v) for v in x])
-    if isinstance(x, list | tuple | dict):
-        return asdict(_Box(x))["x"]  # subclasses: exactly asdict's rules
-    return copy.deepcopy(x)
-
-
-@dataclass
-class _Box:
-    x: Any
