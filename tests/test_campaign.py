@@ -653,3 +653,33 @@ def test_trial_fast_path_refuses_what_full_validation_refuses(change: dict, fiel
     recs = tr.evaluate_batch(c.raw, [p, good], checks=CHECKS, base=c)
     assert recs[0]["outcome"] == "inconclusive" and field in recs[0]["error"]
     assert recs[1]["error"] is None and recs[1]["outcome"] in ("pass", "fail")
+
+
+def test_campaign_rate_is_steady_state_with_start_up_apart(tmp_path: Path, monkeypatch) -> None:
+    """trials/s counts from the first task submitted to the last trial stored: a slow start
+    (here a worker warm-up made 1.5 s long) is reported as startup_s and not in wall_s."""
+    from distributed import Client, LocalCluster
+
+    from hyswarm.campaign import run as rn
+
+    real = rn._warm_worker
+
+    def slow_warm(*a: Any) -> float:
+        time.sleep(1.5)
+        return real(*a)
+
+    monkeypatch.setattr(rn, "_warm_worker", slow_warm)
+    with (LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                       dashboard_address=":0") as cluster, Client(cluster) as client):  # fmt: skip
+        t0 = time.perf_counter()
+        res = rn.run_campaign(cfg(BASE), trials=6, db=tmp_path / "c.sqlite", client=client,
+                              progress=False)  # fmt: skip
+        elapsed = time.perf_counter() - t0
+    assert res.ran == 6 and res.workers == 1
+    assert res.startup_s >= 1.5
+    assert 0 < res.wall_s <= elapsed - 1.5
+    assert res.trials_per_s == pytest.approx(6 / res.wall_s)
+    assert res.worker_cpu_s is not None and res.worker_cpu_s > 0
+    meta = res.result().meta
+    assert meta["startup_s"] == res.startup_s and meta["trials_per_s"] == res.trials_per_s
+    assert meta["trials_per_total_cpu_s"] <= meta["trials_per_worker_cpu_s"]

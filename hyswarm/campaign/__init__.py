@@ -81,7 +81,12 @@ def cli_main(args: Any) -> int:
     print(
         f"campaign {res.campaign_id} in {res.db}: {res.trials} trials — {c.get('pass', 0)} pass, "
         f"{c.get('fail', 0)} fail, {c.get('inconclusive', 0)} inconclusive; "
-        f"{res.ran} run now at {res.trials_per_s:.2f} trials/s"
+        f"{res.ran} run now at {res.trials_per_s:.2f} trials/s on {res.workers} "
+        f"worker{'s' if res.workers != 1 else ''} (steady state, {res.wall_s:.2f} s; start-up "
+        f"{res.startup_s:.2f} s apart"
+        + (f"; {res.trials_per_cpu_s:.1f} trials per worker CPU-second" if res.trials_per_cpu_s
+           else "")  # fmt: skip
+        + ")"
     )
     if res.first_error:
         print(f"  first trial error: {res.first_error}", file=sys.stderr)

@@ -16,7 +16,7 @@ import logging
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +31,10 @@ __all__ = ["CampaignResult", "dask_client", "run_campaign", "THREAD_ENV"]
 
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 """Set in every worker: one BLAS thread per single-threaded worker, no oversubscription."""
+
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+"""Dask settings of the local cluster's workers: no statistical profiler (it samples every
+worker thread every 10 ms; the campaign's own figures are trials/s and CPU time)."""
 
 Mapper = Callable[[Callable[..., Any], Sequence[tuple[Any, ...]]], list[Any]]
 
@@ -55,8 +59,11 @@ def dask_client(
         with c:
             yield c
         return
+    import dask
+
     k = workers or os.cpu_count() or 1
     with (
+        dask.config.set(WORKER_CONFIG),  # read by each worker's nanny as the cluster starts
         LocalCluster(
             n_workers=k,
             threads_per_worker=1,
@@ -92,13 +99,39 @@ class CampaignResult:
     inconclusive_ids: list[int]
     ran: int
     wall_s: float
+    """Wall time of the trials alone: first task submitted to last task stored (drawing,
+    building, simulating, checking and storing every trial; no cluster start-up)."""
     first_error: str | None = None
     counterexamples: list[dict[str, Any]] = field(default_factory=list)
     falsification: dict[str, Any] | None = None
+    startup_s: float = 0.0
+    """Wall time before the first task: opening the database, starting (or reaching) the
+    cluster, and warming every worker (imports, compiled kernels loaded, one trial run and
+    discarded), reported apart from :attr:`wall_s`."""
+    workers: int = 0
+    worker_cpu_s: float | None = None
+    """CPU seconds the workers spent during :attr:`wall_s` (summed over workers)."""
+    client_cpu_s: float = 0.0
+    """CPU seconds of this process during :attr:`wall_s` (storing the trials, the client, and
+    a local cluster's scheduler, which runs in this process)."""
 
     @property
     def trials_per_s(self) -> float:
+        """Steady-state throughput: trials run / :attr:`wall_s` (start-up excluded)."""
         return self.ran / self.wall_s if self.wall_s > 0 else 0.0
+
+    @property
+    def trials_per_cpu_s(self) -> float | None:
+        """Trials per worker CPU-second: what each worker delivers on a core of its own."""
+        cpu = self.worker_cpu_s
+        return self.ran / cpu if cpu else None
+
+    @property
+    def trials_per_total_cpu_s(self) -> float | None:
+        """Trials per CPU-second of the workers and this process together: on K free cores
+        the campaign cannot run faster than K times this."""
+        cpu = self.worker_cpu_s
+        return self.ran / (cpu + self.client_cpu_s) if cpu else None
 
     def result(self) -> Result:
         fails = self.counts.get("fail", 0)
@@ -147,6 +180,10 @@ class CampaignResult:
             "ran_this_session": self.ran,
             "wall_s": self.wall_s,
             "trials_per_s": self.trials_per_s,
+            "startup_s": self.startup_s,
+            "workers": self.workers,
+            "trials_per_worker_cpu_s": self.trials_per_cpu_s,
+            "trials_per_total_cpu_s": self.trials_per_total_cpu_s,
         }
         return Result(tuple(checks), meta)
 
@@ -156,6 +193,24 @@ def _drawn(base_raw: dict[str, Any], spec_dict: dict[str, Any], seed: int, i: in
 
     base = config_from_dict(base_raw)
     return _spec.draw_trial(_spec.parse_spec(spec_dict, base), base, seed, i)[2]
+
+
+def _warm_worker(base_raw: dict[str, Any], spec_dict: dict[str, Any], seed: int) -> float:
+    """Run on every worker before the clock starts: imports, the compiled kernels loaded from
+    numba's cache, one trial evaluated and thrown away. Returns the worker's CPU time."""
+    _trials.random_trials(base_raw, spec_dict, seed, [0])
+    return time.process_time()
+
+
+def _worker_cpu() -> float:
+    return time.process_time()
+
+
+def _cpu_total(client: Any) -> float | None:
+    try:
+        return float(sum(client.run(_worker_cpu).values()))
+    except Exception:  # a worker lost meanwhile: no CPU figure, the trials are still counted
+        return None
 
 
 TRIALS_PER_TASK = 128
@@ -284,6 +339,14 @@ def run_campaign(
         todo = sorted(set(range(trials)) - store.done_indices(cid))[:limit]
         with dask_client(workers=workers, scheduler=scheduler, client=client) as c:
             ran = 0
+            nworkers = len(c.scheduler_info().get("workers", {}))
+            cpu0 = cpu1 = None
+            if todo:
+                with suppress(Exception):  # a worker lost here: its tasks are retried below
+                    c.run(_warm_worker, base_raw, spec_dict, seed)
+                cpu0 = _cpu_total(c)
+            startup = time.perf_counter() - t0
+            t1, p1 = time.perf_counter(), time.process_time()
             if todo:
                 ran = _submit_all(
                     c,
@@ -297,7 +360,8 @@ def run_campaign(
                     total=trials,
                     failures=store.counts(cid).get("fail", 0),
                 )
-            wall = time.perf_counter() - t0
+                cpu1 = _cpu_total(c)
+            wall, pcpu = time.perf_counter() - t1, time.process_time() - p1
             mapper = client_mapper(c)
             fz = None
             from .._progress import Progress
@@ -328,5 +392,9 @@ def run_campaign(
             wall_s=wall,
             counterexamples=cex,
             falsification=fz,
+            startup_s=startup,
+            workers=nworkers,
+            worker_cpu_s=None if cpu0 is None or cpu1 is None else cpu1 - cpu0,
+            client_cpu_s=pcpu,
         )
     return res

@@ -1,10 +1,17 @@
 """Benchmark: campaign throughput on 1 vs 2 Dask workers, and falsification vs random sampling.
 
-Run:  python sims/bench/bench_campaign.py [--trials 200] [--reps 3] [--budget 200]
-            [--config sims/campaign_small.toml] [--no-falsify]
+Run:  python sims/bench/bench_campaign.py --config sims/campaign_small.toml [--trials 200]
+            [--reps 3] [--compare [--budget 200] [--no-falsify]]
 
 0. Trials per CPU-second in one process (no Dask, no database; best of 3).
-1. The same 200-trial campaign (CPU-bound numpy simulations of ~0.2-0.5 s) runs on a
+1. Issue 11's figure: the campaign on 2 workers, a LocalCluster (2 processes, 1 thread each)
+   started and stopped inside each of ``--reps`` repetitions.  Printed per repetition:
+   steady-state trials/s (first task submitted to last stored — drawing, building,
+   simulating, checks and the database all inside; cluster start-up and worker warm-up
+   excluded and printed apart), trials per worker CPU-second (what two free cores would
+   deliver, on a shared machine), the load average; then the best of the repetitions.
+With ``--compare``:
+2. The same 200-trial campaign (CPU-bound numpy simulations of ~0.2-0.5 s) runs on a
    LocalCluster of 1 and on one of 2 single-threaded worker processes
    (OMP/OPENBLAS_NUM_THREADS=1), each into its own database, in 4 interleaved slices
    (``run_campaign(limit=..., resume=True)``) so that both see the same background
@@ -14,7 +21,7 @@ Run:  python sims/bench/bench_campaign.py [--trials 200] [--reps 3] [--budget 20
    (figures bit for bit).  ``--config FILE`` runs that scenario's ``[campaign]`` instead of
    the built-in 10-agent one (issue 11's target is on ``sims/campaign_small.toml``: 200 trials/s
    on 2 workers).
-2. A case with a known violation: 4 agents, complete graph, Gamma = 0.2 I far
+3. A case with a known violation: 4 agents, complete graph, Gamma = 0.2 I far
    from (1 + nu) I, and ranges B in [0.1, 2.0], Delta in [0, 0.3].  Psi rises only
    in the corner where B is small *and* Delta is nearly 0.  Random sampling of the
    gain box and the differential-evolution search (objective: max relative dPsi/dt)
@@ -166,6 +173,50 @@ def in_process(trials: int, config_path: str | None, repeat: int = 3) -> float:
     return trials / best
 
 
+def two_workers(trials: int, config_path: str | None, repeat: int = 3) -> list[dict]:
+    """The campaign on a LocalCluster of 2 single-threaded worker processes started (and
+    stopped) inside each repetition, into a fresh database each time.  Per repetition:
+    cluster start-up (processes up and connected), the campaign's own start-up (database,
+    workers warmed: imports, compiled kernels loaded, one trial discarded), steady-state
+    trials/s (first task submitted to last task stored: drawing, building, simulating, checks
+    and the database, as :attr:`CampaignResult.trials_per_s`), and trials per worker
+    CPU-second (the workers' ``process_time`` over that interval)."""
+    from hyswarm.config import load_config
+
+    config = load_config(config_path) if config_path else config_from_dict(copy.deepcopy(THROUGHPUT))
+    out = []
+    for r in range(repeat):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            cm = dask_client(workers=2)  # what `hyswarm campaign --workers 2` starts
+            client = cm.__enter__()
+            client.wait_for_workers(2)
+            up = time.perf_counter() - t0
+            try:
+                res = run_campaign(config, trials=trials, db=Path(tmp) / "c.sqlite",
+                                   client=client, progress=False, seed=0)  # fmt: skip
+            finally:
+                t1 = time.perf_counter()
+                cm.__exit__(None, None, None)
+                down = time.perf_counter() - t1
+            con = sqlite3.connect(Path(tmp) / "c.sqlite")
+            n = int(con.execute("SELECT COUNT(*) FROM trials WHERE kind = 'random'").fetchone()[0])
+            con.close()
+            assert n == trials == res.ran, (n, trials, res.ran)
+            out.append({"rate": res.trials_per_s, "per_cpu": res.trials_per_cpu_s,
+                        "per_total_cpu": res.trials_per_total_cpu_s,
+                        "client_cpu": res.client_cpu_s,
+                        "cluster_up": up, "startup": res.startup_s, "wall": res.wall_s,
+                        "down": down, "load": os.getloadavg()[0]})  # fmt: skip
+            o = out[-1]
+            print(f"  rep {r}: {o['rate']:.1f} trials/s steady ({trials} trials in {o['wall']:.2f} s),"
+                  f" {o['per_cpu']:.1f} trials per worker CPU-second, {o['per_total_cpu']:.1f} per CPU-second "
+                  f"of workers + main process (main {o['client_cpu']:.2f} s); cluster start {up:.2f} s, "
+                  f"campaign start-up (db, warm workers) {o['startup']:.2f} s, stop {down:.2f} s; "
+                  f"load {o['load']:.2f}", flush=True)  # fmt: skip
+    return out
+
+
 def falsification(reps: int, budget: int, workers: int) -> dict[str, list]:
     config = config_from_dict(copy.deepcopy(CORNER))
     spec = sp.parse_spec(config.campaign, config)
@@ -203,11 +254,26 @@ def main() -> None:
     ap.add_argument("--budget", type=int, default=200)
     ap.add_argument("--config", default=None, help="a scenario with a [campaign] section")
     ap.add_argument("--no-falsify", action="store_true", help="throughput only")
+    ap.add_argument("--compare", action="store_true",
+                    help="also 1 vs 2 workers in interleaved slices, and the falsification part")
     a = ap.parse_args()
     print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     rate = in_process(a.trials, a.config)
     print(f"in one process: {rate:.1f} trials per CPU-second ({a.trials} trials in tasks of up to "
           "128, best of 3)")
+    print(f"{a.trials}-trial campaign {a.config or '(built-in)'} on 2 workers (LocalCluster "
+          "started in each repetition, 1 thread each):")
+    two = two_workers(a.trials, a.config, a.reps)
+    best = max(two, key=lambda o: o["rate"])
+    print(f"  best of {len(two)}: {best['rate']:.1f} trials/s steady state on 2 workers (load "
+          f"{best['load']:.2f}); best trials per worker CPU-second "
+          f"{max(o['per_cpu'] for o in two):.1f}; per CPU-second of workers and main process "
+          f"together {max(o['per_total_cpu'] for o in two):.1f}, i.e. at most "
+          f"{2 * max(o['per_total_cpu'] for o in two):.0f} trials/s on two free cores")
+    if not a.compare:
+        print(f"load average now: {os.getloadavg()[0]:.2f}")
+        print(json.dumps({"per_cpu_s": rate, "two_workers": two}))
+        return
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         m = throughput(a.trials, Path(tmp), config_path=a.config)
