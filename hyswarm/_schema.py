@@ -266,6 +266,14 @@ SCHEMA: tuple[Key, ...] = (
         "gains.nu", "number > 0", 1.0,
         "Weight of the estimation error in Psi = V + (1+nu) U.", "ν", "", "gain",
     ),
+    _k(
+        "gains.P", "\"Gamma\", scalar, 5 diagonal entries or 5x5", None,
+        "Estimator-error weight of the Lyapunov function Psi = V + sum_i e_i^T P e_i used by "
+        "the Psi-decrease certificate (symmetric positive definite). \"Gamma\" means P = "
+        "Gamma: the cross term of dPsi/dt vanishes and Delta = 0 is certified for every Gamma. "
+        "It changes no dynamics, only which Psi is checked.",
+        "(1+ν)I in (18)", "", "gain", default_doc="(1+nu) I, the paper's Psi",
+    ),
     # ------------------------------------------------------------------ avoidance
     _k(
         "avoidance.r_s", "number > 0", REQUIRED, "Radius of the detection shell.", "r_s", "m",

@@ -110,6 +110,25 @@ class Gains:
     Gamma: Array
     """``(5, 5)`` symmetric positive definite."""
     nu: float
+    P: Array | None = None
+    """Estimator-error weight of Ψ = V + Σ e_iᵀPe_i as a written matrix, ``(5, 5)`` symmetric
+    positive definite; ``None``: key absent (the paper's (1+ν)I of (18)) or ``"Gamma"``."""
+    P_is_gamma: bool = False
+    """``gains.P = "Gamma"`` was written: P follows Γ (also after ``replace(gains, Gamma=...)``)."""
+
+    @property
+    def psi_weight(self) -> Array:
+        """The weight P of Ψ: Γ for ``"Gamma"``, the written matrix, or (1+ν)I when absent."""
+        if self.P_is_gamma:
+            return self.Gamma
+        return (1.0 + self.nu) * np.eye(5) if self.P is None else self.P
+
+    @property
+    def psi_name(self) -> str:
+        """Which Ψ the certificate uses, for check details."""
+        if self.P_is_gamma:
+            return "Psi with P = Gamma"
+        return "the paper's Psi, P = (1+nu)I" if self.P is None else "Psi with P = gains.P"
 
 
 @dataclass(frozen=True)
@@ -558,7 +577,40 @@ def _gains(data: Any, n: int) -> Gains:
             "(decided exactly on the decimals written)",
         )
     nu = _positive(sec.get("nu"), "gains.nu")
-    return Gains(_ro(B), _ro(D), _ro(G), nu)
+    P, p_is_gamma = _psi_weight(sec, G, _definite, _SCREEN)
+    return Gains(_ro(B), _ro(D), _ro(G), nu, P, p_is_gamma)
+
+
+def _psi_weight(sec: Any, G: Array, definite: Any, screen: float) -> tuple[Array | None, bool]:
+    """``gains.P``: absent (the paper's (1+nu)I), ``"Gamma"``, or a symmetric positive-definite
+    5x5 matrix (scalar and 5 diagonal entries accepted, as for Gamma)."""
+    if not sec.has("P"):
+        return None, False
+    raw = sec.get("P")
+    if isinstance(raw, str):
+        if raw != "Gamma":
+            raise ConfigError("gains.P", f'expected "Gamma" or a 5x5 matrix, got the string {raw!r}')
+        return None, True
+    p = _array(raw, "gains.P")
+    if p.shape == ():
+        P = p * np.eye(5)
+    elif p.shape == (5,):
+        P = np.diag(p)
+    elif p.shape == (5, 5):
+        P = p
+    else:
+        raise ConfigError(
+            "gains.P",
+            f'expected "Gamma", a scalar, 5 diagonal entries or a 5x5 matrix, got shape {p.shape}',
+        )
+    _symmetric(P, "gains.P", "positive-definite 5x5 matrix")
+    if not definite(P, strict=True, symmetrise=True, screen_rtol=screen):
+        raise ConfigError(
+            "gains.P",
+            f"expected a symmetric positive-definite 5x5 matrix, got eigenvalue {_min_eig(P):.6g} "
+            "(decided exactly on the decimals written)",
+        )
+    return _ro(P), False
 
 
 def _reference(data: Any) -> Reference:
