@@ -697,6 +697,13 @@ def check_step_budget(t_end: float, max_step: float, field: str = "sim.t_end") -
         )
 
 
+def _deployment(raw: Any, sim: Sim, estimator: Estimator) -> Any:
+    """The ``[deployment]`` section against the run it deploys (one call for
+    :func:`config_from_dict` and :func:`trial_config`: the sample budget needs ``sim.t_end`` and
+    ``sim.max_step``, the estimator kind decides what is simulated)."""
+    return parse_deployment(raw, t_end=sim.t_end, estimator=estimator.kind, max_step=sim.max_step)
+
+
 def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> Config:
     """Validate a parsed TOML document (a mapping) into a :class:`Config`."""
     top = _Section(data, "")
@@ -714,12 +721,7 @@ def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> C
     gains = _gains(top.get("gains", required=True), swarm.n)
     reference = _reference(top.get("reference", required=True))
     sim = _sim(top.get("sim", required=True))
-    deployment = (
-        parse_deployment(top.get("deployment"), t_end=sim.t_end, estimator=estimator.kind,
-                         max_step=sim.max_step)
-        if top.has("deployment")
-        else None
-    )
+    deployment = _deployment(top.get("deployment"), sim, estimator) if top.has("deployment") else None
     campaign = top.get("campaign", None)
     if campaign is not None and not isinstance(campaign, Mapping):
         raise ConfigError("campaign", f"expected a table, got {campaign!r}")
@@ -761,11 +763,7 @@ def trial_config(base: Config, data: dict[str, Any]) -> Config:
     estimator = _estimator(data.get("estimator"), swarm.n)
     gains = _gains(data["gains"], swarm.n)
     sim = _sim(data["sim"])
-    deployment = (
-        parse_deployment(data["deployment"], t_end=sim.t_end, estimator=estimator.kind)
-        if "deployment" in data
-        else None
-    )
+    deployment = _deployment(data["deployment"], sim, estimator) if "deployment" in data else None
     return Config(
         name=data["name"] if "name" in data else "scenario",  # as config_from_dict(source=None)
         source=None,
