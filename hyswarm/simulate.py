@@ -186,6 +186,28 @@ SKIN = 0.25
 """Verlet skin of the radius graph, as a fraction of the radius."""
 
 
+def _no_hugepage_advice() -> bool:
+    """Stop numpy advising transparent huge pages for its large arrays, unless the user set
+    ``NUMPY_MADVISE_HUGEPAGE``.  With THP in ``madvise`` mode (this machine, and the default of
+    many distributions) every new multi-MB array (the trace's samples, a batch's records and
+    their temporaries) waits for the kernel to assemble huge pages: 16 perturbed starts of
+    ``sims/paper_fig4_7_certified.toml`` took 3.1-3.7 s CPU with the advice, 2.2 s without.
+    Numbers are unchanged (only how memory is mapped).  Returns whether it was switched off."""
+    import os
+
+    if "NUMPY_MADVISE_HUGEPAGE" in os.environ:
+        return False
+    setter = getattr(getattr(np, "_core", None), "multiarray", None)
+    setter = getattr(setter, "_set_madvise_hugepage", None)
+    if setter is None:  # pragma: no cover - older numpy layouts
+        return False
+    setter(False)
+    return True
+
+
+_NO_HUGEPAGE_ADVICE = _no_hugepage_advice()
+
+
 @dataclass(frozen=True)
 class Settings:
     """Keyword-only settings of :func:`simulate` and :func:`simulate_batch`.

@@ -780,3 +780,20 @@ def test_simulation_checks_say_they_rest_on_simulation() -> None:
     checks = trace_checks(simulate(cfg, t_end=1.0), cfg)
     assert {c.id for c in checks} >= {"sim.psi-decrease", "sim.chattering", "sim.finite"}
     assert {c.evidence for c in checks} == {"simulation"}
+
+
+def test_importing_the_simulator_drops_numpy_hugepage_advice_unless_the_user_set_it():
+    import os
+    import subprocess
+    import sys
+
+    code = ("import hyswarm.simulate, numpy._core.multiarray as m; "
+            "print(m._set_madvise_hugepage(True))")  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k != "NUMPY_MADVISE_HUGEPAGE"}
+
+    def run(e):
+        return subprocess.run([sys.executable, "-c", code], env=e, capture_output=True, text=True,
+                              check=True).stdout.strip()  # fmt: skip
+
+    assert run(env) == "False"  # switched off by the import
+    assert run({**env, "NUMPY_MADVISE_HUGEPAGE": "1"}) == "True"  # the user's choice is kept
