@@ -339,7 +339,7 @@ def guard_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha,
             G = g
         if g < 0:
             rank = d * shrink if (held and band_r > 0) else d
-            if rank < best:
+            if rank < best or (rank == best and tg < bt):  # a tie: the lower id (select)
                 best = rank
                 bt = tg
                 bbeta = beta

@@ -435,7 +435,9 @@ def select(
         rank = c.d[ins]
         if shell.band_r > 0:
             rank = np.where(is_held[ins], rank * (1.0 - min(shell.band_r, 0.99)), rank)
-        order = ins[np.lexsort((rank, c.src[ins]))]
+        # nearest first; an exact tie goes to the lower target id, whatever the candidates'
+        # order (event location and the step-end guard list them differently)
+        order = ins[np.lexsort((c.target[ins], rank, c.src[ins]))]
         first = np.ones(order.size, dtype=bool)
         first[1:] = c.src[order[1:]] != c.src[order[:-1]]
         pick = order[first]

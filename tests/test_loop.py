@@ -777,3 +777,28 @@ def test_batch_with_agent_avoidance_stays_compiled_and_equals_its_solo_runs():
         _identical(batch[k], simulate(cfg, p0=p0[k], v0=v0[k], settings=s))
     ref = simulate(cfg, p0=p0[2], v0=v0[2], settings=dataclasses.replace(s, loop="python"))
     _close(batch[2], ref, tol=cfg.sim.event_tol, nfev=False)
+
+
+def test_equidistant_candidates_tie_goes_to_the_lower_id_in_any_order():
+    """Two agents exactly as near: the step-end guard and event location list candidates in
+    different orders, and a tie decided by the order made them disagree (a located switch at
+    s = 0 that switched nothing, repeated forever: formation_pass with agents as obstacles,
+    perturbed start 40).  The lower target id wins whatever the order; 2 ulps nearer wins."""
+    from hyswarm.avoidance import candidates, select
+
+    model = _model(3, obstacles=(), agents=True, hyst_r=0.0, hyst_deg=0.0)
+    sh = model.shell
+    for dy2, want in ((0.5, 1), (0.5 - 1e-15, 2)):
+        p = np.array([[0.0, 0.0], [1.0, 0.5], [1.0, -dy2]])
+        v = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 1.0]])
+        y = model.initial_state(p, v)
+        hyb = model.initial_hybrid(y).with_selection(np.zeros(3, np.int8), np.full(3, -1))
+        got = []
+        for pairs in ([[0, 1], [0, 2]], [[0, 2], [0, 1]]):
+            c = candidates(p, v, radius=sh.r_out, alpha=sh.alpha_s, obstacles=model.obstacles,
+                           agents_as_obstacles=True, agents=np.array([0]),
+                           pairs=np.array(pairs, np.int64))  # fmt: skip
+            got.append(int(select(c, 3, sh, hyb.mode, hyb.target).target[0]))
+        sm, stg, _ = _kernel_guard(model, y, hyb)
+        assert got == [want, want] and int(stg[0]) == want and sm[0] != 0
+        assert full_selection(model, y, hyb).target[0] == want
