@@ -22,6 +22,8 @@ derivative along a trajectory so that traces and tests can compare the two.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -104,11 +106,33 @@ def U_function(x: ArrayLike, f: ArrayLike) -> Array:
     return np.asarray(np.sum(e * e, axis=(-2, -1)))
 
 
+def estimator_term(x: ArrayLike, f: ArrayLike, nu: float, P: ArrayLike | None = None) -> Array:
+    r"""The estimator-error part of Ψ: :math:`(1+\nu)U` (18) when ``P`` is ``None`` (bit for bit
+    the paper's), else :math:`U_P = \sum_i e_i^TPe_i` (``gains.P``, :attr:`Gains.psi_weight`)."""
+    if P is None:
+        return np.asarray((1.0 + nu) * U_function(x, f))
+    e = np.asarray(x, dtype=float) - np.asarray(f, dtype=float)[..., None, :]
+    return np.asarray(np.einsum("...ni,ij,...nj->...", e, np.asarray(P, dtype=float), e))
+
+
+def gains_weight(gains: Any) -> Array | None:
+    """``None`` for the paper's (1+ν)I (so the default path stays bit for bit), else P."""
+    if gains.P is None and not gains.P_is_gamma:
+        return None
+    return np.asarray(gains.psi_weight, dtype=float)
+
+
 def psi(
-    v: ArrayLike, x: ArrayLike, f: ArrayLike, f_star: ArrayLike, Gamma: ArrayLike, nu: float
+    v: ArrayLike,
+    x: ArrayLike,
+    f: ArrayLike,
+    f_star: ArrayLike,
+    Gamma: ArrayLike,
+    nu: float,
+    P: ArrayLike | None = None,
 ) -> Array:
-    r"""(18) :math:`\Psi = V + (1 + \nu) U`."""
-    return np.asarray(V_function(v, f, f_star, Gamma) + (1.0 + nu) * U_function(x, f))
+    r"""(18) :math:`\Psi = V + (1 + \nu) U`, or :math:`\Psi_P = V + \sum_i e_i^TPe_i` with ``P``."""
+    return np.asarray(V_function(v, f, f_star, Gamma) + estimator_term(x, f, nu, P))
 
 
 def bound19_rhs(

@@ -230,6 +230,8 @@ class ClosedLoop:
     """(N, 5) initial w of (17)."""
     run_of: IntArray = field(repr=False)
     _same_reference: bool = field(repr=False, default=True)
+    psi_P: tuple[Array | None, ...] = field(repr=False, default=())
+    """Per run: the weight P of Ψ (``gains.P``), ``None`` for the paper's (1+ν)I."""
     _memo: dict[Any, Array] = field(repr=False, default_factory=dict, compare=False)
 
     # ------------------------------------------------------------------ construction
@@ -268,6 +270,7 @@ class ClosedLoop:
             Gamma=Gam, Gamma_agent=Gam[run_of],
             Delta=delta if np.any(delta) else None,
             nu=np.array([float(c.gains.nu) for c in configs]),
+            psi_P=tuple(controller.gains_weight(c.gains) for c in configs),
             gamma=np.repeat([float(c.estimator.gamma) for c in configs], n)[:, None],
             alpha=np.repeat([float(c.estimator.alpha) for c in configs], n)[:, None],
             references=refs,
@@ -524,7 +527,8 @@ class ClosedLoop:
         fs = self.f_star_runs(t)
         x = self.estimates(y).reshape(K, n, 5)
         v = y[:, 2:4].reshape(K, n, 2)
-        return np.array([float(controller.psi(v[k], x[k], f[k], fs[k], self.Gamma[k], self.nu[k]))
+        return np.array([float(controller.psi(v[k], x[k], f[k], fs[k], self.Gamma[k], self.nu[k],
+                                              self.psi_P[k] if self.psi_P else None))
                          for k in range(K)])  # fmt: skip
 
     # ------------------------------------------------------------------ stiffness

@@ -816,7 +816,10 @@ def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: l
             xi = controller.xi(f, fs, G)
             V = controller.V_function(v, f, fs, G)
             U = controller.U_function(x, f)
-            psi = V + (1.0 + cfg.gains.nu) * U  # controller.psi, from the same V and U
+            Pw = controller.gains_weight(cfg.gains)
+            # controller.psi, from the same V and U (U_P when gains.P is written)
+            psi = V + ((1.0 + cfg.gains.nu) * U if Pw is None
+                       else controller.estimator_term(x, f, cfg.gains.nu, Pw))
             md = _kernels.min_distance_runs(p.reshape(-1, 2), n, idx.size)
             clear = (clearance(obstacles, p.reshape(-1, 2)).reshape(idx.size, n).min(axis=1)
                      if obstacles.k else np.full(idx.size, math.inf))  # fmt: skip
@@ -844,7 +847,9 @@ def _analysis(trace: Trace, config: Any, intervals: list[tuple[float, float]]) -
         interval=pair if pair is not None and raw > 0 else None,
         where=where,
         tolerance=psi_tolerance(trace.t, psi_roundoff_scale(trace, config.gains.Gamma,
-                                                            config.gains.nu), where),
+                                                            config.gains.nu,
+                                                            P=controller.gains_weight(config.gains)),
+                                         where),
         chattering=tuple(chattering(trace.events, window=config.sim.chatter_window,
                                     count=config.sim.chatter_count)),
         collisions=int(np.sum(trace.min_distance <= safety)),

@@ -372,7 +372,7 @@ def psi_rise(
     return (best if math.isfinite(best) else 0.0), pair, where
 
 
-def psi_roundoff_scale(trace: Trace, Gamma: Any, nu: float) -> Array:
+def psi_roundoff_scale(trace: Trace, Gamma: Any, nu: float, P: Any = None) -> Array:
     r"""The magnitude of Ψ's terms before cancellation at every sample (Ψ's units), ``(T,)``:
 
     .. math::
@@ -380,7 +380,8 @@ def psi_roundoff_scale(trace: Trace, Gamma: Any, nu: float) -> Array:
         + (1+\nu)\sum_i (|x_i| + |f|)^T|x_i - f| \;\ge\; \Psi .
 
     Floating-point evaluation of Ψ (18) errs by a few units in the last place of this, not
-    of Ψ: ``f - f*`` and ``x_i - f`` cancel.  :data:`PSI_RTOL` is relative to it.
+    of Ψ: ``f - f*`` and ``x_i - f`` cancel.  :data:`PSI_RTOL` is relative to it.  With the
+    weight ``P`` (``gains.P``) the last term is :math:`\sum_i (|x_i|+|f|)^T|P|\,|x_i - f|`.
     """
     v = np.asarray(trace.v, dtype=float)
     x = np.asarray(trace.x, dtype=float)
@@ -391,8 +392,12 @@ def psi_roundoff_scale(trace: Trace, Gamma: Any, nu: float) -> Array:
     with np.errstate(all="ignore"):
         kin = np.sum(v * v, axis=(-2, -1))
         pot = n * np.einsum("tk,kl,tl->t", np.abs(f) + np.abs(fs), G, np.abs(f - fs))
-        est = (1.0 + nu) * np.sum((np.abs(x) + np.abs(f)[:, None, :]) * np.abs(x - f[:, None, :]),
-                                  axis=(-2, -1))  # fmt: skip
+        if P is None:
+            est = (1.0 + nu) * np.sum((np.abs(x) + np.abs(f)[:, None, :]) * np.abs(x - f[:, None, :]),
+                                      axis=(-2, -1))  # fmt: skip
+        else:
+            est = np.einsum("tni,ij,tnj->t", np.abs(x) + np.abs(f)[:, None, :],
+                            np.abs(np.asarray(P, dtype=float)), np.abs(x - f[:, None, :]))
         return np.asarray(kin + pot + est)
 
 

@@ -65,3 +65,26 @@ def test_bad_weight_exits_2_naming_the_field(tmp_path) -> None:
                        capture_output=True, text=True, cwd=ROOT, timeout=120)  # fmt: skip
     assert r.returncode == 2
     assert "gains.P" in r.stderr
+
+
+def test_simulated_psi_uses_the_weight() -> None:
+    """One Psi: the trace's psi is V + sum e^T P e with gains.P, V + (1+nu)U without (bit for bit)."""
+    from hyswarm import controller
+    from hyswarm.simulate import simulate
+
+    text = BASE.replace("[estimator]", "[estimator]", 1)
+    base = config_from_dict(tomllib.loads(text))
+    weighted = config_from_dict(tomllib.loads(text.replace(
+        "nu = 1.0\n", "nu = 1.0\nP = [[3, 1, 0, 0, 0], [1, 3, 0, 0, 0], [0, 0, 1, 0, 0], "
+        "[0, 0, 0, 1, 0], [0, 0, 0, 0, 0.5]]\n", 1)))  # fmt: skip
+    a, b = simulate(base), simulate(weighted)
+    np.testing.assert_array_equal(a.p, b.p)  # P changes no dynamics
+    np.testing.assert_array_equal(a.psi, a.V + (1.0 + base.gains.nu) * a.U)
+    e = b.x - b.f[:, None, :]
+    want = b.V + np.einsum("tni,ij,tnj->t", e, weighted.gains.P, e)
+    np.testing.assert_allclose(b.psi, want, rtol=1e-12, atol=0)
+    assert not np.allclose(b.psi, a.psi)  # the weight is really used
+    np.testing.assert_allclose(
+        controller.psi(a.v[-1], a.x[-1], a.f[-1], a.f_star[-1], base.gains.Gamma, 1.0,
+                       2.0 * np.eye(5)),
+        a.psi[-1], rtol=1e-12)  # fmt: skip

@@ -356,6 +356,8 @@ def run_checks(config: Any, *, eps: float = EPS) -> list[Check]:
                 B=g.B,
                 gamma=est.gamma if kind == "pi" else 0.0,
                 lam2_evidence=lam2_ev,
+                P=None if (g.P is None and not g.P_is_gamma) else g.psi_weight,
+                psi_name=g.psi_name,
                 note=(
                     "radius network: lambda2 bound 2(1-cos(pi/n)) of every connected graph on "
                     "n agents (the graph changes as agents move); valid while it stays connected"

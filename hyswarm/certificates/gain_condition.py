@@ -51,6 +51,7 @@ __all__ = [
     "GainResult",
     "gain_condition",
     "gain_condition_check",
+    "gain_condition_weighted",
     "minimal_delta",
     "psi_block",
     "psi_block_expr",
@@ -217,6 +218,44 @@ def gain_condition(
     return GainResult(status, nu_f, eps_f, margin, float(t.value), info)
 
 
+def gain_condition_weighted(
+    Delta: ArrayLike, Gamma: ArrayLike, P: ArrayLike, lam2: float, *, eta_min: float = EPS
+) -> GainResult:
+    r"""Maximise :math:`t` s.t. :math:`Q_i(P,\eta) \succeq tI` (lemma ``psi_P.decrease``) for every
+    distinct Δ_i, :math:`\eta \ge \eta_{min}` searched; the result's ``eps`` is η (``nu`` None).
+
+    :math:`Q_i(P,\eta) = [[2\Delta_i, -(P-\Gamma)], [-(P-\Gamma), 2\lambda_2P - \eta I]]`.
+    Directions in the common kernel of the Δ_i and :math:`P - \Gamma` are removed first
+    (:func:`_live_basis`; P = Γ with Δ = 0 removes all of y), as for the paper's Ψ."""
+    deltas = sym(_unique_deltas(Delta))
+    g, pm = sym(Gamma), sym(P)
+    m_full = pm - g
+    basis = _live_basis(deltas, m_full)
+    r = basis.shape[1]
+    eta = cp.Variable()
+    t = cp.Variable()
+    m = m_full @ basis
+    cons: list[Any] = [eta >= eta_min, t <= 1e3]
+    for d in deltas:
+        low = 2 * lam2 * pm - eta * np.eye(5)
+        q = cp.bmat([[2 * (basis.T @ d @ basis), -m.T], [-m, low]]) if r else low
+        cons.append(0.5 * (q + q.T) - t * np.eye(r + 5) >> 0)
+    info = solve(cp.Problem(cp.Maximize(t), cons))
+    if t.value is None or eta.value is None:
+        return GainResult("inconclusive", None, None, None, None, info)
+    eta_f = float(eta.value)
+    margin = float("inf")
+    for d in deltas:
+        qn = np.zeros((r + 5, r + 5))
+        qn[:r, :r] = 2.0 * basis.T @ d @ basis
+        qn[:r, r:] = -m.T
+        qn[r:, :r] = -m
+        qn[r:, r:] = 2.0 * lam2 * pm - eta_f * np.eye(5)
+        margin = min(margin, float(np.linalg.eigvalsh(sym(qn))[0]))
+    status: Status = "pass" if info.ok and eta_f > 0 and margin > RECHECK_TOL else "inconclusive"
+    return GainResult(status, None, eta_f, margin, float(t.value), info)
+
+
 def minimal_delta(
     Gamma: ArrayLike,
     lam2: float,
@@ -337,6 +376,7 @@ def psi_counterexample(
     Gamma: ArrayLike,
     nu: float,
     f_star: ArrayLike | None = None,
+    P: ArrayLike | None = None,
 ) -> dict[str, Any] | None:
     r"""A state at which :math:`\dot\Psi + \sum_i v_i^T(B_i+B_i^T)v_i > 0`, refuting (19) for every
     :math:`\epsilon > 0`; ``None`` if the construction finds none.
@@ -352,7 +392,8 @@ def psi_counterexample(
     b = np.broadcast_to(np.asarray(B, dtype=float), (n, 2, 2))
     dl = np.broadcast_to(np.asarray(Delta, dtype=float), (n, 5, 5))
     g = sym(Gamma)
-    m = (1.0 + nu) * np.eye(5) - g
+    pw = (1.0 + nu) * np.eye(5) if P is None else sym(P)
+    m = pw - g
     lam2, u = _fiedler(lap)
     dp = _dphi(p)
     h = np.einsum("nji,njk,nkl->nil", dp, dl, dp)  # (n,2,2) Dphi^T Delta Dphi
@@ -360,7 +401,12 @@ def psi_counterexample(
     hinv = np.linalg.inv(h + 1e-9 * scale * np.eye(2))
     # W = 1/2 sum_i u_i^2 M Dphi_i H_i^-1 Dphi_i^T M
     wmat = 0.5 * np.einsum("n,ij,njk,nkl,nml,mp->ip", u**2, m, dp, hinv, dp, m, optimize=True)
-    wv, wvec = np.linalg.eigh(sym(wmat))
+    if P is None:
+        wv, wvec = np.linalg.eigh(sym(wmat))
+    else:  # maximise m^T W m / m^T P m: the generalised eigenvector (the e-term is lambda2 m^T P m)
+        import scipy.linalg as sla
+
+        wv, wvec = sla.eigh(sym(wmat), pw)
     mvec = wvec[:, -1]
     gi = u[:, None] * np.einsum("nji,jk,k->ni", dp, m, mvec)  # u_i Dphi_i^T M m
     v0 = 0.5 * np.einsum("nij,nj->ni", hinv, gi)
@@ -373,7 +419,8 @@ def psi_counterexample(
     terms = (
         -2 * float(np.einsum("ni,nij,nj->", v, h, v)),
         2 * float(np.sum(gi * v)),
-        -2 * (1 + nu) * lam2 * float(mvec @ mvec),
+        -2 * (1 + nu) * lam2 * float(mvec @ mvec) if P is None
+        else -2 * lam2 * float(mvec @ pw @ mvec),
     )
     pred = sum(terms)
     if pred <= 1e-9 * sum(abs(x) for x in terms):  # within round-off of zero: no refutation
@@ -394,6 +441,7 @@ def psi_counterexample(
         L=lap,
         nu=nu,
         h=1e-6 * max(1.0, float(np.max(np.abs(v)))) ** -1,
+        P=None if P is None else pw,
     )
     excess = psidot + float(np.einsum("ni,nij,nj->", v, b + np.swapaxes(b, -1, -2), v))
     if pred > 0 and excess > 0 and np.isclose(excess, pred, rtol=1e-3, atol=1e-8):
@@ -427,6 +475,8 @@ def gain_condition_check(
     note: str = "",
     id: str = "gains.psi_decrease",
     lam2_evidence: str = "floating-point",
+    P: ArrayLike | None = None,
+    psi_name: str = "Psi with P = gains.P",
 ) -> Check:
     r"""Check that (19) holds for the configured gains with some :math:`\epsilon > 0`.
 
@@ -452,6 +502,10 @@ def gain_condition_check(
             None,
             "no positive lambda2 bound: the estimator error is not damped",
         )
+    if P is not None:
+        return _weighted_check(Delta, Gamma, lam2_lower, P=P, psi_name=psi_name, nu=nu, p=p,
+                               L=L, B=B, gamma=gamma, note=note, id=id,
+                               lam2_evidence=lam2_evidence)  # fmt: skip
     res = gain_condition(Delta, Gamma, lam2_lower, nu=nu)
     free = gain_condition(Delta, Gamma, lam2_lower, nu=None)
     thr = delta_threshold(sym(Gamma), nu, lam2_lower)  # the one threshold (eps -> 0)
@@ -551,3 +605,95 @@ def gain_condition_check(
         f"{thr_txt}; free-nu search: {free.status}",
         **data,
     )
+
+
+def _weighted_check(
+    Delta: ArrayLike,
+    Gamma: ArrayLike,
+    lam2_lower: float,
+    *,
+    P: ArrayLike,
+    psi_name: str,
+    nu: float,
+    p: ArrayLike | None,
+    L: ArrayLike | None,
+    B: ArrayLike | None,
+    gamma: float,
+    note: str,
+    id: str,
+    lam2_evidence: str,
+) -> Check:
+    r"""``gains.psi_decrease`` for :math:`\Psi_P = V + \sum_i e_i^TPe_i` (``gains.P`` written).
+
+    ``pass``: :math:`Q_i(P,\eta) \succeq 0` for some η > 0, proved by exact rational
+    :math:`LDL^T` on the config's decimals (the LMI only proposes η), giving
+    :math:`\dot\Psi_P \le -\sum_i[v_i^T(B_i+B_i^T)v_i + \eta|e_i|^2]` (lemma ``psi_P.decrease``).
+    ``fail``: a constructed state violates :math:`\dot\Psi_P \le -\sum v^T(B+B^T)v`;
+    ``inconclusive`` otherwise (sufficient condition only), or with γ ≠ 0.
+    """
+    from .rigorous_checks import psi_certificate, psi_exact, weakest
+
+    title = f"Psi-decrease: cross terms of dPsi/dt dominated ({psi_name}; LMI in eta)"
+    pm = sym(P)
+    res = gain_condition_weighted(Delta, Gamma, pm, lam2_lower)
+    ex = psi_exact(Delta, Gamma, nu, lam2_lower, eps_candidates=[res.eps], P=P)
+    kmat = pm - sym(Gamma)
+    data: dict[str, Any] = {
+        "lyapunov": psi_name,
+        "P": pm,
+        "lam2_lower": lam2_lower,
+        "lam2_evidence": lam2_evidence,
+        "eta_found": res.eps,
+        "solver": res.info,
+        "float_margin": res.margin,
+        "exact": {
+            "status": ex.status,
+            "eta": None if ex.eps is None else str(ex.eps),
+            "lam2": str(ex.lam2),
+            "distinct_deltas": len(ex.deltas),
+        },
+        "cross_matrix_P_minus_Gamma_norm": float(np.linalg.norm(kmat, 2)),
+    }
+    if note:
+        data["note"] = note
+    cond = "Q_i(P, eta) = [[2 Delta_i, -(P-Gamma)], [-(P-Gamma), 2 lambda2 P - eta I]]"
+    if gamma != 0.0:
+        return make_check(id, title, "inconclusive", res.margin,
+                          f"{psi_name}: estimator gamma={gamma} != 0: the derivation needs gamma = 0",
+                          **data)  # fmt: skip
+    if ex.status == "psd":
+        assert ex.eps is not None
+        data["certificate"] = psi_certificate(ex)
+        data["certificate"]["lam2_source"] = note or (
+            "spectral.lambda2 (the fixed graph's certified bound; see its own certificate)"
+        )
+        margin = res.margin if res.margin is not None and res.margin > 0 else 0.0
+        return replace(
+            make_check(id, title, "pass", margin,
+                       f"{psi_name}: {cond} >= 0 proved by exact rational LDL^T at eta = "
+                       f"{float(ex.eps):.3g} (lambda2 >= {lam2_lower:.4g}, {lam2_evidence}), so "
+                       "dPsi_P/dt <= -sum[v^T(B+B^T)v + eta|e|^2] (lemma psi_P.decrease); "
+                       f"floating-point margin {res.margin if res.margin is None else f'{res.margin:.3g}'}",
+                       **data),
+            evidence=weakest(["exact", lam2_evidence]),  # type: ignore[arg-type]
+        )  # fmt: skip
+    why = {
+        "eps0": "the exact re-check finds Q_i(P, eta) >= 0 only at eta = 0 (dPsi_P/dt <= 0 only)",
+        "not_psd": "the exact re-check finds Q_i(P, eta) not PSD even at eta = 0",
+        "not_symmetric": "Gamma or P is not exactly symmetric, the derivation does not apply",
+    }[ex.status]
+    if ex.witness is not None:
+        data["exact"]["witness"] = [str(x) for x in ex.witness]
+    cex = None
+    if p is not None and L is not None and B is not None:
+        cex = psi_counterexample(p, L, B=B, Delta=Delta, Gamma=Gamma, nu=nu, P=pm)
+    if cex is not None:
+        data["counterexample"] = cex
+        return make_check(id, title, "fail", -cex["recomputed_excess"],
+                          f"{psi_name}: decrease violated for every eta > 0: at a constructed state "
+                          f"dPsi_P/dt + sum v^T(B+B^T)v = {cex['recomputed_excess']:.3g} > 0 "
+                          "(finite-difference recomputation); P = Gamma removes the cross term",
+                          **data)  # fmt: skip
+    return make_check(id, title, "inconclusive", res.margin,
+                      f"{psi_name}: {why}; floating-point LMI {res.status} (margin {res.margin}); "
+                      "sufficient condition only, no violating state found", **data)  # fmt: skip

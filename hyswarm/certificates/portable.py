@@ -49,9 +49,14 @@ def certificate_payloads(check: Check) -> list[dict[str, Any]]:
 
 def _gains(config: Any) -> dict[str, Any]:
     g = config.gains
-    return {k: np.asarray(getattr(g, k)).tolist() for k in ("B", "Delta", "Gamma")} | {
+    out = {k: np.asarray(getattr(g, k)).tolist() for k in ("B", "Delta", "Gamma")} | {
         "nu": float(g.nu)
     }
+    if getattr(g, "P_is_gamma", False):
+        out["P"] = "Gamma"
+    elif getattr(g, "P", None) is not None:
+        out["P"] = np.asarray(g.P).tolist()
+    return out
 
 
 def write_certificates(checks: Iterable[Check], config: Any, directory: str | Path) -> list[Path]:

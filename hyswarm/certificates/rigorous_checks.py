@@ -85,6 +85,8 @@ class PsiExact:
     factors: list[LDL] = field(default_factory=list)
     witness: list[Fraction] | None = None
     agent_block: int | None = None
+    P: list[list[Fraction]] | None = None
+    """The weight of Ψ_P when given (then ``eps`` is η of Q_i(P, η)); ``None``: the paper's Ψ."""
 
     @property
     def proved(self) -> bool:
@@ -98,6 +100,7 @@ def psi_exact(
     lam2: float | Fraction,
     *,
     eps_candidates: Sequence[float | Fraction | None] = (),
+    P: Any = None,
 ) -> PsiExact:
     r"""Decide :math:`Q_i(\nu,\epsilon) \succeq 0` exactly for the distinct Δ_i of the config.
 
@@ -112,6 +115,10 @@ def psi_exact(
     Since :math:`Q_i` decreases in :math:`\epsilon`, a failure at the smallest candidate
     ε > 0 tried does not exclude smaller ones: such a case is reported as ``"eps0"`` only
     when :math:`\epsilon = 0` passes, and the caller must not call it a proof of (19).
+
+    With ``P`` (the weight of Ψ_P, read as the decimals written) the matrix is
+    :math:`Q_i(P,\eta)` and the candidates are values of :math:`\eta`
+    (:func:`_psi_exact_weighted`).
     """
     deltas = _distinct_rational(Delta)
     g = matrix(np.asarray(Gamma, dtype=float), decimal=True)
@@ -119,6 +126,8 @@ def psi_exact(
     n = len(g)
     if any(g[i][j] != g[j][i] for i in range(n) for j in range(i)):
         return PsiExact("not_symmetric", None, lam_q, nu_q, deltas, g)
+    if P is not None:
+        return _psi_exact_weighted(deltas, g, P, nu_q, lam_q, eps_candidates)
     cands: list[Fraction] = []
     for e in eps_candidates:
         if e is None:
@@ -151,11 +160,71 @@ def psi_exact(
     raise AssertionError("unreachable")  # pragma: no cover
 
 
+def _psi_exact_weighted(
+    deltas: list[list[list[Fraction]]],
+    g: list[list[Fraction]],
+    P: Any,
+    nu_q: Fraction,
+    lam_q: Fraction,
+    eta_candidates: Sequence[float | Fraction | None],
+) -> PsiExact:
+    r""":math:`Q_i(P,\eta) \succeq 0` exactly; η candidates in order, then
+    :math:`10^{-6}\cdot 2\lambda_2\min_k P_{kk}`, then 0."""
+    from ..rigorous.certificate import psi_matrix_weighted
+
+    pq = matrix(np.asarray(P, dtype=float), decimal=True)
+    n = len(pq)
+    if any(pq[i][j] != pq[j][i] for i in range(n) for j in range(i)):
+        return PsiExact("not_symmetric", None, lam_q, nu_q, deltas, g, P=pq)
+    cands: list[Fraction] = []
+    for e in eta_candidates:
+        if e is None:
+            continue
+        try:
+            eq = fraction(e)
+        except ValueError:
+            continue
+        if eq > 0:
+            cands.append(eq.limit_denominator(10**12) or eq)
+    if lam_q > 0:
+        cands.append(Fraction(1, 10**6) * 2 * lam_q * min(pq[k][k] for k in range(n)))
+    for eq in [*cands, Fraction(0)]:
+        facs: list[LDL] = []
+        bad = None
+        for k, d in enumerate(deltas):
+            res = ldl_psd(psi_matrix_weighted(d, g, pq, lam_q, eq))
+            if not res.psd:
+                bad = (k, res)
+                break
+            facs.append(res)
+        if bad is None:
+            return PsiExact("psd" if eq > 0 else "eps0", eq, lam_q, nu_q, deltas, g, facs, P=pq)
+        if eq == 0:
+            return PsiExact("not_psd", eq, lam_q, nu_q, deltas, g, witness=bad[1].witness,
+                            agent_block=bad[0], P=pq)  # fmt: skip
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
 def psi_certificate(ex: PsiExact) -> dict[str, Any]:
     """Portable certificate payload (``kind = "psi_decrease"``) of a proved :class:`PsiExact`."""
     from ..rigorous.certificate import factor_payload, smat
 
     assert ex.proved and ex.eps is not None
+    if ex.P is not None:
+        return {
+            "kind": "psi_decrease",
+            "claim": "Q_i(P, eta) >= 0 for every distinct Delta_i: Psi_P = V + sum e_i^T P e_i "
+            "decreases, dPsi_P/dt <= -sum[v^T(B+B^T)v + eta|e|^2], given lambda2 >= lam2_lower",
+            "data": {
+                "Delta": [smat(d) for d in ex.deltas],
+                "Gamma": smat(ex.gamma),
+                "P": smat(ex.P),
+                "nu": str(ex.nu),
+                "lam2_lower": str(ex.lam2),
+                "eta": str(ex.eps),
+                "factors": [factor_payload(f) for f in ex.factors],
+            },
+        }
     return {
         "kind": "psi_decrease",
         "claim": "Q_i(nu, eps) >= 0 for every distinct Delta_i: (19) holds with this eps, "

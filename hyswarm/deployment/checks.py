@@ -170,7 +170,8 @@ def _psi0(config: Any) -> float:
     est = config.estimator
     x0 = np.asarray(est.w0) + moments.phi(p0) if est.kind == "pi" else moments.phi(p0)
     fs = np.asarray(config.reference.f_star(0.0), dtype=float)
-    return float(controller.psi(v0, x0, f, fs, config.gains.Gamma, config.gains.nu))
+    return float(controller.psi(v0, x0, f, fs, config.gains.Gamma, config.gains.nu,
+                                controller.gains_weight(config.gains)))
 
 
 def saturation_check(config: Any, dep: Deployment, *, psi_decreases: bool | None) -> Check:

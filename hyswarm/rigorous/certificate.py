@@ -122,6 +122,22 @@ def _qmat(a: Any, where: str, shape: tuple[int, int] | None = None) -> RMat:
     return out
 
 
+def psi_matrix_weighted(delta: RMat, gamma: RMat, P: RMat, lam2: Fraction, eta: Fraction) -> RMat:
+    r""":math:`Q(P,\eta) = [[2\,\mathrm{sym}\Delta, -(P-\Gamma)^T], [-(P-\Gamma), 2\lambda_2P - \eta I]]`
+    exactly: the condition for :math:`\Psi_P = V + \sum_i e_i^TPe_i` (lemma ``psi_P.decrease``,
+    :mod:`hyswarm.symbolic.psi_weighted`); ``P = (1+nu)I``, ``eta = nu eps`` is :func:`psi_matrix`."""
+    n = len(gamma)
+    m = [[P[i][j] - gamma[i][j] for j in range(n)] for i in range(n)]
+    q = [[Fraction(0)] * (2 * n) for _ in range(2 * n)]
+    for i in range(n):
+        for j in range(n):
+            q[i][j] = delta[i][j] + delta[j][i]
+            q[i][n + j] = -m[j][i]
+            q[n + i][j] = -m[i][j]
+            q[n + i][n + j] = 2 * lam2 * P[i][j] - eta * int(i == j)
+    return q
+
+
 def psi_matrix(delta: RMat, gamma: RMat, nu: Fraction, lam2: Fraction, eps: Fraction) -> RMat:
     r""":math:`Q = [[2\,\mathrm{sym}\Delta, -M^T], [-M, (2(1+\nu)\lambda_2 - \nu\epsilon)I]]`,
     :math:`M = (1+\nu)I - \Gamma`, exactly (the block of
@@ -214,9 +230,29 @@ def _match_gains(cert: dict[str, Any], deltas: list[RMat], gamma: RMat, nu: Frac
         raise CertificateError("data.Gamma: differs from config.gains.Gamma")
     if nq != nu:
         raise CertificateError(f"data.nu = {nu}: differs from config.gains.nu = {nq}")
+    _match_weight(cert, g, gq)
     for i, d in enumerate(dcfg):
         if d not in deltas:
             raise CertificateError(f"config.gains.Delta[{i}] is not among data.Delta")
+
+
+def _match_weight(cert: dict[str, Any], g: dict[str, Any], gq: RMat) -> None:
+    """``data.P`` (the weight of Ψ) is ``config.gains.P`` ("Gamma": Γ itself); neither present
+    means the paper's (1+ν)I."""
+    d = cert.get("data") or {}
+    cp, dp = g.get("P"), d.get("P")
+    if cp is None and dp is None:
+        return
+    if cp is None or dp is None:
+        raise CertificateError("data.P: present in only one of data and config.gains")
+    want = gq if cp == "Gamma" else None
+    if want is None:
+        try:
+            want = [[decimal_fraction(x) for x in r] for r in cp]
+        except (TypeError, ValueError) as exc:
+            raise CertificateError(f"config.gains.P: unreadable ({exc})") from exc
+    if _qmat(dp, "data.P", (5, 5)) != want:
+        raise CertificateError("data.P: differs from config.gains.P")
 
 
 def _lam2_premise(d: dict[str, Any], lam2: Fraction) -> str:
@@ -237,6 +273,32 @@ def _lam2_premise(d: dict[str, Any], lam2: Fraction) -> str:
     return f" (lambda2 >= {lam2} for every connected unit-weight graph on {n} nodes: Fiedler, re-checked)"
 
 
+def _verify_weighted(cert: dict[str, Any], d: dict[str, Any], gamma: RMat) -> str:
+    """``psi_decrease`` with a weight P: Q_i(P, eta) >= 0 for every distinct Δ_i."""
+    P = _qmat(d.get("P"), "data.P", (5, 5))
+    if any(P[i][j] != P[j][i] for i in range(5) for j in range(i)):
+        raise CertificateError("data.P: not symmetric")
+    if not ldl_psd(P).definite:
+        raise CertificateError("data.P: not positive definite (Psi_P would not be a Lyapunov function)")
+    lam2, eta = (_q(d.get(k), f"data.{k}") for k in ("lam2_lower", "eta"))
+    nu = _q(d.get("nu"), "data.nu")
+    if not (lam2 > 0 and eta > 0):
+        raise CertificateError("data: lam2_lower and eta must be > 0")
+    deltas, facs = d.get("Delta"), d.get("factors")
+    if not isinstance(deltas, list) or not isinstance(facs, list) or len(deltas) != len(facs):
+        raise CertificateError("data: one factorisation per distinct Delta_i expected")
+    premise = _lam2_premise(d, lam2)
+    dq = [_qmat(dl, f"data.Delta[{k}]", (5, 5)) for k, dl in enumerate(deltas)]
+    _match_gains(cert, dq, gamma, nu)
+    for k, (dl, fac) in enumerate(zip(dq, facs, strict=True)):
+        _check_factor(psi_matrix_weighted(dl, gamma, P, lam2, eta), fac, f"data.factors[{k}]",
+                      strict=False)  # fmt: skip
+    return (
+        f"Q_i(P, eta={eta}) >= 0 for {len(deltas)} distinct Delta_i given lambda2 >= {lam2}: "
+        f"Psi_P = V + sum e^T P e decreases, dPsi_P/dt <= -sum[v^T(B+B^T)v + eta|e|^2]{premise}"
+    )
+
+
 def verify(cert: dict[str, Any]) -> str:
     """Re-check one certificate exactly; returns a one-line statement of what is proved.
 
@@ -253,6 +315,8 @@ def verify(cert: dict[str, Any]) -> str:
         if any(gamma[i][j] != gamma[j][i] for i in range(5) for j in range(i)):
             # Q_i is the matrix of dPsi/dt only for a symmetric Gamma (Xi = e^T Gamma e)
             raise CertificateError("data.Gamma: not symmetric; (19) is derived for Gamma = Gamma^T")
+        if d.get("P") is not None:
+            return _verify_weighted(cert, d, gamma)
         nu, lam2, eps = (_q(d.get(k), f"data.{k}") for k in ("nu", "lam2_lower", "eps"))
         if not (nu > 0 and lam2 > 0 and eps > 0):
             raise CertificateError("data: nu, lam2_lower and eps must be > 0")
