@@ -364,3 +364,33 @@ def test_structural_gain_checks_are_decided_exactly() -> None:
     sing = dataclasses.replace(cfg, gains=dataclasses.replace(cfg.gains, Delta=d1, Gamma=one))
     by = {c.id: c for c in structural_checks(sing)}
     assert by["gains.Delta"].status == "pass" and by["gains.Gamma"].status == "fail"
+
+
+def _runs(*checks: list[tuple[str, str, float | None, str]]) -> list[dict[str, object]]:
+    return [
+        {"k": k, "seed": k, "nominal_positions": False, "checks": c} for k, c in enumerate(checks)
+    ]
+
+
+def test_perturbed_batch_margin_is_one_quantity() -> None:
+    # the batch's margin is the deciding check's worst run, never a minimum across checks in
+    # different units (a Psi round-off margin of 2.8e-11 was shown as the batch's margin in metres)
+    from hyswarm.validate import Settings
+    from hyswarm.validate.batch import perturbation_check
+
+    cfg = load_config(EXAMPLES.parent / "formation_pass.toml")
+    st = Settings.for_mode(True, perturbations=2, workers=1)
+    both_pass = _runs(
+        [("sim.collision", "pass", 0.30, "m"), ("sim.psi-decrease", "pass", 2.8e-11, "rate")],
+        [("sim.collision", "pass", 0.20, "m"), ("sim.psi-decrease", "pass", 5e-11, "rate")],
+    )
+    chk, _ = perturbation_check(cfg, st, both_pass)
+    assert chk.status == "pass" and chk.margin is None and chk.data["margin_of"] is None
+    assert chk.data["margins"]["sim.collision"]["margin"] == 0.20
+    assert chk.data["margins"]["sim.psi-decrease"]["seed"] == 0
+    one_fails = _runs(
+        [("sim.collision", "fail", -0.05, "m"), ("sim.psi-decrease", "pass", 2.8e-11, "rate")],
+        [("sim.collision", "fail", -0.10, "m"), ("sim.psi-decrease", "pass", 5e-11, "rate")],
+    )
+    chk, _ = perturbation_check(cfg, st, one_fails)
+    assert chk.status == "fail" and chk.margin == -0.10 and chk.data["margin_of"] == "sim.collision"

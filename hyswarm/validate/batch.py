@@ -149,7 +149,11 @@ def perturbation_check(
         "fail" if "fail" in statuses else ("inconclusive" if "inconclusive" in statuses else "pass")
     )
     bad = [f"{cid} {w[0]} (seed {w[3]}: {w[2]})" for cid, w in worst.items() if w[0] != "pass"]
-    margins = [w[1] for w in worst.values() if w[1] is not None and w[0] == status]
+    # the margin field is one quantity in one unit: the worst run's margin of the one check that
+    # decides the status; when several checks at that status carry margins (metres, Psi rates,
+    # radians), their minimum would mix units, so the field is null and each is in data
+    deciding = [cid for cid, w in worst.items() if w[0] == status and w[1] is not None]
+    margin = worst[deciding[0]][1] if len(deciding) == 1 else None
     seeds = [r["seed"] for r in runs]
     horizon = perturb_horizon(config, settings)
     span = f"to t = {horizon:g} s" + (
@@ -173,7 +177,7 @@ def perturbation_check(
         id="perturbed.batch",
         title="trace checks on perturbed initial conditions",
         status=status,  # type: ignore[arg-type]
-        margin=float(min(margins)) if margins else None,
+        margin=float(margin) if margin is not None else None,
         detail=detail,
         data={
             "seeds": seeds,
@@ -181,6 +185,10 @@ def perturbation_check(
             "position_sigma": settings.position_sigma,
             "velocity_sigma": settings.velocity_sigma,
             "nominal_position_seeds": kept,
+            "margins": {
+                cid: {"status": w[0], "margin": w[1], "seed": w[3]} for cid, w in worst.items()
+            },
+            "margin_of": deciding[0] if len(deciding) == 1 else None,
         },  # fmt: skip
         evidence="simulation",
     )
