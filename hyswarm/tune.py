@@ -117,6 +117,7 @@ TUNABLE = (
     "gains.Delta",
     "gains.Gamma",
     "gains.nu",
+    "gains.P",
     "avoidance.k_gyro",
     "avoidance.k_brake",
     "avoidance.r_s",
@@ -1053,16 +1054,23 @@ def _sweep_and_tune(config: Config, base: dict[str, Any], lam2: float, objective
         return out
     best_p = min(ok, key=lambda p: len(p.bad))
     note(f"tuning on from the swept gain set {best_p.row()}")
-    keys = ("gains.Gamma", "gains.nu", "gains.Delta", "gains.B", "sim.max_step")
-    extra = {k: _toml_get(best_p.doc, k) for k in keys
-             if k != "gains.B" or _toml_get(best_p.doc, k) != _toml_get(base, k)}  # fmt: skip
+    keys = ("gains.Gamma", "gains.nu", "gains.Delta", "gains.B", "gains.P", "sim.max_step")
+    extra = {k: _toml_get(best_p.doc, k) for k in keys if _toml_has(best_p.doc, k)
+             and (k not in ("gains.B", "gains.P") or not _toml_has(base, k)
+                  or _toml_get(best_p.doc, k) != _toml_get(base, k))}  # fmt: skip
     cfg_v = config_from_dict(_with(base, extra), source=config.source)
-    return _tune_variant(cfg_v, base, None, lam2, objective, (*fix, "Gamma", "nu", "Delta"),
+    psi = None
+    if "gains.P" in extra:  # the weighted Psi's certificate, the check validate runs
+        from .certificates import run_checks
+
+        psi = next((c for c in run_checks(cfg_v) if c.id == "gains.psi_decrease"), None)
+    return _tune_variant(cfg_v, base, psi, lam2, objective, (*fix, "Gamma", "nu", "Delta"),
                          quick, budget_s, note, extra)  # fmt: skip
 
 
 CENTRED_WHY = (
-    ". Why no certified gain is fast there: (19) needs Delta >= M^T M/(4(1+nu)lambda2), "
+    ". Why no certified gain is fast there: (19) with the paper's Psi needs "
+    "Delta >= M^T M/(4(1+nu)lambda2), "
     "M = (1+nu)I - Gamma, so Delta is small only where Gamma is near (1+nu)I; far from the "
     "origin a Gamma that weights the centre and covariance errors (T^T W T) is as "
     "ill-conditioned as T, its Delta over-damps the shape, and a nearly isotropic Gamma leaves "
@@ -1070,9 +1078,18 @@ CENTRED_WHY = (
     "Dphi_i^T Gamma Dphi_i/lambda2 (the same scale as the stiffness Gamma f'(p): tau does not "
     "depend on Gamma's size or on B). And T centred far from where the swarm starts is as "
     "ill-conditioned there (T(a) T(b)^-1 = T(a - b)): the formation spreads during the ramp "
-    "(rows above)"
+    "(rows above). Psi weighted by P = Gamma (gains.P = \"Gamma\") certifies Delta = 0 for "
+    "every Gamma; its centred rows are above too"
 )
 """The mechanism behind a far target's blocker (README, issue 14)."""
+
+
+def _toml_has(doc: dict[str, Any], key: str) -> bool:
+    try:
+        _toml_get(doc, key)
+    except (KeyError, TypeError):
+        return False
+    return True
 
 
 def _toml_get(doc: dict[str, Any], key: str) -> Any:
@@ -1348,6 +1365,8 @@ class CentredDesign:
     B: float
     rate: float
     """Linearised slowest shape-mode rate at the final formation, 1/s (:func:`shape_rate`)."""
+    weight_gamma: bool = False
+    """Ψ weighs the estimator error by P = Γ (``gains.P = "Gamma"``) and Δ = 0."""
 
     @property
     def Gamma(self) -> Array:
@@ -1358,12 +1377,16 @@ class CentredDesign:
 
     def label(self) -> str:
         w = ", ".join(f"{x:.4g}" for x in self.W)
+        if self.weight_gamma:
+            return (f"Gamma = T^T diag([{w}]) T, T centred at ({self.mu_T[0]:g}, "
+                    f"{self.mu_T[1]:g}) m, P = Gamma, Delta = 0, B = {self.B:.3g}")  # fmt: skip
         return (f"Gamma = T^T diag([{w}]) T, T centred at ({self.mu_T[0]:g}, {self.mu_T[1]:g}) m, "
                 f"nu = {self.nu:.4g}, B = {self.B:.3g}")  # fmt: skip
 
 
 def centred_design(config: Config, lam2: float, mu_T: Sequence[float], *,
-                   margin: float = DEFAULT_MARGIN, evals: int = CENTRED_EVALS) -> CentredDesign:  # fmt: skip
+                   margin: float = DEFAULT_MARGIN, evals: int = CENTRED_EVALS,
+                   weight_gamma: bool = False) -> CentredDesign:  # fmt: skip
     r"""The gain set of the family :math:`\Gamma = T(\mu_T)^T W T(\mu_T)` (:func:`centring`, W
     diagonal: weights on the centre and covariance errors), :math:`\nu`, :math:`B = bI` and Δ
     the least one (19) allows at :math:`\lambda_2/(1+m)` (:func:`_least_delta`) that maximises
@@ -1376,8 +1399,15 @@ def centred_design(config: Config, lam2: float, mu_T: Sequence[float], *,
     stiffness ``Dphi^T Gamma Dphi`` is well conditioned at ``mu_T``.  The certificate pulls
     the other way: Δ >= M^T M / (4 (1+nu) lambda2) with M = (1+nu)I - Gamma is large when
     Gamma is (T is ill-conditioned, |T| ~ 2 |mu_T|), and it damps the very mode the weights
-    were meant to speed up."""
+    were meant to speed up.
+
+    ``weight_gamma=True``: the certificate's Ψ weighs the estimator error by P = Γ
+    (``gains.P = "Gamma"``, lemma ``psi_P.decrease``): the cross term vanishes, Δ = 0 is
+    certified for every Γ, and the design maximises the rate with Δ = 0 (ν plays no part)."""
     from scipy.optimize import minimize
+
+    def delta_of(G: Array, nu: float) -> Array:
+        return np.zeros((5, 5)) if weight_gamma else _least_delta(G, nu, lam2, margin)
 
     p = final_formation(config)
     L = _dense_laplacian(config, p)
@@ -1396,7 +1426,7 @@ def centred_design(config: Config, lam2: float, mu_T: Sequence[float], *,
         W, nu, b = unpack(z)
         G = t.T @ np.diag(W) @ t
         try:
-            r = shape_rate(p, G, _least_delta(G, nu, lam2, margin), b * np.eye(2), L, gamma)
+            r = shape_rate(p, G, delta_of(G, nu), b * np.eye(2), L, gamma)
         except np.linalg.LinAlgError:
             return 1e3
         return -math.log(r) if r > 0 and math.isfinite(r) else 1e3
@@ -1408,8 +1438,8 @@ def centred_design(config: Config, lam2: float, mu_T: Sequence[float], *,
     nu = float(_round(np.array(nu), 4))
     b = float(_round(np.array(b), 3))
     G = t.T @ np.diag(W) @ t
-    rate = shape_rate(p, G, _least_delta(G, nu, lam2, margin), b * np.eye(2), L, gamma)
-    return CentredDesign((float(mu_T[0]), float(mu_T[1])), W, nu, b, rate)
+    rate = shape_rate(p, G, delta_of(G, nu), b * np.eye(2), L, gamma)
+    return CentredDesign((float(mu_T[0]), float(mu_T[1])), W, nu, b, rate, weight_gamma)
 
 
 def centred_sweep(config: Config, lam2: float, base: dict[str, Any]) -> list[SweepPoint]:
@@ -1440,6 +1470,18 @@ def centred_sweep(config: Config, lam2: float, base: dict[str, Any]) -> list[Swe
         cand = _candidate(doc, config)
         if cand is not None:
             cands.append((cand[0], cand[1], d.label(), syn.nu, cand[2], cand[3]))
+    if config.estimator.kind == "pi" and float(config.estimator.gamma) != 0.0:
+        return _simulate_points(config, cands)  # Psi_P's derivation needs gamma = 0
+    for mu_T in cents:  # Psi weighted by P = Gamma: Delta = 0 is certified for every Gamma
+        d = centred_design(config, lam2, mu_T, weight_gamma=True)
+        doc = _with(base, {"gains.Gamma": d.Gamma.tolist(), "gains.B": d.B, "gains.P": "Gamma",
+                           "gains.Delta": 0.0})  # fmt: skip
+        try:
+            cand = _candidate(doc, config)
+        except ConfigError:
+            continue
+        if cand is not None:
+            cands.append((cand[0], cand[1], d.label(), float(config.gains.nu), cand[2], cand[3]))
     return _simulate_points(config, cands)
 
 

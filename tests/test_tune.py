@@ -279,7 +279,10 @@ def test_target_sweep_reaches_a_near_target_and_not_a_far_one() -> None:
 def test_tune_end_to_end_near_target_passes_far_target_says_why(tmp_path: Path, capsys) -> None:
     """The two shipped tune runs in small (README: `tune sims/paper_fig4_7.toml`, minutes):
     the weak second-moment weights are raised and the near target passes validate; the far
-    target is blocked by sim.target-reached, with the sweep's numbers and the slow mode."""
+    target: every family certified with the paper's Psi is blocked by sim.target-reached (the
+    sweep's numbers and the slow mode), the centred family with Psi weighted by P = Gamma
+    (Delta = 0) reaches it, and what blocks is then the PI estimator's ramp lag
+    (estimator.tracking: a 24 m ramp in 8 s), outside the gains."""
     rc, out, _ = _run_tune(tmp_path, _ramp_to(1.0))
     text = capsys.readouterr().out
     assert rc == 0, text
@@ -292,12 +295,14 @@ def test_tune_end_to_end_near_target_passes_far_target_says_why(tmp_path: Path, 
     rc, out, _ = _run_tune(far, _ramp_to(17.0))
     text = capsys.readouterr()
     assert rc == 1 and not out.exists()
-    assert "blocked by sim.target-reached" in text.out and "sim.target-reached" in text.err
+    assert "blocked by sim.target-reached" in text.out
     assert "why, in numbers: the loop linearised at the final formation" in text.out
-    assert "no swept gain set reaches the formation" in text.out
     assert "weighting the error in centred coordinates" in text.out  # the second family
-    assert "T centred at (8.5, 8.5) m" in text.out and "not a proof" in text.out
+    assert "T centred at (8.5, 8.5) m" in text.out
     assert text.out.count("  Gamma = [20 x2, ") >= 3  # the sweep's rows
+    assert "tuning on from the swept gain set" in text.out and "P = Gamma, Delta = 0" in text.out
+    assert "already holds: Psi with P = Gamma" in text.out
+    assert "blocked by estimator.tracking" in text.out and "estimator.tracking" in text.err
 
 
 def test_search_tries_the_aimed_fixes_together_first(monkeypatch) -> None:
@@ -550,3 +555,25 @@ def test_shipped_cycle12_tuned_passes_and_only_tunable_keys_changed(tmp_path: Pa
     doc["avoidance"].update(hysteresis_deg=0.0, hysteresis_r=0.0)
     cks = {c.id: c for c in tune_mod._nominal_checks(config_from_dict(doc))}
     assert cks["sim.chattering"].status == "fail"
+
+
+def test_weight_gamma_design_is_fast_at_the_paper_target_with_zero_delta() -> None:
+    """Psi weighted by P = Gamma (gains.P = "Gamma"): Delta = 0 is certified for every Gamma, so
+    the centred design is no longer over-damped: the slowest shape mode at (17, 17) m is an
+    order of magnitude faster than the paper-Psi design (24 s), and the certificate validate
+    runs passes exactly; the same gains under the paper's Psi do not."""
+    from hyswarm.certificates import run_checks
+    from hyswarm.tune import centred_design
+
+    cfg = load_config(PAPER)
+    lam2 = _lam2(cfg)
+    d = centred_design(cfg, lam2, (17.0, 17.0), weight_gamma=True)
+    paper = centred_design(cfg, lam2, (17.0, 17.0))
+    assert 1 / d.rate < 0.1 * (1 / paper.rate)
+    doc = copy.deepcopy(dict(cfg.raw))
+    doc["gains"].update(Gamma=d.Gamma.tolist(), B=d.B, Delta=0.0, P="Gamma")
+    c = next(x for x in run_checks(config_from_dict(doc)) if x.id == "gains.psi_decrease")
+    assert c.status == "pass" and c.evidence == "exact" and "P = Gamma" in c.detail
+    del doc["gains"]["P"]
+    c0 = next(x for x in run_checks(config_from_dict(doc)) if x.id == "gains.psi_decrease")
+    assert c0.status != "pass"
