@@ -26,6 +26,7 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .. import moments
 from ..verdict import Check, Status
@@ -53,6 +54,7 @@ else the affine image of the start): dense 7n-state eigenproblems, about 6 s CPU
 MARGIN_COST_80 = 6.0
 """CPU seconds of the margins at n = 80 (one equilibrium, measured): the cost quoted above."""
 SAMPLED_DIM_MAX = mg.SAMPLED_DIM_MAX
+Array = NDArray[np.float64]
 
 
 def deployment_of(config: Any) -> Deployment:
@@ -61,11 +63,22 @@ def deployment_of(config: Any) -> Deployment:
 
 
 def _supported(config: Any) -> str | None:
-    est = config.estimator
-    if est.kind == "ramp":
-        return ("estimator (14): not derived (the margins are for (17) and (13)); a [deployment] "
-                "section with (14) is refused by the config, so no verdict rests on them")
     return None
+
+
+RAMP_UNDEFINED = (
+    "(14) with {what} is not defined: a digital or delayed agent would need its neighbours' "
+    "accelerations, (I+L)x'' = -2 alpha L x' - alpha^2 L x + z'' (the config refuses {key} > 0 "
+    "with estimator.kind = 'ramp'); per Laplacian mode the estimator with delayed neighbours "
+    "has the neutral quasi-polynomial P + Q e^(-s tau), P = (1+d)s^2 + 2 alpha d s + "
+    "alpha^2 d, Q = -(d - lambda)(s + alpha)^2 (hyswarm.deployment.quasi, sympy)"
+)
+
+
+def _ramp_row(row: tuple[str, str, str, float], what: str) -> Check:
+    cid, title, key, value = row
+    return Check(cid, title, "info", None, f"{key} = {value:g} s; " + RAMP_UNDEFINED.format(
+        what=what, key=key), {"value": value, "defined": False}, "exact")  # fmt: skip
 
 
 def _status(value: float, bound: float, *, zero_is_info: bool = True) -> Status:
@@ -91,8 +104,10 @@ def saturation_region(config: Any, accel_max: float) -> dict[str, Any]:
     :math:`|v_i|^2 + (1+\nu)|e_i|^2 + n\Xi \le c`; :math:`|f - f^*| \le \delta = \sqrt{c/(n\gamma_{min})}`
     and :math:`|\Gamma(f - f^*)| \le \sqrt{\gamma_{max}\Xi}`.  Positions: with
     :math:`\sum_{j \ne i}(p_j - \mu) = -(p_i - \mu)`, Cauchy–Schwarz gives
-    :math:`|p_i - \mu|^2 \le (n-1)\,\mathrm{tr}\,C`, and
-    :math:`\mathrm{tr}\,C \le \mathrm{tr}\,C^* + (\sqrt2 + 2|\mu^*|)\delta`,
+    :math:`|p_i - \mu|^2 \le (n-1)\lambda_{max}(C)` (tight: the others' scatter
+    :math:`nC - \frac{n}{n-1}dd^T` must be PSD), with
+    :math:`\lambda_{max}(C) \le \min(\lambda_{max}(C^*) + (\sqrt2 + 2|\mu^*| + \delta)\delta,
+    \mathrm{tr}\,C^* + (\sqrt2 + 2|\mu^*|)\delta)`,
     :math:`|\mu| \le |\mu^*| + \delta`, so :math:`|p_i| \le R`.  With
     :math:`D\phi(p)^T = [I_2, P(p)^T]`, :math:`\|P(p)\| \le 2|p|`, every
     :math:`\|D\phi(p_i)^T M\| \le \min(\|M_{\mu}\| + 2R\|M_{2}\|,\ \sqrt{1+4R^2}\,\|M\|)`
@@ -132,10 +147,16 @@ def saturation_region(config: Any, accel_max: float) -> dict[str, Any]:
     g_nrm = float(gw[-1])
     d_nrm = math.sqrt(max(float(np.max(np.linalg.eigvalsh(np.asarray(g.Delta, dtype=float)))), 0.0))
 
+    lam_s = float(np.linalg.eigvalsh(moments.covariance(f_star))[-1])
+
     def parts(c: float) -> tuple[float, float, float]:
         df = math.sqrt(c / (n * gmin))
         tr = max(tr_s + (math.sqrt(2.0) + 2.0 * mu_s) * df, 0.0)
-        R = mu_s + df + math.sqrt((n - 1) * tr)
+        # one agent's offset: (q - mu)^T C^-1 (q - mu) <= n - 1 (the others' scatter is PSD),
+        # so |q - mu|^2 <= (n - 1) lambda_max(C) <= (n - 1) tr C, with
+        # lambda_max(C) <= lambda_max(C*) + sqrt(2) df + (2|mu*| + df) df (C = M2 - mu mu^T)
+        lmax = min(lam_s + (math.sqrt(2.0) + 2.0 * mu_s + df) * df, tr)
+        R = mu_s + df + math.sqrt((n - 1) * max(lmax, 0.0))
         j = math.sqrt(1.0 + 4.0 * R * R)  # |Dphi(p)| <= sqrt(1 + 4|p|^2): the other bound
         a = b_ + min(d_top + 2.0 * R * d_bot, j * d_nrm) ** 2  # |B_i| + |Dphi^T Delta Dphi|
         b = min(g_top + 2.0 * R * g_bot, j * g_nrm)  # |Dphi^T Gamma|, times |e_i|
@@ -159,6 +180,101 @@ def saturation_region(config: Any, accel_max: float) -> dict[str, Any]:
     return {"c": c, "speed_max": math.sqrt(c), "centre_error_max": df, "radius_max": R,
             "estimate_error_max": math.sqrt(c / (1.0 + nu)), "u_bound": u,
             "accel_max": accel_max}  # fmt: skip
+
+
+def saturation_witness(config: Any, accel_max: float, *, starts: int = 6,
+                       seed: int = 0) -> dict[str, Any]:
+    r"""A state on which agent 0's command reaches ``accel_max`` with Ψ as small as found.
+
+    The upper side of :func:`saturation_region`'s gap: the provable level :math:`c` is a lower
+    bound of :math:`c^* = \inf\{\Psi : |u_i| \ge a_{max}\}`, and this state's Ψ an upper
+    bound of it (``sampled``: a local search, not a proof).  For positions ``p`` the cheapest
+    agent-0 velocity and estimate error are exact: with :math:`w = (v_0, \sqrt{1+\nu}\,e_0)`,
+    :math:`u_0 = Mw + g` (:math:`g = -D\phi_0^T\Gamma(f - f^*)`), the least :math:`|w|^2`
+    reaching :math:`u_0 = y`, :math:`|y| = a_{max}`, is :math:`(y - g)^T(MM^T)^{-1}(y - g)`,
+    minimised over the direction of :math:`y` (a 720-point circle); the positions: agent 0
+    on the boundary of the ellipse where one agent can be with :math:`f = f^*` exactly (360
+    directions, the others on the covariance's axes), and Nelder–Mead from ``starts`` scaled
+    and perturbed copies of the target configuration.  Other agents rest on their estimates (their terms
+    of Ψ are 0).  Returns the state (``p``, ``v``, ``x``) and its Ψ, recomputed by
+    :func:`hyswarm.controller.psi` and :func:`hyswarm.controller.control_law` independently
+    of the search.
+    """
+    import scipy.optimize
+
+    from .. import controller
+    from .linear import target_configuration
+
+    g = config.gains
+    n = config.n
+    G = np.asarray(g.Gamma, dtype=float)
+    nu = float(g.nu)
+    B0 = np.asarray(g.B)[0]
+    D0 = np.asarray(g.Delta)[0]
+    f_star = np.asarray(config.reference.waypoints[-1].f, dtype=float)
+    th = np.linspace(0.0, 2 * np.pi, 720, endpoint=False)
+    Y = accel_max * np.stack([np.cos(th), np.sin(th)], axis=1)
+
+    def inner(p: Array) -> tuple[float, Array]:
+        J0 = moments.dphi(p[:1])[0]
+        f = moments.swarm_moments(p)
+        M = np.hstack([-(B0 + J0.T @ D0 @ J0), -(J0.T @ G) / math.sqrt(1.0 + nu)])
+        gg = -J0.T @ G @ (f - f_star)
+        W = np.linalg.solve(M @ M.T, (Y - gg).T)  # (2, 720)
+        r2 = np.einsum("ij,ji->i", Y - gg, W)
+        k = int(np.argmin(r2))
+        w = M.T @ W[:, k]
+        return float(r2[k]) if np.linalg.norm(gg) < accel_max else 0.0, w
+
+    def objective(z: Array) -> float:
+        p = z.reshape(n, 2)
+        f = moments.swarm_moments(p)
+        xi = float((f - f_star) @ G @ (f - f_star))
+        return n * xi + inner(p)[0]
+
+    rng = np.random.default_rng(seed)
+    p_t = target_configuration(config)
+    mu = f_star[:2]
+    best: tuple[float, Array] | None = None
+    # configurations with f = f* exactly and agent 0 on the boundary of where one agent can
+    # be, (q - mu)^T C*^-1 (q - mu) = n - 1 (the others on C*'s axes: the scatter left over,
+    # n C* - n/(n-1) d d^T, is PSD of rank <= 1 there); the command grows with |q|
+    C = moments.covariance(f_star)
+    cw, cq = np.linalg.eigh(C)
+    if n >= 6 and cw[0] > 0:
+        root = (cq * np.sqrt(cw)) @ cq.T
+        for ang in np.linspace(0.0, 2 * np.pi, 360, endpoint=False):
+            d = math.sqrt(n - 1) * root @ np.array([math.cos(ang), math.sin(ang)])
+            S = n * C - n / (n - 1) * np.outer(d, d)
+            sw, sq = np.linalg.eigh(S)
+            sw = np.maximum(sw, 0.0)
+            pts = np.zeros((n - 1, 2))
+            for k in range(2):
+                a = math.sqrt(sw[k] / 2.0)
+                pts[2 * k] = a * sq[:, k]
+                pts[2 * k + 1] = -a * sq[:, k]
+            p = np.vstack([mu + d, mu - d / (n - 1) + pts])
+            val = objective(p.ravel())
+            if best is None or val < best[0]:
+                best = (val, p.ravel())
+    for k in range(starts):
+        scale = 1.0 + 0.5 * k / max(starts - 1, 1)
+        z0 = (mu + scale * (p_t - mu) + 0.05 * rng.standard_normal(p_t.shape)).ravel()
+        res = scipy.optimize.minimize(objective, z0, method="Nelder-Mead",
+                                      options={"maxiter": 4000, "xatol": 1e-9, "fatol": 1e-12})  # fmt: skip
+        if best is None or res.fun < best[0]:
+            best = (float(res.fun), res.x)
+    assert best is not None
+    p = best[1].reshape(n, 2)
+    _, w = inner(p)
+    v = np.zeros((n, 2))
+    v[0] = w[:2]
+    x = np.tile(moments.swarm_moments(p), (n, 1))
+    x[0] += w[2:] / math.sqrt(1.0 + nu)
+    psi = float(controller.psi(v, x, moments.swarm_moments(p), f_star, G, nu))
+    u = controller.control_law(p, v, x, f_star, g.B, G, g.Delta)
+    return {"psi": psi, "u0": float(np.hypot(*u[0])), "p": p, "v": v, "x": x,
+            "speed": float(np.hypot(*v[0])), "evidence": "sampled"}
 
 
 def _psi0(config: Any) -> float:
@@ -262,7 +378,7 @@ def _linearisations(config: Any, trace: Any) -> tuple[list[tuple[str, Linearisat
         except ValueError as exc:  # the biased equilibrium was not found from this start
             failed.append(f"{label}: {exc}")
             continue
-        ev = np.linalg.eigvals(lin.continuous())
+        ev = lin.spectrum()  # (14): its conserved mean-tracking error left out
         rmax = float(np.max(ev.real))
         scale = float(np.max(np.abs(ev)))
         worst = max(worst, rmax)
@@ -278,7 +394,8 @@ def _linearisations(config: Any, trace: Any) -> tuple[list[tuple[str, Linearisat
     if not rows:
         return [], Check(cid, title, "info", None, "margins not computed: "
                          + "; ".join(failed), {"failed": failed}, "floating-point")  # fmt: skip
-    n_states = (9 if biased else 7) * config.n
+    n_states = lins[0][1].per_agent * config.n if lins else (9 if biased else 7) * config.n
+    coords = "(v, x, x')" if config.estimator.kind == "ramp" else ("(p, v, x)" if biased else "(v, x)")
     about = "f(p) = f*, v = 0, x_i = f*"
     if biased:
         about = (f"the biased equilibrium of (17) with gamma = {float(config.estimator.gamma):g} "
@@ -287,7 +404,7 @@ def _linearisations(config: Any, trace: Any) -> tuple[list[tuple[str, Linearisat
                  f"{max(r['bias_max'] for r in rows):.3g}, closest pair of agents "
                  f"{min(r['closest_pair'] for r in rows):.3g} m), linearised in (p, v, x)")  # fmt: skip
     detail = (f"about {about} at {' and '.join(r['at'] for r in rows)}: "
-              f"{n_states} states (v, x), rightmost eigenvalue real part {worst:.4g} 1/s; the "
+              f"{n_states} states {coords}, rightmost eigenvalue real part {worst:.4g} 1/s; the "
               "equilibria form a manifold and the margins vary along it: "
               + ("each bound is the smaller of the two" if len(rows) > 1 else
                  f"one equilibrium only (n > {MARGIN_MAX_N}: cost)"))  # fmt: skip
@@ -324,6 +441,13 @@ def margin_checks(config: Any, trace: Any = None, *, psi_decreases: bool | None 
                 st = "info" if value == 0 else "inconclusive"
                 out.append(Check(cid, title, st, None, f"{key} = {value:g} s; "
                                  f"{lin_check.detail}", {"value": value}, "exact"))  # fmt: skip
+        out.append(saturation_check(config, dep, psi_decreases=psi_decreases))
+        return out
+    if lins[0][1].ramp:  # (14): the actuation delay only (continuous control)
+        out.append(_ramp_row(rows[0], "a sampled controller"))
+        ams = [(lab, mg.actuation_delay_margin(lin)) for lab, lin in lins]
+        out.append(_delay_check(rows[1], ta, ams, 0.0))
+        out.append(_ramp_row(rows[2], "delayed messages"))
         out.append(saturation_check(config, dep, psi_decreases=psi_decreases))
         return out
     n = config.n

@@ -26,7 +26,8 @@ from .._fields import Section, check_limit, integer
 from .._schema import MAX_STEPS
 from ..errors import ConfigError
 
-__all__ = ["KEYS", "SAMPLE_MAX", "Deployment", "check_sample_budget", "parse_deployment"]
+__all__ = ["KEYS", "SAMPLE_MAX", "Deployment", "check_sample_budget", "parse_deployment",
+           "ramp_supported"]
 
 SAMPLE_MAX = 10**5
 """Largest number of controller samples of one deployed run: ``t_end / control_period``, or
@@ -88,6 +89,12 @@ class Deployment:
         d["comm_delay"] = list(self.comm_delay)
         d["accel_max"] = "inf" if math.isinf(self.accel_max) else self.accel_max
         return d
+
+
+def ramp_supported(dep: Deployment) -> bool:
+    """(14) is simulated with continuous control, an ideal radio and exact positions only."""
+    return (dep.control_period == 0.0 and dep.comm_delay_max == 0.0 and dep.packet_loss == 0.0
+            and dep.position_noise == 0.0)  # fmt: skip
 
 
 def check_sample_budget(dep: Deployment, t_end: float, max_step: float | None, *,
@@ -207,10 +214,12 @@ def parse_deployment(
     dep = Deployment(period, act, comm, loss, amax, noise, seed)
     if t_end is not None:
         check_sample_budget(dep, t_end, max_step)
-    if estimator == "ramp" and not dep.trivial:
+    if estimator == "ramp" and not ramp_supported(dep):
         raise ConfigError(
             "deployment",
-            "not available with estimator.kind = 'ramp' (14): a sampled agent cannot solve "
-            "(I+L)x'' = ... with its neighbours' accelerations; use 'pi' (17) or 'dynamic' (13)",
+            "with estimator.kind = 'ramp' (14) only actuation_delay and accel_max are "
+            "available: a sampled agent (control_period), delayed or lost messages, or noisy "
+            "positions would need its neighbours' accelerations (I+L)x'' = ... within a period "
+            "or a neutral delay model that is not defined; use 'pi' (17) or 'dynamic' (13)",
         )
     return dep

@@ -118,6 +118,8 @@ class Linearisation:
     H: Array | None = None
     r"""(n, 2, 2) position feedback :math:`\partial_p(D\phi(p)^T)\Gamma(\bar x_i - f^*)` of the
     biased equilibrium (``gamma > 0``); ``None`` when the estimates are unbiased."""
+    alpha: float | None = None
+    """Gain of (14) when the estimator is (14): the state is ``(δv, δx, δẋ)``, 12 per agent."""
     x_bias: Array | None = None
     r"""(n, 5) :math:`\bar x_i - f^*` at the biased equilibrium (``gamma > 0``)."""
 
@@ -131,9 +133,15 @@ class Linearisation:
         return self.gamma > 0.0
 
     @property
+    def ramp(self) -> bool:
+        """Estimator (14): ``(I + L)ẍ = -2αLẋ - α²Lx + z̈``, state ``(δv, δx, δẋ)``."""
+        return self.alpha is not None
+
+    @property
     def per_agent(self) -> int:
-        """States per agent: 7 ``(δv, δx)``, or 9 ``(δp, δv, δx)`` with ``gamma > 0``."""
-        return 9 if self.with_p else 7
+        """States per agent: 7 ``(δv, δx)``, 9 ``(δp, δv, δx)`` with ``gamma > 0``, 12
+        ``(δv, δx, δẋ)`` for (14)."""
+        return 12 if self.ramp else (9 if self.with_p else 7)
 
     def H_block(self) -> Array:
         """Block-diagonal :math:`H` (2n×2n) (zero when unbiased)."""
@@ -166,6 +174,14 @@ class Linearisation:
         9n×9n in ``(δp, δv, δx)`` (module docstring)."""
         Kv, Kx, J = self.blocks()
         L5 = self.laplacian_kron()
+        if self.ramp:  # (I + L) x'' = -2 a L x' - a^2 L x + J v', v' = -Kv v - Kx x
+            a = float(self.alpha)  # type: ignore[arg-type]
+            n = self.n
+            vdot = np.hstack([-Kv, -Kx, np.zeros((2 * n, 5 * n))])
+            rhs = np.hstack([np.zeros((5 * n, 2 * n)), -a * a * L5, -2 * a * L5]) + J @ vdot
+            xdd = np.linalg.solve(np.eye(5 * n) + L5, rhs)
+            mid = np.hstack([np.zeros((5 * n, 7 * n)), np.eye(5 * n)])
+            return np.vstack([vdot, mid, xdd])
         if not self.with_p:
             return np.block([[-Kv, -Kx], [J, -L5]])
         n = self.n
@@ -177,11 +193,38 @@ class Linearisation:
             [g * J, J, -(g * np.eye(5 * n) + L5)],
         ])  # fmt: skip
 
+    def invariants(self) -> Array:
+        r"""Left null vectors of :meth:`continuous` (rows): conserved quantities, zero along
+        every run of the loop.  (14) conserves :math:`\dot{\bar x} - \overline{J v}` (5 of
+        them: :math:`\mathbf 1^T(I + L)\ddot x = \mathbf 1^T J\dot v`), zero by its start
+        :math:`\dot x(0) = D\phi(p_0)v_0`; the other estimators have none here."""
+        n = self.n
+        if not self.ramp:
+            return np.zeros((0, self.per_agent * n))
+        ell = np.zeros((5, 12 * n))
+        for k in range(5):  # on dx'_{i,k}: 1/n; on dv_i: -J_i[k, :]/n
+            ell[k, 7 * n + k :: 5] = 1.0 / n
+            ell[k, : 2 * n] = -self.J[:, k, :].reshape(-1) / n
+        return ell
+
+    def spectrum(self) -> NDArray[np.complex128]:
+        """Eigenvalues of :meth:`continuous` on the invariant subspace where every
+        :meth:`invariants` quantity is zero (the structural zeros removed)."""
+        A = self.continuous()
+        ell = self.invariants()
+        if not ell.shape[0]:
+            return np.asarray(np.linalg.eigvals(A))
+        _, sv, vt = np.linalg.svd(ell)
+        Z = vt[ell.shape[0] :].T  # orthonormal basis of {z : ell z = 0}, invariant under A
+        return np.asarray(np.linalg.eigvals(Z.T @ A @ Z))
+
     # ------------------------------------------------------------------ loop transfer functions
     def actuation_loop(self, omega: Array) -> Array:
         r""":math:`G_a(i\omega) = K(i\omega I - A_0)^{-1}B_u`, ``(len(omega), 2n, 2n)``.
 
         Characteristic equation with actuation delay: :math:`\det(I - e^{-s\tau}G_a(s)) = 0`,
+        (14): :math:`G_a(s) = -[\frac{K^v}{s} + K^x\,U\mathrm{diag}(q_k(s)^{-1})U^T J]`,
+        :math:`q_k = (1 + \lambda_k)s^2 + 2\alpha\lambda_k s + \alpha^2\lambda_k`.  (17):
         :math:`G_a(s) = -[\frac{H}{s^2} + \frac{K^v}{s}
         + K^x (sI + \gamma I + L\otimes I_5)^{-1} J\,\frac{s + \gamma}{s^2}]`
         (:math:`\gamma = 0`, :math:`H = 0`: :math:`-\frac1s[K^v + K^x(sI + L\otimes I_5)^{-1}J]`).
@@ -192,6 +235,13 @@ class Linearisation:
         Kh = Kx @ Uk  # (2n, 5n)
         lam5 = np.repeat(self.lam, 5) + self.gamma
         s = 1j * np.asarray(omega, dtype=float)
+        if self.ramp:  # (14): q_k(s) x = J u per mode, q_k = (1 + l)s^2 + 2 a l s + a^2 l
+            a = float(self.alpha)  # type: ignore[arg-type]
+            lr = np.repeat(self.lam, 5)[None, None, :]
+            sc = s[:, None, None]
+            q = (1 + lr) * sc * sc + 2 * a * lr * sc + a * a * lr
+            G = Kv[None] / sc + (Kh[None, :, :] / q) @ Jh[None]
+            return np.asarray(-G)
         inner = Kh[None, :, :] / (s[:, None, None] + lam5[None, None, :])
         G = Kv[None] + inner @ Jh[None]
         if self.with_p:
@@ -305,6 +355,7 @@ def linearise(config: Any, p_eq: Any = None) -> Linearisation:
     """
     p = target_configuration(config) if p_eq is None else np.asarray(p_eq, dtype=float)
     gam = float(config.estimator.gamma) if config.estimator.kind == "pi" else 0.0
+    alpha = float(config.estimator.alpha) if config.estimator.kind == "ramp" else None
     H = x_bias = None
     if gam > 0.0:
         p, x = biased_equilibrium(config, p)
@@ -319,7 +370,7 @@ def linearise(config: Any, p_eq: Any = None) -> Linearisation:
     lam, U = np.linalg.eigh(L)
     adj = np.diag(np.diag(L)) - L
     return Linearisation(Kv, Kx, J, adj, np.diag(L).copy(), lam, U, p,
-                         np.asarray(g.Gamma, dtype=float), gam, H, x_bias)  # fmt: skip
+                         np.asarray(g.Gamma, dtype=float), gam, H, alpha, x_bias)  # fmt: skip
 
 
 def mode_matrix(Kv: Array, Kx: Array, J: Array, lam: float) -> Array:

@@ -143,7 +143,7 @@ def _refine_loss(
 
 def _safe_period(lin: Linearisation) -> float:
     r"""A period far inside the stable range: :math:`\min_k 2|\mathrm{Re}\,\lambda_k|/|\lambda_k|^2`."""
-    ev = np.linalg.eigvals(lin.continuous())
+    ev = lin.spectrum()
     return float(np.min(2.0 * np.abs(ev.real) / np.maximum(np.abs(ev) ** 2, 1e-300)))
 
 
@@ -333,7 +333,9 @@ def _omega_bound_actuation(lin: Linearisation) -> float:
     """
     kv, kx, j, _ = _norms(lin)
     c = kx * j + _h_norm(lin)
-    return 0.5 * (kv + math.sqrt(kv * kv + 4.0 * c)) * (1 + 1e-9)
+    w = 0.5 * (kv + math.sqrt(kv * kv + 4.0 * c)) * (1 + 1e-9)
+    # (14): |q_k(iw)| >= (1 + l)w^2 - a^2 l >= w^2 for w >= alpha, the same bound from there
+    return max(w, float(lin.alpha)) if lin.alpha is not None else w
 
 
 def _omega_bound_comm(lin: Linearisation) -> float:

@@ -79,7 +79,7 @@ from ..hybrid import Event, cause_of
 from ..model import ClosedLoop, EstimatorKind, Graph, Hybrid, saturate
 from ..solver import rk4_step
 from ..trace import RunInfo, RunStatus, Trace
-from .config import Deployment, check_sample_budget
+from .config import Deployment, check_sample_budget, ramp_supported
 
 __all__ = ["link_graph", "simulate_deployment", "simulate_deployment_batch"]
 
@@ -274,11 +274,12 @@ def simulate_deployment_batch(
     for c, p, v in zip(cfgs, P0, V0, strict=True):
         if p.shape != (c.n, 2) or v.shape != (c.n, 2):
             raise ConfigError("p0", f"expected arrays of shape ({c.n}, 2)")
-        if c.estimator.kind == "ramp":
+        if c.estimator.kind == "ramp" and not ramp_supported(c.deployment):
             raise ConfigError(
                 "deployment",
-                "the deployment simulation supports estimator.kind 'pi' (17) and 'dynamic' "
-                "(13); (14) needs the neighbours' accelerations within a period",
+                "the deployment simulation of estimator.kind 'ramp' (14) supports "
+                "actuation_delay and accel_max only (continuous control, ideal radio): a "
+                "sampled or delayed (14) needs the neighbours' accelerations",
             )
         check_sample_budget(c.deployment, te, h, t_field="sim.t_end" if t_end is None else "t_end",
                             h_field="sim.max_step" if max_step is None else "max_step")  # fmt: skip
@@ -316,7 +317,7 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
     exact_span = sampled and float(c0.estimator.gamma) == 0.0
     steps = int(math.ceil(te / T - 1e-9))
     model = ClosedLoop.from_configs(cfgs)
-    assert model.kind is not EstimatorKind.RAMP
+    assert model.kind is not EstimatorKind.RAMP or not use_links
     run = model.run_of
     radius_graph = c0.network.topology == "radius"
     rngs = [np.random.default_rng(d.seed) for d in deps]

@@ -1,0 +1,173 @@
+"""Per-mode characteristic quasi-polynomials (hyswarm.deployment.quasi, sympy) against the
+printed formulas of MODEL.md and against the loop transfer functions the margins use; and
+the actuation-delay margin of (14) against simulation (issue 15)."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import hyswarm
+from hyswarm.config import config_from_dict
+from hyswarm.deployment import Deployment, linear
+from hyswarm.deployment.checks import margin_checks
+from hyswarm.deployment.quasi import closed_loop_mode_polynomial, estimator_mode_quasi_polynomial
+from hyswarm.errors import ConfigError
+from tests.test_deployment_margins import TXT
+
+
+def test_forgetting_estimator_mode_gives_the_printed_steady_bias():
+    r = estimator_mode_quasi_polynomial("pi")
+    S = r["symbols"]
+    s, d, lam, E, g = S["s"], S["d"], S["lambda"], S["E"], S["gamma"]
+    assert sp.simplify(r["P"] - (s + g + d)) == 0 and sp.simplify(r["Q"] + (d - lam)) == 0
+    tf = sp.simplify(r["x_over_z"].subs(E, 1))
+    assert sp.simplify(tf - (s + g) / (s + g + lam)) == 0
+    # MODEL.md: with gamma > 0 mode k of a static input is scaled by gamma / (gamma + lambda_k)
+    assert sp.simplify(tf.subs(s, 0) - g / (g + lam)) == 0
+    # a wrong print would be caught: e.g. lambda / (gamma + lambda)
+    assert sp.simplify(tf.subs(s, 0) - lam / (g + lam)) != 0
+
+
+def test_ramp_estimator_mode_is_the_printed_transfer_function_and_is_neutral():
+    r = estimator_mode_quasi_polynomial("ramp")
+    S = r["symbols"]
+    s, d, lam, E, a = S["s"], S["d"], S["lambda"], S["E"], S["alpha"]
+    printed = s**2 / ((1 + lam) * s**2 + 2 * a * lam * s + a**2 * lam)  # MODEL.md, (14)
+    tf = sp.simplify(r["x_over_z"].subs(E, 1))
+    assert sp.simplify(tf - printed) == 0
+    G = s**2 / (s + a) ** 2  # H_xz = G (G I + L)^-1, per mode G / (G + lambda)
+    assert sp.simplify(tf - G / (G + lam)) == 0
+    wrong = s**2 / ((1 + lam) * s**2 + 2 * a * s + a**2 * lam)  # a misprint this test catches
+    assert sp.simplify(tf - wrong) != 0
+    # neutral: Q has the degree of P in s (the neighbours' accelerations are delayed too)
+    assert sp.degree(r["Q"], s) == sp.degree(r["P"], s) == 2
+    assert sp.simplify(r["Q"] + (d - lam) * (s + a) ** 2) == 0
+
+
+# ----------------------------------------------------------------------------- closed loop
+
+RNG = np.random.default_rng(3)
+
+
+def _homogeneous(kind, gamma=0.0):
+    """A 4-agent complete graph whose agents share J, Kv, Kx (and H): the loop decouples per
+    Laplacian mode, so each eigenvalue of the code's G(i w) is a root of one mode's
+    characteristic quasi-polynomial at E = 1/mu (independent derivations agree)."""
+    n = 4
+    p = np.array([0.7, -0.4])
+    from hyswarm import moments
+
+    J = moments.dphi(p[None])[0]
+    Kv = np.array([[2.0, 0.3], [-0.1, 1.5]])
+    G = np.diag([4.0, 3.0, 1.0, 1.0, 2.0])
+    Kx = J.T @ G
+    H = np.array([[0.6, 0.2], [0.2, -0.3]]) if gamma > 0 else None
+    adj = np.ones((n, n)) - np.eye(n)
+    L = np.diag(adj.sum(1)) - adj
+    lam, U = np.linalg.eigh(L)
+    rep = lambda M: np.broadcast_to(M, (n,) + M.shape).copy()  # noqa: E731
+    lin = linear.Linearisation(rep(Kv), rep(Kx), rep(J), adj, adj.sum(1), lam, U,
+                               np.zeros((n, 2)), G, gamma, None if H is None else rep(H),
+                               1.0 if kind == "ramp" else None)  # fmt: skip
+    return lin, Kv, Kx, J, H
+
+
+def _rational(M):
+    return [[sp.Rational(str(round(float(v), 12))) for v in row] for row in np.atleast_2d(M)]
+
+
+@pytest.mark.parametrize("kind,gamma,delay", [("pi", 0.0, "actuation"), ("pi", 2.0, "actuation"),
+                                              ("pi", 2.0, "comm"), ("ramp", 0.0, "actuation")])  # fmt: skip
+def test_code_loop_functions_are_roots_of_the_symbolic_mode_polynomials(kind, gamma, delay):
+    lin, Kv, Kx, J, H = _homogeneous(kind, gamma)
+    s, E = sp.symbols("s E")
+    modes = sorted(set(np.round(lin.lam, 9).tolist()))  # 0 and 4 (d = 3)
+    fs = []
+    for lk in modes:
+        poly = closed_loop_mode_polynomial(kind, _rational(Kv), _rational(Kx), _rational(J),
+                                           H=None if H is None else _rational(H), gamma=gamma,
+                                           alpha=1, delay=delay, d=3, lam=round(lk))  # fmt: skip
+        fs.append((sp.lambdify((s, E), poly, "numpy"), sp.lambdify((s, E), poly.subs(E, -E), "numpy"),
+                   [sp.lambdify((s, E), t, "numpy") for t in sp.Add.make_args(poly)]))  # fmt: skip
+
+    def residual(k, w, Ev, bad=False):
+        f, fb, ts = fs[k]
+        return abs((fb if bad else f)(1j * w, Ev)) / sum(abs(t(1j * w, Ev)) for t in ts)
+
+    loop = lin.actuation_loop if delay == "actuation" else lin.comm_loop
+    for w in (0.3, 1.7, 6.0):
+        for mu in np.linalg.eigvals(loop(np.array([w]))[0]):
+            if abs(mu) < 1e-9:
+                continue  # a zero of G: no finite delay factor
+            res = [residual(k, w, 1.0 / mu) for k in range(len(modes))]
+            assert min(res) < 1e-9, (w, mu, res)
+    # and the test can fail: the delayed term with the wrong sign (E -> -E) is not satisfied
+    worst = 0.0
+    for mu in np.linalg.eigvals(loop(np.array([1.7]))[0]):
+        if abs(mu) > 1e-9:
+            worst = max(worst, min(residual(k, 1.7, 1.0 / mu, bad=True) for k in range(len(modes))))
+    assert worst > 1e-6
+
+
+# ----------------------------------------------------------------------------- (14)
+
+
+@pytest.fixture(scope="module")
+def ramp_cfg():
+    return config_from_dict(tomllib.loads(TXT.replace('kind = "pi"', 'kind = "ramp"\nalpha = 1.0')))
+
+
+@pytest.fixture(scope="module")
+def ramp_rows(ramp_cfg):
+    ideal = hyswarm.simulate(ramp_cfg, t_end=30.0, max_step=0.01, check_halving=False)
+    return {c.id: c for c in margin_checks(ramp_cfg, ideal)}
+
+
+def test_ramp_linearisation_keeps_its_mean_tracking_invariant(ramp_cfg):
+    lin = linear.linearise(ramp_cfg)
+    A = lin.continuous()
+    ell = lin.invariants()
+    assert ell.shape == (5, 12 * ramp_cfg.n)
+    np.testing.assert_allclose(ell @ A, 0.0, atol=1e-12 * np.abs(A).max())
+    assert np.sum(np.abs(np.linalg.eigvals(A)) < 1e-7) >= 5  # the conserved quantities
+    assert lin.spectrum().real.max() < 0  # Hurwitz on the invariant subspace
+
+
+@pytest.mark.parametrize("factor", [0.9, 1.1])
+def test_ramp_actuation_delay_margin_agrees_with_simulation(ramp_cfg, ramp_rows, factor):
+    """(14), continuous control, the command delayed (held over max_step = 10 ms).  The run
+    starts from the scenario's start (x_i(0) = phi(p_i(0)): no equilibrium start exists for
+    (14)); the margin is taken at the equilibrium the idealised run settles to."""
+    row = ramp_rows["deployment.actuation_delay"]
+    assert row.data["at"] == "the idealised run's last sample"
+    tau = factor * row.data["bound"]
+    c = dataclasses.replace(ramp_cfg, deployment=Deployment(actuation_delay=tau),
+                            sim=dataclasses.replace(ramp_cfg.sim, t_end=40.0, max_step=0.01))  # fmt: skip
+    tr = hyswarm.simulate(c, check_halving=False)
+    sp_ = np.abs(tr.v).reshape(len(tr.t), -1).max(axis=1)
+    trend = sp_[tr.t >= 35].max() / sp_[(tr.t >= 12) & (tr.t < 17)].max()
+    st = {k.id: k.status for k in margin_checks(c)}
+    if factor < 1:
+        assert trend < 0.8 and st["deployment.actuation_delay"] == "pass", trend
+    else:
+        assert trend > 1.5 and st["deployment.actuation_delay"] == "fail", trend
+
+
+def test_ramp_sampled_and_delayed_messages_are_refused_and_said_undefined(ramp_cfg, ramp_rows):
+    for key in ("sample_period", "comm_delay"):
+        r = ramp_rows[f"deployment.{key}"]
+        assert r.status == "info" and "not defined" in r.detail and "neutral" in r.detail
+    for sec in ({"control_period": 0.01}, {"comm_delay": 0.01}, {"packet_loss": 0.1},
+                {"position_noise": 0.01}):  # fmt: skip
+        raw = dict(ramp_cfg.raw)
+        raw["deployment"] = sec
+        with pytest.raises(ConfigError, match="deployment"):
+            config_from_dict(raw)
+    raw = dict(ramp_cfg.raw)
+    raw["deployment"] = {"actuation_delay": 0.05, "accel_max": 5.0}
+    assert config_from_dict(raw).deployment.actuation_delay == 0.05
