@@ -484,10 +484,14 @@ def test_margins_above_80_agents_are_inconclusive_with_the_reason():
 
 
 def test_ramp_estimator_margins_say_why():
+    """(14): the actuation-delay margin is derived (tests/test_deployment_quasi.py checks it
+    against simulation); a sampled or delayed (14) is not defined, and the rows say so."""
     cfg = config_from_dict(tomllib.loads(TXT.replace('kind = "pi"', 'kind = "ramp"\nalpha = 1.0')))
     rows = {c.id: c for c in margin_checks(cfg)}
-    assert "not derived" in rows["deployment.linearisation"].detail
-    assert all(rows[c].status == "info" for c in ("deployment.sample_period", "deployment.actuation_delay"))
+    assert "(v, x, x')" in rows["deployment.linearisation"].detail
+    assert math.isfinite(rows["deployment.actuation_delay"].data["bound"])
+    for key in ("deployment.sample_period", "deployment.comm_delay"):
+        assert rows[key].status == "info" and "not defined" in rows[key].detail
 
 
 def test_gamma_margins_are_derived_now():
