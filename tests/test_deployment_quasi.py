@@ -89,15 +89,15 @@ def test_code_loop_functions_are_roots_of_the_symbolic_mode_polynomials(kind, ga
     modes = sorted(set(np.round(lin.lam, 9).tolist()))  # 0 and 4 (d = 3)
     fs = []
     for lk in modes:
-        poly = closed_loop_mode_polynomial(kind, _rational(Kv), _rational(Kx), _rational(J),
-                                           H=None if H is None else _rational(H), gamma=gamma,
-                                           alpha=1, delay=delay, d=3, lam=round(lk))  # fmt: skip
-        fs.append((sp.lambdify((s, E), poly, "numpy"), sp.lambdify((s, E), poly.subs(E, -E), "numpy"),
-                   [sp.lambdify((s, E), t, "numpy") for t in sp.Add.make_args(poly)]))  # fmt: skip
+        M = closed_loop_mode_polynomial(kind, _rational(Kv), _rational(Kx), _rational(J),
+                                        H=None if H is None else _rational(H), gamma=gamma,
+                                        alpha=1, delay=delay, d=3, lam=round(lk))  # fmt: skip
+        fs.append(sp.lambdify((s, E), M, "numpy"))
 
     def residual(k, w, Ev, bad=False):
-        f, fb, ts = fs[k]
-        return abs((fb if bad else f)(1j * w, Ev)) / sum(abs(t(1j * w, Ev)) for t in ts)
+        """|det(sI - A(E))| relative to Hadamard's bound (the product of the row norms)."""
+        M = np.asarray(fs[k](1j * w, -Ev if bad else Ev), dtype=complex)
+        return abs(np.linalg.det(M)) / np.prod(np.linalg.norm(M, axis=1))
 
     loop = lin.actuation_loop if delay == "actuation" else lin.comm_loop
     for w in (0.3, 1.7, 6.0):

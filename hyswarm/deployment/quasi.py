@@ -70,8 +70,10 @@ def estimator_mode_quasi_polynomial(kind: str) -> dict[str, Any]:
 def closed_loop_mode_polynomial(kind: str, Kv: Any, Kx: Any, J: Any, *, H: Any = None,
                                 gamma: Any = 0, alpha: Any = 1, delay: str = "actuation",
                                 d: Any = None, lam: Any = None) -> Any:
-    r""":math:`\det(sI - A(E))` of one mode of a homogeneous swarm, as a sympy expression in
-    ``s``, ``E``, ``d``, ``lambda`` (matrices given as nested lists of rationals).
+    r""":math:`sI - A(E)` of one mode of a homogeneous swarm, a sympy matrix in ``s``, ``E``
+    (and ``d``, ``lambda`` unless given); its determinant is the mode's characteristic
+    quasi-polynomial (left to the caller: symbolically minutes for (14)'s 12 states,
+    numerically microseconds).
 
     ``kind`` 'pi' (17): state :math:`(\delta p, \delta v, \delta x)`,
     :math:`\dot{\delta p} = \delta v`, :math:`\dot{\delta v} = u^{d}`,
@@ -105,7 +107,7 @@ def closed_loop_mode_polynomial(kind: str, Kv: Any, Kx: Any, J: Any, *, H: Any =
             [g * J, J, -(g + d - mu * ec) * I5],
         ]).as_explicit()
     elif kind == "ramp":
-        vdot = ea * (-Kv.row_join(-Kx).row_join(sp.zeros(2, 5)))  # (v, x, xd) -> v'
+        vdot = ea * (-Kv).row_join(-Kx).row_join(sp.zeros(2, 5))  # (v, x, xd) -> v'
         c0 = 1 + d - mu * ec
         xdd = (sp.zeros(5, 2).row_join(-(a**2) * (d - mu * ec) * I5).row_join(
             -2 * a * (d - mu * ec) * I5) + J * vdot) / c0
@@ -113,4 +115,4 @@ def closed_loop_mode_polynomial(kind: str, Kv: Any, Kx: Any, J: Any, *, H: Any =
     else:
         raise ValueError(f"kind must be 'pi' or 'ramp', got {kind!r}")
     n = A.shape[0]
-    return sp.expand(sp.cancel((s * sp.eye(n) - A).det(method="berkowitz")))
+    return s * sp.eye(n) - A
