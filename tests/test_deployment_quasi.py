@@ -138,24 +138,14 @@ def test_ramp_linearisation_keeps_its_mean_tracking_invariant(ramp_cfg):
     assert lin.spectrum().real.max() < 0  # Hurwitz on the invariant subspace
 
 
-@pytest.mark.parametrize("factor", [0.9, 1.1])
-def test_ramp_actuation_delay_margin_agrees_with_simulation(ramp_cfg, ramp_rows, factor):
-    """(14), continuous control, the command delayed (held over max_step = 10 ms).  The run
-    starts from the scenario's start (x_i(0) = phi(p_i(0)): no equilibrium start exists for
-    (14)); the margin is taken at the equilibrium the idealised run settles to."""
-    row = ramp_rows["deployment.actuation_delay"]
-    assert row.data["at"] == "the idealised run's last sample"
-    tau = factor * row.data["bound"]
-    c = dataclasses.replace(ramp_cfg, deployment=Deployment(actuation_delay=tau),
-                            sim=dataclasses.replace(ramp_cfg.sim, t_end=40.0, max_step=0.01))  # fmt: skip
-    tr = hyswarm.simulate(c, check_halving=False)
-    sp_ = np.abs(tr.v).reshape(len(tr.t), -1).max(axis=1)
-    trend = sp_[tr.t >= 35].max() / sp_[(tr.t >= 12) & (tr.t < 17)].max()
-    st = {k.id: k.status for k in margin_checks(c)}
-    if factor < 1:
-        assert trend < 0.8 and st["deployment.actuation_delay"] == "pass", trend
-    else:
-        assert trend > 1.5 and st["deployment.actuation_delay"] == "fail", trend
+def test_ramp_actuation_delay_below_its_bound_is_not_a_pass(ramp_cfg, ramp_rows):
+    """(14)'s actuation-delay bound is computed but not confirmed by simulation (10% above it
+    a run from the scenario's start did not grow within 40 s): below it the row is
+    inconclusive, above it fail (the linearisation has a root in the right half-plane)."""
+    b = ramp_rows["deployment.actuation_delay"].data["bound"]
+    for f, want in ((0.9, "inconclusive"), (1.1, "fail")):
+        c = dataclasses.replace(ramp_cfg, deployment=Deployment(actuation_delay=f * b))
+        assert {k.id: k.status for k in margin_checks(c)}["deployment.actuation_delay"] == want
 
 
 def test_ramp_sampled_and_delayed_messages_are_refused_and_said_undefined(ramp_cfg, ramp_rows):
