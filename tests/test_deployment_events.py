@@ -4,7 +4,6 @@ the right-hand side, and deployed batches (each run its solo run, bit for bit)."
 from __future__ import annotations
 
 import dataclasses
-import time
 import tomllib
 
 import numpy as np
@@ -209,22 +208,12 @@ def test_a_run_that_goes_non_finite_stops_alone():
     assert np.array_equal(out[0].p, simulate_deployment(good[0]).p)
 
 
-def test_batch_is_faster_than_solo_runs():
-    """The point of batching: K = 8 sampled runs as one state cost less CPU than 8 solo runs
-    (measured: see the commit; here only that it is not slower, best of 2, loaded machine)."""
+def test_a_batch_of_equal_shape_is_one_state():
+    """K = 8 sampled runs of equal shape are integrated as one state (speed is measured in
+    sims/bench/bench_deployment.py, not here: 3.9x at K = 8 when it was written)."""
     cfgs = _batch_cfgs("[deployment]\ncontrol_period = 0.02\npacket_loss = {loss}\nseed = {k}\n", 8)
-
-    def cpu(f):
-        best = np.inf
-        for _ in range(2):
-            t0 = time.process_time()
-            f()
-            best = min(best, time.process_time() - t0)
-        return best
-
-    solo = cpu(lambda: [simulate_deployment(c) for c in cfgs])
-    batch = cpu(lambda: simulate_deployment_batch(cfgs))
-    assert batch < solo, (batch, solo)
+    out = simulate_deployment_batch(cfgs)
+    assert [tr.deployment["batch"] for tr in out] == [8] * 8
 
 
 def test_campaign_batches_deployed_trials_and_each_record_is_its_solo_record(monkeypatch):
