@@ -93,3 +93,21 @@ def test_certificate_carries_p_and_verifies(tmp_path: Path) -> None:
     with pytest.raises(CertificateError, match="data.P"):
         verify(gone)
 
+
+
+def test_certificate_bound_to_config_checks_the_weight(tmp_path: Path) -> None:
+    from hyswarm.certificates.portable import check_bound
+
+    raw = _paper('P = "Gamma"')
+    cfg, c = _psi_check(raw)
+    (f,) = write_certificates([c], cfg, tmp_path / "c")
+    cert = json.loads(f.read_text())
+    from hyswarm import _toml
+
+    with_p = tmp_path / "with_p.toml"
+    with_p.write_text(_toml.dumps(raw))
+    check_bound(cert, with_p)  # the config it was made for
+    without = tmp_path / "without_p.toml"
+    without.write_text(PAPER.read_text())  # same gains, the paper's Psi
+    with pytest.raises(CertificateError, match="data.P"):
+        check_bound(cert, without)

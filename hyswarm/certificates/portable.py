@@ -152,6 +152,11 @@ def check_bound(cert: dict[str, Any], config_path: str | Path) -> None:
             raise CertificateError(f"data.Gamma: is not gains.Gamma of {config_path}")
         if q(d.get("nu")) != decimal_fraction(g.nu):
             raise CertificateError(f"data.nu: is not gains.nu of {config_path}")
+        weighted = g.P is not None or g.P_is_gamma
+        if (d.get("P") is not None) != weighted or (
+            weighted and qm(d.get("P")) != matrix(np.asarray(g.psi_weight), decimal=True)
+        ):
+            raise CertificateError(f"data.P: is not the weight gains.P of Psi in {config_path}")
         have = [qm(m) for m in d.get("Delta") or []]
         for i, m in enumerate(np.asarray(g.Delta)):
             if matrix(m, decimal=True) not in have:
