@@ -5,7 +5,7 @@ The scenario is the 6-agent radius swarm of ``tests/test_deployment_events.py`` 
 obstacles, one circle), sampled control at 0.02 s with per-run packet loss and seeds.  The
 baseline is the plain way to get the same K traces: K solo runs.
 
-Run: ``python sims/bench/bench_deployment.py [--K 8 32]``.
+Run from the repository root: ``python sims/bench/bench_deployment.py [--K 8 32]``.
 """
 
 from __future__ import annotations
@@ -17,34 +17,7 @@ import tomllib
 
 from hyswarm.config import config_from_dict
 from hyswarm.deployment.sim import simulate_deployment, simulate_deployment_batch
-
-SCENARIO = """
-name = "bench-deployment"
-[swarm]
-n = 6
-initial = { kind = "random", box = [-3.0, 3.0], seed = 3, min_separation = 0.4 }
-[network]
-topology = "radius"
-radius = 3.5
-[estimator]
-kind = "pi"
-[gains]
-B = 2.0
-Gamma = 2.0
-nu = 1.0
-[avoidance]
-r_s = 1.0
-alpha_s_deg = 40.0
-k_gyro = 1.0
-k_brake = 0.5
-agents_as_obstacles = true
-obstacles = [{ kind = "circle", center = [2.0, 1.0], radius = 0.4 }]
-[reference]
-waypoints = [{ t = 0.0, mu = [0.5, 0.0], a1 = 1.5, a2 = 0.8, theta = 0.2 }]
-[sim]
-t_end = 3.0
-max_step = 0.01
-"""
+from tests.test_deployment_events import BATCH as SCENARIO  # the tests' scenario
 
 
 def configs(K: int) -> list:
