@@ -557,3 +557,19 @@ def test_a_start_inside_the_saturation_region_never_saturates(inside):
         assert same and np.max(psi) <= reg["c"]
     else:
         assert not same
+
+
+def test_comm_frequency_bound_never_hangs_on_a_non_finite_norm(monkeypatch):
+    """A nan gain norm made `while not ok(w)` loop forever; now it is a ValueError."""
+    from hyswarm.deployment import margins
+
+    class _Lin:
+        gamma = 1.0
+
+    monkeypatch.setattr(margins, "_norms", lambda lin: (1.0, float("nan"), 1.0, 1.0))
+    monkeypatch.setattr(margins, "_h_norm", lambda lin: 0.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        margins._omega_bound_comm(_Lin())
+    monkeypatch.setattr(margins, "_norms", lambda lin: (1.0, 1.0, 1.0, 1.0))
+    w = margins._omega_bound_comm(_Lin())
+    assert math.isfinite(w) and w > 0

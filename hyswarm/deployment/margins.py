@@ -338,6 +338,11 @@ def _omega_bound_actuation(lin: Linearisation) -> float:
     return max(w, float(lin.alpha)) if lin.alpha is not None else w
 
 
+OMEGA_DOUBLINGS = 4000
+"""Growth steps (x1.25) of the comm-delay frequency bound's search before it gives up (~1e388
+times its start: past float range, so a finite bound is always found first)."""
+
+
 def _omega_bound_comm(lin: Linearisation) -> float:
     r"""Above this, :math:`\|G_c(i\omega)\| \le a/(\omega - (\omega + \gamma)k_xj/(\omega^2
     - k_v\omega - h)) < 1`.
@@ -360,10 +365,14 @@ def _omega_bound_comm(lin: Linearisation) -> float:
         return (den > 0 and w - (w + g) * c / den > a * (1 + 1e-9)
                 and w * w + 2 * g * w + h >= kv * g)  # fmt: skip
 
+    if not all(math.isfinite(x) for x in (kv, kx, j, a, g, h)):
+        raise ValueError("comm-delay frequency bound: a non-finite gain norm")
     w = max(w0, 1e-12)
-    while not ok(w):
+    for _ in range(OMEGA_DOUBLINGS):
+        if ok(w):
+            return w
         w *= 1.25
-    return w
+    raise ValueError(f"comm-delay frequency bound: not found below {w:.3g} rad/s")
 
 
 def _delay_margin(loop: Any, omega_max: float, per_decade: int) -> DelayMargin:
