@@ -93,6 +93,22 @@ class PsiExact:
         return self.status == "psd"
 
 
+def _positive_fractions(values: Any) -> list[Fraction]:
+    """The positive ones of ``values`` (None and unreadable skipped) as fractions, each
+    rounded to a denominator of at most 1e12 (the exact value where that rounds to 0)."""
+    out: list[Fraction] = []
+    for e in values:
+        if e is None:
+            continue
+        try:
+            eq = fraction(e)
+        except ValueError:
+            continue
+        if eq > 0:
+            out.append(eq.limit_denominator(10**12) or eq)
+    return out
+
+
 def psi_exact(
     Delta: Any,
     Gamma: Any,
@@ -128,16 +144,7 @@ def psi_exact(
         return PsiExact("not_symmetric", None, lam_q, nu_q, deltas, g)
     if P is not None:
         return _psi_exact_weighted(deltas, g, P, nu_q, lam_q, eps_candidates)
-    cands: list[Fraction] = []
-    for e in eps_candidates:
-        if e is None:
-            continue
-        try:
-            eq = fraction(e)
-        except ValueError:
-            continue
-        if eq > 0:
-            cands.append(eq.limit_denominator(10**12) or eq)
+    cands = _positive_fractions(eps_candidates)
     if nu_q > 0 and lam_q > 0:
         cands.append(Fraction(1, 10**6) * 2 * (1 + nu_q) * lam_q / nu_q)
     for eq in [*cands, Fraction(0)]:
@@ -176,16 +183,7 @@ def _psi_exact_weighted(
     n = len(pq)
     if any(pq[i][j] != pq[j][i] for i in range(n) for j in range(i)):
         return PsiExact("not_symmetric", None, lam_q, nu_q, deltas, g, P=pq)
-    cands: list[Fraction] = []
-    for e in eta_candidates:
-        if e is None:
-            continue
-        try:
-            eq = fraction(e)
-        except ValueError:
-            continue
-        if eq > 0:
-            cands.append(eq.limit_denominator(10**12) or eq)
+    cands = _positive_fractions(eta_candidates)
     if lam_q > 0:
         cands.append(Fraction(1, 10**6) * 2 * lam_q * min(pq[k][k] for k in range(n)))
     for eq in [*cands, Fraction(0)]:
