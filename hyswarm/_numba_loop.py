@@ -1161,7 +1161,10 @@ def advance(y, run, n, t, h, t_end, finish, done, steps, ts, hs, th, t1, live, e
                     sel_target[i] = tg
                     if md != mode[i]:
                         nsw += 1
-                if n_mode[k] + nsw > max_events:  # the budget's last step: the reference path
+                if (n_mode[k] + nsw > max_events  # the budget's last step: the reference path
+                        or (ts[m, k] + s <= ts[m, k] and nsw == 0)):  # at the start, no switch
+                    # (the locator and the guard disagree: a zero-length step would repeat
+                    # forever; the reference path steps on, hyswarm.simulate._integrate)
                     _hold(k, m, n, y, y1, ts, hs, th, t1, live, ended, to_python)
                     counters[REASON] = WHY_SWITCH
                     waiting += 1

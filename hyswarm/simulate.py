@@ -702,17 +702,32 @@ def _integrate(
                                               step=fast.rk4 if fast is not None else None)  # fmt: skip
                     nfev += 1
                     moved = s_ev < hs
+                    sel_mode, sel_target = sel.mode, sel.target
                     if moved.any():
-                        y1, hs = y_ev, np.where(moved, s_ev, hs)
-                        sel = model.guards(y1, hyb)
-                    sw = np.flatnonzero((sel.mode != hyb.mode) & ~held_now & live_agent)
+                        sel_ev = model.guards(y_ev, hyb)
+                        # located at the step start (t + s == t), but no mode switches there (the
+                        # locator and the guard disagree): a zero-length step would repeat forever,
+                        # so the run steps on and switches at the step end (run.late_switches)
+                        sw_ev = (sel_ev.mode != hyb.mode) & ~held_now & live_agent
+                        stuck = moved & (t + s_ev <= t) & (np.bincount(run[sw_ev], minlength=K) == 0)
+                        moved &= ~stuck
+                        end = ~moved[run]
+                        y1 = np.where(end[:, None], y1, y_ev)
+                        hs = np.where(moved, s_ev, hs)
+                        sel_mode = np.where(end, sel.mode, sel_ev.mode).astype(np.int8)
+                        sel_target = np.where(end, sel.target, sel_ev.target)
+                        if stuck.any():
+                            late = stuck[run] & (sel_mode != hyb.mode) & ~held_now & live_agent
+                            np.add.at(late_switches, run[late], 1)
+                    sw = np.flatnonzero((sel_mode != hyb.mode) & ~held_now & live_agent)
                     te = t[run[sw]] + hs[run[sw]]
                     for a, tt in zip(sw.tolist(), te.tolist(), strict=True):
-                        fm, tm = int(hyb.mode[a]), int(sel.mode[a])
+                        fm, tm = int(hyb.mode[a]), int(sel_mode[a])
                         events[a // n].append(Event(tt, a % n, fm, tm, cause_of(fm, tm)))
                     np.add.at(n_mode, run[sw], 1)
                     zeno.switched(sw, te)
                     event_here[run[sw]] = True
+                    sel = replace(sel, mode=sel_mode, target=sel_target)
                 keep = np.flatnonzero(held_now | ~live[run])  # held agents keep modes and targets
                 mode_new, tgt_new = sel.mode.copy(), sel.target.copy()
                 mode_new[keep] = hyb.mode[keep]

@@ -78,7 +78,11 @@ class RunInfo:
     unbounded) and ``stiffness_rate`` that mode's rate bound (1/s).
     ``regularised`` lists ``(agent, from_t)`` of the agents held by the Zeno
     dwell; ``graph_changes`` counts radius-graph link changes (all of them),
-    ``graph_events_logged`` those written to the event log.
+    ``graph_events_logged`` those written to the event log.  ``late_switches`` counts mode
+    switches applied at a step's end instead of at a located crossing: in ``batch`` location a
+    second crossing in the step; in ``exact`` location a step whose crossing was located at
+    its start with no switch there (the locator and the guard disagree), which would otherwise
+    repeat as a zero-length step forever.
     """
 
     status: RunStatus = RunStatus.COMPLETED
