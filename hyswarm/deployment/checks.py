@@ -328,17 +328,42 @@ def saturation_check(config: Any, dep: Deployment, *, psi_decreases: bool | None
                  "saturated loop does)", data, "floating-point")  # fmt: skip
 
 
+SETTLE_RTOL = 1e-3
+"""The idealised run has *settled* (its last sample is an equilibrium to linearise about) when,
+with ``gamma = 0``, its final centre and covariance match the target's within
+``SETTLE_RTOL * ell`` and ``SETTLE_RTOL * ell**2`` (``ell = sqrt(a1* + a2*)``, metres: the
+target formation's RMS radius), and its final speed is slow (:data:`SETTLE_DRIFT`).  Both are
+relative to ``ell``, so the same run written in millimetres or kilometres is judged as in
+metres (the former thresholds, final ``Xi <= 1e-6 max(|f*|, 1)**2`` and speed ``<= 1e-3 m/s``,
+were absolute)."""
+SETTLE_DRIFT = 1e-2
+"""Settled speed: at its final speed the swarm would move at most ``SETTLE_DRIFT * ell``
+over the run's duration (speed ``<= SETTLE_DRIFT * ell / t_end``; 8e-4 m/s for formation_pass)."""
+
+
+def settled(config: Any, trace: Any) -> bool:
+    """Whether the idealised run's last sample is an equilibrium (:data:`SETTLE_RTOL`)."""
+    if trace is None or trace.meta.get("status") != "completed" or not trace.t.size:
+        return False
+    f_star = np.asarray(config.reference.waypoints[-1].f, dtype=float)
+    ell = math.sqrt(max(float(np.trace(moments.covariance(f_star))), 0.0))
+    v_end = float(np.max(np.hypot(trace.v[-1][:, 0], trace.v[-1][:, 1])))
+    if not v_end * float(trace.t[-1]) <= SETTLE_DRIFT * ell:
+        return False
+    if config.estimator.kind == "pi" and float(config.estimator.gamma) > 0:
+        return True  # the equilibrium is biased (f != f* there); Newton starts from the run's end
+    f = np.asarray(trace.f[-1], dtype=float)
+    d_mu = float(np.hypot(*(f[:2] - f_star[:2])))
+    d_c = float(np.max(np.abs(moments.covariance(f) - moments.covariance(f_star))))
+    return d_mu <= SETTLE_RTOL * ell and d_c <= SETTLE_RTOL * ell**2
+
+
 def _equilibria(config: Any, trace: Any) -> list[tuple[str, Any]]:
-    """The equilibria the margins are taken about: the idealised run's end, if it settled,
-    and the affine image of the start (:func:`~.linear.target_configuration`)."""
+    """The equilibria the margins are taken about: the idealised run's end, if it
+    :func:`settled`, and the affine image of the start (:func:`~.linear.target_configuration`)."""
     out: list[tuple[str, Any]] = []
-    biased = config.estimator.kind == "pi" and float(config.estimator.gamma) > 0
-    if trace is not None and trace.meta.get("status") == "completed" and trace.t.size:
-        scale = max(float(np.max(np.abs(np.asarray(config.reference.waypoints[-1].f)))), 1.0)
-        v_end = float(np.max(np.abs(trace.v[-1])))
-        # gamma > 0: the equilibrium is biased (Xi > 0 there); Newton starts from the run's end
-        if (biased or float(trace.xi[-1]) <= 1e-6 * scale**2) and v_end <= 1e-3:
-            out.append(("the idealised run's last sample", np.asarray(trace.p[-1])))
+    if settled(config, trace):
+        out.append(("the idealised run's last sample", np.asarray(trace.p[-1])))
     try:
         from .linear import target_configuration
 
