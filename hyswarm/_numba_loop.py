@@ -266,6 +266,25 @@ def obstacle_candidate(px, py, vx, vy, alpha, k, ob_kind, ob_circ, ob_verts,
 # ------------------------------------------------------------------------------- the guard
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def far_agent(i, y, n, k, reach, agents_obs, ob_kind, ob_circ, ob_verts,
+              ob_voff):  # pragma: no cover
+    """Agent ``i`` (of run ``k``) is farther than ``reach`` from every obstacle and (with agents
+    as obstacles) every other agent of its run: :func:`guard_agent`'s shortcut for an agent in
+    mode N without a target (every candidate's guard is positive, so it selects N and none).
+    Inlined, so that the step-end guard of :func:`advance` takes the shortcut without a call."""
+    px = y[i, 0]
+    py = y[i, 1]
+    for c in range(ob_kind.shape[0]):
+        if nearest(px, py, c, ob_kind, ob_circ, ob_verts, ob_voff)[2] <= reach:
+            return False
+    if agents_obs:
+        for j in range(k * n, (k + 1) * n):
+            if j != i and np.hypot(y[j, 0] - px, y[j, 1] - py) <= reach:
+                return False
+    return True
+
+
 @njit(cache=True, error_model="numpy")
 def guard_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha, agents_obs,
                 ob_kind, ob_circ, ob_verts, ob_voff, partners, npart):  # pragma: no cover
@@ -295,19 +314,9 @@ def guard_agent(i, y, mode, target, run, n, N, r_s, alpha_s, band_r, band_alpha,
     nob = ob_kind.shape[0]
     kk = run[i]
     jlo = kk * n
-    if npart < 0 and hm == N_MODE and ht < 0:  # far from everything: no guard near 0 (g >= d - r_out)
-        far = True
-        for c in range(nob):
-            if nearest(px, py, c, ob_kind, ob_circ, ob_verts, ob_voff)[2] <= r_out + slack:
-                far = False
-                break
-        if far and agents_obs:
-            for j in range(jlo, jlo + n):
-                if j != i and np.hypot(y[j, 0] - px, y[j, 1] - py) <= r_out + slack:
-                    far = False
-                    break
-        if far:
-            return N_MODE, -1, G, bbeta
+    if npart < 0 and hm == N_MODE and ht < 0 and far_agent(i, y, n, kk, r_out + slack, agents_obs,
+                                                           ob_kind, ob_circ, ob_verts, ob_voff):
+        return N_MODE, -1, G, bbeta  # far from everything: no guard near 0 (g >= d - r_out)
     nag = (n - 1 if npart < 0 else npart) if agents_obs else 0
     for c in range(nob + nag):
         if c < nob:
@@ -1120,6 +1129,10 @@ def advance(y, run, n, t, h, t_end, finish, done, steps, ts, hs, th, t1, live, e
                 sel_target[i] = target[i]
                 if not live[m, k] or hold_until[i] > ts[m, k]:
                     continue
+                if mode[i] == N_MODE and target[i] < 0 and far_agent(
+                        i, y1, n, k, r_s * (1.0 + band_r) + FAR_SLACK * r_s, agents_obs, ob_kind,
+                        ob_circ, ob_verts, ob_voff):
+                    continue  # select_agent's shortcut, without the call: N and no target
                 md, tg = select_agent(i, y1, mode, target, run, n, N, r_s, alpha_s, band_r,
                                            band_alpha, agents_obs, ob_kind, ob_circ, ob_verts,
                                            ob_voff)

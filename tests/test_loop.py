@@ -358,6 +358,40 @@ def test_guard_kernel_is_full_selection(seed, agents, K):
     assert np.array_equal(G[ev], ref.G[ev])
 
 
+def _far(model, y, i, reach=None):
+    cl, (r_s, _, band_r, _, agents, *ob) = _kernel_args(model)
+    reach = r_s * (1.0 + band_r) + nl.FAR_SLACK * r_s if reach is None else reach
+    return nl.far_agent(i, y, model.n, int(model.run_of[i]), reach, agents, *ob)
+
+
+@given(seed=st.integers(0, 2**31 - 1), agents=st.booleans(), K=st.sampled_from([1, 3]))
+def test_far_shortcut_of_the_step_end_guard_selects_what_the_guard_selects(seed, agents, K):
+    # advance() skips the guard of an agent in mode N without a target that far_agent finds far
+    # from everything: the full selection must then be N and no target (and it is not skipped
+    # just inside the reach, below)
+    model = _model(14, agents=agents, K=K)
+    y = _state(model, seed)
+    y[:, 0:2] *= np.random.default_rng(seed).choice([1.0, 3.0], size=(model.N, 1))  # some far
+    hyb = model.initial_hybrid(y).with_selection(np.zeros(model.N, np.int8), np.full(model.N, -1))
+    ref = full_selection(model, y, hyb)
+    far = np.array([_far(model, y, i) for i in range(model.N)])
+    assert np.all(ref.mode[far] == 0) and np.all(ref.target[far] == -1)
+
+
+def test_far_shortcut_on_its_reach():
+    model = _model(2, obstacles=(DISC,), agents=True, hyst_r=0.0, hyst_deg=0.0)
+    cx, cy, r = 5.5, 3.0, 0.8
+    y = model.initial_state(np.array([[cx - r - 1.5, cy], [cx - r - 1.5, cy - 40.0]]),
+                            np.array([[1.0, 0.0], [0.0, -1.0]]))  # fmt: skip
+    d = nl.nearest(y[0, 0], y[0, 1], 0, *_kernel_args(model)[1][5:])[2]
+    assert not _far(model, y, 0, reach=d)  # on the reach: not far (the guard decides)
+    assert not _far(model, y, 0, reach=np.nextafter(d, np.inf))
+    assert _far(model, y, 0, reach=np.nextafter(d, 0.0))
+    y[1, 0:2] = y[0, 0:2] + [0.0, 0.25]  # a neighbour within reach (agents as obstacles)
+    assert not _far(model, y, 0, reach=np.nextafter(d, 0.0))
+    assert _far(model, y, 0, reach=0.24)
+
+
 def test_guard_kernel_on_its_threshold_decides_as_numpy():
     model = _model(2, obstacles=(DISC,), agents=False, hyst_r=0.0, hyst_deg=0.0)
     N = model.N
