@@ -62,6 +62,7 @@ from ._loop import (
     WHY_REBUILD,
     WHY_SWITCH,
 )
+from ._numba_cells import bounds, cell_list, forward_cell, grid_shape
 from ._numba_kernels import estimator_ideal, law
 
 N_MODE, TLB, TRB = 0, 1, 2
@@ -549,7 +550,8 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
     exceed ``4 n + 64`` cells (the caller then uses the k-d tree).
 
     Each pair is tested once (a cell against itself and its four forward neighbours, the
-    agents' coordinates gathered cell by cell), then the pairs are ordered by a counting sort
+    agents' coordinates gathered cell by cell: :func:`hyswarm._numba_cells.cell_list`, the one
+    cell list), then the pairs are ordered by a counting sort
     on ``i`` and an insertion sort of each (short) row.  The distance test is
     :func:`_linked`'s (the square decides outside a relative 1e-12 band around ``rc²``,
     ``hypot`` inside it), so the pairs are ``hypot``'s."""
@@ -562,45 +564,15 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
     w = 0
     for k in range(K):
         lo = k * n
-        xmin = np.inf
-        ymin = np.inf
-        xmax = -np.inf
-        ymax = -np.inf
-        for i in range(lo, lo + n):
-            xmin = min(xmin, p[i, 0])
-            xmax = max(xmax, p[i, 0])
-            ymin = min(ymin, p[i, 1])
-            ymax = max(ymax, p[i, 1])
+        xmin, ymin, xmax, ymax = bounds(p, lo, n)
         # cells a relative 1e-9 wider than rc: two agents within rc are then never two cells
         # apart (with cells of exactly rc, a pair within an ulp of rc could round to cells
         # k - 1e-16 and k + 1 and be missed; each cell index's own round-off is ~u * cells)
         cs = rc * (1.0 + 1e-9)
-        fx = (xmax - xmin) / cs
-        fy = (ymax - ymin) / cs
-        if not (fx + 1.0) * (fy + 1.0) <= 4.0 * n + 64.0:
+        ok, ncx, ncy = grid_shape(xmin, ymin, xmax, ymax, cs, n)
+        if not ok:
             return False, np.empty((0, 2), np.int64)
-        ncx = int(fx) + 1
-        ncy = int(fy) + 1
-        cell = np.empty(n, np.int64)
-        start = np.zeros(ncx * ncy + 1, np.int64)
-        for q in range(n):
-            i = lo + q
-            cx = min(int((p[i, 0] - xmin) / cs), ncx - 1)
-            cy = min(int((p[i, 1] - ymin) / cs), ncy - 1)
-            cell[q] = cx + ncx * cy
-            start[cell[q] + 1] += 1
-        for c in range(ncx * ncy):
-            start[c + 1] += start[c]
-        items = np.empty(n, np.int64)
-        xs = np.empty(n)
-        ys = np.empty(n)
-        pos = start[:-1].copy()
-        for q in range(n):
-            d = pos[cell[q]]
-            items[d] = lo + q
-            xs[d] = p[lo + q, 0]
-            ys[d] = p[lo + q, 1]
-            pos[cell[q]] += 1
+        start, items, xs, ys = cell_list(p, lo, n, xmin, ymin, cs, ncx, ncy)
         for cy in range(ncy):
             for cx in range(ncx):
                 c = cx + ncx * cy
@@ -610,10 +582,8 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
                     continue
                 room = 0  # at most this many pairs from this cell
                 for nb in range(5):
-                    gx = cx + (0, 1, -1, 0, 1)[nb]
-                    gy = cy + (0, 0, 1, 1, 1)[nb]
-                    if 0 <= gx < ncx and gy < ncy:
-                        g = gx + ncx * gy
+                    g = forward_cell(cx, cy, nb, ncx, ncy)
+                    if g >= 0:
                         room += start[g + 1] - start[g]
                 room *= a1 - a0
                 if w + room > cap:
@@ -625,18 +595,16 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
                     pa = na
                     pb = nb_
                 for a in range(a0, a1):
-                    i = items[a]
+                    i = lo + items[a]
                     xi = xs[a]
                     yi = ys[a]
                     for nb in range(5):
-                        gx = cx + (0, 1, -1, 0, 1)[nb]
-                        gy = cy + (0, 0, 1, 1, 1)[nb]
-                        if not (0 <= gx < ncx and gy < ncy):
+                        g = forward_cell(cx, cy, nb, ncx, ncy)
+                        if g < 0:
                             continue
-                        g = gx + ncx * gy
                         b0 = a + 1 if nb == 0 else start[g]
                         for b in range(b0, start[g + 1]):
-                            j = items[b]
+                            j = lo + items[b]
                             dx = xs[b] - xi
                             dy = ys[b] - yi
                             d2 = dx * dx + dy * dy

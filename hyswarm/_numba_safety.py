@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ._numba_cells import bounds, cell_list, forward_cell, grid_shape
+
 HUGE = 1e100
 """As :data:`hyswarm.safety.HUGE`."""
 
@@ -132,22 +134,15 @@ def _grow(a, cap):  # pragma: no cover - compiled
 @njit(cache=True, error_model="numpy")
 def min_pair_distance_cells(P, out):  # pragma: no cover - compiled
     """``out[k] = min_{i<j} hypot(P[k, j] - P[k, i])`` for runs ``P (K, n, 2)`` of finite
-    points, by a cell list of side ``s``: every pair closer than ``s`` lies in neighbouring
-    cells, so once some pair is found within ``s`` the smallest ``hypot`` among the pairs of
-    neighbouring cells is the minimum; ``s`` starts at twice the mean spacing and doubles
+    points, by a cell list of side ``s`` (:func:`hyswarm._numba_cells.cell_list`): every pair
+    closer than ``s`` lies in neighbouring cells, so once some pair is found within ``s`` the
+    smallest ``hypot`` among the pairs of neighbouring cells is the minimum; ``s`` starts at twice the mean spacing and doubles
     until a pair is found.  Returns False (``out[k]`` unset) when a run's cell grid would
     exceed ``4 n + 64`` cells (the caller uses the k-d tree)."""
     K, n = P.shape[0], P.shape[1]
     for k in range(K):
-        xmin = np.inf
-        ymin = np.inf
-        xmax = -np.inf
-        ymax = -np.inf
-        for i in range(n):
-            xmin = min(xmin, P[k, i, 0])
-            xmax = max(xmax, P[k, i, 0])
-            ymin = min(ymin, P[k, i, 1])
-            ymax = max(ymax, P[k, i, 1])
+        Pk = P[k]
+        xmin, ymin, xmax, ymax = bounds(Pk, 0, n)
         area = (xmax - xmin) * (ymax - ymin)
         span = max(xmax - xmin, ymax - ymin)
         s = 2.0 * math.sqrt(area / n) if area > 0 else 2.0 * span / n
@@ -156,43 +151,25 @@ def min_pair_distance_cells(P, out):  # pragma: no cover - compiled
             continue
         best = np.inf
         while True:
-            fx = (xmax - xmin) / s
-            fy = (ymax - ymin) / s
-            if not (fx + 1.0) * (fy + 1.0) <= 4.0 * n + 64.0:
+            ok, ncx, ncy = grid_shape(xmin, ymin, xmax, ymax, s, n)
+            if not ok:
                 return False
-            ncx = int(fx) + 1
-            ncy = int(fy) + 1
-            cell = np.empty(n, np.int64)
-            start = np.zeros(ncx * ncy + 1, np.int64)
-            for i in range(n):
-                cx = min(int((P[k, i, 0] - xmin) / s), ncx - 1)
-                cy = min(int((P[k, i, 1] - ymin) / s), ncy - 1)
-                cell[i] = cx + ncx * cy
-                start[cell[i] + 1] += 1
-            for c in range(ncx * ncy):
-                start[c + 1] += start[c]
-            items = np.empty(n, np.int64)
-            pos = start[:-1].copy()
-            for i in range(n):
-                items[pos[cell[i]]] = i
-                pos[cell[i]] += 1
+            start, items, _, _ = cell_list(Pk, 0, n, xmin, ymin, s, ncx, ncy)
             for cy in range(ncy):
                 for cx in range(ncx):
                     c = cx + ncx * cy
                     for a in range(start[c], start[c + 1]):
                         i = items[a]
                         for nb in range(5):
-                            gx = cx + (0, 1, -1, 0, 1)[nb]
-                            gy = cy + (0, 0, 1, 1, 1)[nb]
-                            if not (0 <= gx < ncx and gy < ncy):
+                            g = forward_cell(cx, cy, nb, ncx, ncy)
+                            if g < 0:
                                 continue
-                            g = gx + ncx * gy
                             b0 = a + 1 if nb == 0 else start[g]
                             for b in range(b0, start[g + 1]):
                                 j = items[b]
                                 lo_ = min(i, j)
                                 hi_ = max(i, j)
-                                d = np.hypot(P[k, hi_, 0] - P[k, lo_, 0], P[k, hi_, 1] - P[k, lo_, 1])
+                                d = np.hypot(Pk[hi_, 0] - Pk[lo_, 0], Pk[hi_, 1] - Pk[lo_, 1])
                                 if d < best:
                                     best = d
             if best < s * (1.0 - 1e-12):  # a pair within s: no farther-cell pair is closer
