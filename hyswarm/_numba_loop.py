@@ -530,16 +530,91 @@ def build_csr(cand, on, N, indptr, indices, data):  # pragma: no cover
             up[i] = q + 1
 
 
+INCREMENTAL_CSR = 8
+""":func:`update_csr` rewrites only the rows a step's link changes touch while there are fewer
+than ``N / INCREMENTAL_CSR`` changes; above that :func:`build_csr` rebuilds the whole matrix."""
+
+
 @njit(cache=True, error_model="numpy")
+def update_csr(indptr, indices, data, N, cand, changed, newon, nch, indptr2, indices2,
+               data2):  # pragma: no cover
+    """The Laplacian after the link changes ``cand[changed[:nch]]`` (now ``newon[:nch]``), from
+    the current one ``(indptr, indices, data)``: exactly what :func:`build_csr` builds for the
+    new links (rows of sorted columns, the diagonal the degree, off-diagonal entries ``-1``),
+    written to ``indices2``, ``data2`` and ``indptr2``.  Rows no change touches are copied as
+    blocks, each touched row is merged with its (sorted) changes; O(nnz) copying and
+    O(nch log nch) sorting instead of :func:`build_csr`'s passes over every candidate."""
+    key = np.empty(2 * nch, np.int64)  # row * N + column of every changed entry
+    for r in range(nch):
+        c = changed[r]
+        i = cand[c, 0]
+        j = cand[c, 1]
+        key[2 * r] = i * N + j
+        key[2 * r + 1] = j * N + i
+    order = np.argsort(key)
+    M = 2 * nch
+    shift = 0  # new row starts minus old ones
+    prev = 0  # first row not yet written
+    q = 0
+    indptr2[0] = 0
+    while q < M:
+        t = key[order[q]] // N
+        # rows prev .. t-1: unchanged, one block
+        a0 = indptr[prev]
+        a1 = indptr[t]
+        indices2[a0 + shift:a1 + shift] = indices[a0:a1]
+        data2[a0 + shift:a1 + shift] = data[a0:a1]
+        for r in range(prev, t):
+            indptr2[r + 1] = indptr[r + 1] + shift
+        # row t: its old columns merged with its changes (ascending columns)
+        q1 = q
+        while q1 < M and key[order[q1]] // N == t:
+            q1 += 1
+        w = indptr[t] + shift
+        dst0 = w
+        for b in range(indptr[t], indptr[t + 1]):
+            col = indices[b]
+            while q < q1 and key[order[q]] % N < col:  # an added link before col
+                indices2[w] = key[order[q]] % N
+                data2[w] = -1.0
+                w += 1
+                q += 1
+            if q < q1 and key[order[q]] % N == col:  # col's link removed (an added one is new)
+                q += 1
+                continue
+            indices2[w] = col
+            data2[w] = data[b]
+            w += 1
+        while q < q1:  # added links after the last column
+            indices2[w] = key[order[q]] % N
+            data2[w] = -1.0
+            w += 1
+            q += 1
+        deg = w - dst0 - 1
+        for b in range(dst0, w):
+            if indices2[b] == t:
+                data2[b] = float(deg)
+        shift = w - indptr[t + 1]
+        indptr2[t + 1] = w
+        prev = t + 1
+    a0 = indptr[prev]
+    a1 = indptr[N]
+    indices2[a0 + shift:a1 + shift] = indices[a0:a1]
+    data2[a0 + shift:a1 + shift] = data[a0:a1]
+    for r in range(prev, N):
+        indptr2[r + 1] = indptr[r + 1] + shift
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _linked(dx, dy, r, r_in2, r_out2):  # pragma: no cover
     """``hypot(dx, dy) <= r``; ``hypot`` (within an ulp of the distance) only when the square
-    is within a relative 1e-12 of ``r²`` (outside that band the square decides the same)."""
+    is within a relative 1e-12 of ``r²`` (outside that band the square decides the same).
+    The square's decision is taken without a branch (the band is rare; nan is unlinked)."""
     d2 = dx * dx + dy * dy
-    if d2 < r_in2:
-        return True
-    if d2 > r_out2:
-        return False
-    return np.hypot(dx, dy) <= r
+    nw = d2 < r_in2
+    if d2 >= r_in2 and d2 <= r_out2:
+        nw = np.hypot(dx, dy) <= r
+    return nw
 
 
 @njit(cache=True, error_model="numpy")
@@ -1026,6 +1101,9 @@ def advance(y, run, n, t, h, t_end, finish, done, steps, ts, hs, th, t1, live, e
     m_c = cand.shape[0]
     changed = np.empty(m_c, np.int64)
     newon = np.empty(m_c, np.bool_)
+    indptr2 = np.empty(N + 1, np.int64)  # update_csr writes here (then the buffers swap)
+    indices2 = np.empty_like(indices)
+    data2 = np.empty_like(data)
     rebuilds = 0
     r_in2 = (radius * (1.0 - 1e-12)) ** 2
     r_out2 = (radius * (1.0 + 1e-12)) ** 2
@@ -1192,13 +1270,15 @@ def advance(y, run, n, t, h, t_end, finish, done, steps, ts, hs, th, t1, live, e
                     changed = np.empty(cand_n.shape[0], np.int64)
                     newon = np.empty(cand_n.shape[0], np.bool_)
                 rebuilt = True
-            for c in range(cand_n.shape[0]):
+            all_live = True
+            for k in range(K):
+                if not live[m, k]:
+                    all_live = False
+            for c in range(cand_n.shape[0]):  # a run that took no step keeps its links
                 i = cand_n[c, 0]
                 j = cand_n[c, 1]
-                if not live[m, run[i]]:
-                    continue
                 nw = _linked(y1[j, 0] - y1[i, 0], y1[j, 1] - y1[i, 1], radius, r_in2, r_out2)
-                if nw != on_n[c]:
+                if nw != on_n[c] and (all_live or live[m, run[i]]):
                     changed[nch] = c
                     newon[nch] = nw
                     nch += 1
@@ -1257,6 +1337,8 @@ def advance(y, run, n, t, h, t_end, finish, done, steps, ts, hs, th, t1, live, e
             if N + 2 * cand.shape[0] > indices.shape[0]:
                 indices = np.empty(N + 2 * cand.shape[0], np.int64)
                 data = np.empty(N + 2 * cand.shape[0])
+                indices2 = np.empty(N + 2 * cand.shape[0], np.int64)
+                data2 = np.empty(N + 2 * cand.shape[0])
                 build_csr(cand, on, N, indptr, indices, data)
         if nch:
             base = counters[CHANGES]
@@ -1275,7 +1357,14 @@ def advance(y, run, n, t, h, t_end, finish, done, steps, ts, hs, th, t1, live, e
                         ch_y[w, s, 0, col] = y[ag, col]
                         ch_y[w, s, 1, col] = y1[ag, col]
             counters[CHANGES] = base + nch
-            build_csr(cand, on, N, indptr, indices, data)
+            if nch * INCREMENTAL_CSR < N:  # only the touched rows (the same matrix)
+                update_csr(indptr, indices, data, N, cand, changed, newon, nch, indptr2,
+                           indices2, data2)
+                indptr[:] = indptr2
+                indices, indices2 = indices2, indices
+                data, data2 = data2, data
+            else:
+                build_csr(cand, on, N, indptr, indices, data)
         for k in range(K):
             if live[m, k]:
                 counters[NFEV] += 4  # a step of some run was committed (the reference's count)
