@@ -2,9 +2,9 @@ r"""Compiled location of radius-graph link changes (numba, ``cache=True``).
 
 :func:`link_times` is :func:`hyswarm.simulate._link_times_rel`'s computation for every pair
 in one loop: the root of ``|d(s)| - radius`` on the step's cubic Hermite interpolant of the
-pair's relative position (:func:`hyswarm.solver.hermite`'s formula, the same operations in
-the same order) by the Illinois iteration of :func:`hyswarm.solver.illinois`
-(:func:`hyswarm._numba_loop.illinois_trial` / ``illinois_update``, its stopping rule and
+pair's relative position (:func:`hyswarm._numba_solver.hermite_weights`, the weights
+:func:`hyswarm.solver.hermite` uses) by the Illinois iteration of :func:`hyswarm.solver.illinois`
+(:func:`hyswarm._numba_solver.illinois_trial` / ``illinois_update``, its stopping rule and
 its 200-iteration cap), one bracket at a time.  Element by element the vectorised numpy
 iteration does exactly this (the iteration counter is shared, but every bracket is active
 from the first iteration until it closes), so the times are the same to the bit.
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._numba_loop import illinois_trial, illinois_update
+from ._numba_solver import hermite_weights, illinois_trial, illinois_update
 
 MAX_ITER = 200
 BISECT_AFTER = 60
@@ -25,11 +25,7 @@ BISECT_AFTER = 60
 @njit(cache=True, error_model="numpy", inline="always")
 def _gap(d0x, d0y, w0x, w0y, d1x, d1y, w1x, w1y, hh, s, radius, sg):  # pragma: no cover
     """``sg (|hermite(d0, w0, d1, w1, hh, s)| - radius)``."""
-    u = 1.0 - s
-    h00 = (1.0 + 2.0 * s) * u * u
-    h10 = s * u * u
-    h01 = s * s * (3.0 - 2.0 * s)
-    h11 = s * s * (s - 1.0)
+    h00, h10, h01, h11 = hermite_weights(s)
     rx = h00 * d0x + (h10 * hh) * w0x + h01 * d1x + (h11 * hh) * w1x
     ry = h00 * d0y + (h10 * hh) * w0y + h01 * d1y + (h11 * hh) * w1y
     return sg * (np.hypot(rx, ry) - radius)

@@ -9,22 +9,26 @@ on its own.  A run whose step needs the reference path (a non-finite state, a sw
 ``batch`` event location, the event budget) waits at that step while the others go on;
 only a Verlet rebuild beyond the skin or a full buffer stops the whole batch.
 :mod:`hyswarm.simulate` then does those steps on its reference path and calls
-:func:`advance` again.  Everything here is the compiled twin of a numpy reference and is
-tested against it:
+:func:`advance` again.  The solver's numerics (the RK4 stage update, the Hermite rows, the
+Illinois trial and update) are those of :mod:`hyswarm._numba_solver`, which
+:mod:`hyswarm.solver` calls too; everything else here is the compiled twin of a numpy
+reference and is tested against it:
 
 * one RK4 step (:func:`rk4_closed_loop`) is :func:`hyswarm.solver.rk4_step` applied to
-  :meth:`hyswarm.model.ClosedLoop.rhs` (law (16) and estimators (13)/(17):
-  :func:`hyswarm._numba_kernels.law` / ``estimator_ideal``; avoidance (21):
-  :func:`hyswarm.avoidance.avoidance_acceleration`), with the same operations in the same
-  order, so the states agree bit for bit;
+  :meth:`hyswarm.model.ClosedLoop.rhs`: the same stage update
+  (:func:`hyswarm._numba_solver.rk4_stage`) on the compiled right-hand side (law (16) and
+  estimators (13)/(17): :func:`hyswarm._numba_kernels.law` / ``estimator_ideal``; avoidance
+  (21): :func:`hyswarm.avoidance.avoidance_acceleration`, the same operations in the same
+  order), so the states agree bit for bit;
 * the guard (:func:`select_agent`) is :func:`hyswarm.events.full_selection` (shell test
   with hysteresis, circles, convex polygons, agents as obstacles: :func:`hyswarm.avoidance.
   candidates` and :func:`~hyswarm.avoidance.select`), with ``atan2``/``asin`` from libm on
   both sides (:mod:`hyswarm._libm`), so every guard value and decision is numpy's bit for
   bit, on a threshold too;
 * the event location (:func:`locate_run`) is :func:`hyswarm.events.locate_exact` for one
-  run: the same Illinois (:func:`illinois_trial`, :func:`illinois_update`: the iteration of
-  :func:`hyswarm.solver.illinois`) on the same Hermite estimate and re-integrations, with
+  run: the same Illinois iteration (:func:`~hyswarm._numba_solver.illinois_trial`,
+  :func:`~hyswarm._numba_solver.illinois_update`, which :func:`hyswarm.solver.illinois`
+  runs over rows) on the same Hermite estimate and re-integrations, with
   f* from :func:`fstar_at` (:meth:`hyswarm.config.Reference.f_star`);
 * the radius-graph links are :class:`hyswarm.simulate._RadiusTracker`'s (``hypot <= r``
   on the Verlet candidates), and the Laplacian is rebuilt in CSR exactly as
@@ -64,6 +68,7 @@ from ._loop import (
 )
 from ._numba_cells import bounds, cell_list, forward_cell, grid_shape
 from ._numba_kernels import estimator_ideal, law
+from ._numba_solver import hermite_rows, illinois_trial, illinois_update, rk4_stage
 
 N_MODE, TLB, TRB = 0, 1, 2
 MIN_DISTANCE = 1e-9
@@ -452,44 +457,28 @@ def _fs_rows(fs_tab, m, s, run, fsN):  # pragma: no cover
 def rk4_closed_loop(y, hrow, fs_tab, m, run, B, G, D, kind, gamma, alpha, indptr, indices, data,
                     mode, target, act, k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, y1,
                     k1, k2, k3, k4, ys, x, a, fsN):  # pragma: no cover
-    """One RK4 step of :func:`hyswarm.solver.rk4_step` (row ``i`` by ``hrow[i]``) into ``y1``.
-
-    Same arithmetic as the reference: stages ``y + (h/2) k1``, ``y + (h/2) k2``,
-    ``y + h k3`` and ``y + (h/6)(k1 + 2 k2 + 2 k3 + k4)`` (the sum accumulated in ``k1`` in
-    the reference's left-to-right order, ``k2`` holds each new stage; ``k3``, ``k4`` unused).
+    """One RK4 step of :func:`hyswarm.solver.rk4_step` (row ``i`` by ``hrow[i]``) into ``y1``:
+    the solver's stage update (:func:`hyswarm._numba_solver.rk4_stage`) on
+    :func:`closed_loop_rhs` (the sum accumulated in ``k1``, ``k2`` holds each new stage;
+    ``k3``, ``k4`` unused).
     """
-    N, W = y.shape
     acc = k1  # k1 + 2 k2 + 2 k3 + k4, summed left to right as the reference does
     k = k2
     fs = _fs_rows(fs_tab, m, 0, run, fsN)
     closed_loop_rhs(y, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
                     k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, acc)
-    for i in range(N):
-        hh = 0.5 * hrow[i]
-        for c in range(W):
-            ys[i, c] = y[i, c] + hh * acc[i, c]
+    rk4_stage(0, y, hrow, acc, acc, ys)
     fs = _fs_rows(fs_tab, m, 1, run, fsN)
     closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
                     k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k)
-    for i in range(N):
-        hh = 0.5 * hrow[i]
-        for c in range(W):
-            acc[i, c] = acc[i, c] + 2.0 * k[i, c]
-            ys[i, c] = y[i, c] + hh * k[i, c]
+    rk4_stage(1, y, hrow, k, acc, ys)
     closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
                     k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k)
-    for i in range(N):
-        hh = hrow[i]
-        for c in range(W):
-            acc[i, c] = acc[i, c] + 2.0 * k[i, c]
-            ys[i, c] = y[i, c] + hh * k[i, c]
+    rk4_stage(2, y, hrow, k, acc, ys)
     fs = _fs_rows(fs_tab, m, 2, run, fsN)
     closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
                     k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k)
-    for i in range(N):
-        h6 = hrow[i] / 6.0
-        for c in range(W):
-            y1[i, c] = y[i, c] + h6 * (acc[i, c] + k[i, c])
+    rk4_stage(3, y, hrow, k, acc, y1)
 
 
 @njit(cache=True, error_model="numpy")
@@ -726,31 +715,6 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
 
 
 @njit(cache=True, error_model="numpy")
-def illinois_trial(a, b, fa, fb, tol, it, bisect_after):  # pragma: no cover
-    """The trial point of iteration ``it`` of :func:`hyswarm.solver.illinois` on one bracket
-    (secant; bisection for non-finite or equal end values or after ``bisect_after``
-    iterations; kept ``tol/2`` inside the bracket)."""
-    c = b - fb * (b - a) / (fb - fa)
-    if not (np.isfinite(c) and np.isfinite(fa) and np.isfinite(fb)) or fa == fb or it > bisect_after:
-        c = 0.5 * (a + b)
-    return min(max(c, a + 0.5 * tol), b - 0.5 * tol)
-
-
-@njit(cache=True, error_model="numpy")
-def illinois_update(a, b, fa, fb, side, c, fc):  # pragma: no cover
-    """:func:`hyswarm.solver.illinois`'s bracket update with ``f(c) = fc``: returns
-    ``(a, b, fa, fb, side, left)`` (``left``: ``c`` is the new right end, its payload is kept)."""
-    right = fc > 0.0
-    if right:
-        if side == 1:
-            fb = 0.5 * fb
-        return c, b, fc, fb, 1, False
-    if side == -1:
-        fa = 0.5 * fa
-    return a, c, fa, fc, -1, True
-
-
-@njit(cache=True, error_model="numpy")
 def fstar_at(t, k, wt, ws, nw, ci, cv, nq, out):  # pragma: no cover
     """f*(t) of run ``k`` into ``out`` (5,): :meth:`hyswarm.config.Reference.f_star` (``np.interp``
     of the shape variables, then eq. (9)).  Inside a constant interval the interval's value
@@ -796,21 +760,6 @@ def fstar_at(t, k, wt, ws, nw, ci, cv, nq, out):  # pragma: no cover
 
 
 @njit(cache=True, error_model="numpy")
-def _hermite_rows(y0, d0, y1, d1, h, s, out):  # pragma: no cover
-    """:func:`hyswarm.solver.hermite` of every row at the fraction ``s`` (same operations)."""
-    u = 1.0 - s
-    h00 = (1.0 + 2.0 * s) * u * u
-    h10 = s * u * u
-    h01 = s * s * (3.0 - 2.0 * s)
-    h11 = s * s * (s - 1.0)
-    a = h10 * h
-    b = h11 * h
-    for i in range(y0.shape[0]):
-        for c in range(y0.shape[1]):
-            out[i, c] = h00 * y0[i, c] + a * d0[i, c] + h01 * y1[i, c] + b * d1[i, c]
-
-
-@njit(cache=True, error_model="numpy")
 def _rows_of(A, lo, hi):  # pragma: no cover
     """``A`` itself when shared by every agent (one row), else a copy of rows ``lo:hi``."""
     if A.shape[0] <= 1:
@@ -843,8 +792,8 @@ def locate_run(k, n, t, h, tol, y, y1, fs0, fs1, fsd, B, G, D, kind, gamma, alph
     ``changed[:nchg]``): :func:`hyswarm.events.locate_exact` for one run, the same method.
 
     ``phi(s)`` (:func:`_phi`) on the step's cubic Hermite dense output gives a first root,
-    Illinois (:func:`illinois_trial`/:func:`illinois_update`, the stopping rule of
-    :func:`hyswarm.solver.illinois`) to ``tol``; a bracket of true re-integrations of the step
+    Illinois (:func:`~hyswarm._numba_solver.illinois_trial`/``illinois_update`` with the
+    stopping rule of :func:`hyswarm.solver.illinois`) to ``tol``; a bracket of true re-integrations of the step
     from its start with step ``s`` is grown around it geometrically, then narrowed by
     Illinois to ``tol``.  The re-integrations take f* at the stage times from
     :func:`fstar_at` (``fs0`` at the step start is the step's).  Returns ``(s, Y)``: the
@@ -933,6 +882,8 @@ def locate_run(k, n, t, h, tol, y, y1, fs0, fs1, fsd, B, G, D, kind, gamma, alph
     closed_loop_rhs(y1l, fs1.reshape(1, 5), Bl, Gl, Dl, kind, gl, al, ip, ix, dt, ml, tl, act,
                     k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, f1)
     Yd = np.empty((n, W))
+    h_rows = np.full(n, h)
+    s_rows = np.empty(n)
     fa0 = max(fa, TINY)
     A = 0.0
     Bk = h
@@ -943,7 +894,8 @@ def locate_run(k, n, t, h, tol, y, y1, fs0, fs1, fsd, B, G, D, kind, gamma, alph
     while Bk - A > tol and it < 200:
         it += 1
         c = illinois_trial(A, Bk, FA, FB, tol, it, 60)
-        _hermite_rows(y0l, k1, y1l, f1, h, c / h if h > 0 else c, Yd)
+        s_rows[:] = c / h if h > 0 else c
+        hermite_rows(y0l, k1, y1l, f1, h_rows, s_rows, Yd)
         fc = _phi(Yd, chl, nchg, partners, npart, *def_args)
         A, Bk, FA, FB, side, _ = illinois_update(A, Bk, FA, FB, side, c, fc)
     r = Bk

@@ -136,8 +136,9 @@ def locate_exact(
     its start with step ``s`` to ``tol``; the whole step is the fallback
     bracket.  Returns ``s`` (K,) (``h`` for runs without a change) — the right
     end of the final bracket, ``phi <= 0`` there — and the state at ``t + s``.
-    ``step(t, y, h, hybrid)``, if given, is a compiled twin of the re-integration
-    (:meth:`hyswarm._loop.CompiledLoop.rk4`: the same floating-point operations).
+    ``step(t, y, h, hybrid)``, if given, does the re-integration with the compiled right-hand
+    side (:meth:`hyswarm._loop.CompiledLoop.rk4`: the same RK4 stage update as
+    :func:`~hyswarm.solver.rk4_step`, on the compiled twin of :meth:`ClosedLoop.rhs`).
     """
     K, n = model.K, model.n
     run = model.run_of

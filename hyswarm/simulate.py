@@ -656,7 +656,7 @@ def _integrate(
             hs = np.where(live, np.minimum(h, t_end - t), 0.0)
             model.prefetch(t, hs)
             k1 = model.rhs(t, y, hyb)
-            if fast is not None:  # the compiled twin of rk4_step (the same operations)
+            if fast is not None:  # rk4_step's stage update on the compiled right-hand side
                 y1 = fast.rk4(t, y, hs, hyb)
             else:
                 y1 = rk4_step(rhs, t, y, hs, k1=k1, stages=(hyb,) * 4, rows=run)

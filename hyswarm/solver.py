@@ -88,22 +88,32 @@ def rk4_step(
     """One classical RK4 step from ``(t, y)`` with step ``h`` (see the module docstring).
 
     With ``rows``, ``t`` and ``h`` are per group (e.g. per run, ``(K,)``) and row
-    ``i`` of ``y`` advances by ``h[rows[i]]``.
+    ``i`` of ``y`` advances by ``h[rows[i]]``.  The stage arithmetic is
+    :func:`hyswarm._numba_solver.rk4_stage`, the one the compiled loop runs.
     """
-    hh = _rows(h if rows is None else np.asarray(h)[rows], y)
-    th = t + 0.5 * h
-    t1 = t + h
-    if stages is None:
-        a1 = f(t, y) if k1 is None else k1
-        a2 = f(th, y + (0.5 * hh) * a1)
-        a3 = f(th, y + (0.5 * hh) * a2)
-        a4 = f(t1, y + hh * a3)
+    nb = _compiled()
+    y = np.asarray(y, dtype=float)
+    hr = np.asarray(h if rows is None else np.asarray(h)[rows], dtype=float)
+    lead = y.shape[: hr.ndim]
+    m = int(np.prod(lead))
+    Y = np.ascontiguousarray(y).reshape(m, y.size // m if m else 0)
+    H = np.ascontiguousarray(np.broadcast_to(hr, lead)).reshape(m)
+    times = (t, t + 0.5 * h, t + 0.5 * h, t + h)
+    acc = np.empty_like(Y)
+
+    def stage(q: int, k: Any) -> Array:
+        out = np.empty_like(Y)
+        nb.rk4_stage(q, Y, H, np.ascontiguousarray(k, dtype=float).reshape(Y.shape), acc, out)
+        return out.reshape(y.shape)
+
+    if k1 is not None:
+        a = k1
     else:
-        a1 = f(t, y, stages[0]) if k1 is None else k1
-        a2 = f(th, y + (0.5 * hh) * a1, stages[1])
-        a3 = f(th, y + (0.5 * hh) * a2, stages[2])
-        a4 = f(t1, y + hh * a3, stages[3])
-    return y + (hh / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        a = f(t, y) if stages is None else f(t, y, stages[0])
+    for q in range(3):
+        ys = stage(q, a)
+        a = f(times[q + 1], ys) if stages is None else f(times[q + 1], ys, stages[q + 1])
+    return stage(3, a)
 
 
 def rk4_integrate(f: Callable[[float, Array], Array], y0: Any, t_end: float, dt: float) -> Array:
@@ -120,15 +130,19 @@ def rk4_stable_step(rate: float) -> float:
 
 
 def hermite(y0: Array, d0: Array, y1: Array, d1: Array, h: Any, s: Any) -> Array:
-    """Cubic Hermite interpolant between ``(y0, d0)`` and ``(y1, d1)`` at fractions ``s``."""
-    s = _rows(s, y0)
-    hh = _rows(h, y0)
-    u = 1.0 - s
-    h00 = (1.0 + 2.0 * s) * u * u
-    h10 = s * u * u
-    h01 = s * s * (3.0 - 2.0 * s)
-    h11 = s * s * (s - 1.0)
-    return np.asarray(h00 * y0 + (h10 * hh) * d0 + h01 * y1 + (h11 * hh) * d1)
+    """Cubic Hermite interpolant between ``(y0, d0)`` and ``(y1, d1)`` at fractions ``s``
+    (:func:`hyswarm._numba_solver.hermite_rows`, the formula the compiled loop uses)."""
+    nb = _compiled()
+    y0, d0, y1, d1 = (np.asarray(a, dtype=float) for a in np.broadcast_arrays(y0, d0, y1, d1))
+    s = np.asarray(s, dtype=float)
+    hh = np.asarray(h, dtype=float)
+    lead = y0.shape[: max(s.ndim, hh.ndim)]
+    m = int(np.prod(lead))
+    rows = [np.ascontiguousarray(a).reshape(m, -1) for a in (y0, d0, y1, d1)]
+    out = np.empty_like(rows[0])
+    nb.hermite_rows(*rows, np.ascontiguousarray(np.broadcast_to(hh, lead)).reshape(m),
+                    np.ascontiguousarray(np.broadcast_to(s, lead)).reshape(m), out)
+    return out.reshape(y0.shape)
 
 
 def illinois(
@@ -150,35 +164,42 @@ def illinois(
     end values, or more than ``bisect_after`` iterations fall back to bisection.
     ``payload`` holds the arrays belonging to the right ends on entry.
     """
+    nb = _compiled()
     a = np.array(a, dtype=float)
-    b = np.array(b, dtype=float)
-    fa = np.array(fa, dtype=float)
-    fb = np.array(fb, dtype=float)
+    shape = a.shape
+    a = a.reshape(-1)
+    b = np.array(b, dtype=float).reshape(-1)
+    fa = np.array(fa, dtype=float).reshape(-1)
+    fb = np.array(fb, dtype=float).reshape(-1)
     pay = tuple(np.array(p) for p in payload)
     side = np.zeros(a.shape, dtype=np.int8)
+    left = np.zeros(a.shape, dtype=np.bool_)
+    tol = float(tol)
     it = 0
     active = b - a > tol
     while active.any() and it < max_iter:
         it += 1
-        with np.errstate(all="ignore"):
-            c = b - fb * (b - a) / (fb - fa)
-        mid = 0.5 * (a + b)
-        bad = ~(np.isfinite(c) & np.isfinite(fa) & np.isfinite(fb)) | (fa == fb)
-        c = np.where(bad | (it > bisect_after), mid, c)
-        c = np.minimum(np.maximum(c, a + 0.5 * tol), b - 0.5 * tol)
-        c = np.where(active, c, b)
-        fc, pc = f(c)
-        right = (fc > 0.0) & active
-        left = active & ~right
-        fb = np.where(right & (side == 1), 0.5 * fb, fb)
-        fa = np.where(left & (side == -1), 0.5 * fa, fa)
-        a = np.where(right, c, a)
-        fa = np.where(right, fc, fa)
-        b = np.where(left, c, b)
-        fb = np.where(left, fc, fb)
-        side = np.where(right, 1, np.where(left, -1, side)).astype(np.int8)
+        c = np.empty_like(a)
+        nb.illinois_trials(a, b, fa, fb, active, tol, it, bisect_after, c)
+        fc, pc = f(c.reshape(shape))
+        fc = np.ascontiguousarray(fc, dtype=float).reshape(-1)
+        nb.illinois_updates(a, b, fa, fb, side, active, c, fc, left)
         if pay:
-            pay = tuple(np.where(_rows(left, old), new, old) for old, new in zip(pay, pc, strict=True))
+            lk = left.reshape(shape)
+            pay = tuple(np.where(_rows(lk, old), new, old) for old, new in zip(pay, pc, strict=True))
         active = b - a > tol
-    return a, b, fb, pay
+    return a.reshape(shape), b.reshape(shape), fb.reshape(shape), pay
 
+
+def _compiled() -> Any:
+    """:mod:`hyswarm._numba_solver`, imported on first use (numba is not loaded by importing
+    this module)."""
+    global _NB
+    if _NB is None:
+        from . import _numba_solver
+
+        _NB = _numba_solver
+    return _NB
+
+
+_NB: Any = None

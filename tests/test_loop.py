@@ -25,6 +25,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from hyswarm import _numba_loop as nl
+from hyswarm import _numba_solver as ns
 from hyswarm import moments
 from hyswarm._loop import STOP_PYTHON, CompiledLoop
 from hyswarm.config import config_from_dict, load_config
@@ -672,8 +673,8 @@ def _illinois_compiled(f, a, b, fa, fb, tol, max_iter=200, bisect_after=60):
     side, it = 0, 0
     while b - a > tol and it < max_iter:
         it += 1
-        c = nl.illinois_trial(a, b, fa, fb, tol, it, bisect_after)
-        a, b, fa, fb, side, _ = nl.illinois_update(a, b, fa, fb, side, c, f(c))
+        c = ns.illinois_trial(a, b, fa, fb, tol, it, bisect_after)
+        a, b, fa, fb, side, _ = ns.illinois_update(a, b, fa, fb, side, c, f(c))
     return a, b, fb
 
 

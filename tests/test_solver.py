@@ -30,6 +30,43 @@ def test_rk4_rows_advance_by_their_own_step():
         np.testing.assert_array_equal(both[i], solo)
 
 
+def test_rk4_stages_are_fresh_arrays_and_k1_is_not_written():
+    """A right-hand side that returns its argument (y' = y) still gets the Taylor polynomial of
+    exp(h): every stage state is a new array, and a reused ``k1`` is left as it was."""
+    y = np.array([[1.0, -2.0], [0.5, 3.0]])
+    h = np.array([0.1, 0.3])
+    k1 = y.copy()
+    got = rk4_step(lambda t, x: x, 0.0, y, h, k1=k1)
+    hh = h[:, None]
+    np.testing.assert_allclose(got, y * (1 + hh + hh**2 / 2 + hh**3 / 6 + hh**4 / 24),
+                               rtol=4e-16 * 4)  # a few roundings of a quantity of size |y|
+    np.testing.assert_array_equal(k1, y)
+
+
+def test_rk4_step_is_the_numpy_formula_bit_for_bit():
+    """The compiled stage arithmetic is the numpy expression of the classical step, operation for
+    operation (scalar h on a 1-D state; per-row h on a 3-D state)."""
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(4, 4))
+
+    def f(t, x):
+        return np.cos(x) @ A + np.sum(t)
+
+    def numpy_rk4(t, y, h):
+        hh = np.asarray(h).reshape(np.shape(h) + (1,) * (y.ndim - np.ndim(h)))
+        a1 = f(t, y)
+        a2 = f(t + 0.5 * h, y + (0.5 * hh) * a1)
+        a3 = f(t + 0.5 * h, y + (0.5 * hh) * a2)
+        a4 = f(t + h, y + hh * a3)
+        return y + (hh / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+
+    y1 = rng.normal(size=4)
+    np.testing.assert_array_equal(rk4_step(f, 0.3, y1, 0.07), numpy_rk4(0.3, y1, 0.07))
+    y3 = rng.normal(size=(3, 5, 4))
+    h3 = np.array([0.01, 0.2, 0.0])
+    np.testing.assert_array_equal(rk4_step(f, 0.3, y3, h3), numpy_rk4(0.3, y3, h3))
+
+
 def test_rk4_stability_limit_is_the_boundary():
     """|R(z)| = 1 at z = -2.785...: just inside decays, just outside grows."""
     def growth(z):
@@ -46,6 +83,28 @@ def test_hermite_is_exact_on_cubics():
     s = np.array([0.0, 0.25, 0.5, 0.9, 1.0])
     got = hermite(np.full(5, p(a)), np.full(5, dp(a)), np.full(5, p(a + h)), np.full(5, dp(a + h)), h, s)
     np.testing.assert_allclose(got, p(a + s * h), rtol=1e-14)
+
+
+def test_hermite_is_the_numpy_formula_bit_for_bit_in_every_broadcast():
+    """Per-row or shared fractions and steps, 1-D to 3-D states: the compiled rows give the numpy
+    expression of the basis, operation for operation."""
+    rng = np.random.default_rng(5)
+
+    def numpy_hermite(y0, d0, y1, d1, h, s):
+        s = np.asarray(s).reshape(np.shape(s) + (1,) * (y0.ndim - np.ndim(s)))
+        hh = np.asarray(h).reshape(np.shape(h) + (1,) * (y0.ndim - np.ndim(h)))
+        u = 1.0 - s
+        h00, h10 = (1.0 + 2.0 * s) * u * u, s * u * u
+        h01, h11 = s * s * (3.0 - 2.0 * s), s * s * (s - 1.0)
+        return h00 * y0 + (h10 * hh) * d0 + h01 * y1 + (h11 * hh) * d1
+
+    for shape, s, h in [((6,), 0.3, 0.1), ((6,), rng.uniform(size=6), rng.uniform(size=6)),
+                        ((4, 2), rng.uniform(size=4), 0.05), ((3, 4, 2), 0.7, rng.uniform(size=3)),
+                        ((3, 4, 2), rng.uniform(size=(3, 4)), rng.uniform(size=(3, 4)))]:  # fmt: skip
+        arrs = [rng.normal(size=shape) for _ in range(4)]
+        got = hermite(*arrs, h, s)
+        assert got.shape == shape
+        np.testing.assert_array_equal(got, numpy_hermite(*arrs, h, s))
 
 
 def test_illinois_brackets_every_root_to_tol_with_payload():
