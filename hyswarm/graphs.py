@@ -334,6 +334,22 @@ def _as_laplacian(L: Any) -> sp.csr_array:
     return lap
 
 
+def _negative_weight(i: int, j: int, value: float) -> ConfigError:
+    return ConfigError("L", f"negative edge weight {-value:.6g} between nodes {i} and {j} (a "
+                       "positive off-diagonal entry): lambda2 is defined for Laplacians of graphs "
+                       "with non-negative weights")  # fmt: skip
+
+
+def _check_weights(lap: sp.csr_array) -> None:
+    """Raise :class:`ConfigError` naming the first negative edge weight (a positive
+    off-diagonal entry) of ``lap``: every spectral function here assumes ``L = D - A``, ``A >= 0``."""
+    rows = np.repeat(np.arange(lap.shape[0]), np.diff(lap.indptr))
+    bad = np.flatnonzero((lap.indices != rows) & (lap.data > 0))
+    if bad.size:
+        k = int(bad[0])
+        raise _negative_weight(int(rows[k]), int(lap.indices[k]), float(lap.data[k]))
+
+
 def is_connected(L: Any) -> bool:
     """True when the graph of ``L`` has a single connected component."""
     lap = _as_laplacian(L)
@@ -404,6 +420,7 @@ def lambda2_lower_bound(L: Any) -> float:
     from .rigorous.bounds import path_lambda2_lower
 
     lap = _as_laplacian(L)
+    _check_weights(lap)
     n = lap.shape[0]
     if n < 2 or not is_connected(lap):
         return 0.0
@@ -468,6 +485,10 @@ def _lambda2_small(D: NDArray[np.float64]) -> float | None:
         return None
     adj = D != 0
     np.fill_diagonal(adj, False)
+    off = D[adj]
+    if np.any(off > 0):  # as _check_weights on the general path
+        i, j = (int(a[0]) for a in np.nonzero(adj & (D > 0)))
+        raise _negative_weight(i, j, float(D[i, j]))
     seen = np.zeros(n, bool)
     seen[0] = True
     front = seen.copy()
@@ -477,7 +498,6 @@ def _lambda2_small(D: NDArray[np.float64]) -> float | None:
         front = nxt
     if not seen.all():
         return 0.0
-    off = D[adj]
     w = -off[off < 0]
     if w.size == 0 or np.any(w < 1e-6 * float(w.max())):  # weak edges: the general path
         return None
@@ -502,6 +522,9 @@ def lambda2(L: Any, *, method: str = "auto", tol: float = 1e-10) -> float:
     Returns
     -------
     float
+        Raises :class:`~hyswarm.errors.ConfigError` (field ``L``) for a negative edge weight
+        (a positive off-diagonal entry), on every path: ``L`` must be a Laplacian of a graph
+        with non-negative weights (a config never builds another).
         ``0.0`` exactly when the graph is disconnected, decided **combinatorially** on the
         edges of positive weight (never from the sign of a floating-point eigenvalue).  For a
         connected graph, the estimate when floating point resolves it; when it does not
@@ -523,6 +546,7 @@ def lambda2(L: Any, *, method: str = "auto", tol: float = 1e-10) -> float:
         raise ConfigError("L", f"lambda2 needs at least 2 nodes, got n={n}")
     if method not in ("auto", "dense", "sparse"):
         raise ConfigError("method", f"expected 'auto', 'dense' or 'sparse', got {method!r}")
+    _check_weights(lap)
     if small and n <= SMALL_MAX:
         fast = _lambda2_small(lap.toarray())
         if fast is not None:
