@@ -18,7 +18,7 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -704,6 +704,31 @@ def _deployment(raw: Any, sim: Sim, estimator: Estimator) -> Any:
     return parse_deployment(raw, t_end=sim.t_end, estimator=estimator.kind, max_step=sim.max_step)
 
 
+TRIAL_SECTIONS = ("swarm", "network", "estimator", "gains", "avoidance", "sim", "deployment")
+"""The sections :func:`_sections` parses (in dependency order: avoidance before swarm, the
+swarm's ``n`` before the others, sim before deployment), for :func:`config_from_dict` and
+:func:`trial_config` alike; the sections a campaign trial may change."""
+_OPTIONAL = ("estimator", "avoidance", "deployment")
+
+
+def _sections(get: Callable[[str], Any], has: Callable[[str], bool],
+              reference: Callable[[], Reference]) -> dict[str, Any]:  # fmt: skip
+    """The keyword arguments of :class:`Config` for every section of :data:`TRIAL_SECTIONS` and
+    ``reference``, validated in one order (the one parser list of :func:`config_from_dict` and
+    :func:`trial_config`, so a document's first error is the same on both); ``get(key)`` reads a
+    section's raw table, ``has(key)`` whether it is written."""
+    avoidance = _avoidance(get("avoidance")) if has("avoidance") else None
+    swarm = _swarm(get("swarm"), avoidance)
+    network = _network(get("network"), swarm.n)
+    estimator = _estimator(get("estimator"), swarm.n)
+    gains = _gains(get("gains"), swarm.n)
+    ref = reference()
+    sim = _sim(get("sim"))
+    deployment = _deployment(get("deployment"), sim, estimator) if has("deployment") else None
+    return {"swarm": swarm, "network": network, "estimator": estimator, "gains": gains,
+            "avoidance": avoidance, "reference": ref, "sim": sim, "deployment": deployment}
+
+
 def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> Config:
     """Validate a parsed TOML document (a mapping) into a :class:`Config`."""
     top = _Section(data, "")
@@ -714,35 +739,13 @@ def config_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> C
     desc = top.get("description")
     if not isinstance(desc, str):
         raise ConfigError("description", f"expected a string, got {desc!r}")
-    avoidance = _avoidance(top.get("avoidance")) if top.has("avoidance") else None
-    swarm = _swarm(top.get("swarm", required=True), avoidance)
-    network = _network(top.get("network", required=True), swarm.n)
-    estimator = _estimator(top.get("estimator"), swarm.n)
-    gains = _gains(top.get("gains", required=True), swarm.n)
-    reference = _reference(top.get("reference", required=True))
-    sim = _sim(top.get("sim", required=True))
-    deployment = _deployment(top.get("deployment"), sim, estimator) if top.has("deployment") else None
+    sections = _sections(lambda key: top.get(key, required=key not in _OPTIONAL), top.has,
+                         lambda: _reference(top.get("reference", required=True)))
     campaign = top.get("campaign", None)
     if campaign is not None and not isinstance(campaign, Mapping):
         raise ConfigError("campaign", f"expected a table, got {campaign!r}")
-    return Config(
-        name=name,
-        source=source,
-        swarm=swarm,
-        network=network,
-        estimator=estimator,
-        gains=gains,
-        avoidance=avoidance,
-        reference=reference,
-        sim=sim,
-        campaign=campaign,
-        raw=copy.deepcopy(dict(data)),
-        deployment=deployment,
-    )
-
-
-TRIAL_SECTIONS = ("swarm", "network", "estimator", "gains", "avoidance", "sim", "deployment")
-"""The sections a campaign trial may change (:func:`trial_config`)."""
+    return Config(name=name, source=source, campaign=campaign, raw=copy.deepcopy(dict(data)),
+                  **sections)
 
 
 def trial_config(base: Config, data: dict[str, Any]) -> Config:
@@ -757,27 +760,9 @@ def trial_config(base: Config, data: dict[str, Any]) -> Config:
     extra = sorted(set(data) - set(base.raw) - set(TRIAL_SECTIONS))
     if extra:  # the document is not base's: a caller's bug, not a user's input
         raise ValueError(f"trial_config: keys {extra} are not in the base document")
-    avoidance = _avoidance(data["avoidance"]) if "avoidance" in data else None
-    swarm = _swarm(data["swarm"], avoidance)
-    network = _network(data["network"], swarm.n)
-    estimator = _estimator(data.get("estimator"), swarm.n)
-    gains = _gains(data["gains"], swarm.n)
-    sim = _sim(data["sim"])
-    deployment = _deployment(data["deployment"], sim, estimator) if "deployment" in data else None
-    return Config(
-        name=data["name"] if "name" in data else "scenario",  # as config_from_dict(source=None)
-        source=None,
-        swarm=swarm,
-        network=network,
-        estimator=estimator,
-        gains=gains,
-        avoidance=avoidance,
-        reference=base.reference,
-        sim=sim,
-        campaign=None,
-        raw=data,
-        deployment=deployment,
-    )
+    return Config(name=data["name"] if "name" in data else "scenario",  # as config_from_dict
+                  source=None, campaign=None, raw=data,
+                  **_sections(data.get, data.__contains__, lambda: base.reference))  # fmt: skip
 
 
 def load_config(path: str | Path) -> Config:
