@@ -80,6 +80,8 @@ FAR_SLACK = 1e-9
 is taken only beyond ``r_out (1 + FAR_SLACK)`` (the shortcut gives what the full test gives)."""
 TINY = 1e-300
 """As :data:`hyswarm.events._TINY`."""
+ROUND = 8.0 * 2.220446049250313e-16
+"""As :data:`hyswarm.events._ROUND`."""
 
 # ------------------------------------------------------------------------------- obstacles
 
@@ -785,6 +787,20 @@ def _phi(Y, changed, nchg, partners, npart, mode, target, run, n, r_s, alpha_s, 
 
 
 @njit(cache=True, error_model="numpy")
+def displacement_bound(y0, y1, q, h):  # pragma: no cover
+    """:func:`hyswarm.events.displacement_bound` of row ``q`` (the same operations)."""
+    dx = y1[q, 0] - y0[q, 0]
+    dy = y1[q, 1] - y0[q, 1]
+    hh = 0.5 * h
+    rx = dx - hh * (y0[q, 2] + y1[q, 2])
+    ry = dy - hh * (y0[q, 3] + y1[q, 3])
+    size = (np.hypot(y0[q, 0], y0[q, 1]) + np.hypot(y1[q, 0], y1[q, 1])
+            + h * (np.hypot(y0[q, 2], y0[q, 3]) + np.hypot(y1[q, 2], y1[q, 3])))
+    return (np.hypot(dx, dy) + h * np.hypot(y1[q, 2] - y0[q, 2], y1[q, 3] - y0[q, 3])
+            + np.hypot(rx, ry) + ROUND * size)
+
+
+@njit(cache=True, error_model="numpy")
 def locate_run(k, n, t, h, tol, y, y1, fs0, fs1, fsd, B, G, D, kind, gamma, alpha, indptr,
                indices, data, mode, target, changed, nchg, shell, agents_obs, k_gyro, k_brake,
                ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
@@ -839,9 +855,7 @@ def locate_run(k, n, t, h, tol, y, y1, fs0, fs1, fsd, B, G, D, kind, gamma, alph
     # displacement bound at the step end (hyswarm.events._pairs_for)
     disp = 0.0
     for q in range(n):
-        dd = np.hypot(y1l[q, 0] - y0l[q, 0], y1l[q, 1] - y0l[q, 1]) + h * np.hypot(
-            y1l[q, 2] - y0l[q, 2], y1l[q, 3] - y0l[q, 3])
-        disp = max(disp, dd)
+        disp = max(disp, displacement_bound(y0l, y1l, q, h))
     reach = r_s * (1.0 + band_r) + (2.0 * disp + 1e-9)
     partners = np.empty((nchg, max(n - 1, 1)), np.int64)
     npart = np.zeros(nchg, np.int64)

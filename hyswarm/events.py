@@ -45,12 +45,14 @@ from .solver import hermite, illinois, rk4_step
 if TYPE_CHECKING:  # pragma: no cover
     from .model import ClosedLoop, Hybrid
 
-__all__ = ["BatchResult", "full_selection", "locate_batch", "locate_exact", "scheduled_step"]
+__all__ = ["BatchResult", "displacement_bound", "full_selection", "locate_batch", "locate_exact", "scheduled_step"]
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 _TINY = 1e-300
+_ROUND = 8.0 * float(np.finfo(float).eps)
+"""Round-off of the cubic Hermite interpolant relative to the sum of its terms' sizes."""
 
 
 def _signed(ok: NDArray[np.bool_], marg: Array) -> Array:
@@ -94,17 +96,41 @@ def full_selection(model: ClosedLoop, y: Array, hybrid: Hybrid) -> Selection:
     return select(c, N, shell, hybrid.mode, hybrid.target)
 
 
+def displacement_bound(y0: Array, y1: Array, h: Array) -> Array:
+    r"""Per row, a bound on :math:`|p(\theta) - p_1|` over the step's cubic Hermite dense
+    output (:func:`hyswarm.solver.hermite` of positions with the velocities as slopes), ``h``
+    per row.
+
+    With :math:`\Delta = p_1 - p_0`, :math:`\bar v = (v_0 + v_1)/2` and
+    :math:`r = \Delta - h\bar v`, the interpolant satisfies
+    :math:`p(\theta) - p_1 = -(1-\theta)\Delta + (h_{01}(\theta) - \theta)\,r
+    + h\theta(1-\theta)(v_0 - v_1)/2` with :math:`|h_{01} - \theta| \le 0.097`, so
+    :math:`|\Delta| + h|v_1 - v_0| + |r|` is a strict bound (the former
+    :math:`|\Delta| + h|v_1 - v_0|` missed :math:`r`: an agent whose step starts and ends with
+    the same velocity at the same place loops by up to :math:`0.096\,h|v|` in between).  The
+    re-integrations of :func:`locate_exact` differ from the interpolant by its error,
+    :math:`O(h^4)`.  Plus the interpolant's round-off, ``8 eps`` of the sum of its terms'
+    sizes (:data:`_ROUND`).
+    """
+    p0, v0, p1, v1 = y0[:, 0:2], y0[:, 2:4], y1[:, 0:2], y1[:, 2:4]
+    d = p1 - p0
+    r = d - (0.5 * h)[:, None] * (v0 + v1)
+    size = np.hypot(*p0.T) + np.hypot(*p1.T) + h * (np.hypot(*v0.T) + np.hypot(*v1.T))
+    return np.asarray(np.hypot(*d.T) + h * np.hypot(*(v1 - v0).T) + np.hypot(*r.T) + _ROUND * size)
+
+
 def _pairs_for(model: ClosedLoop, y0: Array, y1: Array, agents: IntArray, h: Array) -> IntArray:
     """Directed (agent, other) pairs that can come within the shell radius during the step.
 
-    The search margin is twice the largest displacement bound *of the agent's run* (``h`` per
-    run), so a run's candidates do not depend on the other runs of a batch.
+    The search margin is twice the largest displacement bound (:func:`displacement_bound`)
+    *of the agent's run* (``h`` per run), so a run's candidates do not depend on the other
+    runs of a batch.
     """
     if not model.avoidance.agents_as_obstacles or agents.size == 0:
         return np.zeros((0, 2), dtype=np.int64)
-    p0, v0, p1, v1 = y0[:, 0:2], y0[:, 2:4], y1[:, 0:2], y1[:, 2:4]
     run = model.run_of
-    disp = np.hypot(*(p1 - p0).T) + h[run] * np.hypot(*(v1 - v0).T)
+    p1 = y1[:, 0:2]
+    disp = displacement_bound(y0, y1, h[run])
     per_run = np.zeros(model.K)
     np.maximum.at(per_run, run, disp)
     margin = 2.0 * per_run[run[agents]] + 1e-9
