@@ -556,34 +556,42 @@ def _gains(data: Any, n: int) -> Gains:
             f"expected a symmetric positive-semidefinite 5x5 matrix, got eigenvalue {dmin:.6g} "
             "(decided exactly on the decimals written)",
         )
-    g = _array(sec.get("Gamma", required=True), "gains.Gamma")
-    if g.shape == ():
-        G = g * np.eye(5)
-    elif g.shape == (5,):
-        G = np.diag(g)
-    elif g.shape == (5, 5):
-        G = g
-    else:
-        raise ConfigError(
-            "gains.Gamma",
-            f"expected a scalar, 5 diagonal entries or a 5x5 matrix, got shape {g.shape}",
-        )
-    _symmetric(G, "gains.Gamma", "positive-definite 5x5 matrix")
-    if not _definite(G, strict=True, symmetrise=True, screen_rtol=_SCREEN):
-        gmin = _min_eig(G)
-        raise ConfigError(
-            "gains.Gamma",
-            f"expected a symmetric positive-definite 5x5 matrix, got eigenvalue {gmin:.6g} "
-            "(decided exactly on the decimals written)",
-        )
+    G = _weight_5x5(sec.get("Gamma", required=True), "gains.Gamma")
     nu = _positive(sec.get("nu"), "gains.nu")
-    P, p_is_gamma = _psi_weight(sec, G, _definite, _SCREEN)
+    P, p_is_gamma = _psi_weight(sec)
     return Gains(_ro(B), _ro(D), _ro(G), nu, P, p_is_gamma)
 
 
-def _psi_weight(sec: Any, G: Array, definite: Any, screen: float) -> tuple[Array | None, bool]:
+def _weight_5x5(raw: Any, field: str, forms: str = "a scalar") -> Array:
+    """A symmetric positive-definite 5x5 weight written as a scalar (times I), 5 diagonal
+    entries or a 5x5 matrix (``gains.Gamma``, ``gains.P``), decided exactly on the decimals
+    written; ``forms`` starts the list of accepted forms in the message."""
+    from .rigorous.definite import SCREEN_RTOL, definite
+
+    g = _array(raw, field)
+    if g.shape == ():
+        M = g * np.eye(5)
+    elif g.shape == (5,):
+        M = np.diag(g)
+    elif g.shape == (5, 5):
+        M = g
+    else:
+        raise ConfigError(
+            field, f"expected {forms}, 5 diagonal entries or a 5x5 matrix, got shape {g.shape}"
+        )
+    _symmetric(M, field, "positive-definite 5x5 matrix")
+    if not definite(M, strict=True, symmetrise=True, screen_rtol=SCREEN_RTOL):
+        raise ConfigError(
+            field,
+            f"expected a symmetric positive-definite 5x5 matrix, got eigenvalue {_min_eig(M):.6g} "
+            "(decided exactly on the decimals written)",
+        )
+    return M
+
+
+def _psi_weight(sec: Any) -> tuple[Array | None, bool]:
     """``gains.P``: absent (the paper's (1+nu)I), ``"Gamma"``, or a symmetric positive-definite
-    5x5 matrix (scalar and 5 diagonal entries accepted, as for Gamma)."""
+    5x5 matrix (scalar and 5 diagonal entries accepted, as for Gamma: :func:`_weight_5x5`)."""
     if not sec.has("P"):
         return None, False
     raw = sec.get("P")
@@ -591,26 +599,7 @@ def _psi_weight(sec: Any, G: Array, definite: Any, screen: float) -> tuple[Array
         if raw != "Gamma":
             raise ConfigError("gains.P", f'expected "Gamma" or a 5x5 matrix, got the string {raw!r}')
         return None, True
-    p = _array(raw, "gains.P")
-    if p.shape == ():
-        P = p * np.eye(5)
-    elif p.shape == (5,):
-        P = np.diag(p)
-    elif p.shape == (5, 5):
-        P = p
-    else:
-        raise ConfigError(
-            "gains.P",
-            f'expected "Gamma", a scalar, 5 diagonal entries or a 5x5 matrix, got shape {p.shape}',
-        )
-    _symmetric(P, "gains.P", "positive-definite 5x5 matrix")
-    if not definite(P, strict=True, symmetrise=True, screen_rtol=screen):
-        raise ConfigError(
-            "gains.P",
-            f"expected a symmetric positive-definite 5x5 matrix, got eigenvalue {_min_eig(P):.6g} "
-            "(decided exactly on the decimals written)",
-        )
-    return _ro(P), False
+    return _ro(_weight_5x5(raw, "gains.P", '"Gamma", a scalar')), False
 
 
 def _reference(data: Any) -> Reference:

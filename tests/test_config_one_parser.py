@@ -173,3 +173,30 @@ def test_both_paths_refuse_with_the_same_message(name, doc, field):
         trial_config(base, copy.deepcopy(doc))
     assert str(fast.value) == str(full.value)
     assert str(full.value).startswith(field)
+
+
+WEIGHTS = [
+    ("shape", [1.0, 2.0], "{pre}, 5 diagonal entries or a 5x5 matrix, got shape (2,)"),
+    ("indefinite", [1.0, 1.0, -0.5, 1.0, 1.0], "positive-definite 5x5 matrix, got eigenvalue -0.5"),
+    ("semidefinite", [1.0, 1.0, 0.0, 1.0, 1.0], "positive-definite 5x5 matrix, got eigenvalue 0 "),
+    ("asymmetric", (np.eye(5) + np.triu(np.ones((5, 5)), 1)).tolist(), "symmetric"),
+]
+
+
+@pytest.mark.parametrize(("case", "value", "message"), WEIGHTS, ids=[w[0] for w in WEIGHTS])
+@pytest.mark.parametrize("key", ["Gamma", "P"])
+def test_gamma_and_P_are_one_parser(case, value, message, key):
+    """gains.Gamma and gains.P are parsed by one helper: the same refusals, each naming its key
+    (P's forms also list "Gamma"); a scalar and 5 diagonal entries are accepted by both."""
+    doc = tomllib.loads(BASE)
+    doc["gains"][key] = value
+    with pytest.raises(ConfigError) as ei:
+        config_from_dict(doc)
+    assert ei.value.field == f"gains.{key}"
+    pre = "a scalar" if key == "Gamma" else '"Gamma", a scalar'
+    assert message.format(pre=pre) in str(ei.value)
+    for good in (2.0, [1.0, 2.0, 3.0, 4.0, 5.0]):
+        doc["gains"][key] = good
+        g = config_from_dict(doc).gains
+        np.testing.assert_array_equal(g.Gamma if key == "Gamma" else g.P, np.diag(
+            np.broadcast_to(np.asarray(good, dtype=float), (5,))))
