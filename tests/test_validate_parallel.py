@@ -6,6 +6,7 @@ some), and :func:`hyswarm.validate._parallel` then refuses to fork, as it should
 
 from __future__ import annotations
 
+import copy
 import os
 import subprocess
 import sys
@@ -13,26 +14,28 @@ import textwrap
 
 import pytest
 
-PRELUDE = textwrap.dedent(
+RAW = {
+    "name": "side",
+    "swarm": {"n": 5, "initial": {"kind": "random", "box": [-2.0, 2.0], "seed": 7,
+                                  "min_separation": 0.5}},
+    "network": {"topology": "complete"},
+    "estimator": {"kind": "pi", "gamma": 0.0},
+    "gains": {"B": 2.0, "Delta": 0.0, "Gamma": 2.0, "nu": 1.0},
+    "reference": {"waypoints": [{"t": 0.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0,
+                                 "theta": 0.0}]},
+    "sim": {"t_end": 2.0, "max_step": 0.01},
+    "avoidance": {"r_s": 0.6, "alpha_s_deg": 30.0, "k_gyro": 1.0, "k_brake": 0.5,
+                  "safety_radius": 0.05},
+}  # fmt: skip
+"""The scenario of the side-process cases: 5 agents, complete graph, agents avoiding each other."""
+
+PRELUDE = f"RAW = {RAW!r}\n" + textwrap.dedent(
     """
     import copy, json, os, sys, threading
     import hyswarm.validate as V
     from hyswarm.config import config_from_dict
     from hyswarm.validate import Settings, run
 
-    RAW = {
-        "name": "side",
-        "swarm": {"n": 5, "initial": {"kind": "random", "box": [-2.0, 2.0], "seed": 7,
-                                      "min_separation": 0.5}},
-        "network": {"topology": "complete"},
-        "estimator": {"kind": "pi", "gamma": 0.0},
-        "gains": {"B": 2.0, "Delta": 0.0, "Gamma": 2.0, "nu": 1.0},
-        "reference": {"waypoints": [{"t": 0.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0,
-                                     "theta": 0.0}]},
-        "sim": {"t_end": 2.0, "max_step": 0.01},
-        "avoidance": {"r_s": 0.6, "alpha_s_deg": 30.0, "k_gyro": 1.0, "k_brake": 0.5,
-                      "safety_radius": 0.05},
-    }
     cfg = config_from_dict(copy.deepcopy(RAW))
     VOLATILE = ("seconds", "wall_s")  # solver and run wall times
 
@@ -147,18 +150,10 @@ def test_full_mode_runs_64_seeded_starts_and_says_so() -> None:
     from hyswarm.validate import Settings
     from hyswarm.validate.batch import perturbation_check
 
-    raw = {
-        "name": "tiny",
-        "swarm": {"n": 3, "initial": {"kind": "random", "box": [-2.0, 2.0], "seed": 3,
-                                      "min_separation": 0.5}},
-        "network": {"topology": "complete"},
-        "estimator": {"kind": "pi", "gamma": 0.0},
-        "gains": {"B": 2.0, "Delta": 0.0, "Gamma": 2.0, "nu": 1.0},
-        "reference": {"waypoints": [{"t": 0.0, "mu": [0.0, 0.0], "a1": 1.0, "a2": 1.0,
-                                     "theta": 0.0}]},
-        "sim": {"t_end": 0.2, "max_step": 0.01},
-    }  # fmt: skip
-    cfg = config_from_dict(raw)
+    raw = {k: v for k, v in RAW.items() if k != "avoidance"}
+    raw |= {"name": "tiny", "sim": {"t_end": 0.2, "max_step": 0.01},
+            "swarm": {"n": 3, "initial": {**RAW["swarm"]["initial"], "seed": 3}}}  # fmt: skip
+    cfg = config_from_dict(copy.deepcopy(raw))
     full, quick = Settings.for_mode(False, workers=1), Settings.for_mode(True, workers=1)
     assert (full.perturbations, quick.perturbations, Settings().perturbations) == (64, 4, 64)
     chk, runs = perturbation_check(cfg, full)
