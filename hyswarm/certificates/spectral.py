@@ -509,9 +509,13 @@ def certify_lambda2(
 
 
 def _lambda2_estimate(a: sp.csc_array) -> float:
-    try:
-        from ..graphs import lambda2 as _graphs_lambda2
-    except ImportError:  # pragma: no cover - graphs is a sibling module; fallback for safety
+    """:func:`hyswarm.graphs.lambda2` for a Laplacian; for a symmetric matrix with a positive
+    off-diagonal (not a Laplacian: graphs.lambda2 refuses it) its dense second eigenvalue, which
+    the certificate then bounds (or, for ``t <= 0``, calls inconclusive)."""
+    from ..graphs import lambda2 as _graphs_lambda2
+
+    coo = sp.coo_array(a)
+    if np.any(coo.data[coo.row != coo.col] > 0):
         return _lambda2_dense(a) if a.shape[0] <= 500 else float("nan")
     return float(_graphs_lambda2(sp.csr_array(a)))
 
