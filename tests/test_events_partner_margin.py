@@ -24,11 +24,10 @@ THETA = np.linspace(0.0, 1.0, 2001)
 
 def _stray(y0, y1, h):
     """max over a fine grid of theta of |p(theta) - p1| on the Hermite dense output, per row."""
-    out = np.zeros(y0.shape[0])
-    for th in THETA:
-        p = hermite(y0[:, 0:2], y0[:, 2:4], y1[:, 0:2], y1[:, 2:4], h, np.full(y0.shape[0], th))
-        out = np.maximum(out, np.hypot(*(p - y1[:, 0:2]).T))
-    return out
+    m, T = y0.shape[0], THETA.size
+    rep = [np.repeat(a, T, axis=0) for a in (y0[:, 0:2], y0[:, 2:4], y1[:, 0:2], y1[:, 2:4])]
+    p = hermite(*rep, np.repeat(np.broadcast_to(h, (m,)), T), np.tile(THETA, m))
+    return np.hypot(*(p - rep[2]).T).reshape(m, T).max(axis=1)
 
 
 def _old(y0, y1, h):
