@@ -86,6 +86,12 @@ ROUND = 8.0 * 2.220446049250313e-16
 # ------------------------------------------------------------------------------- obstacles
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def centre_distance(px, py, k, ob_circ):  # pragma: no cover
+    """Distance of ``(px, py)`` from the centre of circle ``k`` (:func:`nearest`'s, inlined)."""
+    return np.hypot(px - ob_circ[k, 0], py - ob_circ[k, 1])
+
+
 @njit(cache=True, error_model="numpy")
 def nearest(px, py, k, ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
     """Nearest boundary point ``(qx, qy)`` of obstacle ``k`` and the signed distance
@@ -96,7 +102,7 @@ def nearest(px, py, k, ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
         r = ob_circ[k, 2]
         rx = px - cx
         ry = py - cy
-        dist = np.hypot(rx, ry)
+        dist = centre_distance(px, py, k, ob_circ)
         if dist > 0:
             ux = rx / dist
             uy = ry / dist
@@ -147,7 +153,10 @@ def clearance(P, ob_kind, ob_circ, ob_verts, ob_voff, out):  # pragma: no cover
     for i in range(P.shape[0]):
         best = np.inf
         for k in range(ob_kind.shape[0]):
-            d = nearest(P[i, 0], P[i, 1], k, ob_kind, ob_circ, ob_verts, ob_voff)[2]
+            if ob_kind[k] == 0:  # nearest()'s signed distance of a circle, without the call
+                d = centre_distance(P[i, 0], P[i, 1], k, ob_circ) - ob_circ[k, 2]
+            else:
+                d = nearest(P[i, 0], P[i, 1], k, ob_kind, ob_circ, ob_verts, ob_voff)[2]
             if d < best:
                 best = d
         out[i] = best

@@ -18,6 +18,10 @@ Potential (15) :math:`\Xi = (f - f^*)^T\Gamma(f - f^*)`; Lyapunov functions (18)
 :math:`\dot\Psi \le -\sum_i [v_i^T(B_i + B_i^T)v_i + \nu\epsilon|e_i|^2]`.
 The bound is a *claim* of the paper: :func:`psi_dot` gives the exact
 derivative along a trajectory so that traces and tests can compare the two.
+
+Ξ, V, U and U_P are evaluated by compiled passes over the samples
+(:mod:`hyswarm._numba_series`, a sample at a time, no ``(T, n, 5)`` temporaries); the trace's
+series and every other caller use these functions, so there is one Ψ.
 """
 
 from __future__ import annotations
@@ -87,23 +91,69 @@ def control_law(
     return a
 
 
+def _series() -> Any:
+    """The compiled series kernels (:mod:`hyswarm._numba_series`; numba imported on first use)."""
+    from . import _numba_series
+
+    return _numba_series
+
+
+def _rows(a: Array, lead: tuple[int, ...], tail: tuple[int, ...], name: str) -> Array:
+    """``a`` broadcast to ``lead + tail`` as a C-contiguous ``(prod(lead), *tail)`` array."""
+    if a.shape[max(a.ndim - len(tail), 0):] != tail:
+        raise ValueError(f"{name}: expected trailing shape {tail}, got {a.shape}")
+    if a.shape != lead + tail:  # a broadcast copy (writable, so one compiled signature)
+        a = np.array(np.broadcast_to(a, lead + tail), dtype=float, order="C")
+    return np.ascontiguousarray(a).reshape((-1, *tail))
+
+
+def _gain(G: ArrayLike, name: str) -> Array:
+    G = np.ascontiguousarray(G, dtype=float)
+    if G.shape != (5, 5):
+        raise ValueError(f"{name}: expected a (5, 5) matrix, got shape {G.shape}")
+    return G
+
+
 def xi(f: ArrayLike, f_star: ArrayLike, Gamma: ArrayLike) -> Array:
     r"""Potential (15) :math:`\Xi = (f - f^*)^T \Gamma (f - f^*)`, over leading axes."""
-    e = np.asarray(f, dtype=float) - np.asarray(f_star, dtype=float)
-    return np.asarray(np.einsum("...k,kl,...l->...", e, np.asarray(Gamma, dtype=float), e))
+    f = np.asarray(f, dtype=float)
+    fs = np.asarray(f_star, dtype=float)
+    lead = np.broadcast_shapes(f.shape[:-1], fs.shape[:-1])
+    out = np.empty(int(np.prod(lead, dtype=np.int64)))
+    _series().xi_rows(_rows(f, lead, (5,), "f"), _rows(fs, lead, (5,), "f_star"),
+                      _gain(Gamma, "Gamma"), out)  # fmt: skip
+    return out.reshape(lead)
 
 
 def V_function(v: ArrayLike, f: ArrayLike, f_star: ArrayLike, Gamma: ArrayLike) -> Array:
     r"""(18) :math:`V = \sum_i |v_i|^2 + n\Xi`; ``v`` is ``(..., n, 2)``, ``f`` ``(..., 5)``."""
     v = np.asarray(v, dtype=float)
+    f = np.asarray(f, dtype=float)
+    fs = np.asarray(f_star, dtype=float)
     n = v.shape[-2]
-    return np.asarray(np.sum(v * v, axis=(-2, -1)) + n * xi(f, f_star, Gamma))
+    lead = np.broadcast_shapes(v.shape[:-2], f.shape[:-1], fs.shape[:-1])
+    out = np.empty(int(np.prod(lead, dtype=np.int64)))
+    _series().v_rows(_rows(v, lead, (n, 2), "v"), _rows(f, lead, (5,), "f"),
+                     _rows(fs, lead, (5,), "f_star"), _gain(Gamma, "Gamma"), out)  # fmt: skip
+    return out.reshape(lead)
+
+
+_NO_WEIGHT = np.zeros((0, 0))
+
+
+def _u(x: ArrayLike, f: ArrayLike, P: Array) -> Array:
+    x = np.asarray(x, dtype=float)
+    f = np.asarray(f, dtype=float)
+    n = x.shape[-2]
+    lead = np.broadcast_shapes(x.shape[:-2], f.shape[:-1])
+    out = np.empty(int(np.prod(lead, dtype=np.int64)))
+    _series().u_rows(_rows(x, lead, (n, 5), "x"), _rows(f, lead, (5,), "f"), P, out)
+    return out.reshape(lead)
 
 
 def U_function(x: ArrayLike, f: ArrayLike) -> Array:
     r"""(18) :math:`U = \mathrm{Tr}(EE^T) = \sum_i |x_i - f|^2`; ``x`` ``(..., n, 5)``."""
-    e = np.asarray(x, dtype=float) - np.asarray(f, dtype=float)[..., None, :]
-    return np.asarray(np.sum(e * e, axis=(-2, -1)))
+    return _u(x, f, _NO_WEIGHT)
 
 
 def estimator_term(x: ArrayLike, f: ArrayLike, nu: float, P: ArrayLike | None = None) -> Array:
@@ -111,8 +161,7 @@ def estimator_term(x: ArrayLike, f: ArrayLike, nu: float, P: ArrayLike | None = 
     the paper's), else :math:`U_P = \sum_i e_i^TPe_i` (``gains.P``, :attr:`Gains.psi_weight`)."""
     if P is None:
         return np.asarray((1.0 + nu) * U_function(x, f))
-    e = np.asarray(x, dtype=float) - np.asarray(f, dtype=float)[..., None, :]
-    return np.asarray(np.einsum("...ni,ij,...nj->...", e, np.asarray(P, dtype=float), e))
+    return _u(x, f, _gain(P, "P"))
 
 
 def gains_weight(gains: Any) -> Array | None:

@@ -113,7 +113,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _io, _kernels, controller, graphs, moments
+from . import _io, _kernels, controller, graphs
 from ._loop import (
     CHUNK_MAX,
     CHUNK_MIN,
@@ -790,24 +790,20 @@ def _integrate(
 
 
 def _run_rows(samples: Any, idx: IntArray, rows: slice) -> Any:
-    """``np.stack(samples)[idx, rows]`` without stacking the whole batch (see :func:`_traces`);
-    ``samples`` a list of per-step arrays or the stacked array (then its ``rows`` are a view and
-    only the selected samples are copied)."""
-    if isinstance(samples, np.ndarray):
-        return samples[:, rows][idx]
-    if idx.size == 0:
-        return np.empty((0, *samples[0][rows].shape), dtype=samples[0].dtype)
-    return np.stack([samples[i][rows] for i in idx])
+    """``samples[idx, rows]`` of the recorder's ``(S, N)`` modes or targets, run by run (a fancy
+    index into the whole batch costs far more than the copy itself)."""
+    return samples[:, rows][idx]
 
 
 def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: list[list[Event]],
             infos: list[RunInfo], wall: float) -> list[Trace]:  # fmt: skip
+    from . import _numba_series
+
     K, n = model.K, model.n
     T, Y, modes, tgts, M, L2 = rec.arrays()  # (S, K), (S, N, w), (S, N), (S, N), (S, K), (S, K)
-    # the (S, N, w) state, modes and targets are sliced run by run (_run_rows): a fancy index
-    # Y[idx, rows] into the whole batch cost 10x the copy itself
     out = []
     obstacles = model.obstacles
+    pi = model.kind.value == "pi"
     for k in range(K):
         idx = np.flatnonzero(M[:, k])
         tk = T[idx, k]
@@ -816,18 +812,15 @@ def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: l
         idx = idx[keep]
         tk = T[idx, k]
         rows = slice(k * n, (k + 1) * n)
-        Yk = _run_rows(Y, idx, rows)
-        p, v = Yk[..., 0:2], Yk[..., 2:4]
-        ph = moments.phi(p)
-        if model.kind.value == "pi":
-            x = Yk[..., 4:9] + ph
-        else:
-            x = Yk[..., 4:9]
+        S = idx.size
+        p, v, x, f = np.empty((S, n, 2)), np.empty((S, n, 2)), np.empty((S, n, 5)), np.empty((S, 5))
+        # one compiled pass over the run's samples: p, v, x (= w + phi(p) for (17)) and f, the
+        # mean of phi(p) over agents (moments.swarm_moments(p), the same bits)
+        _numba_series.run_samples(Y, idx, k * n, n, pi, p, v, x, f)
         cfg = configs[k]
         fs = np.asarray(cfg.reference.f_star(tk))
         G = cfg.gains.Gamma
         with np.errstate(all="ignore"):  # a run that blew up records huge (finite) values
-            f = ph.mean(axis=-2)  # moments.swarm_moments(p), from the same phi(p)
             xi = controller.xi(f, fs, G)
             V = controller.V_function(v, f, fs, G)
             U = controller.U_function(x, f)
@@ -835,17 +828,17 @@ def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: l
             # controller.psi, from the same V and U (U_P when gains.P is written)
             psi = V + ((1.0 + cfg.gains.nu) * U if Pw is None
                        else controller.estimator_term(x, f, cfg.gains.nu, Pw))
-            md = _kernels.min_distance_runs(p.reshape(-1, 2), n, idx.size)
-            clear = (clearance(obstacles, p.reshape(-1, 2)).reshape(idx.size, n).min(axis=1)
-                     if obstacles.k else np.full(idx.size, math.inf))  # fmt: skip
+            flat = p.reshape(-1, 2)
+            md = _kernels.min_distance_runs(flat, n, S)
+            clear = (clearance(obstacles, flat).reshape(S, n).min(axis=1) if obstacles.k
+                     else np.full(S, math.inf))  # fmt: skip
         tg = _run_rows(tgts, idx, rows)
         ag = (tg >= 0) & (tg < model.N)
         tg[ag] -= k * n
         ob = tg >= model.N
         tg[ob] = tg[ob] - model.N + n
         evs = tuple(sorted(events[k], key=lambda e: e.t))
-        out.append(Trace(t=tk, p=np.ascontiguousarray(p), v=np.ascontiguousarray(v),
-                         x=np.ascontiguousarray(x), f=f, f_star=fs, mode=_run_rows(modes, idx, rows),
+        out.append(Trace(t=tk, p=p, v=v, x=x, f=f, f_star=fs, mode=_run_rows(modes, idx, rows),
                          target=tg, xi=xi, V=V, U=U, psi=psi, min_distance=md, clearance=clear,
                          lambda2=L2[idx, k], events=evs, config_name=cfg.name, wall_s=wall / K,
                          run=infos[k]))  # fmt: skip

@@ -386,23 +386,22 @@ def psi_roundoff_scale(trace: Trace, Gamma: Any, nu: float, P: Any = None) -> Ar
     Floating-point evaluation of Ψ (18) errs by a few units in the last place of this, not
     of Ψ: ``f - f*`` and ``x_i - f`` cancel.  :data:`PSI_RTOL` is relative to it.  With the
     weight ``P`` (``gains.P``) the last term is :math:`\sum_i (|x_i|+|f|)^T|P|\,|x_i - f|`.
+    One compiled pass over the samples (:func:`hyswarm._numba_series.scale_rows`).
     """
-    v = np.asarray(trace.v, dtype=float)
-    x = np.asarray(trace.x, dtype=float)
-    f = np.asarray(trace.f, dtype=float)
+    from . import _numba_series
+
+    v = np.ascontiguousarray(trace.v, dtype=float)
+    x = np.ascontiguousarray(trace.x, dtype=float)
+    f = np.ascontiguousarray(trace.f, dtype=float)
     fs = np.asarray(trace.f_star, dtype=float)
-    n = v.shape[-2]
-    G = np.abs(np.asarray(Gamma, dtype=float))
-    with np.errstate(all="ignore"):
-        kin = np.sum(v * v, axis=(-2, -1))
-        pot = n * np.einsum("tk,kl,tl->t", np.abs(f) + np.abs(fs), G, np.abs(f - fs))
-        if P is None:
-            est = (1.0 + nu) * np.sum((np.abs(x) + np.abs(f)[:, None, :]) * np.abs(x - f[:, None, :]),
-                                      axis=(-2, -1))  # fmt: skip
-        else:
-            est = np.einsum("tni,ij,tnj->t", np.abs(x) + np.abs(f)[:, None, :],
-                            np.abs(np.asarray(P, dtype=float)), np.abs(x - f[:, None, :]))
-        return np.asarray(kin + pot + est)
+    fs = np.ascontiguousarray(fs if fs.shape == f.shape else np.array(np.broadcast_to(fs, f.shape)))
+    G = np.ascontiguousarray(Gamma, dtype=float)
+    W = np.zeros((0, 0)) if P is None else np.ascontiguousarray(P, dtype=float)
+    if G.shape != (5, 5) or W.shape not in ((0, 0), (5, 5)):
+        raise ValueError(f"psi_roundoff_scale: Gamma {G.shape} and P {W.shape} must be (5, 5)")
+    out = np.empty(v.shape[0])
+    _numba_series.scale_rows(v, x, f, fs, G, 1.0 + float(nu), W, out)
+    return out
 
 
 def psi_tolerance(t: Array, scale: Array, interval: tuple[float, float] | None) -> float:

@@ -11,19 +11,17 @@ from hyswarm.config import load_config
 from hyswarm.simulate import _run_rows
 
 
-def test_run_rows_equals_stack_then_index():
+def test_run_rows_equals_index_of_the_whole_batch():
     rng = np.random.default_rng(3)
-    samples = [rng.normal(size=(12, 9)) for _ in range(7)]
+    samples = rng.normal(size=(7, 12, 9))
     for idx in (np.array([0, 2, 3, 6]), np.arange(7), np.array([5])):
         for rows in (slice(0, 4), slice(4, 8), slice(8, 12)):
-            np.testing.assert_array_equal(
-                _run_rows(samples, idx, rows), np.stack(samples)[idx, rows]
-            )
+            np.testing.assert_array_equal(_run_rows(samples, idx, rows), samples[idx, rows])
     empty = _run_rows(samples, np.array([], dtype=np.int64), slice(4, 8))
-    assert empty.shape == np.stack(samples)[np.array([], dtype=np.int64), 4:8].shape == (0, 4, 9)
-    ints = [rng.integers(-1, 30, size=12) for _ in range(5)]
+    assert empty.shape == samples[np.array([], dtype=np.int64), 4:8].shape == (0, 4, 9)
+    ints = rng.integers(-1, 30, size=(5, 12))
     np.testing.assert_array_equal(_run_rows(ints, np.array([1, 4]), slice(3, 9)),
-                                  np.stack(ints)[np.array([1, 4]), 3:9])  # fmt: skip
+                                  ints[np.array([1, 4]), 3:9])  # fmt: skip
 
 
 def test_every_array_of_a_batch_run_equals_its_solo_run():
