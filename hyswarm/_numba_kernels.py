@@ -50,7 +50,7 @@ def _sub_jt(ax, ay, j20, j30, j31, j41, u0, u1, u2, u3, u4):  # pragma: no cover
     return ax, ay
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def law(y, fs, B, G, Delta, kind, x, a):  # pragma: no cover - compiled
     # Dphi(p) = J = [[1, 0], [0, 1], [2 px, 0], [py, px], [0, 2 py]]; every product with J is
     # written out, the zero entries included (0 * inf is nan: no term is skipped)
@@ -204,7 +204,7 @@ def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  #
         _consensus_local(y, gamma, kind, i, s0, s1, s2, s3, s4, out)
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def estimator_ideal(y, x, a, indptr, indices, data, gamma, alpha, kind, out):  # pragma: no cover
     """:func:`estimator` with ``seen`` the loop's own values (``x``; the state for (14)):
     the same loop, compiled for ``seen = None`` (no per-neighbour branch)."""

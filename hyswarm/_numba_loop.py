@@ -423,7 +423,7 @@ def select_all(y, mode, target, run, n, r_s, alpha_s, band_r, band_alpha, agents
 # ------------------------------------------------------------------------------- dynamics
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target,
                     act, k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a,
                     out):  # pragma: no cover
@@ -473,23 +473,20 @@ def rk4_closed_loop(y, hrow, fs_tab, m, run, B, G, D, kind, gamma, alpha, indptr
     :func:`closed_loop_rhs` (the sum accumulated in ``k1``, ``k2`` holds each new stage;
     ``k3``, ``k4`` unused).
     """
-    acc = k1  # k1 + 2 k2 + 2 k3 + k4, summed left to right as the reference does
-    k = k2
-    fs = _fs_rows(fs_tab, m, 0, run, fsN)
-    closed_loop_rhs(y, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
-                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, acc)
-    rk4_stage(0, y, hrow, acc, acc, ys)
-    fs = _fs_rows(fs_tab, m, 1, run, fsN)
-    closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
-                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k)
-    rk4_stage(1, y, hrow, k, acc, ys)
-    closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
-                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k)
-    rk4_stage(2, y, hrow, k, acc, ys)
-    fs = _fs_rows(fs_tab, m, 2, run, fsN)
-    closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target, act,
-                    k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k)
-    rk4_stage(3, y, hrow, k, acc, y1)
+    # one call site of the right-hand side (inlined once): ys holds each stage's state (y itself
+    # at the first, copied: the same bits), k2 each stage's derivative, k1 the sum
+    N, W = y.shape
+    for i in range(N):
+        for c in range(W):
+            ys[i, c] = y[i, c]
+    for st in range(4):
+        _fs_rows(fs_tab, m, 0 if st == 0 else (1 if st < 3 else 2), run, fsN)
+        closed_loop_rhs(ys, fsN, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target,
+                        act, k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k2)
+        if st < 3:
+            rk4_stage(st, y, hrow, k2, k1, ys)
+        else:
+            rk4_stage(3, y, hrow, k2, k1, y1)
 
 
 @njit(cache=True, error_model="numpy")
