@@ -14,6 +14,7 @@ import sympy as sp
 import hyswarm
 from hyswarm.config import config_from_dict
 from hyswarm.deployment import Deployment, linear
+from hyswarm.deployment import margins as mg
 from hyswarm.deployment.checks import margin_checks
 from hyswarm.deployment.quasi import closed_loop_mode_polynomial, estimator_mode_quasi_polynomial
 from hyswarm.errors import ConfigError
@@ -138,14 +139,106 @@ def test_ramp_linearisation_keeps_its_mean_tracking_invariant(ramp_cfg):
     assert lin.spectrum().real.max() < 0  # Hurwitz on the invariant subspace
 
 
-def test_ramp_actuation_delay_below_its_bound_is_not_a_pass(ramp_cfg, ramp_rows):
-    """(14)'s actuation-delay bound is computed but not confirmed by simulation (10% above it
-    a run from the scenario's start did not grow within 40 s): below it the row is
-    inconclusive, above it fail (the linearisation has a root in the right half-plane)."""
-    b = ramp_rows["deployment.actuation_delay"].data["bound"]
-    for f, want in ((0.9, "inconclusive"), (1.1, "fail")):
-        c = dataclasses.replace(ramp_cfg, deployment=Deployment(actuation_delay=f * b))
-        assert {k.id: k.status for k in margin_checks(c)}["deployment.actuation_delay"] == want
+def _ramp_equilibrium(ramp_rows):
+    row = ramp_rows["deployment.actuation_delay"]
+    at = next(e for e in ramp_rows["deployment.linearisation"].data["equilibria"]
+              if e["at"] == row.data["at"])  # fmt: skip
+    return row.data["bound"], np.array(at["p_eq"])
+
+
+def _dde_generator(lin, tau, N=12):
+    r"""Chebyshev collocation of the generator of the delay equation (Breda, Maset, Vermiglio):
+    :math:`\dot z = A_0 z + B_u w(t, -\tau)`, :math:`w(t, \theta) = u(t + \theta)`,
+    :math:`\partial_t w = \partial_\theta w`, :math:`w(t, 0) = Kz(t)`, on ``N + 1`` Chebyshev
+    nodes of :math:`[-\tau, 0]`.  Built from :meth:`~hyswarm.deployment.linear.Linearisation.continuous`
+    split into ``A_0 + B_u K`` (the delayed command's channel): no frequency analysis, no
+    loop transfer function, so it checks the crossing-frequency margin independently."""
+    n = lin.n
+    A = lin.continuous()
+    Kv, Kx, J = lin.blocks()
+    L5 = lin.laplacian_kron()
+    K = np.hstack([-Kv, -Kx, np.zeros((2 * n, 5 * n))])  # u = K z
+    Bu = np.vstack([np.eye(2 * n), np.zeros((5 * n, 2 * n)),
+                    np.linalg.solve(np.eye(5 * n) + L5, J)])  # v' = u^d, (I + L) x'' = .. + J v'
+    A0 = A - Bu @ K
+    x = np.cos(np.pi * np.arange(N + 1) / N)  # x_0 = 1: theta = 0
+    c = np.r_[2.0, np.ones(N - 1), 2.0] * (-1.0) ** np.arange(N + 1)
+    X = x[:, None] - x[None, :]
+    D = np.outer(c, 1.0 / c) / (X + np.eye(N + 1))
+    D = (D - np.diag(D.sum(axis=1))) * (2.0 / tau)
+    nz, nu = A0.shape[0], 2 * n
+    M = np.zeros((nz + nu * N, nz + nu * N))
+    M[:nz, :nz] = A0
+    M[:nz, nz + nu * (N - 1):] = Bu  # node N is theta = -tau
+    M[nz:, :nz] = np.kron(D[1:, :1], np.eye(nu)) @ K
+    M[nz:, nz:] = np.kron(D[1:, 1:], np.eye(nu))
+    return M
+
+
+def test_ramp_actuation_margin_is_where_a_root_of_the_delay_equation_crosses(ramp_cfg, ramp_rows):
+    """(14)'s crossing-frequency margin recomputed by another method: the rightmost root of the
+    discretised delay equation is on the imaginary axis at the bound (at the margin's crossing
+    frequency), in the left half-plane at 0.9x and in the right at 1.1x.  The discretisation
+    has converged (N = 12 and 20 agree)."""
+    b, p_eq = _ramp_equilibrium(ramp_rows)
+    lin = linear.linearise(ramp_cfg, p_eq)
+    m = mg.actuation_delay_margin(lin)
+    assert m.bound == b
+    w_c = m.omega
+    right = {}
+    for f in (0.9, 1.0, 1.1):
+        for N in (12, 20):
+            ev = np.linalg.eigvals(_dde_generator(lin, f * b, N))
+            scale = float(np.max(np.abs(ev[np.abs(ev) < 1e3])))
+            zero = np.abs(ev) < 1e-9 * scale
+            assert zero.sum() == 5  # the conserved mean-tracking error (linear.invariants)
+            right[f, N] = ev[~zero][np.argmax(ev[~zero].real)]
+        assert right[f, 12] == pytest.approx(right[f, 20], rel=1e-9)
+    at = right[1.0, 20]
+    assert abs(at.real) <= 1e-8 * w_c and abs(abs(at.imag) - w_c) <= 1e-8 * w_c
+    assert right[0.9, 20].real < -0.05 and right[1.1, 20].real > 0.05  # 1/s: -0.132, +0.129
+
+
+def _ramp_perturbed(ramp_cfg, p_eq, tau, *, t_end=30.0, h=0.005, eps=1e-4, seed=0):
+    """The deployed (14) loop from its equilibrium plus a small perturbation of every state.
+
+    The engine starts (14) at ``x(0) = phi(p0)``, an O(1) estimate error (outside the
+    linearisation's reach: from there the loop diverges even at 0.9x the bound, as the
+    previous check's run from the scenario's start was not in the linear regime either), so
+    the estimator state is given: ``x = f* + eps r``, ``x' = J v + eps r'`` with ``r``, ``r'``
+    of zero mean (the conserved mean-tracking error zero, as at any real start)."""
+    from hyswarm.deployment.sim import simulate_deployment
+
+    rng = np.random.default_rng(seed)
+    n = ramp_cfg.n
+    J = linear.linearise(ramp_cfg, p_eq).J
+    v0 = eps * rng.normal(size=(n, 2))
+    r, rd = rng.normal(size=(2, n, 5))
+    fs = np.asarray(ramp_cfg.reference.waypoints[-1].f)
+    s0 = np.hstack([fs + eps * (r - r.mean(0)),
+                    np.einsum("nkj,nj->nk", J, v0) + eps * (rd - rd.mean(0))])  # fmt: skip
+    c = dataclasses.replace(ramp_cfg, deployment=Deployment(actuation_delay=tau))
+    tr = simulate_deployment(c, t_end=t_end, max_step=h, p0=p_eq, v0=v0, record_every=0.02,
+                             estimator0=s0)  # fmt: skip
+    assert tr.run.status == "completed"
+    dev = np.abs(tr.v).reshape(len(tr.t), -1).max(axis=1)
+    return tr.t, dev
+
+
+@pytest.mark.parametrize("factor", [0.9, 1.1])
+def test_ramp_actuation_delay_margin_agrees_with_simulation(ramp_cfg, ramp_rows, factor):
+    """Done-when for (14): 10% below the bound the perturbed loop settles and the row passes,
+    10% above it grows and the row fails (largest |v| over the last 5 s against the first 5 s;
+    the linear growth rates are -0.132 and +0.129 1/s, so about x0.02 and x25 over 25 s)."""
+    b, p_eq = _ramp_equilibrium(ramp_rows)
+    t, dev = _ramp_perturbed(ramp_cfg, p_eq, factor * b)
+    grown = dev[t >= t[-1] - 5.0].max() / dev[t <= 5.0].max()
+    c = dataclasses.replace(ramp_cfg, deployment=Deployment(actuation_delay=factor * b))
+    status = {k.id: k.status for k in margin_checks(c)}["deployment.actuation_delay"]
+    if factor < 1:
+        assert grown < 0.1 and status == "pass"
+    else:
+        assert grown > 10 and status == "fail"
 
 
 def test_ramp_sampled_and_delayed_messages_are_refused_and_said_undefined(ramp_cfg, ramp_rows):

@@ -471,12 +471,10 @@ def margin_checks(config: Any, trace: Any = None, *, psi_decreases: bool | None 
     if lins[0][1].ramp:  # (14): the actuation delay only (continuous control)
         out.append(_ramp_row(rows[0], "a sampled controller"))
         ams = [(lab, mg.actuation_delay_margin(lin)) for lab, lin in lins]
-        row = _delay_check(rows[1], ta, ams, 0.0)
-        if row.status == "pass":  # not confirmed against simulation at 1.1x: no pass on it
-            row = dataclasses.replace(row, status="inconclusive", detail=row.detail + (
-                " — (14)'s margin is not yet confirmed by simulation (10% above it a run from "
-                "the scenario's start did not grow in 40 s): below the bound is inconclusive"))
-        out.append(row)
+        # confirmed (tests/test_deployment_quasi.py): a Chebyshev discretisation of the delay
+        # equation's generator puts its rightmost root on the axis at the bound, and the
+        # simulation from a small perturbation of the equilibrium settles at 0.9x, grows at 1.1x
+        out.append(_delay_check(rows[1], ta, ams, 0.0))
         out.append(_ramp_row(rows[2], "delayed messages"))
         out.append(saturation_check(config, dep, psi_decreases=psi_decreases))
         return out

@@ -232,6 +232,7 @@ def simulate_deployment(
     p0: Any = None,
     v0: Any = None,
     record_every: float | None = None,
+    estimator0: Any = None,
     **_ignored: Any,
 ) -> Trace:
     """Simulate ``config`` with its ``[deployment]`` section (see the module docstring).
@@ -244,7 +245,8 @@ def simulate_deployment(
     """
     return simulate_deployment_batch(
         [config], t_end=t_end, max_step=max_step, p0=None if p0 is None else [p0],
-        v0=None if v0 is None else [v0], record_every=record_every)[0]  # fmt: skip
+        v0=None if v0 is None else [v0], record_every=record_every,
+        estimator0=None if estimator0 is None else [estimator0])[0]  # fmt: skip
 
 
 def simulate_deployment_batch(
@@ -255,8 +257,14 @@ def simulate_deployment_batch(
     p0: Any = None,
     v0: Any = None,
     record_every: float | None = None,
+    estimator0: Any = None,
 ) -> list[Trace]:
     """K deployed runs; those of equal shape (:func:`_group_key`) integrate as one state.
+
+    ``estimator0``: per run, the estimator's state at ``t = 0`` instead of the engine's
+    (:meth:`hyswarm.model.ClosedLoop.initial_state`): ``(n, 5)`` (``w`` of (17), ``x`` of
+    (13)) or ``(n, 10)`` (``x, ẋ`` of (14), whose engine start ``x(0) = φ(p0)`` is far from
+    the target's estimates; the margins' tests start (14) near its equilibrium with it).
 
     Equal shape: the batch shape of :meth:`hyswarm.model.ClosedLoop.from_configs` plus the
     same ``control_period``, ``actuation_delay``, radio kind (ideal or not), ``gamma = 0`` or
@@ -283,20 +291,28 @@ def simulate_deployment_batch(
             )
         check_sample_budget(c.deployment, te, h, t_field="sim.t_end" if t_end is None else "t_end",
                             h_field="sim.max_step" if max_step is None else "max_step")  # fmt: skip
+    S0: list[Array | None] = [None] * len(cfgs)
+    if estimator0 is not None:
+        for k, c in enumerate(cfgs):
+            w = 10 if c.estimator.kind == "ramp" else 5
+            S0[k] = np.array(estimator0[k], dtype=float)
+            if S0[k].shape != (c.n, w):  # type: ignore[union-attr]
+                raise ConfigError("estimator0", f"expected an array of shape ({c.n}, {w})")
     groups: dict[tuple[Any, ...], list[int]] = {}
     for k, c in enumerate(cfgs):
         groups.setdefault(_group_key(c), []).append(k)
     out: list[Trace | None] = [None] * len(cfgs)
     for idx in groups.values():
         trs = _run_group([cfgs[k] for k in idx], [P0[k] for k in idx], [V0[k] for k in idx],
-                         te, h, record_every)  # fmt: skip
+                         te, h, record_every, [S0[k] for k in idx])  # fmt: skip
         for k, tr in zip(idx, trs, strict=True):
             out[k] = tr
     return [tr for tr in out if tr is not None]
 
 
 def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h: float,
-               record_every: float | None) -> list[Trace]:  # fmt: skip
+               record_every: float | None,
+               s0s: Sequence[Array | None] | None = None) -> list[Trace]:  # fmt: skip
     """One batch of deployed runs of equal shape (see :func:`simulate_deployment_batch`)."""
     wall0 = time.perf_counter()
     deps: list[Deployment] = [c.deployment for c in cfgs]
@@ -339,6 +355,9 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
     tol = float(c0.sim.event_tol)
 
     y = model.initial_state(np.concatenate(p0s), np.concatenate(v0s))
+    for j, s0 in enumerate(s0s or ()):
+        if s0 is not None:
+            y[j * n:(j + 1) * n, 4:] = s0
     hyb = model.initial_hybrid(y)
     links = _Links(N, slots)
     edges = hyb.graph.edges
