@@ -64,7 +64,7 @@ def test_scalar_comm_delay_is_constant():
     "key,value",
     [
         ("control_period", "1e-5"),  # t_end = 1 s: the smallest period of the sample budget
-        ("actuation_delay", "1e-9"),
+        ("actuation_delay", "1e-5"),  # continuous control: steps of at most the delay
         ("comm_delay", "1e-9"),
         ("packet_loss", "1e-9"),
         ("accel_max", "1e5"),

@@ -15,6 +15,7 @@ import hyswarm
 from hyswarm.config import config_from_dict
 from hyswarm.deployment import Deployment, parse_deployment
 from hyswarm.deployment.sim import simulate_deployment, simulate_deployment_batch
+from hyswarm.errors import ConfigError
 from tests.test_simulate import _linear_solution, _shell_entry_cfg
 
 
@@ -116,6 +117,90 @@ def test_saturation_is_applied_continuously_with_continuous_control():
     assert err_half < err / 3, (err_half, err)
 
 
+# ----------------------------------------------------------------------------- actuation delay
+
+
+def _end_error(a, b):
+    return float(max(np.max(np.abs(a.p[-1] - b.p[-1])), np.max(np.abs(a.v[-1] - b.v[-1]))))
+
+
+def test_actuation_delay_with_continuous_control_converges_to_a_tiny_step_reference():
+    """Continuous control with an actuation delay of 0.05 s: the applied acceleration is the
+    command of 0.05 s ago read from the dense-output history (Hermite), the shell switches
+    are located, and the applied avoidance starts exactly tau later (a breakpoint).  Against
+    the same run at max_step / 8: positions (scale 6 m) and velocities within 1e-6 at the
+    end (1.3 s, after both switches), the switch times within 1e-8 s, fourth order (halving the step
+    shrinks the error by > 8; measured 17).  The held command (the old loop: the command
+    sampled every max_step and held; here a digital controller at that period) is 0.1 m
+    off: the boundary this test separates."""
+    base = _shell_entry_cfg()
+    base = dataclasses.replace(base, sim=dataclasses.replace(base.sim, t_end=1.3))
+    cfg = _deployed(base, actuation_delay=0.05)
+    h = base.sim.max_step
+    runs = {f: hyswarm.simulate(cfg, max_step=h / f, check_halving=False) for f in (1, 2, 8)}
+    ref = runs[8]
+    assert all(tr.run.event_location == "exact" for tr in runs.values())
+    ev = [(e.agent, e.cause) for e in ref.events]
+    assert ev == [(0, "enter-shell"), (0, "leave-shell")]
+    for tr in (runs[1], runs[2]):
+        assert [(e.agent, e.cause) for e in tr.events] == ev
+        assert max(abs(a.t - b.t) for a, b in zip(tr.events, ref.events, strict=True)) < 1e-8
+    assert abs(ref.events[0].t / h - round(ref.events[0].t / h)) > 1e-3  # located, off the grid
+    e1, e2 = _end_error(runs[1], ref), _end_error(runs[2], ref)
+    assert e1 < 1e-6 and e2 < e1 / 8, (e1, e2)
+    held = hyswarm.simulate(_deployed(base, actuation_delay=0.05, control_period=h),
+                            check_halving=False)  # fmt: skip
+    assert _end_error(held, ref) > 1e-2
+
+
+def test_actuation_delay_below_max_step_takes_steps_of_the_delay():
+    """A delay shorter than max_step: the history must hold every stage time minus tau, so the
+    steps shrink to tau; the run still matches its reference (tau = 0.004 s, max_step 0.01)."""
+    base = _shell_entry_cfg()
+    cfg = dataclasses.replace(_deployed(base, actuation_delay=0.004),
+                              sim=dataclasses.replace(base.sim, t_end=1.2))  # fmt: skip
+    a = hyswarm.simulate(cfg, check_halving=False)
+    b = hyswarm.simulate(cfg, max_step=0.002, check_halving=False)
+    assert [e.cause for e in a.events] == [e.cause for e in b.events] == ["enter-shell",
+                                                                          "leave-shell"]
+    assert abs(a.events[0].t - b.events[0].t) < 1e-8 and _end_error(a, b) < 1e-6
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.05])
+def test_position_noise_with_continuous_control_does_not_depend_on_max_step(delay):
+    """position_noise = 0.01 m with continuous control: one measurement every
+    deployment.sensing_period (0.01 s by default), held, whatever max_step; so max_step
+    0.01 and 0.005 give the same run up to integration error (the noise makes agent 0's
+    head-on turning side flip at several measurements: 5-7 switches, the same ones).  Just
+    beyond: a measurement every max_step (sensing_period = max_step, the old model) changes
+    the run by far more than that when max_step changes."""
+    base = _shell_entry_cfg()
+
+    def run(h, **extra):
+        cfg = _deployed(base, position_noise=0.01, seed=1, actuation_delay=delay, **extra)
+        return hyswarm.simulate(cfg, max_step=h, check_halving=False)
+
+    a, b = run(0.01), run(0.005)
+    assert len(a.events) >= 3 and [(e.agent, e.cause, e.to_mode) for e in a.events] == [
+        (e.agent, e.cause, e.to_mode) for e in b.events]
+    assert max(abs(x.t - y.t) for x, y in zip(a.events, b.events, strict=True)) < 1e-6
+    assert _end_error(a, b) < 1e-5
+    c, d = run(0.01, sensing_period=0.01), run(0.005, sensing_period=0.005)
+    assert _end_error(c, a) == 0.0  # the default is 0.01 s
+    assert _end_error(c, d) > 1e-3
+
+
+def test_sensing_period_is_validated():
+    for bad in (0.0, -0.01, "fast", float("nan")):
+        with pytest.raises(ConfigError, match="deployment.sensing_period"):
+            parse_deployment({"position_noise": 0.01, "sensing_period": bad}, t_end=1.0)
+    with pytest.raises(ConfigError, match="deployment.sensing_period"):
+        parse_deployment({"position_noise": 0.01, "sensing_period": 1e-6}, t_end=1.0)
+    assert parse_deployment({"sensing_period": 0.02}, t_end=1.0).trivial  # no noise: no effect
+    with pytest.raises(ConfigError, match="deployment.actuation_delay"):
+        parse_deployment({"actuation_delay": 1e-6}, t_end=1.0, max_step=0.01)
+
+
 # ----------------------------------------------------------------------------- batches
 
 BATCH = """
@@ -151,7 +236,7 @@ def _batch_cfgs(section_fmt, K):
     out = []
     for k in range(K):
         raw = tomllib.loads(BATCH + section_fmt.format(k=k, loss=0.1 + 0.05 * (k % 8),
-                                                       noise=0.002 * (k % 3)))  # fmt: skip
+                                                       noise=0.002 * (k % 3 + 1)))  # fmt: skip
         raw["swarm"]["initial"]["seed"] = 3 + k
         out.append(config_from_dict(raw))
     return out
@@ -165,7 +250,9 @@ FIELDS = ("t", "p", "v", "x", "mode", "target", "min_distance", "lambda2", "psi"
     "packet_loss = {loss}\nposition_noise = {noise}\naccel_max = 3.0\nseed = {k}\n",
     "[deployment]\ncomm_delay = [0.0, 0.03]\npacket_loss = {loss}\nposition_noise = {noise}\n"
     "accel_max = 2.0\nseed = {k}\n",
-], ids=["sampled", "continuous"])  # fmt: skip
+    "[deployment]\nactuation_delay = 0.03\ncomm_delay = [0.0, 0.03]\npacket_loss = {loss}\n"
+    "position_noise = {noise}\naccel_max = 2.0\nseed = {k}\n",
+], ids=["sampled", "continuous", "continuous-delayed"])  # fmt: skip
 def test_a_deployed_batch_is_its_solo_runs_bit_for_bit(section):
     """K runs with different starts, seeds, loss rates and noise levels as one state: every
     trace (losses, delays and noise drawn from its own seed) equals its solo run exactly."""

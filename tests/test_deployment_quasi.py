@@ -5,6 +5,7 @@ the actuation-delay margin of (14) against simulation (issue 15)."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 
 import numpy as np
@@ -237,8 +238,19 @@ def test_ramp_actuation_delay_margin_agrees_with_simulation(ramp_cfg, ramp_rows,
     status = {k.id: k.status for k in margin_checks(c)}["deployment.actuation_delay"]
     if factor < 1:
         assert grown < 0.1 and status == "pass"
-    else:
-        assert grown > 10 and status == "fail"
+        return
+    assert grown > 10 and status == "fail"
+    # the simulation applies the delay it claims: its growth rate is the delay equation's
+    # (measured 0.1335 against 0.1290 1/s; the command held over max_step, the old loop,
+    # grew at 0.159: its hold is another h/2 of delay)
+    ev = np.linalg.eigvals(_dde_generator(linear.linearise(ramp_cfg, p_eq), factor * b))
+    sigma = float(ev.real.max())
+
+    def env(a):
+        return dev[(t >= a) & (t <= a + 5.0)].max()
+
+    rate = math.log(env(25.0) / env(15.0)) / 10.0
+    assert rate == pytest.approx(sigma, rel=0.1), (rate, sigma)
 
 
 def test_ramp_sampled_and_delayed_messages_are_refused_and_said_undefined(ramp_cfg, ramp_rows):

@@ -10,6 +10,7 @@ instantaneous lossless messages and unbounded acceleration, bit for bit::
     packet_loss = 0.1          # probability in [0, 1) that a message is lost (seeded)
     accel_max = 5.0            # m/s^2; the command is saturated in norm; inf = no limit
     position_noise = 0.01      # m; standard deviation of each position measurement (seeded)
+    sensing_period = 0.01      # s; continuous control: a position measurement this often
     seed = 0                   # the run's seed for message delays, losses and noise
 
 Every key is validated here (:class:`~hyswarm.errors.ConfigError` naming
@@ -46,7 +47,12 @@ KEYS: tuple[str, ...] = (
     "accel_max",
     "position_noise",
     "seed",
+    "sensing_period",
 )
+
+SENSING_PERIOD = 0.01
+"""Default ``sensing_period`` (s): with continuous control (``control_period = 0``) each agent
+measures its position every 10 ms (a 100 Hz sensor) and holds the measurement in between."""
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,10 @@ class Deployment:
     """Standard deviation of each position measurement, per axis (m)."""
     seed: int = 0
     """Seed of the message delays, losses and measurement noise of a run."""
+    sensing_period: float = SENSING_PERIOD
+    """With continuous control and ``position_noise > 0``: one noisy position measurement
+    every this many seconds, held in between (s), so that a run's noise does not depend on
+    ``sim.max_step``.  With ``control_period > 0`` the measurement is the sample's."""
 
     @property
     def trivial(self) -> bool:
@@ -110,6 +120,16 @@ def check_sample_budget(dep: Deployment, t_end: float, max_step: float | None, *
     if T is None or not T > 0:
         return
     samples = t_end / T
+    tau = dep.actuation_delay
+    if dep.control_period == 0 and 0 < tau < T and t_end / tau > SAMPLE_MAX:
+        # continuous control: a delayed command is read from the last tau seconds, so the
+        # steps are at most tau long
+        raise ConfigError(
+            "deployment.actuation_delay",
+            f"{t_field} = {t_end:g} s with continuous control and actuation_delay = {tau:g} s "
+            f"(steps at most the delay) is {t_end / tau:.3g} steps, more than the deployed "
+            f"loop's budget of {SAMPLE_MAX:.0e} (hyswarm.deployment.config.SAMPLE_MAX)",
+        )
     if samples <= SAMPLE_MAX:
         return
     if dep.control_period > 0:
@@ -211,7 +231,17 @@ def parse_deployment(
             f"expected a non-negative standard deviation in metres, got {noise!r}",
         )
     seed = integer(sec.get("seed", 0), "deployment.seed", minimum=0)
-    dep = Deployment(period, act, comm, loss, amax, noise, seed)
+    sense = _seconds(sec.get("sensing_period", SENSING_PERIOD), "deployment.sensing_period")
+    if not sense > 0:
+        raise ConfigError("deployment.sensing_period",
+                          f"expected a positive period in seconds, got {sense!r}")
+    if t_end is not None and noise > 0 and period == 0 and t_end / sense > SAMPLE_MAX:
+        raise ConfigError(
+            "deployment.sensing_period",
+            f"sim.t_end = {t_end:g} s at sensing_period = {sense:g} s is "
+            f"{t_end / sense:.3g} measurements, more than the deployed loop's budget of "
+            f"{SAMPLE_MAX:.0e} (hyswarm.deployment.config.SAMPLE_MAX)")
+    dep = Deployment(period, act, comm, loss, amax, noise, seed, sense)
     if t_end is not None:
         check_sample_budget(dep, t_end, max_step)
     if estimator == "ramp" and not ramp_supported(dep):

@@ -21,15 +21,22 @@ Two controllers:
   continuously in the engine.  The estimator's own state is current; its neighbours' values
   are those received (exchanged every ``sim.max_step``), or the current ones with an ideal
   radio (no delay, no loss: the engine's own consensus).  Saturation acts inside the
-  right-hand side (``Hybrid.accel_max``), position noise is drawn every ``sim.max_step`` and
-  held (the engine integrates the measured state), and shell switches are located
+  right-hand side (``Hybrid.accel_max``), and shell switches are located
   (:func:`_continuous_span`: :func:`hyswarm.events.locate_exact`, Illinois on the Hermite
-  dense output and re-integrations, to ``sim.event_tol``), as in the idealised engine.  Only
-  an actuation delay needs the sampled command (held over ``sim.max_step``; switches at
-  samples).
+  dense output and re-integrations, to ``sim.event_tol``), as in the idealised engine.
+  Position noise: one measurement every ``deployment.sensing_period`` (default 0.01 s, a
+  100 Hz sensor), held in between (the engine integrates the measured state), so a run's
+  noise does not depend on ``sim.max_step`` (tested: max_step 0.01 and 0.005 give the same
+  run to integration error).  An actuation delay :math:`\tau` applies the command of
+  :math:`\tau` ago, :math:`u(t - \tau)`, read from the dense-output history of the steps
+  taken (:class:`_History`: the one interpolant, :func:`hyswarm.solver.hermite`), at every
+  RK4 stage; steps end where the delayed command jumps (a mode switch or a new measurement
+  :math:`\tau` earlier) and are at most :math:`\tau` long; switches are located as above,
+  with the re-integrations reading the history too.
 
 One period :math:`T` (``control_period``; with ``control_period = 0`` the step
-``sim.max_step``, at which rate messages are sent and positions measured) of every agent:
+``sim.max_step``, at which rate messages are sent — with position noise the largest divisor
+of ``sensing_period`` not above it, the measurements every ``sensing_period``) of every agent:
 
 1. measure the position :math:`\tilde p_i = p_i + \sigma\,\mathcal N(0, I_2)` (``position_noise``);
 2. form its estimate from the measurement, (17) :math:`x_i = w_i + \phi(\tilde p_i)`,
@@ -53,9 +60,9 @@ One period :math:`T` (``control_period``; with ``control_period = 0`` the step
 This is the loop whose linearisation is :func:`~.linear.sampled_matrix` (the margins'
 model).  Seeds: ``deployment.seed`` drives noise, losses and delays, in that order per period.
 Vectorised over agents, directed links and the runs of a batch
-(:func:`simulate_deployment_batch`).  With a sampled or delayed command, mode switches happen
-at samples (the controller sees the shells only there); with continuous control they are
-located.  A config whose ``[deployment]`` section is
+(:func:`simulate_deployment_batch`).  With a sampled command, mode switches happen at
+samples (the controller sees the shells only there); with continuous control (delayed or
+not) they are located.  A config whose ``[deployment]`` section is
 absent or idealised (:attr:`~.config.Deployment.trivial`) never reaches this module
 (:func:`hyswarm.simulate.simulate` keeps its own loop, bit for bit).
 """
@@ -64,7 +71,9 @@ from __future__ import annotations
 
 import math
 import time
+from bisect import bisect_left, bisect_right
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -77,7 +86,7 @@ from ..errors import ConfigError
 from ..events import locate_exact
 from ..hybrid import Event, cause_of
 from ..model import ClosedLoop, EstimatorKind, Graph, Hybrid, saturate
-from ..solver import rk4_step
+from ..solver import hermite, rk4_step
 from ..trace import RunInfo, RunStatus, Trace
 from .config import Deployment, check_sample_budget, ramp_supported
 
@@ -221,6 +230,7 @@ def _group_key(c: Any) -> tuple[Any, ...]:
     return (c.n, c.estimator.kind, net.topology == "radius",
             net.radius if net.topology == "radius" else None, repr(c.avoidance),
             d.control_period, d.actuation_delay, _ideal_radio(d),
+            d.control_period == 0 and d.position_noise > 0 and d.sensing_period,
             float(c.estimator.gamma) == 0.0, c.sim.event_tol)  # fmt: skip
 
 
@@ -321,10 +331,17 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
     N = K * n
     T = d0.control_period if d0.control_period > 0 else h
     sampled = d0.control_period > 0  # a digital controller and estimator
-    # the command is sampled and held (a digital controller, or a delayed actuator); otherwise
-    # the law (16) runs continuously in the engine, saturated inside the right-hand side, and
-    # its shell switches are located (hyswarm.events.locate_exact)
-    held_law = sampled or d0.actuation_delay > 0
+    per = 1  # loop periods per position measurement
+    if not sampled and d0.position_noise > 0:
+        # continuous control: a measurement every deployment.sensing_period, whatever
+        # max_step; the loop's period is the largest divisor of it not above max_step
+        per = max(int(math.ceil(d0.sensing_period / h - 1e-9)), 1)
+        T = d0.sensing_period / per
+    # the command is sampled and held (a digital controller); otherwise the law (16) runs
+    # continuously in the engine, saturated inside the right-hand side (with an actuation
+    # delay: the command of the dense-output history, _History), and its shell switches are
+    # located (hyswarm.events.locate_exact)
+    held_law = sampled
     # an ideal radio with continuous control: the engine's own consensus (values current)
     use_links = sampled or not _ideal_radio(d0)
     # with everything held over a span the right-hand side is a polynomial in time of degree
@@ -354,6 +371,7 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
     cmd = np.zeros((q + 2, N, 2))  # ring of the last q + 2 commands (zero before the first)
     tol = float(c0.sim.event_tol)
 
+    hist = None if held_law or tau == 0.0 else _History(model, tau, amax if saturating else None)
     y = model.initial_state(np.concatenate(p0s), np.concatenate(v0s))
     for j, s0 in enumerate(s0s or ()):
         if s0 is not None:
@@ -412,10 +430,12 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
     with np.errstate(all="ignore"):
         for k in range(steps + 1):
             t = k * T if k < steps else te
-            off = np.zeros((N, 2))
-            for j in range(K):  # each run's own generator, in its solo order: noise first
-                if sigma[j] > 0:
-                    off[j * n:(j + 1) * n] = sigma[j] * rngs[j].standard_normal((n, 2))
+            redrawn = k % per == 0
+            if redrawn:  # a new measurement (held for sensing_period with continuous control)
+                off = np.zeros((N, 2))
+                for j in range(K):  # each run's own generator, in its solo order: noise first
+                    if sigma[j] > 0:
+                        off[j * n:(j + 1) * n] = sigma[j] * rngs[j].standard_normal((n, 2))
             ym = y.copy()  # the measured state: noisy positions, true velocities and w
             if noisy:
                 ym[:, 0:2] += off
@@ -496,7 +516,7 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
             else:
                 y, hyb = _continuous_span(model, y, ym, off if noisy else None, hyb, lg, seen,
                                           amax if saturating else None, t, dt, alive, tol,
-                                          switch_events, record)  # fmt: skip
+                                          switch_events, record, hist, redrawn)  # fmt: skip
             if radius_graph:
                 ok = alive & _bounded(y, K)
                 if ok.all():
@@ -535,10 +555,130 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
     return out
 
 
+SIDE_ULPS = 16
+"""Round-off (in ulps of the time) within which a delayed stage time is at a history step's
+boundary (:meth:`_History.command`)."""
+
+
+class _History:
+    r"""The delayed command of continuous control: :math:`a(t) = u(t - \tau)`.
+
+    ``u(s)`` is law (16) with the avoidance of the mode held at ``s``, saturated, at the
+    (measured) state at ``s``, read from the dense output of the steps already taken: each
+    step is stored with its ends and derivatives and evaluated by the one interpolant,
+    :func:`hyswarm.solver.hermite` (its error :math:`O(h^4)`, RK4's).  Before ``t = 0`` the
+    command is zero.  Every step ends at the next *breakpoint* of its run, where
+    :math:`u(t - \tau)` jumps (the first command at :math:`\tau`, a mode switch or a new
+    noise sample at :math:`t_b` gives :math:`t_b + \tau`) or first bends
+    (:math:`t_b + 2\tau`), and is at most :math:`\tau` long, so every stage time minus
+    :math:`\tau` lies in the history.  ``left``: the limit from the left at a breakpoint (the
+    end of a step), else from the right (its start).
+    """
+
+    def __init__(self, model: ClosedLoop, tau: float, amax: Array | None) -> None:
+        self.model = model
+        self.tau = tau
+        self.amax = amax
+        K = model.K
+        self.recs: list[tuple[Array, Array, Array, Array, Array, Array, Any, Any, Graph]] = []
+        self.first = 0  # index of recs[0] (older records are dropped)
+        self.bps: list[list[float]] = [[tau, 2.0 * tau] for _ in range(K)]
+        # per run: start, end and record index of each step in the history, in time order
+        self.starts: list[list[float]] = [[] for _ in range(K)]
+        self.ends: list[list[float]] = [[] for _ in range(K)]
+        self.index: list[list[int]] = [[] for _ in range(K)]
+
+    def add(self, ts: Array, hs: Array, z0: Array, d0: Array, z1: Array, d1: Array,
+            hyb: Hybrid) -> None:  # fmt: skip
+        idx = self.first + len(self.recs)
+        self.recs.append((ts.copy(), hs.copy(), z0, d0, z1, d1, hyb.mode, hyb.target, hyb.graph))
+        for j in np.flatnonzero(hs > 0).tolist():
+            self.starts[j].append(float(ts[j]))
+            self.ends[j].append(float(ts[j] + hs[j]))
+            self.index[j].append(idx)
+
+    def breakpoint(self, j: int, tb: float) -> None:
+        """The command of run ``j`` jumps at ``tb``: the applied one at ``tb + tau``."""
+        self.bps[j] += [tb + self.tau, tb + 2.0 * self.tau]
+
+    def step_bound(self, ts: Array, act: NDArray[np.bool_]) -> Array:
+        """Per active run the largest step from ``ts``: to its next breakpoint, at most ``tau``.
+
+        A breakpoint within round-off of ``ts`` (:data:`SIDE_ULPS` ulps: e.g. a jump at
+        ``t_b + tau`` that is a period's end up to the rounding of the sum) is passed, not
+        stepped to (a step of 1e-17 s would read both sides of the jump by round-off).
+        """
+        out = np.full(ts.shape, self.tau)
+        eps = SIDE_ULPS * np.finfo(float).eps
+        for j in np.flatnonzero(act).tolist():
+            tj = float(ts[j])
+            edge = tj + eps * max(abs(tj), self.tau)
+            b = self.bps[j] = [x for x in self.bps[j] if x > edge]
+            if b:
+                out[j] = min(self.tau, min(b) - tj)
+        return out
+
+    def prune(self, t: float) -> None:
+        """Forget the steps that end before ``t - tau`` (never read again)."""
+        keep = t - self.tau
+        drop = 0
+        while drop < len(self.recs) - 1:
+            ts, hs = self.recs[drop][0], self.recs[drop][1]
+            if not np.all(ts + hs < keep):
+                break
+            drop += 1
+        if drop:
+            del self.recs[:drop]
+            self.first += drop
+            for j in range(len(self.index)):
+                cut = bisect_left(self.index[j], self.first)
+                del self.starts[j][:cut], self.ends[j][:cut], self.index[j][:cut]
+
+    def command(self, s: Array, *, left: bool) -> Array:
+        """``u(s)`` of every agent (runs at their own times ``s`` (K,)), saturated."""
+        model = self.model
+        K, n, N = model.K, model.n, model.N
+        Z: Array | None = None
+        mode = np.zeros(N, dtype=np.int8)
+        target = np.full(N, -1, dtype=np.int64)
+        graph = None
+        past = np.zeros(K, dtype=bool)
+        for j in range(K):
+            sj = float(s[j])
+            if sj < 0.0 or (left and sj <= 0.0):
+                continue  # the vehicle rests before the first command
+            starts = self.starts[j]
+            if not starts:  # a stopped run (its history dropped): its rows do not move
+                continue
+            # the step holding s: the last starting before s (left limit) or at/before it.
+            # A stage time at a step's end is t + h - tau, a breakpoint t_b + tau minus tau:
+            # equal to t_b up to the round-off of times of this size (SIDE_ULPS ulps), and
+            # which side of a jump it reads must not depend on that round-off
+            tol = SIDE_ULPS * np.finfo(float).eps * max(abs(sj), self.tau)
+            i = (bisect_left(starts, sj - tol) if left else bisect_right(starts, sj + tol)) - 1
+            i = min(max(i, 0), len(starts) - 1)  # round-off just outside the history
+            ts, hs, z0, d0, z1, d1, md, tg, gr = self.recs[self.index[j][i] - self.first]
+            rows = slice(j * n, (j + 1) * n)
+            frac = min(max((sj - float(ts[j])) / float(hs[j]), 0.0), 1.0)
+            zz = hermite(z0[rows], d0[rows], z1[rows], d1[rows], float(hs[j]), frac)
+            if Z is None:
+                Z = np.zeros((N, z0.shape[1]))
+            Z[rows] = zz
+            mode[rows], target[rows] = md[rows], tg[rows]
+            graph = gr
+            past[j] = True
+        if Z is None or graph is None:
+            return np.zeros((N, 2))
+        u = model.accel(s, Z, Hybrid(mode, target, graph, accel_max=self.amax))
+        u[~past[model.run_of]] = 0.0
+        return u
+
+
 def _continuous_span(
     model: ClosedLoop, y: Array, ym: Array, off: Array | None, hyb: Hybrid, graph: Graph,
     seen: Array | None, amax: Array | None, t: float, dt: float, alive: NDArray[np.bool_],
-    tol: float, switch_events: Any, record: Any,
+    tol: float, switch_events: Any, record: Any, hist: _History | None = None,
+    redrawn: bool = True,
 ) -> tuple[Array, Hybrid]:
     r"""One period of continuous control: the law (16) runs in the engine on the measured
     state, saturated inside the right-hand side, and every shell switch is located.
@@ -555,32 +695,70 @@ def _continuous_span(
     run = model.run_of
     shell = model.shell
     z = ym if off is not None else y
-    if shell is not None and off is not None:  # the measurement jumped at the sample
+    jumped = off is not None and redrawn  # the measurement jumped at the sample
+    if hist is not None and jumped and t > 0:
+        for j in np.flatnonzero(alive).tolist():
+            hist.breakpoint(j, t)
+    if shell is not None and jumped:
         sel = model.guards(z, hyb)
         live = alive[run]
         switch_events(sel.mode, hyb.mode, live, np.full(K, t))
+        if hist is not None:
+            for j in np.unique(run[(sel.mode != hyb.mode) & live]).tolist():
+                hist.breakpoint(j, t)
         hyb = hyb.with_selection(np.where(live, sel.mode, hyb.mode),
                                  np.where(live, sel.target, hyb.target))  # fmt: skip
-    stage = Hybrid(hyb.mode, hyb.target, graph, seen=seen, accel_max=amax)
+    stage = Hybrid(hyb.mode, hyb.target, graph, seen=seen,
+                   accel_max=amax if hist is None else None)  # fmt: skip
     ts = np.full(K, t)
     t1 = t + dt
     located = np.zeros(K, dtype=np.int64)
     rhs = model.stage_rhs
+    tau = 0.0 if hist is None else hist.tau
+
+    def held(a: Array) -> Hybrid:  # the stage with the delayed command applied
+        return replace(stage, accel_hold=a)
+
+    def delayed_step(t0: Array, y0: Array, h0: Array, k0: Array, st1: Hybrid) -> tuple[Array, Hybrid]:
+        """One RK4 step with the delayed command at the stage times (from the history)."""
+        assert hist is not None
+        st2 = held(hist.command(t0 + 0.5 * h0 - tau, left=False))
+        st4 = held(hist.command(t0 + h0 - tau, left=True))
+        return rk4_step(rhs, t0, y0, h0, k1=k0, stages=(st1, st2, st2, st4), rows=run), st4
+
     while True:
-        hs = np.where(alive & (ts < t1), t1 - ts, 0.0)
-        act = hs > 0
+        to_end = np.where(alive & (ts < t1), t1 - ts, 0.0)
+        act = to_end > 0
         if not act.any():
             break
-        k1 = rhs(ts, z, stage)
-        z1 = rk4_step(rhs, ts, z, hs, k1=k1, stages=(stage,) * 4, rows=run)
+        if hist is None:
+            hs = to_end
+            st1 = stage
+            k1 = rhs(ts, z, stage)
+            z1 = rk4_step(rhs, ts, z, hs, k1=k1, stages=(stage,) * 4, rows=run)
+            st_end = stage
+        else:
+            hs = np.where(act, np.minimum(to_end, hist.step_bound(ts, act)), 0.0)
+            st1 = held(hist.command(ts - tau, left=False))
+            k1 = rhs(ts, z, st1)
+            z1, st_end = delayed_step(ts, z, hs, k1, st1)
         used = hs
+        mode0 = stage
         if shell is not None:
             ok = act & _bounded(z1, K)
             sel = model.guards(z1, stage)
             diff = (sel.mode != stage.mode) & ok[run]
             changed = np.flatnonzero(diff & (located[run] < LOCATE_MAX))
             if changed.size:
-                s_ev, z_ev = locate_exact(model, stage, ts, z, hs, k1, z1, changed, tol)
+                if hist is None:
+                    s_ev, z_ev = locate_exact(model, stage, ts, z, hs, k1, z1, changed, tol)
+                else:  # re-integrations with the delayed command at their own stage times
+                    def again(t0: Array, y0: Array, h0: Array, _h: Hybrid, k0: Array = k1,
+                              s1: Hybrid = st1) -> Array:  # fmt: skip
+                        return delayed_step(t0, y0, h0, k0, s1)[0]
+
+                    s_ev, z_ev = locate_exact(model, st_end, ts, z, hs, k1, z1, changed, tol,
+                                              step=again)  # fmt: skip
                 moved = s_ev < hs
                 if moved.any():
                     z1, used = z_ev, np.where(moved, s_ev, hs)
@@ -588,7 +766,11 @@ def _continuous_span(
                 located[np.unique(run[changed])] += 1
             te_ev = ts + used
             switch_events(sel.mode, stage.mode, ok[run], te_ev)
-            mid = ok & (used < hs) & ((sel.mode != stage.mode).reshape(K, n).any(axis=1))
+            now = (sel.mode != stage.mode) & ok[run]
+            if hist is not None:
+                for j in np.unique(run[now]).tolist():
+                    hist.breakpoint(j, float(te_ev[j]))
+            mid = ok & (te_ev < t1) & now.reshape(K, n).any(axis=1)
             stage = stage.with_selection(np.where(ok[run], sel.mode, stage.mode),
                                          np.where(ok[run], sel.target, stage.target))  # fmt: skip
             if mid.any():  # a sample at each located switch inside the period
@@ -598,8 +780,15 @@ def _continuous_span(
                 xt = model.estimates(z1)
                 for j in np.flatnonzero(mid).tolist():
                     record(j, float(te_ev[j]), yt, xt, stage.mode, stage.target)
+        if hist is not None:  # the step into the history: its ends and derivatives
+            if np.any(used < hs):
+                st_end = held(hist.command(ts + used - tau, left=True))
+            d1 = rhs(ts + used, z1, st_end)
+            hist.add(ts, np.where(act, used, 0.0), z, k1, z1, d1, mode0)
         z = z1
-        ts = np.where(act & (used >= hs), t1, ts + used)
+        ts = np.where(act & (used >= to_end), t1, ts + used)
+    if hist is not None:
+        hist.prune(t1)
     hyb = hyb.with_selection(stage.mode, stage.target)
     if off is not None:
         z = z.copy()
