@@ -425,6 +425,12 @@ SCHEMA: tuple[Key, ...] = (
         "deployment.seed", "integer >= 0", 0,
         "Seed of the message delays, losses and measurement noise of a run.",
     ),
+    _k(
+        "deployment.sensing_period", "number > 0", 0.01,
+        "Continuous control with position_noise: the position error is redrawn this often and "
+        "held in between (independent of sim.max_step); with control_period > 0, at each sample.",
+        "", "s", "time",
+    ),
 )
 
 _BY_PATH: dict[str, Key] = {k.path: k for k in SCHEMA}

@@ -168,11 +168,11 @@ def test_actuation_delay_below_max_step_takes_steps_of_the_delay():
 
 @pytest.mark.parametrize("delay", [0.0, 0.05])
 def test_position_noise_with_continuous_control_does_not_depend_on_max_step(delay):
-    """position_noise = 0.01 m with continuous control: one measurement every
-    deployment.sensing_period (0.01 s by default), held, whatever max_step; so max_step
+    """position_noise = 0.01 m with continuous control: the position error is redrawn every
+    deployment.sensing_period (0.01 s by default) and held, whatever max_step; so max_step
     0.01 and 0.005 give the same run up to integration error (the noise makes agent 0's
     head-on turning side flip at several measurements: 5-7 switches, the same ones).  Just
-    beyond: a measurement every max_step (sensing_period = max_step, the old model) changes
+    beyond: an error redrawn every max_step (sensing_period = max_step, the old model) changes
     the run by far more than that when max_step changes."""
     base = _shell_entry_cfg()
 

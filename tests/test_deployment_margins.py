@@ -277,7 +277,7 @@ def test_period_bound_brackets_the_loss_of_stability(lin):
 # ----------------------------------------------------------------------------- done-when
 
 
-def _perturbed_run(cfg, p_eq, dep, *, t_end, eps=1e-4, mode=None):
+def _perturbed_run(cfg, p_eq, dep, *, t_end, eps=1e-4, mode=None, max_step=None):
     """Nonlinear deployment simulation from the equilibrium plus the least stable mode."""
     lin = linear.linearise(cfg, p_eq)
     if dep.control_period > 0:
@@ -298,7 +298,7 @@ def _perturbed_run(cfg, p_eq, dep, *, t_end, eps=1e-4, mode=None):
     raw["estimator"] = {"kind": "pi", "w0": (fs - moments.phi(p_eq) + eps * dx).tolist()}
     raw["deployment"] = {k: v for k, v in dep.to_dict().items() if k != "accel_max"}
     c = config_from_dict(raw)
-    tr = hyswarm.simulate(c, t_end=t_end, check_halving=False)
+    tr = hyswarm.simulate(c, t_end=t_end, max_step=max_step, check_halving=False)
     dev = np.abs(tr.v).reshape(len(tr.t), -1).max(axis=1)
     return tr, dev
 
@@ -325,7 +325,9 @@ def test_actuation_delay_margin_agrees_with_simulation(cfg, rows, factor):
     bound = row.data["bound"]
     at = next(e for e in margin_checks(cfg)[0].data["equilibria"] if e["at"] == row.data["at"])
     dep = Deployment(actuation_delay=factor * bound)
-    tr, dev = _perturbed_run(cfg, np.array(at["p_eq"]), dep, t_end=25.0)
+    # the delayed command is read from the dense output (no hold): max_step 0.01 is exact
+    # enough (fourth order; RK4 stable, fastest rate ~13 1/s) and 5x cheaper than 0.002
+    tr, dev = _perturbed_run(cfg, np.array(at["p_eq"]), dep, t_end=25.0, max_step=0.01)
     grown = dev[-1] / np.max(dev[: len(dev) // 10])
     status = {c.id: c.status for c in margin_checks(_with(cfg, actuation_delay=factor * bound))}
     if factor < 1:
@@ -340,7 +342,7 @@ def test_long_comm_delay_settles_where_the_margin_is_infinite(cfg, rows):
     assert "stable for every constant delay" in row.detail
     at = next(e for e in margin_checks(cfg)[0].data["equilibria"] if e["at"] == row.data["at"])
     tr, dev = _perturbed_run(cfg, np.array(at["p_eq"]), Deployment(comm_delay=(1.0, 1.0)),
-                             t_end=30.0, eps=1e-3)  # fmt: skip
+                             t_end=30.0, eps=1e-3, max_step=0.01)  # fmt: skip
     third = len(dev) // 3
     assert dev[-1] < 0.2 * dev.max() and dev[-1] < 0.7 * dev[2 * third]  # decays, no growth
     status = {c.id: c.status for c in margin_checks(_with(cfg, comm_delay=(1.0, 1.0)))}

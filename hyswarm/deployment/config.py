@@ -10,7 +10,7 @@ instantaneous lossless messages and unbounded acceleration, bit for bit::
     packet_loss = 0.1          # probability in [0, 1) that a message is lost (seeded)
     accel_max = 5.0            # m/s^2; the command is saturated in norm; inf = no limit
     position_noise = 0.01      # m; standard deviation of each position measurement (seeded)
-    sensing_period = 0.01      # s; continuous control: a position measurement this often
+    sensing_period = 0.01      # s; continuous control: a new noise sample this often
     seed = 0                   # the run's seed for message delays, losses and noise
 
 Every key is validated here (:class:`~hyswarm.errors.ConfigError` naming
@@ -51,8 +51,8 @@ KEYS: tuple[str, ...] = (
 )
 
 SENSING_PERIOD = 0.01
-"""Default ``sensing_period`` (s): with continuous control (``control_period = 0``) each agent
-measures its position every 10 ms (a 100 Hz sensor) and holds the measurement in between."""
+"""Default ``sensing_period`` (s): with continuous control (``control_period = 0``) each agent's
+position error is redrawn every 10 ms (a 100 Hz sensor) and held in between."""
 
 
 @dataclass(frozen=True)
@@ -74,9 +74,11 @@ class Deployment:
     seed: int = 0
     """Seed of the message delays, losses and measurement noise of a run."""
     sensing_period: float = SENSING_PERIOD
-    """With continuous control and ``position_noise > 0``: one noisy position measurement
-    every this many seconds, held in between (s), so that a run's noise does not depend on
-    ``sim.max_step``.  With ``control_period > 0`` the measurement is the sample's."""
+    r"""With continuous control and ``position_noise > 0`` (s): the measured position is
+    :math:`p(t) + o_k`, the error :math:`o_k \sim \mathcal N(0, \sigma^2 I)` redrawn every this
+    many seconds and held in between (an error correlated over one period), so that a run's
+    noise does not depend on ``sim.max_step``.  With ``control_period > 0`` the error is
+    drawn at each sample."""
 
     @property
     def trivial(self) -> bool:

@@ -24,9 +24,10 @@ Two controllers:
   right-hand side (``Hybrid.accel_max``), and shell switches are located
   (:func:`_continuous_span`: :func:`hyswarm.events.locate_exact`, Illinois on the Hermite
   dense output and re-integrations, to ``sim.event_tol``), as in the idealised engine.
-  Position noise: one measurement every ``deployment.sensing_period`` (default 0.01 s, a
-  100 Hz sensor), held in between (the engine integrates the measured state), so a run's
-  noise does not depend on ``sim.max_step`` (tested: max_step 0.01 and 0.005 give the same
+  Position noise: the measured position is :math:`p(t) + o_k`, the error :math:`o_k` redrawn
+  every ``deployment.sensing_period`` (default 0.01 s, a 100 Hz sensor) and held in between
+  (the engine integrates the measured state), so a run's noise does not depend on
+  ``sim.max_step`` (tested: max_step 0.01 and 0.005 give the same
   run to integration error).  An actuation delay :math:`\tau` applies the command of
   :math:`\tau` ago, :math:`u(t - \tau)`, read from the dense-output history of the steps
   taken (:class:`_History`: the one interpolant, :func:`hyswarm.solver.hermite`), at every
@@ -333,7 +334,7 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
     sampled = d0.control_period > 0  # a digital controller and estimator
     per = 1  # loop periods per position measurement
     if not sampled and d0.position_noise > 0:
-        # continuous control: a measurement every deployment.sensing_period, whatever
+        # continuous control: a new noise sample every deployment.sensing_period, whatever
         # max_step; the loop's period is the largest divisor of it not above max_step
         per = max(int(math.ceil(d0.sensing_period / h - 1e-9)), 1)
         T = d0.sensing_period / per
@@ -684,7 +685,7 @@ def _continuous_span(
     state, saturated inside the right-hand side, and every shell switch is located.
 
     The engine integrates the *measured* state :math:`z = y + o_k` (``off`` = the position
-    noise :math:`o_k` drawn at the sample, held over the period; :math:`\dot z = \dot y`), so
+    noise :math:`o_k`, redrawn every ``sensing_period``; :math:`\dot z = \dot y`), so
     the guards the agents see are those of :math:`z` and
     :func:`hyswarm.events.locate_exact` (Illinois on the step's Hermite dense output, then on
     re-integrations, to ``sim.event_tol``) times each switch on it, as the idealised engine
