@@ -200,7 +200,7 @@ def test_ramp_actuation_margin_is_where_a_root_of_the_delay_equation_crosses(ram
     assert right[0.9, 20].real < -0.05 and right[1.1, 20].real > 0.05  # 1/s: -0.132, +0.129
 
 
-def _ramp_perturbed(ramp_cfg, p_eq, tau, *, t_end=30.0, h=0.005, eps=1e-4, seed=0):
+def _ramp_perturbed(ramp_cfg, p_eq, tau, *, t_end=40.0, h=0.01, eps=1e-4, seed=0):
     """The deployed (14) loop from its equilibrium plus a small perturbation of every state.
 
     The engine starts (14) at ``x(0) = phi(p0)``, an O(1) estimate error (outside the
@@ -230,7 +230,8 @@ def _ramp_perturbed(ramp_cfg, p_eq, tau, *, t_end=30.0, h=0.005, eps=1e-4, seed=
 def test_ramp_actuation_delay_margin_agrees_with_simulation(ramp_cfg, ramp_rows, factor):
     """Done-when for (14): 10% below the bound the perturbed loop settles and the row passes,
     10% above it grows and the row fails (largest |v| over the last 5 s against the first 5 s;
-    the linear growth rates are -0.132 and +0.129 1/s, so about x0.02 and x25 over 25 s)."""
+    the linear growth rates are -0.132 and +0.129 1/s: measured x0.005 and x78 over 35 s).
+    max_step 0.01: the delayed command is read from the dense output (fourth order)."""
     b, p_eq = _ramp_equilibrium(ramp_rows)
     t, dev = _ramp_perturbed(ramp_cfg, p_eq, factor * b)
     grown = dev[t >= t[-1] - 5.0].max() / dev[t <= 5.0].max()
@@ -241,15 +242,15 @@ def test_ramp_actuation_delay_margin_agrees_with_simulation(ramp_cfg, ramp_rows,
         return
     assert grown > 10 and status == "fail"
     # the simulation applies the delay it claims: its growth rate is the delay equation's
-    # (measured 0.1335 against 0.1290 1/s; the command held over max_step, the old loop,
-    # grew at 0.159: its hold is another h/2 of delay)
+    # (measured 0.1338 against 0.1297 1/s; the command held over max_step, the old loop,
+    # grew at 0.159 at max_step 0.005: its hold is another h/2 of delay)
     ev = np.linalg.eigvals(_dde_generator(linear.linearise(ramp_cfg, p_eq), factor * b))
     sigma = float(ev.real.max())
 
     def env(a):
         return dev[(t >= a) & (t <= a + 5.0)].max()
 
-    rate = math.log(env(25.0) / env(15.0)) / 10.0
+    rate = math.log(env(t[-1] - 5.0) / env(t[-1] - 15.0)) / 10.0
     assert rate == pytest.approx(sigma, rel=0.1), (rate, sigma)
 
 
