@@ -370,6 +370,52 @@ def _start_vector(n: int) -> NDArray[np.float64]:
     return v0 - v0.mean()
 
 
+BANDED_WORK_MAX = 5e7
+""":func:`_lambda2_banded` is used while its Cholesky costs at most this many multiply-adds
+(``n b²``, ``b`` the bandwidth of the reverse Cuthill-McKee order: a 32 x 32 radius grid has
+``b`` about 50); wider graphs take SuperLU."""
+
+LANCZOS_WORDS_MAX = 4_000_000
+"""At most this many floats of Lanczos basis (``n`` per iteration) for :func:`_lambda2_banded`."""
+
+
+def _lambda2_banded(lap: sp.csr_array, k: int, tol: float) -> float | None:
+    """:func:`_lambda2_sparse`'s method and stopping rule, compiled
+    (:mod:`hyswarm._numba_lambda2`: banded Cholesky of the grounded Laplacian in reverse
+    Cuthill-McKee order, fully re-orthogonalised Lanczos on ``L^+``, ARPACK's acceptance test
+    ``|beta s| <= tol theta``, then the Rayleigh quotient with ``L``).  ``None`` when the band
+    is too wide (:data:`BANDED_WORK_MAX`) or the compiled iteration does not converge within
+    :data:`LANCZOS_WORDS_MAX` (the caller then uses SuperLU and ARPACK)."""
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    from . import _numba_lambda2
+
+    n = lap.shape[0]
+    maxit = min(300, LANCZOS_WORDS_MAX // n)
+    if n < 3 or maxit < 8:
+        return None
+    csr = sp.csr_array(lap)
+    csr.sort_indices()
+    indptr = np.asarray(csr.indptr, dtype=np.int64)
+    indices = np.asarray(csr.indices, dtype=np.int64)
+    data = np.asarray(csr.data, dtype=np.float64)
+    perm = np.asarray(reverse_cuthill_mckee(csr, symmetric_mode=True), dtype=np.int64)
+    order = np.ascontiguousarray(perm[perm != k])
+    pos = np.full(n, -1, np.int64)
+    pos[order] = np.arange(n - 1)
+    kern: Any = _numba_lambda2
+    b = int(kern.bandwidth(indptr, indices, n, k, pos))
+    if (n - 1) * float(b + 1) ** 2 > BANDED_WORK_MAX:
+        return None
+    ok, theta, rq = kern.lambda2_banded(indptr, indices, data, n, k, order, pos, b,
+                                        _start_vector(n), float(tol), maxit)  # fmt: skip
+    if not ok:
+        return None
+    if not np.isfinite(rq) or rq <= 0:  # pragma: no cover - defensive (as _lambda2_sparse)
+        return float(1.0 / theta)
+    return float(rq)
+
+
 def _lambda2_sparse(lap: sp.csr_array, *, tol: float) -> float:
     """lambda_2 of a connected Laplacian via Lanczos on its pseudo-inverse.
 
@@ -384,6 +430,9 @@ def _lambda2_sparse(lap: sp.csr_array, *, tol: float) -> float:
     """
     n = lap.shape[0]
     k = int(np.argmax(lap.diagonal()))
+    fast = _lambda2_banded(lap, k, tol)
+    if fast is not None:
+        return fast
     keep = np.concatenate([np.arange(k), np.arange(k + 1, n)])
     grounded = sp.csc_array(lap[keep][:, keep])
     lu = spla.splu(grounded)
