@@ -59,6 +59,8 @@ def law(y, fs, B, G, Delta, kind, x, a):  # pragma: no cover - compiled
     nG = G.shape[0]
     nD = Delta.shape[0]
     nF = fs.shape[0]
+    G0 = G[0]  # a shared Gamma / f* row: read once, not viewed per agent
+    F0 = fs[0]
     for i in range(N):
         px = y[i, 0]
         py = y[i, 1]
@@ -85,14 +87,13 @@ def law(y, fs, B, G, Delta, kind, x, a):  # pragma: no cover - compiled
         j30 = py
         j31 = px
         j41 = 2.0 * py
-        gi = 0 if nG == 1 else i
-        fi = 0 if nF == 1 else i
-        e0 = x0 - fs[fi, 0]
-        e1 = x1 - fs[fi, 1]
-        e2 = x2 - fs[fi, 2]
-        e3 = x3 - fs[fi, 3]
-        e4 = x4 - fs[fi, 4]
-        ge0, ge1, ge2, ge3, ge4 = _mv5(G[gi], e0, e1, e2, e3, e4)
+        f = F0 if nF == 1 else fs[i]
+        e0 = x0 - f[0]
+        e1 = x1 - f[1]
+        e2 = x2 - f[2]
+        e3 = x3 - f[3]
+        e4 = x4 - f[4]
+        ge0, ge1, ge2, ge3, ge4 = _mv5(G0 if nG == 1 else G[i], e0, e1, e2, e3, e4)
         bi = 0 if nB == 1 else i
         ax = -(B[bi, 0, 0] * vx + B[bi, 0, 1] * vy)
         ay = -(B[bi, 1, 0] * vx + B[bi, 1, 1] * vy)

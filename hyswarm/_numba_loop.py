@@ -456,8 +456,11 @@ def closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, 
 
 @njit(cache=True, error_model="numpy")
 def _fs_rows(fs_tab, m, s, run, fsN):  # pragma: no cover
-    """f* of every agent at stage ``s`` of step ``m`` into ``fsN`` (N, 5): each agent's run's
-    value (for one run the law reads the same numbers from a shared row)."""
+    """f* of every agent at stage ``s`` of step ``m``: for one run its row ``(1, 5)`` (the law
+    reads the same numbers from a shared row, as the reference path's does), else each agent's
+    run's value into ``fsN`` (N, 5)."""
+    if fs_tab.shape[2] == 1:
+        return fs_tab[m, s]
     for i in range(fsN.shape[0]):
         for c in range(5):
             fsN[i, c] = fs_tab[m, s, run[i], c]

@@ -108,6 +108,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
+from itertools import repeat
 from typing import Any
 
 import numpy as np
@@ -388,8 +389,13 @@ def _log_links(st: Stretch, run: IntArray, n: int, radius: float, tol: float, bu
     evaluations the reference path makes for them (one per step with a logged change)."""
     pairs = st.ch_pairs
     pr_run = run[pairs[:, 0]]
-    np.add.at(n_graph, pr_run, 1)
-    log = _log_budget(pr_run, logged, budget)
+    counts = np.bincount(pr_run, minlength=n_graph.size)
+    n_graph += counts
+    if np.all(logged + counts <= budget):  # every change is logged: _log_budget's answer
+        log = np.arange(pr_run.size)
+        logged += counts
+    else:
+        log = _log_budget(pr_run, logged, budget)
     if not log.size:
         return 0
     cy = st.ch_y[log]  # (m, agent i/j, start/end, p and v)
@@ -400,12 +406,18 @@ def _log_links(st: Stretch, run: IntArray, n: int, radius: float, tol: float, bu
                            st.hs[stp, rl], radius, tol)  # fmt: skip
     te = st.ts[stp, rl] + frac
     lp = pairs[log]
-    on = st.ch_on[log]
-    cols = zip(te.tolist(), (lp[:, 0] % n).tolist(), (~on).astype(np.int64).tolist(),
-               on.astype(np.int64).tolist(), (lp[:, 1] % n).tolist(), rl.tolist(), strict=True)  # fmt: skip
-    for tt, a, fm, tm, b, k in cols:
-        events[k].append(Event(tt, a, fm, tm, "graph", b))
-    return int(np.unique(stp).size)
+    on = st.ch_on[log].astype(np.int64)
+    cols = (te, lp[:, 0] % n, 1 - on, on, lp[:, 1] % n)
+    if rl.size and rl.min() == rl.max():  # one run: its events in order
+        events[int(rl[0])].extend(map(Event, *(c.tolist() for c in cols[:4]),
+                                      repeat("graph"), cols[4].tolist()))  # fmt: skip
+    else:  # run by run, each in the order of the changes (a stable sort)
+        order = np.argsort(rl, kind="stable")
+        bounds = np.flatnonzero(np.diff(rl[order])) + 1
+        for part in np.split(order, bounds):
+            events[int(rl[part[0]])].extend(map(Event, *(c[part].tolist() for c in cols[:4]),
+                                                repeat("graph"), cols[4][part].tolist()))  # fmt: skip
+    return int(np.count_nonzero(np.diff(stp))) + 1  # steps with a logged change (stp ascending)
 
 
 # --------------------------------------------------------------------------------- the driver
@@ -507,7 +519,7 @@ def _lambda2_block(L: Any, rows: slice, max_n: int) -> float:
     n = rows.stop - rows.start
     if 2 <= n <= min(max_n, graphs.SMALL_MAX):  # a small run: its dense block, no sparse slicing
         return graphs.lambda2(graphs.dense_block(L, rows.start, n))
-    blk = L[rows][:, rows]
+    blk = L if rows.start == 0 and rows.stop == L.shape[0] else L[rows][:, rows]  # one run: all of L
     n = blk.shape[0]
     if n < 2:
         return math.nan
@@ -541,13 +553,13 @@ def _stop_nonfinite(y1: Array, y: Array, t: Array, hs: Array, live: NDArray[np.b
 
 def _integrate(
     model: ClosedLoop, configs: Sequence[Any], y0: Array, *, t_end: Array, h: Array,
-    settings: Settings,
+    settings: Settings, hyb0: Hybrid | None = None,
 ) -> tuple[_Recorder, list[list[Event]], list[RunInfo]]:  # fmt: skip
     K, n, N = model.K, model.n, model.N
     run = model.run_of
     sim = configs[0].sim
     tol = sim.event_tol
-    hyb = model.initial_hybrid(y0)
+    hyb = model.initial_hybrid(y0) if hyb0 is None else hyb0
     y = y0
     radius = None if isinstance(model.provider, FixedGraph) else model.provider.radius
     tracker = _RadiusTracker(model, y[:, 0:2]) if radius is not None else None
@@ -575,7 +587,17 @@ def _integrate(
     expect = min(expect, max(64, RECORD_BYTES // (8 * (N * y0.shape[1] + 4 * K) + 9 * N)))
     rec = _Recorder(K, N, y0.shape[1], expect)
 
+    graph_stale = False  # the compiled loop changed links: hyb.graph is rebuilt when read
+
+    def fresh_graph() -> None:
+        nonlocal hyb, graph_stale
+        if graph_stale:
+            assert tracker is not None
+            hyb = model.regraph(hyb, tracker.edges())
+            graph_stale = False
+
     def lambda2_now() -> Array:
+        fresh_graph()
         stale = np.flatnonzero(l2_version != run_version)
         for k in stale:
             l2[k] = _lambda2_block(hyb.graph.L, slice(k * n, (k + 1) * n), settings.lambda2_max_n)
@@ -631,7 +653,9 @@ def _integrate(
                         assert tracker is not None and radius is not None
                         nfev += _log_links(st, run, n, radius, tol, max_graph, n_graph,
                                            n_graph_logged, events)  # fmt: skip
-                        hyb = model.regraph(hyb, tracker.edges())
+                        # the next stretch reads the tracker's links, not hyb.graph: the
+                        # Laplacian is rebuilt once something reads it (fresh_graph)
+                        graph_stale = True
                         run_version[np.unique(run[st.ch_pairs[:, 0]])] += 1
                     if st.code == STOP_LAMBDA2:
                         l2_rows[-1] = lambda2_now()
@@ -651,6 +675,7 @@ def _integrate(
                 else:
                     chunk = min(2 * chunk, CHUNK_MAX)
                 continue
+            fresh_graph()  # a step on the reference path reads hyb.graph
             live = ~done if python_runs is None else python_runs & ~done
             python_runs = None
             hs = np.where(live, np.minimum(h, t_end - t), 0.0)
@@ -889,13 +914,15 @@ def _run_batch(configs: Sequence[Any], p0: Array, v0: Array, t_end: Array, setti
     y0 = model.initial_state(p0, v0)
     req = np.broadcast_to(np.asarray(requested, dtype=float), (model.K,))
     # each run's step depends on that run only, so a batch run equals its solo run
-    rate = model.fastest_linear_rate(y0, model.initial_hybrid(y0))
+    hyb0 = model.initial_hybrid(y0)
+    rate = model.fastest_linear_rate(y0, hyb0)
     stable = stable_step(rate)
     h = np.array([_step_for_one(float(req[k]), float(stable[k]), float(rate[k]), settings)
                   for k in range(model.K)])  # fmt: skip
     worst = int(np.argmax(t_end / h))
     check_step_budget(float(t_end[worst]), float(h[worst]), field)
-    rec, events, infos = _integrate(model, configs, y0, t_end=t_end, h=h, settings=settings)
+    rec, events, infos = _integrate(model, configs, y0, t_end=t_end, h=h, settings=settings,
+                                    hyb0=hyb0)  # fmt: skip
     infos = [replace(i, requested_step=float(req[k]), stable_step=float(stable[k]),
                      stiffness_rate=float(rate[k])) for k, i in enumerate(infos)]  # fmt: skip
     return _traces(model, configs, rec, events, infos, time.perf_counter() - wall0)

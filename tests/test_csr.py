@@ -79,3 +79,31 @@ def test_update_csr_of_no_change_and_of_isolated_nodes():
     np.fill_diagonal(want, -want.sum(axis=1))
     np.testing.assert_array_equal(dense, want)
     assert ip2[1] - ip2[0] == 1 and ix2[0] == 0 and dt2[0] == 0.0  # isolated: its 0 diagonal
+
+
+def test_radius_batch_logs_each_runs_links_as_its_solo_run_and_the_reference_path():
+    """K = 3 perturbed starts of a radius-graph grid as one batch: each run's graph events,
+    λ2 and state equal its solo run's bit for bit, and the reference path's (``loop="python"``),
+    with the log budget binding in one run only (the runs' link logs are kept apart)."""
+    from hyswarm.simulate import Settings, simulate, simulate_batch
+    from tests.test_loop import _grid, _identical
+
+    cfg = _grid(6, seed=8, vmax=1.0, t_end=1.0)
+    rng = np.random.default_rng(3)
+    p0 = np.asarray(cfg.swarm.p0)[None] + rng.normal(scale=0.05, size=(3, cfg.n, 2))
+    v0 = np.repeat(np.asarray(cfg.swarm.v0)[None], 3, axis=0)
+    v0[1] *= 0.2  # a slow run: few changes, under the budget the others exceed
+    s = Settings(check_halving=False, assess_safety=False, max_graph_events=12)
+    batch = simulate_batch(cfg, p0=p0, v0=v0, settings=s)
+    ref = simulate_batch(cfg, p0=p0, v0=v0, settings=Settings(
+        check_halving=False, assess_safety=False, max_graph_events=12, loop="python"))  # fmt: skip
+    logged = [tr.run.graph_events_logged for tr in batch]
+    assert min(tr.run.graph_changes for tr in batch) > 0
+    assert logged[1] < 12 and max(logged) == 12
+    for k in range(3):
+        solo = simulate(cfg, p0=p0[k], v0=v0[k], settings=s)
+        _identical(batch[k], solo)
+        assert np.array_equal(batch[k].lambda2, solo.lambda2)
+        _identical(batch[k], ref[k])
+        assert np.array_equal(batch[k].lambda2, ref[k].lambda2)
+        assert sum(e.cause == "graph" for e in batch[k].events) == logged[k]
