@@ -214,17 +214,33 @@ def estimator_ideal(y, x, a, indptr, indices, data, gamma, alpha, kind, out):  #
 
 @njit(cache=True)
 def min_pair_distance(P, out):  # pragma: no cover - compiled
-    """``out[s] = min_{i<j} |P[s, i] - P[s, j]|`` over samples ``s`` of ``P`` (S, n, 2)."""
+    """``out[s] = min_{i<j} |P[s, i] - P[s, j]|`` over samples ``s`` of ``P`` (S, n, 2).  The
+    partners ``j`` are taken two at a time into two running minima (a min is exact: the
+    order does not change it; two chains instead of one dependent compare per pair)."""
     S, n = P.shape[0], P.shape[1]
     for s in range(S):
-        best = np.inf
+        b0 = np.inf
+        b1 = np.inf
         for i in range(n):
             xi = P[s, i, 0]
             yi = P[s, i, 1]
-            for j in range(i + 1, n):
+            j = i + 1
+            while j + 1 < n:
                 dx = P[s, j, 0] - xi
                 dy = P[s, j, 1] - yi
-                d2 = dx * dx + dy * dy
-                if d2 < best:
-                    best = d2
-        out[s] = np.sqrt(best)
+                d0 = dx * dx + dy * dy
+                ex = P[s, j + 1, 0] - xi
+                ey = P[s, j + 1, 1] - yi
+                d1 = ex * ex + ey * ey
+                if d0 < b0:
+                    b0 = d0
+                if d1 < b1:
+                    b1 = d1
+                j += 2
+            if j < n:
+                dx = P[s, j, 0] - xi
+                dy = P[s, j, 1] - yi
+                d0 = dx * dx + dy * dy
+                if d0 < b0:
+                    b0 = d0
+        out[s] = np.sqrt(b1 if b1 < b0 else b0)

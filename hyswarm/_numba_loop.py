@@ -293,7 +293,11 @@ def far_agent(i, y, n, k, reach, agents_obs, ob_kind, ob_circ, ob_verts,
     px = y[i, 0]
     py = y[i, 1]
     for c in range(ob_kind.shape[0]):
-        if nearest(px, py, c, ob_kind, ob_circ, ob_verts, ob_voff)[2] <= reach:
+        if ob_kind[c] == 0:  # nearest()'s signed distance of a circle, without the call
+            d = centre_distance(px, py, c, ob_circ) - ob_circ[c, 2]
+        else:
+            d = nearest(px, py, c, ob_kind, ob_circ, ob_verts, ob_voff)[2]
+        if d <= reach:
             return False
     if agents_obs:
         for j in range(k * n, (k + 1) * n):

@@ -150,3 +150,23 @@ def test_controller_functions_broadcast_and_check_shapes():
         controller.xi(f, fs, np.eye(4))
     with pytest.raises(ValueError, match="x: expected"):
         controller.U_function(x[..., :4], f)
+
+
+@pytest.mark.parametrize("n", [2, 3, 20, 21, 64])
+def test_min_pair_distance_is_the_all_pairs_minimum(n):
+    """Up to 64 agents the trace's min_distance is the compiled all-pairs minimum, its partners
+    taken two at a time: sqrt of the smallest squared distance over all pairs, for even and odd
+    n, one pair at exactly the minimum in either chain (a min is exact: the same bits)."""
+    from hyswarm._kernels import min_distance_runs
+
+    rng = np.random.default_rng(n)
+    P = rng.uniform(-5, 5, size=(40, n, 2))
+    P[1::2, n - 1] = P[1::2, n - 2] + [3e-3, 0.0]  # the closest pair last (the odd leftover)
+    P[2::4, 1] = P[2::4, 0] + [0.0, 1e-3]  # and first
+    i, j = np.triu_indices(n, 1)
+    d = P[:, j] - P[:, i]
+    want = np.sqrt(np.min(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1], axis=1))
+    assert np.array_equal(min_distance_runs(P.reshape(-1, 2), n, 40), want)
+    K = 4  # runs of a batch: each its own minimum
+    got = min_distance_runs(P[:K].reshape(-1, 2), n, K)
+    assert np.array_equal(got, want[:K])
