@@ -487,8 +487,9 @@ def rk4_closed_loop(y, hrow, fs_tab, m, run, B, G, D, kind, gamma, alpha, indptr
         for c in range(W):
             ys[i, c] = y[i, c]
     for st in range(4):
-        _fs_rows(fs_tab, m, 0 if st == 0 else (1 if st < 3 else 2), run, fsN)
-        closed_loop_rhs(ys, fsN, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target,
+        # f* of the stage: a single run's shared row (a view), else every agent's, in fsN
+        fs = _fs_rows(fs_tab, m, 0 if st == 0 else (1 if st < 3 else 2), run, fsN)
+        closed_loop_rhs(ys, fs, B, G, D, kind, gamma, alpha, indptr, indices, data, mode, target,
                         act, k_gyro, k_brake, ob_kind, ob_circ, ob_verts, ob_voff, x, a, k2)
         if st < 3:
             rk4_stage(st, y, hrow, k2, k1, ys)
