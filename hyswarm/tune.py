@@ -180,11 +180,16 @@ FIXES: dict[str, tuple[tuple[str, str, float], ...]] = {
                          ("alpha_s_deg", "times", 1.5)),
     "sim.psi-decrease": (("max_step", "times", 0.5),),
     "sim.finite": (("max_step", "times", 0.5), ("k_gyro", "times", 0.5)),
-    "sim.collision": (("k_brake", "times", 2.0), ("r_s", "times", 1.25)),
+    "sim.collision": (("alpha_s_deg", "times", 1.5), ("k_brake", "times", 2.0),
+                      ("r_s", "times", 1.25)),
     "sim.clearance": (("k_brake", "times", 2.0), ("r_s", "times", 1.25)),
 }
 """The moves aimed at each failing check (the hysteresis regularises chattering; a shell entered
-and left within one step needs a shorter step; braking and a longer shell keep agents apart).
+and left within one step needs a shorter step; a wider shell, braking and a longer shell keep
+agents apart: on ``sims/paper_fig4_7.toml`` the fast formation's collisions are agents that
+converge side by side, both in mode N at 0.5 m/s closing speed, outside each other's 40-degree
+shell until 1 cm apart -- widened to 90 degrees, 0 of 16 perturbed starts collide, and braking
+harder, k_brake 1 -> 3, lets agents creep into the obstacle).
 From the current best the search first tries all of them at once for every check it fails
 (one run instead of one per move), then each alone, then the rest of :data:`MOVES`."""
 
@@ -1442,6 +1447,136 @@ def centred_design(config: Config, lam2: float, mu_T: Sequence[float], *,
     return CentredDesign((float(mu_T[0]), float(mu_T[1])), W, nu, b, rate, weight_gamma)
 
 
+START_KICK_MAX = 0.3
+""":func:`damped_design` keeps :func:`start_kick` at most this (dimensionless: the fraction of its
+offset from the swarm an agent is thrown by its own start estimate).  Calibrated on
+``sims/paper_fig4_7.toml``: the undamped fast design has 10.8 (the swarm implodes, mean radius
+3.1 -> 0.7 m at t = 0.16 s, 48 m/s, agents 2 mm apart); the paper's gains 0.84 (vmax 7 m/s);
+0.3 gives 14 m/s and no collision in the first second."""
+DAMPED_EVALS = 800
+"""Nelder-Mead evaluations of :func:`damped_design` (11 log-parameters)."""
+DAMPED_START_RATIO = 0.05
+""":func:`damped_design` starts from Δ's weights at this fraction of Γ's."""
+
+
+def start_kick(p0: Array, Gamma: Array, Delta: Array, B: Array, lam2: float) -> float:
+    r"""How far agent i's own start estimate throws it, as a fraction of the offset behind it:
+    :math:`\max_i \rho(C_i^{-1} K_i)/\lambda_2` at the start positions ``p0`` (n, 2), with
+    :math:`K_i = D\phi_i^T\Gamma D\phi_i` (stiffness) and
+    :math:`C_i = B_i + D\phi_i^T\Delta D\phi_i` (damping).
+
+    Estimator (17) starts at :math:`x_i(0) = \phi(p_i)` (``w(0) = 0``), not at the swarm's
+    moments f: agent i's error :math:`e_i(0) = \phi(p_i) - f` pushes it with
+    :math:`-D\phi_i^T\Gamma e_i`, a force that decays no slower than
+    :math:`e^{-\lambda_2 t}` as the estimates agree.  A damped point mass
+    :math:`\ddot x + C\dot x = F e^{-\lambda_2 t}` that starts at rest moves
+    :math:`x(\infty) = C^{-1}F/\lambda_2` in all (integrate once; the restoring force
+    neglected), so with :math:`e_i \approx D\phi_i\,\delta p_i` the ratio is
+    :math:`C_i^{-1}K_i/\lambda_2`.  Far from the origin a centred Γ (:func:`centring`) makes
+    :math:`K_i` at the start hundreds of times its value at the target (arms ``2|p - mu_T|``),
+    which is why the fast design implodes (:data:`START_KICK_MAX`); Δ damps along the same
+    arms, so it tames the start while it hardly slows the target."""
+    from .moments import dphi
+
+    D = dphi(np.asarray(p0, dtype=float))
+    K = np.einsum("nki,kl,nlj->nij", D, np.asarray(Gamma, dtype=float), D)
+    Bm = np.broadcast_to(np.asarray(B, dtype=float), K.shape)
+    C = Bm + np.einsum("nki,kl,nlj->nij", D, np.asarray(Delta, dtype=float), D)
+    return float(np.abs(np.linalg.eigvals(np.linalg.solve(C, K))).max()) / float(lam2)
+
+
+@dataclass(frozen=True)
+class DampedDesign:
+    """A gain set of the damped centred family (:func:`damped_design`): P = Γ."""
+
+    mu_T: tuple[float, float]
+    W: Array
+    """Γ's weights (5,) on (mu_x, mu_y, Sigma_xx, Sigma_xy, Sigma_yy)."""
+    WD: Array
+    """Δ's weights (5,), in the same coordinates."""
+    B: float
+    rate: float
+    """Linearised slowest shape-mode rate at the final formation, 1/s (:func:`shape_rate`)."""
+    kick: float
+    """:func:`start_kick` of the design."""
+
+    def _mat(self, w: Array) -> Array:
+        from .certificates._sdp import sym
+
+        t = centring(self.mu_T)
+        return np.asarray(sym(t.T @ np.diag(w) @ t))
+
+    @property
+    def Gamma(self) -> Array:
+        return self._mat(self.W)
+
+    @property
+    def Delta(self) -> Array:
+        return self._mat(self.WD)
+
+    def label(self) -> str:
+        w = ", ".join(f"{x:.4g}" for x in self.W)
+        wd = ", ".join(f"{x:.4g}" for x in self.WD)
+        return (f"Gamma = T^T diag([{w}]) T, Delta = T^T diag([{wd}]) T, T centred at "
+                f"({self.mu_T[0]:g}, {self.mu_T[1]:g}) m, P = Gamma, B = {self.B:.3g}, "
+                f"start kick {self.kick:.2g}")  # fmt: skip
+
+
+def damped_design(config: Config, lam2: float, mu_T: Sequence[float], *,
+                  kick_max: float = START_KICK_MAX, evals: int = DAMPED_EVALS,
+                  start: CentredDesign | None = None) -> DampedDesign:  # fmt: skip
+    r"""Γ = T^T W T, Δ = T^T W_Δ T (W, W_Δ diagonal, :func:`centring` at ``mu_T``), B = bI and
+    P = Γ (``gains.P = "Gamma"``: (19) holds for every Δ ⪰ 0, lemma ``psi_P.decrease``) that
+    maximise the slowest shape-mode rate at the final formation (:func:`shape_rate`) with the
+    start kick (:func:`start_kick`) at most ``kick_max``: Nelder-Mead in log-parameters (a
+    penalty ``10 log(kick / kick_max)`` above it) from ``start`` (default
+    :func:`centred_design` with ``weight_gamma=True``), Δ's weights at
+    :data:`DAMPED_START_RATIO` of Γ's; b in [:data:`B_MIN`, 100] 1/s.
+
+    Why: the undamped design (Δ = 0) is fast at the target (tau 0.73 s on the paper scenario)
+    but throws the swarm together at the start (kick 10.8: agents 2 mm apart at t = 0.14 s,
+    48 m/s).  Δ's damping grows with the same arms as Γ's stiffness, so it is strong at the
+    start, where the arms are long, and weak at the target."""
+    from scipy.optimize import minimize
+
+    if start is None:
+        start = centred_design(config, lam2, mu_T, weight_gamma=True)
+    p = final_formation(config)
+    L = _dense_laplacian(config, p)
+    p0 = np.asarray(config.swarm.p0, dtype=float)
+    t = centring(mu_T)
+    gamma = float(config.estimator.gamma) if config.estimator.kind == "pi" else 0.0
+    lo = np.array([-12.0] * 10 + [math.log(B_MIN)])
+    hi = np.array([12.0] * 10 + [math.log(100.0)])
+
+    def unpack(z: Array) -> tuple[Array, Array, float]:
+        z = np.clip(z, lo, hi)
+        return np.exp(z[:5]), np.exp(z[5:10]), float(math.exp(z[10]))
+
+    def evaluate(W: Array, WD: Array, b: float) -> tuple[float, float]:
+        G, D = t.T @ np.diag(W) @ t, t.T @ np.diag(WD) @ t
+        return (shape_rate(p, G, D, b * np.eye(2), L, gamma),
+                start_kick(p0, G, D, b * np.eye(2), lam2))  # fmt: skip
+
+    def cost(z: Array) -> float:
+        try:
+            r, k = evaluate(*unpack(z))
+        except np.linalg.LinAlgError:
+            return 1e3
+        if not (r > 0 and math.isfinite(r) and math.isfinite(k)):
+            return 1e3
+        return -math.log(r) + 10.0 * max(0.0, math.log(k / kick_max))
+
+    W0 = np.maximum(np.asarray(start.W, dtype=float), 1e-4)
+    z0 = np.log(np.concatenate([W0, DAMPED_START_RATIO * W0, [max(start.B, B_MIN)]]))
+    res = minimize(cost, z0, method="Nelder-Mead", options={"maxfev": evals, "adaptive": True})
+    W, WD, b = unpack(res.x)
+    W, WD = _round(W, 4), _round(WD, 4)
+    b = float(_round(np.array(b), 3))
+    r, k = evaluate(W, WD, b)
+    return DampedDesign((float(mu_T[0]), float(mu_T[1])), W, WD, b, r, k)
+
+
 def centred_sweep(config: Config, lam2: float, base: dict[str, Any]) -> list[SweepPoint]:
     """:func:`centred_design` linearised at the final centre and at the midpoint of the path
     (first to last waypoint centre), ν and Δ certified by :func:`synthesize` (Γ and ν held),
@@ -1476,12 +1611,19 @@ def centred_sweep(config: Config, lam2: float, base: dict[str, Any]) -> list[Swe
         d = centred_design(config, lam2, mu_T, weight_gamma=True)
         doc = _with(base, {"gains.Gamma": d.Gamma.tolist(), "gains.B": d.B, "gains.P": "Gamma",
                            "gains.Delta": 0.0})  # fmt: skip
-        try:
-            cand = _candidate(doc, config)
-        except ConfigError:
-            continue
-        if cand is not None:
-            cands.append((cand[0], cand[1], d.label(), float(config.gains.nu), cand[2], cand[3]))
+        designs: list[tuple[dict[str, Any], str]] = [(doc, d.label())]
+        if mu_T == cents[0]:  # at the target: damped by Delta so that the start does not implode
+            dd = damped_design(config, lam2, mu_T, start=d)
+            designs.append((_with(base, {"gains.Gamma": dd.Gamma.tolist(), "gains.B": dd.B,
+                                         "gains.P": "Gamma", "gains.Delta": dd.Delta.tolist()}),
+                            dd.label()))  # fmt: skip
+        for doc, label in designs:
+            try:
+                cand = _candidate(doc, config)
+            except ConfigError:
+                continue
+            if cand is not None:
+                cands.append((cand[0], cand[1], label, float(config.gains.nu), cand[2], cand[3]))
     return _simulate_points(config, cands)
 
 
