@@ -127,7 +127,8 @@ TUNABLE = (
     "sim.max_step",
 )
 """The only keys ``hyswarm tune`` may change."""
-FIXABLE = ("Delta", "Gamma", "nu")
+FIXABLE = ("Delta", "Gamma", "nu", "B")
+"""Gains ``--fix`` can hold (B: the centred families then keep the configured ``gains.B``)."""
 DEFAULT_MARGIN = 0.25
 """λ2 robustness of the synthesised certificate: it holds with λ2 / (1 + margin)."""
 MAX_MARGIN_COST = 4.0
@@ -849,6 +850,24 @@ def avoidance_search(
     return None, log
 
 
+def agents_hint(config: Config, failing: Sequence[str]) -> str:
+    """What to say when agents collide with each other and do not avoid each other.
+
+    ``avoidance.agents_as_obstacles = false`` means an agent's shell ignores the other agents:
+    no avoidance gain can then keep two agents apart, only the formation's own spacing does.
+    Turning it on changes the avoidance *model* (which neighbours an agent reacts to), not a
+    gain of it, so tune does not make that change for the user (:data:`TUNABLE`): it says so.
+    ``""`` when it does not apply (no agent collision, no avoidance, or agents already avoid
+    each other)."""
+    av = config.avoidance
+    if av is None or av.agents_as_obstacles or not {"sim.collision", "perturbed.batch"} & set(failing):
+        return ""
+    return ("  note: avoidance.agents_as_obstacles = false, so agents do not see each other in "
+            "their shells and no avoidance gain keeps two agents apart; set it to true if the "
+            "agents are to avoid each other (a change of the avoidance model, not a gain: tune "
+            "does not make it for you)")  # fmt: skip
+
+
 MARGIN_GAIN = (1e-3, 0.01)
 """A move that leaves the failures as they were must raise the worst distance margin by at
 least 1 mm or 1% of it (a halved step moves the margins by round-off amounts, and each halving
@@ -1038,7 +1057,7 @@ def _sweep_and_tune(config: Config, base: dict[str, Any], lam2: float, objective
              "the centre and covariance errors; W, nu and B chosen for the fastest shape mode of "
              "the loop linearised at the final formation, Delta the least (19) allows; nominal "
              "runs)...")  # fmt: skip
-        cpts = centred_sweep(config, lam2, base)
+        cpts = centred_sweep(config, lam2, base, keep_B="B" in fix)
         for p in cpts:
             note(f"  {p.row()}")
         ok = [p for p in cpts if p.target.status == "pass"]
@@ -1063,6 +1082,8 @@ def _sweep_and_tune(config: Config, base: dict[str, Any], lam2: float, objective
     extra = {k: _toml_get(best_p.doc, k) for k in keys if _toml_has(best_p.doc, k)
              and (k not in ("gains.B", "gains.P") or not _toml_has(base, k)
                   or _toml_get(best_p.doc, k) != _toml_get(base, k))}  # fmt: skip
+    if "B" not in fix:
+        extra = _damping_ladder(config, base, extra, note)
     cfg_v = config_from_dict(_with(base, extra), source=config.source)
     psi = None
     if "gains.P" in extra:  # the weighted Psi's certificate, the check validate runs
@@ -1071,6 +1092,49 @@ def _sweep_and_tune(config: Config, base: dict[str, Any], lam2: float, objective
         psi = next((c for c in run_checks(cfg_v) if c.id == "gains.psi_decrease"), None)
     return _tune_variant(cfg_v, base, psi, lam2, objective, (*fix, "Gamma", "nu", "Delta"),
                          quick, budget_s, note, extra)  # fmt: skip
+
+
+DAMPING_LADDER = (2.0, 4.0, 6.0, 8.0)
+"""Multiples of ``gains.B`` :func:`_damping_ladder` tries (one batched nominal run)."""
+
+
+def _damping_ladder(config: Config, base: dict[str, Any], extra: dict[str, Any],
+                    note: Callable[[str], None]) -> dict[str, Any]:  # fmt: skip
+    """``extra`` with ``gains.B`` raised to the first of :data:`DAMPING_LADDER` whose nominal
+    run passes every check, when the swept point's own run fails ``estimator.tracking``
+    (else ``extra`` as it was).  That check predicts the estimation error from the agents'
+    moment rates on the simulated trace (:func:`hyswarm.validate.tracking.tracking_check`):
+    a spread of velocities across agents at the end of a ramp raises it, and velocity damping
+    lowers the spread (``sims/paper_fig4_7.toml``, damped design: 0.67 m/s rms, 20% of a1+a2
+    at B = 1.59; B = 8 brings it under the 10% tolerance)."""
+    from .simulate import simulate_batch
+    from .trace import trace_checks
+    from .validate.tracking import tracking_check
+
+    doc = _with(base, extra)
+    cfg = config_from_dict(doc, source=config.source)
+    first = {c.id: c for c in _nominal_checks(cfg)}.get("estimator.tracking")
+    b0 = _scalar_B(cfg)
+    if first is None or first.status == "pass" or not (math.isfinite(b0) and b0 > 0):
+        return extra
+    note(f"  estimator.tracking fails on the simulated motion ({first.detail.split(': ')[-1][:80]}"
+         f"...): trying more velocity damping, B = {b0:g} x {DAMPING_LADDER}")  # fmt: skip
+    bs = [float(_round(np.array(b0 * m), 3)) for m in DAMPING_LADDER]
+    cfgs = [config_from_dict(_with(doc, {"gains.B": b}), source=config.source) for b in bs]
+    try:
+        trs = simulate_batch(cfgs, progress=False, check_halving=True)
+    except ConfigError:
+        return extra
+    for b, c, tr in zip(bs, cfgs, trs, strict=True):
+        cks = [*trace_checks(tr, c), tracking_check(c, tr)]
+        bad = [k.id for k in cks if k.status in ("fail", "inconclusive")]
+        trk = next(k for k in cks if k.id == "estimator.tracking")
+        m = trk.margin if trk.margin is not None else math.nan
+        note(f"    B = {b:g}: estimator.tracking margin {m:.3g}; "
+             + (f"failing {', '.join(bad)}" if bad else "nominal run passes"))  # fmt: skip
+        if not bad:
+            return {**extra, "gains.B": b}
+    return extra
 
 
 CENTRED_WHY = (
@@ -1190,6 +1254,9 @@ def _tune_variant(
             for cid, d in blocks:
                 note(f"blocked by {cid}: {d} (no [avoidance] section to tune)")
             return TuneResult("fail", None, blocks, msgs, res, base)
+        hint = agents_hint(cfg, [c.id for c in bad])
+        if hint:
+            note(hint)
         note(f"searching the avoidance gains for "
              f"{', '.join(c.id for c in bad if c.id in AVOIDANCE_CHECKS)} "
              f"(budget {budget_s:g} s)")  # fmt: skip
@@ -1213,6 +1280,9 @@ def _tune_variant(
             why = "no move improves" if log.exhausted else f"the budget of {budget_s:g} s ran out"
             note(f"no passing avoidance gains ({why}; {log.evaluations} runs); "
                  f"blocking: {', '.join(c.id for c in worst)}")  # fmt: skip
+            hint = agents_hint(cfg, [c.id for c in worst])
+            if hint:
+                note(hint)
             # a budget that runs out is inconclusive (DESIGN.md); a searched-out family fails
             status = ("fail" if log.exhausted and any(c.status == "fail" for c in worst)
                       else "inconclusive")  # fmt: skip
@@ -1222,6 +1292,7 @@ def _tune_variant(
     assert doc_f is not None
     changed = {d["key"].split("[")[0] for d in _toml.key_diff(base, doc_f)}
     assert changed <= set(TUNABLE), changed - set(TUNABLE)
+    assert "B" not in fix or "gains.B" not in changed, "--fix B: gains.B changed"
     blocks = [] if status == "pass" else [(c.id, c.detail) for c in _failing(res_f)]
     return TuneResult(status, doc_f, blocks, msgs, res_f, base)
 
@@ -1391,7 +1462,7 @@ class CentredDesign:
 
 def centred_design(config: Config, lam2: float, mu_T: Sequence[float], *,
                    margin: float = DEFAULT_MARGIN, evals: int = CENTRED_EVALS,
-                   weight_gamma: bool = False) -> CentredDesign:  # fmt: skip
+                   weight_gamma: bool = False, keep_B: bool = False) -> CentredDesign:  # fmt: skip
     r"""The gain set of the family :math:`\Gamma = T(\mu_T)^T W T(\mu_T)` (:func:`centring`, W
     diagonal: weights on the centre and covariance errors), :math:`\nu`, :math:`B = bI` and Δ
     the least one (19) allows at :math:`\lambda_2/(1+m)` (:func:`_least_delta`) that maximises
@@ -1427,11 +1498,16 @@ def centred_design(config: Config, lam2: float, mu_T: Sequence[float], *,
         z = np.clip(z, lo, hi)
         return np.exp(z[:5]), float(math.exp(z[5])), float(math.exp(z[6]))
 
+    B0 = np.asarray(config.gains.B, dtype=float)
+
+    def bmat(b: float) -> Array:
+        return B0 if keep_B else b * np.eye(2)
+
     def cost(z: Array) -> float:
         W, nu, b = unpack(z)
         G = t.T @ np.diag(W) @ t
         try:
-            r = shape_rate(p, G, delta_of(G, nu), b * np.eye(2), L, gamma)
+            r = shape_rate(p, G, delta_of(G, nu), bmat(b), L, gamma)
         except np.linalg.LinAlgError:
             return 1e3
         return -math.log(r) if r > 0 and math.isfinite(r) else 1e3
@@ -1443,8 +1519,17 @@ def centred_design(config: Config, lam2: float, mu_T: Sequence[float], *,
     nu = float(_round(np.array(nu), 4))
     b = float(_round(np.array(b), 3))
     G = t.T @ np.diag(W) @ t
-    rate = shape_rate(p, G, delta_of(G, nu), b * np.eye(2), L, gamma)
+    rate = shape_rate(p, G, delta_of(G, nu), bmat(b), L, gamma)
+    if keep_B:
+        b = _scalar_B(config)
     return CentredDesign((float(mu_T[0]), float(mu_T[1])), W, nu, b, rate, weight_gamma)
+
+
+def _scalar_B(config: Config) -> float:
+    """``gains.B`` as the scalar b of ``B_i = b I`` (``nan`` when it is not one for every agent)."""
+    B = np.asarray(config.gains.B, dtype=float)
+    b = float(B[0, 0, 0])
+    return b if bool(np.all(B == b * np.eye(2))) else math.nan
 
 
 START_KICK_MAX = 0.3
@@ -1524,7 +1609,7 @@ class DampedDesign:
 
 def damped_design(config: Config, lam2: float, mu_T: Sequence[float], *,
                   kick_max: float = START_KICK_MAX, evals: int = DAMPED_EVALS,
-                  start: CentredDesign | None = None) -> DampedDesign:  # fmt: skip
+                  start: CentredDesign | None = None, keep_B: bool = False) -> DampedDesign:  # fmt: skip
     r"""Γ = T^T W T, Δ = T^T W_Δ T (W, W_Δ diagonal, :func:`centring` at ``mu_T``), B = bI and
     P = Γ (``gains.P = "Gamma"``: (19) holds for every Δ ⪰ 0, lemma ``psi_P.decrease``) that
     maximise the slowest shape-mode rate at the final formation (:func:`shape_rate`) with the
@@ -1540,7 +1625,7 @@ def damped_design(config: Config, lam2: float, mu_T: Sequence[float], *,
     from scipy.optimize import minimize
 
     if start is None:
-        start = centred_design(config, lam2, mu_T, weight_gamma=True)
+        start = centred_design(config, lam2, mu_T, weight_gamma=True, keep_B=keep_B)
     p = final_formation(config)
     L = _dense_laplacian(config, p)
     p0 = np.asarray(config.swarm.p0, dtype=float)
@@ -1553,10 +1638,12 @@ def damped_design(config: Config, lam2: float, mu_T: Sequence[float], *,
         z = np.clip(z, lo, hi)
         return np.exp(z[:5]), np.exp(z[5:10]), float(math.exp(z[10]))
 
+    B0 = np.asarray(config.gains.B, dtype=float)
+
     def evaluate(W: Array, WD: Array, b: float) -> tuple[float, float]:
         G, D = t.T @ np.diag(W) @ t, t.T @ np.diag(WD) @ t
-        return (shape_rate(p, G, D, b * np.eye(2), L, gamma),
-                start_kick(p0, G, D, b * np.eye(2), lam2))  # fmt: skip
+        Bm = B0 if keep_B else b * np.eye(2)
+        return (shape_rate(p, G, D, Bm, L, gamma), start_kick(p0, G, D, Bm, lam2))
 
     def cost(z: Array) -> float:
         try:
@@ -1568,21 +1655,30 @@ def damped_design(config: Config, lam2: float, mu_T: Sequence[float], *,
         return -math.log(r) + 10.0 * max(0.0, math.log(k / kick_max))
 
     W0 = np.maximum(np.asarray(start.W, dtype=float), 1e-4)
-    z0 = np.log(np.concatenate([W0, DAMPED_START_RATIO * W0, [max(start.B, B_MIN)]]))
+    b0 = start.B if math.isfinite(start.B) else 1.0
+    z0 = np.log(np.concatenate([W0, DAMPED_START_RATIO * W0, [max(b0, B_MIN)]]))
     res = minimize(cost, z0, method="Nelder-Mead", options={"maxfev": evals, "adaptive": True})
     W, WD, b = unpack(res.x)
     W, WD = _round(W, 4), _round(WD, 4)
     b = float(_round(np.array(b), 3))
     r, k = evaluate(W, WD, b)
+    if keep_B:
+        b = _scalar_B(config)
     return DampedDesign((float(mu_T[0]), float(mu_T[1])), W, WD, b, r, k)
 
 
-def centred_sweep(config: Config, lam2: float, base: dict[str, Any]) -> list[SweepPoint]:
+def centred_sweep(config: Config, lam2: float, base: dict[str, Any], *,
+                  keep_B: bool = False) -> list[SweepPoint]:  # fmt: skip
     """:func:`centred_design` linearised at the final centre and at the midpoint of the path
     (first to last waypoint centre), ν and Δ certified by :func:`synthesize` (Γ and ν held),
     the step from :func:`stable_step`, nominal runs batched by step (:func:`_simulate_points`).
     Rows as :func:`target_sweep`'s; ``[]`` for the ramp estimator or more than
-    :data:`SETTLE_MAX_AGENTS` agents."""
+    :data:`SETTLE_MAX_AGENTS` agents.  ``keep_B`` (``--fix B``): every design keeps the
+    configured ``gains.B`` and none is written."""
+
+    def gains_B(b: float) -> dict[str, Any]:
+        return {} if keep_B else {"gains.B": b}
+
     if config.estimator.kind == "ramp" or config.n > SETTLE_MAX_AGENTS:
         return []
     mu_f = np.asarray(config.reference.waypoints[-1].mu, dtype=float)
@@ -1592,8 +1688,8 @@ def centred_sweep(config: Config, lam2: float, base: dict[str, Any]) -> list[Swe
         cents.append(tuple(0.5 * (mu_f + mu_0)))
     cands: list[tuple[dict[str, Any], Config, str, float, float, float]] = []
     for mu_T in cents:
-        d = centred_design(config, lam2, mu_T)
-        doc = _with(base, {"gains.Gamma": d.Gamma.tolist(), "gains.nu": d.nu, "gains.B": d.B})
+        d = centred_design(config, lam2, mu_T, keep_B=keep_B)
+        doc = _with(base, {"gains.Gamma": d.Gamma.tolist(), "gains.nu": d.nu, **gains_B(d.B)})
         try:
             cfg = config_from_dict(doc, source=config.source)
         except ConfigError:
@@ -1608,13 +1704,13 @@ def centred_sweep(config: Config, lam2: float, base: dict[str, Any]) -> list[Swe
     if config.estimator.kind == "pi" and float(config.estimator.gamma) != 0.0:
         return _simulate_points(config, cands)  # Psi_P's derivation needs gamma = 0
     for mu_T in cents:  # Psi weighted by P = Gamma: Delta = 0 is certified for every Gamma
-        d = centred_design(config, lam2, mu_T, weight_gamma=True)
-        doc = _with(base, {"gains.Gamma": d.Gamma.tolist(), "gains.B": d.B, "gains.P": "Gamma",
+        d = centred_design(config, lam2, mu_T, weight_gamma=True, keep_B=keep_B)
+        doc = _with(base, {"gains.Gamma": d.Gamma.tolist(), **gains_B(d.B), "gains.P": "Gamma",
                            "gains.Delta": 0.0})  # fmt: skip
         designs: list[tuple[dict[str, Any], str]] = [(doc, d.label())]
         if mu_T == cents[0]:  # at the target: damped by Delta so that the start does not implode
-            dd = damped_design(config, lam2, mu_T, start=d)
-            designs.append((_with(base, {"gains.Gamma": dd.Gamma.tolist(), "gains.B": dd.B,
+            dd = damped_design(config, lam2, mu_T, start=d, keep_B=keep_B)
+            designs.append((_with(base, {"gains.Gamma": dd.Gamma.tolist(), **gains_B(dd.B),
                                          "gains.P": "Gamma", "gains.Delta": dd.Delta.tolist()}),
                             dd.label()))  # fmt: skip
         for doc, label in designs:

@@ -124,6 +124,22 @@ def test_compact_and_gain_set_groups() -> None:
     assert np.asarray(gs["formation_points"]).shape == (8, 2)
 
 
+def test_gain_table_shows_psi_weight_P() -> None:
+    """gains.P in the report's gain table: absent -> the paper's (1+nu)I, "Gamma", a matrix."""
+    from hyswarm.report import gain_rows
+
+    def p_row(raw: dict) -> str:
+        rows = {k: v for k, _, v in gain_rows(gain_set(config_from_dict(raw)))}
+        return rows["gains.P"]
+
+    raw = copy.deepcopy(RAW)
+    assert "(1+ν)I" in p_row(raw)
+    raw["gains"]["P"] = "Gamma"
+    assert p_row(raw) == "Gamma: P = Γ"
+    raw["gains"]["P"] = [3.0, 3.0, 1.0, 1.0, 1.0]
+    assert "3" in p_row(raw) and "Gamma" not in p_row(raw)
+
+
 # ----------------------------------------------------------------------------- Δ rules
 
 

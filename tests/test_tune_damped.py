@@ -86,3 +86,53 @@ def test_damped_design_tames_the_start_of_the_paper_scenario() -> None:
     dmin = [float(np.min(tr.min_distance)) for tr in trs]
     assert dmin[0] < 0.05 < 0.3 < dmin[1], dmin
     assert vmax[1] < 0.5 * vmax[0], vmax
+
+
+def test_fix_B_keeps_the_configured_damping_in_both_centred_designs() -> None:
+    """``--fix B`` (or ``gains.B``) is accepted; with keep_B the centred and damped designs
+    report the configured B (4 on the paper scenario) and rate it with that B -- the same
+    weights rated with the design's own free B give another rate, so the flag is not ignored."""
+    from hyswarm.tune import (
+        _dense_laplacian,
+        _parse_fix,
+        centred_design,
+        centring,
+        damped_design,
+        final_formation,
+        shape_rate,
+    )
+
+    assert _parse_fix("gains.B,Delta") == ("B", "Delta")
+    cfg = load_config(PAPER)
+    held = centred_design(cfg, 20.0, (17.0, 17.0), weight_gamma=True, evals=40, keep_B=True)
+    free = centred_design(cfg, 20.0, (17.0, 17.0), weight_gamma=True, evals=40)
+    assert held.B == 4.0 and free.B != 4.0
+    p = final_formation(cfg)
+    L = _dense_laplacian(cfg, p)
+    assert held.rate == pytest.approx(shape_rate(p, held.Gamma, np.zeros((5, 5)),
+                                                 4.0 * np.eye(2), L), rel=1e-9)  # fmt: skip
+    dd = damped_design(cfg, 20.0, (17.0, 17.0), evals=40, start=held, keep_B=True)
+    t = centring((17.0, 17.0))
+    assert dd.B == 4.0
+    assert dd.kick == pytest.approx(start_kick(np.asarray(cfg.swarm.p0), t.T @ np.diag(dd.W) @ t,
+                                               t.T @ np.diag(dd.WD) @ t, 4.0 * np.eye(2), 20.0),
+                                    rel=1e-9)  # fmt: skip
+
+
+def test_agents_hint_says_agents_as_obstacles_is_the_users_choice() -> None:
+    """A collision with agents_as_obstacles = false gets the sentence that no avoidance gain
+    can separate agents that ignore each other (tune does not flip the key: not in TUNABLE);
+    with the key true, or without a collision, nothing is said."""
+    from hyswarm.tune import TUNABLE, agents_hint
+
+    cfg = load_config(PAPER)
+    assert cfg.avoidance is not None and cfg.avoidance.agents_as_obstacles
+    assert agents_hint(cfg, ["sim.collision"]) == ""
+    raw = copy.deepcopy(dict(cfg.raw))
+    raw["avoidance"]["agents_as_obstacles"] = False
+    off = config_from_dict(raw)
+    text = agents_hint(off, ["sim.collision", "sim.chattering"])
+    assert "agents_as_obstacles = false" in text and "not a gain" in text
+    assert agents_hint(off, ["perturbed.batch"]) == text
+    assert agents_hint(off, ["sim.clearance"]) == ""
+    assert "avoidance.agents_as_obstacles" not in TUNABLE

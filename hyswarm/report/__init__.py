@@ -110,6 +110,12 @@ def gain_rows(gs: Mapping[str, Any]) -> list[tuple[str, str, str]]:
     rows.append(
         ("gains.nu", "weight ν of the estimation error in Ψ (18)", format_value(gs.get("nu")))
     )
+    pw = gs.get("P")
+    rows.append(
+        ("gains.P", "weight P of the estimation error in Ψ = V + Σ e_iᵀ P e_i",
+         "absent: (1+ν)I, the paper's Ψ (18)" if pw is None
+         else ("Gamma: P = Γ" if pw == "Gamma" else format_value(pw)))
+    )  # fmt: skip
     est = gs.get("estimator") or {}
     kind = est.get("kind")
     extra = {"pi": f", gamma = {format_value(est.get('gamma'))}",

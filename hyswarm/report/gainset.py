@@ -85,6 +85,8 @@ def gain_set(config: Any) -> dict[str, Any]:
         "Delta": _groups(np.asarray(g.Delta, dtype=float)),
         "Gamma": compact(g.Gamma),
         "nu": float(g.nu),
+        # Psi's weight of the estimation error: "Gamma", a written matrix, or None ((1+nu)I)
+        "P": "Gamma" if g.P_is_gamma else (None if g.P is None else compact(g.P)),
         "estimator": {"kind": est.kind, "gamma": float(est.gamma), "alpha": float(est.alpha)},
         "avoidance": None,
         "max_step": float(config.sim.max_step),
