@@ -151,8 +151,11 @@ BLOCK_HINTS = {
     "sim.target-reached": "; what would change it is outside the gains: a longer sim.t_end or a "
     "target nearer the origin (raw moments are ill-conditioned far from it: "
     "sim.moment-conditioning)",
-    "estimator.tracking": "; a slower reference, a better-connected network or another "
-    "estimator.kind (not a gain of law (16))",
+    "estimator.tracking": "; the check predicts the estimation error from the agents' moment "
+    "rates on the simulated run, so a velocity spread across agents at the end of a ramp raises "
+    "it: more velocity damping (gains.B; the damping ladder above, when a swept point was tuned "
+    "on) lowers the spread, otherwise a slower reference, a better-connected network or another "
+    "estimator.kind",
 }
 """What to change when a check outside the tuned family blocks."""
 RUN_DERIVED = ("estimator.tracking", "sim.target-reached", "sim.final-xi", "sim.connectivity")
