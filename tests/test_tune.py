@@ -141,7 +141,7 @@ def test_bad_arguments_are_bad_input(tmp_path: Path) -> None:
     src = tmp_path / "in.toml"
     src.write_text(_toml.dumps(TINY))
     out = str(tmp_path / "o.toml")
-    assert main(["tune", str(src), "--out", out, "--fix", "B"]) == 2
+    assert main(["tune", str(src), "--out", out, "--fix", "k_gyro"]) == 2
     assert main(["tune", str(src), "--out", out, "--objective", "fastest"]) == 2
     assert main(["tune", str(src), "--out", str(src)]) == 2
     assert main(["tune", str(src), "--out", out, "--budget", "-1"]) == 2
