@@ -152,6 +152,16 @@ def _consensus_local(y, gamma, kind, i, s0, s1, s2, s3, s4, out):  # pragma: no 
         out[i, 8] += 2.0 * py * vy
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def _received(x, seen, i, j):  # pragma: no cover - compiled
+    """Row ``i``'s value of entry ``j``: its own ``x[i]``, a neighbour's ``x[j]`` in the ideal
+    loop (``seen is None``) or as received ``seen[j]``."""
+    if seen is not None:
+        if j != i:  # a neighbour's value as received
+            return seen[j, 0], seen[j, 1], seen[j, 2], seen[j, 3], seen[j, 4]
+    return x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4]
+
+
 @njit(cache=True, fastmath=False)
 def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  # pragma: no cover
     # ``seen is None`` (the ideal loop, :func:`estimator_ideal`) is decided when numba compiles
@@ -177,32 +187,59 @@ def estimator(y, x, a, seen, indptr, indices, data, gamma, alpha, kind, out):  #
                 out[i, 9 + k] = -s
             _ramp_local(y, a, i, out)
             continue
+        if i % 2 == 1:  # done with row i - 1 (rows are taken in pairs)
+            continue
+        # rows i and i + 1 at once: each row's sum over its entries in their order, the two
+        # rows' terms interleaved (two independent chains of additions instead of one)
+        i2 = min(i + 1, N - 1)
+        qa = indptr[i]
+        qb = indptr[i + 1]
+        qe = indptr[i2 + 1] if i2 > i else qb
+        both = min(qb - qa, qe - qb)
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
         s3 = 0.0
         s4 = 0.0
-        for q in range(indptr[i], indptr[i + 1]):
-            j = indices[q]
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        t3 = 0.0
+        t4 = 0.0
+        for r in range(both):
+            w = data[qa + r]
+            u0, u1, u2, u3, u4 = _received(x, seen, i, indices[qa + r])
+            v = data[qb + r]
+            z0, z1, z2, z3, z4 = _received(x, seen, i2, indices[qb + r])
+            s0 += w * u0
+            t0 += v * z0
+            s1 += w * u1
+            t1 += v * z1
+            s2 += w * u2
+            t2 += v * z2
+            s3 += w * u3
+            t3 += v * z3
+            s4 += w * u4
+            t4 += v * z4
+        for q in range(qa + both, qb):
             w = data[q]
-            u0 = x[j, 0]
-            u1 = x[j, 1]
-            u2 = x[j, 2]
-            u3 = x[j, 3]
-            u4 = x[j, 4]
-            if seen is not None:
-                if j != i:  # a neighbour's value as received
-                    u0 = seen[j, 0]
-                    u1 = seen[j, 1]
-                    u2 = seen[j, 2]
-                    u3 = seen[j, 3]
-                    u4 = seen[j, 4]
+            u0, u1, u2, u3, u4 = _received(x, seen, i, indices[q])
             s0 += w * u0
             s1 += w * u1
             s2 += w * u2
             s3 += w * u3
             s4 += w * u4
+        for q in range(qb + both, qe):
+            v = data[q]
+            z0, z1, z2, z3, z4 = _received(x, seen, i2, indices[q])
+            t0 += v * z0
+            t1 += v * z1
+            t2 += v * z2
+            t3 += v * z3
+            t4 += v * z4
         _consensus_local(y, gamma, kind, i, s0, s1, s2, s3, s4, out)
+        if i2 > i:
+            _consensus_local(y, gamma, kind, i2, t0, t1, t2, t3, t4, out)
 
 
 @njit(cache=True, fastmath=False, inline="always")

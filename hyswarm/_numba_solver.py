@@ -21,9 +21,23 @@ they run the same code:
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 # ------------------------------------------------------------------------------- RK4
+
+
+def _flat(a):  # pragma: no cover - replaced by its overload inside compiled code
+    raise NotImplementedError
+
+
+@overload(_flat)
+def _flat_overload(a):  # pragma: no cover - typing
+    """``(True, a.reshape(-1))`` for an array numba knows to be C-contiguous, else
+    ``(False, empty)``: decided when the caller is compiled (``reshape`` needs the layout)."""
+    if isinstance(a, types.Array) and a.layout == "C":
+        return lambda a: (True, a.reshape(-1))
+    return lambda a: (False, np.empty(0, a.dtype))
 
 
 @njit(cache=True, error_model="numpy")
@@ -37,8 +51,25 @@ def rk4_stage(q, y, h, k, acc, out):  # pragma: no cover
     * ``q = 3``: ``out = y + (h/6)(acc + k4)``, the step.
 
     ``acc`` may be ``k`` itself at ``q = 0`` (a kernel that evaluated ``k1`` into it); ``out``
-    must not alias ``y``, ``k`` or ``acc``."""
+    must not alias ``y``, ``k`` or ``acc``.  When every row has the same non-zero step and the
+    arrays are C-contiguous the same operations run over the flat arrays (one loop the compiler
+    vectorises; every element gets the same arithmetic as in the per-row loops)."""
     m, w = y.shape
+    h0 = h[0] if m > 0 else 0.0
+    uniform = h0 != 0.0  # a non-zero step equal to h0 has h0's bits (no signed-zero question)
+    if uniform:
+        for i in range(m):
+            if h[i] != h0:
+                uniform = False
+                break
+    if uniform:
+        f1, yf = _flat(y)
+        f2, kf = _flat(k)
+        f3, af = _flat(acc)
+        f4, of = _flat(out)
+        if f1 and f2 and f3 and f4:
+            _rk4_stage_flat(q, yf, h0, kf, af, of)
+            return
     if q == 0:
         for i in range(m):
             hh = 0.5 * h[i]
@@ -56,6 +87,25 @@ def rk4_stage(q, y, h, k, acc, out):  # pragma: no cover
             for c in range(w):
                 acc[i, c] = acc[i, c] + 2.0 * k[i, c]
                 out[i, c] = y[i, c] + hh * k[i, c]
+
+
+@njit(cache=True, error_model="numpy")
+def _rk4_stage_flat(q, y, h, k, acc, out):  # pragma: no cover
+    """:func:`rk4_stage` over flat arrays with one step ``h`` (the same operations)."""
+    if q == 0:
+        hh = 0.5 * h
+        for e in range(y.shape[0]):
+            acc[e] = k[e]
+            out[e] = y[e] + hh * k[e]
+    elif q == 3:
+        h6 = h / 6.0
+        for e in range(y.shape[0]):
+            out[e] = y[e] + h6 * (acc[e] + k[e])
+    else:
+        hh = 0.5 * h if q == 1 else h
+        for e in range(y.shape[0]):
+            acc[e] = acc[e] + 2.0 * k[e]
+            out[e] = y[e] + hh * k[e]
 
 
 # ------------------------------------------------------------------------------- Hermite
