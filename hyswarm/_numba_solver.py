@@ -27,8 +27,12 @@ from numba.extending import overload
 # ------------------------------------------------------------------------------- RK4
 
 
-def _flat(a):  # pragma: no cover - replaced by its overload inside compiled code
-    raise NotImplementedError
+def _flat(a):  # pragma: no cover - compiled code uses the overload below
+    """``(True, the flat view)`` of a C-contiguous array, else ``(False, empty)`` (what the
+    overload gives compiled code; this body runs with ``NUMBA_DISABLE_JIT``)."""
+    if a.flags.c_contiguous:
+        return True, a.reshape(-1)
+    return False, np.empty(0, a.dtype)
 
 
 @overload(_flat)
