@@ -78,6 +78,7 @@ comm_delay = [0.001, 0.003]
 packet_loss = 0.1
 accel_max = 50.0
 position_noise = 0.001
+sensing_period = 0.02
 seed = 7
 """
 """Every optional key of the sections a trial changes, written at a non-default value."""
