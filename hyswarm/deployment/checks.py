@@ -97,6 +97,10 @@ def _fmt(x: float) -> str:
     return "inf" if math.isinf(x) else f"{x:.6g}"
 
 
+OP_SAMPLES = 720
+"""Angles at which :func:`saturation_region`'s joint bound samples the circle |p| = R."""
+
+
 def saturation_region(config: Any, accel_max: float) -> dict[str, Any]:
     r"""The largest :math:`c` with :math:`|u_i| \le a_{max}` for every agent on :math:`\{\Psi \le c\}`.
 
@@ -116,8 +120,15 @@ def saturation_region(config: Any, accel_max: float) -> dict[str, Any]:
     :math:`a = \|B_i\| + (\|\Delta_{i,\mu}^{1/2}\| + 2R\|\Delta_{i,2}^{1/2}\|)^2`,
     :math:`b = \|\Gamma_\mu\| + 2R\|\Gamma_2\|`,
     :math:`d = \|\Gamma^{1/2}_\mu\| + 2R\|\Gamma^{1/2}_2\|`, whose largest value under the
-    constraint is :math:`\sqrt c\,\sqrt{a^2 + b^2/(1+\nu) + d^2/n}` (Cauchy–Schwarz) —
-    increasing in :math:`c`; the largest admissible :math:`c` is found by bisection.
+    constraint is :math:`\sqrt c\,\sqrt{a^2 + b^2/(1+\nu) + d^2/n}` (Cauchy–Schwarz), or
+    jointly :math:`\sqrt c\,(\max_{|p| \le R}\|M(p)\| + 4R^2\|\Delta_{22}\|)` with
+    :math:`M(p) = [B_i + D\phi^T\Delta_i D\phi - P^T\Delta_{22}P,\ D\phi(p)^T\Gamma/\sqrt{1+\nu},
+    \ D\phi(p)^T\Gamma^{1/2}/\sqrt n]` affine in :math:`p` (:math:`D\phi^T = [I, P^T]`; its norm is convex, so the maximum over the disc is on the circle
+    :math:`|p| = R`: :data:`OP_SAMPLES` angles plus the Lipschitz remainder between them),
+    whichever is smaller — increasing in :math:`c`; the largest admissible :math:`c` is found
+    by bisection.  The joint bound is what Cauchy–Schwarz loses when the velocity, estimate
+    and centre terms do not all align (formation_pass: 1.5x larger c; with
+    :math:`\Gamma \propto I` the two agree).
     """
     g = config.gains
     n = config.n
@@ -148,6 +159,48 @@ def saturation_region(config: Any, accel_max: float) -> dict[str, Any]:
     d_nrm = math.sqrt(max(float(np.max(np.linalg.eigvalsh(np.asarray(g.Delta, dtype=float)))), 0.0))
 
     lam_s = float(np.linalg.eigvalsh(moments.covariance(f_star))[-1])
+    # the joint bound: for one agent u = -M(p) w - Q(p) v with w = (v, sqrt(1+nu) e, sqrt(n)
+    # Gamma^1/2 (f - f*)) (|w|^2 <= c), M(p) = [B_i + Dphi^T Delta_i Dphi - Q(p), Dphi^T Gamma
+    # / sqrt(1+nu), Dphi^T Gamma^1/2 / sqrt(n)] affine in p (Dphi^T = [I, P(p)^T], P linear in
+    # p, |P(p)| <= 2|p|) and Q(p) = P^T Delta_bb P (the one quadratic part, |Q| <= 4 R^2
+    # |Delta_bb|): |M(p)| is convex in p, so its largest value on |p| <= R is on the circle
+    # |p| = R, sampled at OP_SAMPLES angles; between samples it moves at most L R dtheta / 2,
+    # L = sqrt(16 |Delta_tb|^2 + 4 |Gamma_2|^2/(1+nu) + 4 |Gamma^1/2_2|^2/n)
+    Bm = np.asarray(g.B, dtype=float).reshape(-1, 2, 2)
+    Dm = np.asarray(g.Delta, dtype=float).reshape(-1, 5, 5)
+    BD = np.unique(np.concatenate([Bm.reshape(len(Bm), -1),
+                                   np.broadcast_to(Dm.reshape(len(Dm), -1), (len(Bm), 25))],
+                                  axis=1), axis=0)  # distinct (B_i, Delta_i)  # fmt: skip
+    Bu, Du = BD[:, :4].reshape(-1, 2, 2), BD[:, 4:].reshape(-1, 5, 5)
+    Du_aff = Du.copy()
+    Du_aff[:, 2:5, 2:5] = 0.0  # Delta_tt, Delta_tb, Delta_bt: affine in p through P
+    tb = float(np.max(np.linalg.norm(Du[:, 0:2, 2:5], 2, axis=(1, 2))))
+    bb = float(np.max(np.linalg.norm(Du[:, 2:5, 2:5], 2, axis=(1, 2))))
+    Gh = sqrt_psd(G)
+    lip = math.sqrt(16.0 * tb**2 + 4.0 * g_bot**2 / (1.0 + nu) + 4.0 * h_bot**2 / n)
+    step = 2.0 * math.pi / OP_SAMPLES
+    th0 = np.arange(OP_SAMPLES, dtype=np.float64) * step
+
+    def norms(R: float, th: Array) -> Array:
+        """Largest |M(p)| over the distinct agents at p = R (cos th, sin th)."""
+        J = moments.dphi(R * np.stack([np.cos(th), np.sin(th)], axis=1))  # (S, 5, 2)
+        JT = np.swapaxes(J, 1, 2)
+        rest = np.concatenate([JT @ G / math.sqrt(1.0 + nu), JT @ Gh / math.sqrt(n)], axis=2)
+        first = Bu[:, None] + JT[None] @ Du_aff[:, None] @ J[None]  # (U, S, 2, 2)
+        M = np.concatenate([first, np.broadcast_to(rest[None], (len(Bu),) + rest.shape)], axis=3)
+        return np.asarray(np.max(np.linalg.norm(M, 2, axis=(-2, -1)), axis=0))
+
+    def op_bound(R: float) -> float:
+        # every angle is within step/2 of a sample: |M| <= value + L R step / 2 there; the
+        # samples whose neighbourhood could exceed the largest value are refined 16x once
+        val = norms(R, th0)
+        slack = lip * R * 0.5 * step
+        near = np.flatnonzero(val + slack > val.max())
+        fine = np.asarray((th0[near][:, None] + step * (np.arange(16) - 7.5)[None, :] / 16.0).ravel(),
+                          dtype=np.float64)
+        top = max(float(val.max()), float(norms(R, fine).max()) + slack / 16.0)
+        # a relative 1e-9 for the norms' round-off (scale: top), and the quadratic part of Delta
+        return top * (1.0 + 1e-9) + 4.0 * R * R * bb
 
     def parts(c: float) -> tuple[float, float, float]:
         df = math.sqrt(c / (n * gmin))
@@ -162,6 +215,7 @@ def saturation_region(config: Any, accel_max: float) -> dict[str, Any]:
         b = min(g_top + 2.0 * R * g_bot, j * g_nrm)  # |Dphi^T Gamma|, times |e_i|
         d = min(h_top + 2.0 * R * h_bot, j * math.sqrt(g_nrm))  # |Dphi^T Gamma^1/2|, sqrt(Xi)
         k = math.sqrt(a * a + b * b / (1.0 + nu) + d * d / n)
+        k = min(k, op_bound(R))
         return math.sqrt(c) * k, df, R
 
     lo, hi = 0.0, 1.0
