@@ -1,7 +1,7 @@
 """Python side of the compiled quiet stretch (:mod:`hyswarm._numba_loop`), used by :mod:`hyswarm.simulate`.
 
 :class:`CompiledLoop` packs the model's arrays once per run (the references for
-:func:`~hyswarm._numba_loop.fstar_at`: :func:`pack_references`), and :meth:`CompiledLoop.stretch`
+:func:`~hyswarm._numba_reference.fstar_at`: :func:`pack_references`), and :meth:`CompiledLoop.stretch`
 runs :func:`~hyswarm._numba_loop.advance` on the next chunk of rows of steps and returns what
 it did (:class:`Stretch`); the driver
 (:func:`hyswarm.simulate._integrate`) then logs the link changes, records the samples and, if
@@ -132,29 +132,11 @@ def clearance(obstacles: ObstacleSet, p: Array) -> Array:
 
 
 def pack_references(refs: Any) -> tuple[Array, Array, IntArray, Array, Array, IntArray]:
-    """Each run's reference in the layout of :func:`hyswarm._numba_loop.fstar_at`: waypoint
-    times ``(K, P)`` and shapes ``(K, P, 5)`` with counts, constant intervals ``(K, Q, 2)`` with
-    numpy's values there ``(K, Q, 5)`` and counts."""
-    K = len(refs)
-    P = max(len(r._t) for r in refs)
-    cons = [r.constant_intervals() for r in refs]
-    Q = max(1, max(len(c) for c in cons))
-    wt = np.zeros((K, P))
-    ws = np.zeros((K, P, 5))
-    nw = np.zeros(K, np.int64)
-    ci = np.zeros((K, Q, 2))
-    cv = np.zeros((K, Q, 5))
-    nq = np.zeros(K, np.int64)
-    for k, r in enumerate(refs):
-        m = len(r._t)
-        wt[k, :m] = r._t
-        ws[k, :m] = r._shape
-        nw[k] = m
-        for q, (a, b) in enumerate(cons[k]):
-            ci[k, q] = (a, b)
-            cv[k, q] = np.asarray(r.f_star(a))
-        nq[k] = len(cons[k])
-    return wt, ws, nw, ci, cv, nq
+    """Each run's reference in the layout of :func:`hyswarm._numba_reference.fstar_at`
+    (:func:`hyswarm._numba_reference.pack`)."""
+    from ._numba_reference import pack
+
+    return pack(refs)
 
 
 class CompiledLoop:

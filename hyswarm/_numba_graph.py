@@ -16,10 +16,7 @@ import numpy as np
 from numba import njit
 
 from ._numba_solver import hermite_weights, illinois_trial, illinois_update
-
-MAX_ITER = 200
-BISECT_AFTER = 60
-"""As :func:`hyswarm.solver.illinois`'s defaults."""
+from .solver import ILLINOIS_BISECT_AFTER, ILLINOIS_MAX_ITER
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -58,9 +55,9 @@ def link_times(d0, w0, d1, w1, hp, radius, tol, out):  # pragma: no cover - comp
         b = h
         side = 0
         it = 0
-        while b - a > tol and it < MAX_ITER:
+        while b - a > tol and it < ILLINOIS_MAX_ITER:
             it += 1
-            c = illinois_trial(a, b, fa, fb, tol, it, BISECT_AFTER)
+            c = illinois_trial(a, b, fa, fb, tol, it, ILLINOIS_BISECT_AFTER)
             fc = _gap(d0x, d0y, w0x, w0y, d1x, d1y, w1x, w1y, h, c / scale, radius, sg)
             a, b, fa, fb, side, _ = illinois_update(a, b, fa, fb, side, c, fc)
         out[q] = b

@@ -29,7 +29,8 @@ reference and is tested against it:
   run: the same Illinois iteration (:func:`~hyswarm._numba_solver.illinois_trial`,
   :func:`~hyswarm._numba_solver.illinois_update`, which :func:`hyswarm.solver.illinois`
   runs over rows) on the same Hermite estimate and re-integrations, with
-  f* from :func:`fstar_at` (:meth:`hyswarm.config.Reference.f_star`);
+  f* from :func:`~hyswarm._numba_reference.fstar_at`, the function
+  :meth:`hyswarm.config.Reference.f_star` calls;
 * the radius-graph links are :class:`hyswarm.simulate._RadiusTracker`'s (``hypot <= r``
   on the Verlet candidates), and the Laplacian is rebuilt in CSR exactly as
   :meth:`hyswarm.model.Graph.build` builds it (same entries in the same order).
@@ -68,7 +69,9 @@ from ._loop import (
 )
 from ._numba_cells import bounds, cell_list, forward_cell, grid_shape
 from ._numba_kernels import estimator_ideal, law
+from ._numba_reference import fstar_at
 from ._numba_solver import hermite_rows, illinois_trial, illinois_update, rk4_stage
+from .solver import ILLINOIS_BISECT_AFTER, ILLINOIS_MAX_ITER
 
 N_MODE, TLB, TRB = 0, 1, 2
 MIN_DISTANCE = 1e-9
@@ -90,6 +93,16 @@ ROUND = 8.0 * 2.220446049250313e-16
 def centre_distance(px, py, k, ob_circ):  # pragma: no cover
     """Distance of ``(px, py)`` from the centre of circle ``k`` (:func:`nearest`'s, inlined)."""
     return np.hypot(px - ob_circ[k, 0], py - ob_circ[k, 1])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _edge(ob_verts, o, nv, e):  # pragma: no cover
+    """Edge ``e`` of the polygon ``ob_verts[o:o + nv]`` (counter-clockwise): its start and its
+    vector to the next vertex, ``(v0x, v0y, ex, ey)``."""
+    v0x = ob_verts[o + e, 0]
+    v0y = ob_verts[o + e, 1]
+    e1 = o + (e + 1) % nv
+    return v0x, v0y, ob_verts[e1, 0] - v0x, ob_verts[e1, 1] - v0y
 
 
 @njit(cache=True, error_model="numpy")
@@ -118,11 +131,7 @@ def nearest(px, py, k, ob_kind, ob_circ, ob_verts, ob_voff):  # pragma: no cover
     inside = True
     first = True
     for e in range(nv):
-        v0x = ob_verts[o + e, 0]
-        v0y = ob_verts[o + e, 1]
-        e1 = o + (e + 1) % nv
-        ex = ob_verts[e1, 0] - v0x
-        ey = ob_verts[e1, 1] - v0y
+        v0x, v0y, ex, ey = _edge(ob_verts, o, nv, e)
         relx = px - v0x
         rely = py - v0y
         tt = (relx * ex + rely * ey) / (ex * ex + ey * ey)
@@ -207,11 +216,7 @@ def _ray_entry(px, py, ux, uy, k, ob_kind, ob_circ, ob_verts, ob_voff):  # pragm
     upper = np.inf
     par_out = False
     for e in range(nv):
-        v0x = ob_verts[o + e, 0]
-        v0y = ob_verts[o + e, 1]
-        e1 = o + (e + 1) % nv
-        ex = ob_verts[e1, 0] - v0x
-        ey = ob_verts[e1, 1] - v0y
+        v0x, v0y, ex, ey = _edge(ob_verts, o, nv, e)
         mx = -ey
         my = ex
         num = mx * (px - v0x) + my * (py - v0y)
@@ -731,51 +736,6 @@ def verlet_pairs(p, n, K, rc):  # pragma: no cover
 
 
 @njit(cache=True, error_model="numpy")
-def fstar_at(t, k, wt, ws, nw, ci, cv, nq, out):  # pragma: no cover
-    """f*(t) of run ``k`` into ``out`` (5,): :meth:`hyswarm.config.Reference.f_star` (``np.interp``
-    of the shape variables, then eq. (9)).  Inside a constant interval the interval's value
-    (numpy's, bit for bit); elsewhere libm's ``cos``/``sin`` may differ from numpy's in the
-    last bit (used only inside a located step, see :func:`locate_run`)."""
-    for q in range(nq[k]):
-        if ci[k, q, 0] <= t <= ci[k, q, 1]:
-            for c in range(5):
-                out[c] = cv[k, q, c]
-            return
-    m = nw[k]
-    s = np.empty(5)
-    j = 0
-    while j + 1 < m and wt[k, j + 1] <= t:
-        j += 1
-    for c in range(5):
-        if m == 1 or t < wt[k, 0]:
-            s[c] = ws[k, 0, c]
-        elif j == m - 1:
-            s[c] = ws[k, m - 1, c]
-        elif wt[k, j] == t:
-            s[c] = ws[k, j, c]
-        else:
-            slope = (ws[k, j + 1, c] - ws[k, j, c]) / (wt[k, j + 1] - wt[k, j])
-            r = slope * (t - wt[k, j]) + ws[k, j, c]
-            if np.isnan(r):
-                r = slope * (t - wt[k, j + 1]) + ws[k, j + 1, c]
-                if np.isnan(r) and ws[k, j, c] == ws[k, j + 1, c]:
-                    r = ws[k, j, c]
-            s[c] = r
-    mx = s[0]
-    my = s[1]
-    a1 = s[2]
-    a2 = s[3]
-    th = s[4]
-    c2 = np.cos(2.0 * th)
-    d = a1 - a2
-    out[0] = mx
-    out[1] = my
-    out[2] = 0.5 * (2.0 * mx * mx + a1 + a2 + d * c2)
-    out[3] = mx * my + d * np.sin(th) * np.cos(th)
-    out[4] = 0.5 * (2.0 * my * my + a1 + a2 - d * c2)
-
-
-@njit(cache=True, error_model="numpy")
 def _rows_of(A, lo, hi):  # pragma: no cover
     """``A`` itself when shared by every agent (one row), else a copy of rows ``lo:hi``."""
     if A.shape[0] <= 1:
@@ -919,9 +879,9 @@ def locate_run(k, n, t, h, tol, y, y1, fs0, fs1, fsd, B, G, D, kind, gamma, alph
     FB = fb
     side = 0
     it = 0
-    while Bk - A > tol and it < 200:
+    while Bk - A > tol and it < ILLINOIS_MAX_ITER:
         it += 1
-        c = illinois_trial(A, Bk, FA, FB, tol, it, 60)
+        c = illinois_trial(A, Bk, FA, FB, tol, it, ILLINOIS_BISECT_AFTER)
         s_rows[:] = c / h if h > 0 else c
         hermite_rows(y0l, k1, y1l, f1, h_rows, s_rows, Yd)
         fc = _phi(Yd, chl, nchg, partners, npart, *def_args)
@@ -976,9 +936,9 @@ def locate_run(k, n, t, h, tol, y, y1, fs0, fs1, fsd, B, G, D, kind, gamma, alph
         delta = delta * 16.0
     side = 0
     it = 0
-    while Bk - A > tol and it < 200:
+    while Bk - A > tol and it < ILLINOIS_MAX_ITER:
         it += 1
-        c = illinois_trial(A, Bk, ya, yb, tol, it, 60)
+        c = illinois_trial(A, Bk, ya, yb, tol, it, ILLINOIS_BISECT_AFTER)
         fc, yc = real(c)
         A, Bk, ya, yb, side, left = illinois_update(A, Bk, ya, yb, side, c, fc)
         if left:

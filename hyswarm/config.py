@@ -16,6 +16,7 @@ as a starting point.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import tomllib
 from collections.abc import Callable, Mapping
@@ -187,15 +188,25 @@ class Reference:
     """``(k, 5)`` rows ``[mu_x, mu_y, a1, a2, theta]``."""
 
     def shape_at(self, t: Any) -> Array:
-        """Shape variables ``[mu_x, mu_y, a1, a2, theta]`` at times ``t`` (linear, held outside)."""
-        t = np.asarray(t, dtype=float)
-        cols = [np.interp(t, self._t, self._shape[:, k]) for k in range(5)]
-        return np.stack(cols, axis=-1)
+        """Shape variables ``[mu_x, mu_y, a1, a2, theta]`` at times ``t`` (linear, held outside;
+        :func:`hyswarm._numba_reference.shape_at`, ``np.interp``'s operations)."""
+        from . import _numba_reference
+
+        return _numba_reference.shapes(self._tables, t)
 
     def f_star(self, t: Any) -> Array:
-        """Reference moments ``f*(t)``, shape ``t.shape + (5,)``, from (9)."""
-        s = self.shape_at(t)
-        return moments.moments_from_shape(s[..., 0:2], s[..., 4], s[..., 2], s[..., 3])
+        """Reference moments ``f*(t)``, shape ``t.shape + (5,)``, from (9)
+        (:func:`hyswarm._numba_reference.fstar_at`, the compiled loop's f*)."""
+        from . import _numba_reference
+
+        return _numba_reference.f_star(self._tables, t)
+
+    @functools.cached_property
+    def _tables(self) -> tuple[Any, ...]:
+        """This reference in the layout of :func:`hyswarm._numba_reference.pack` (one run)."""
+        from . import _numba_reference
+
+        return _numba_reference.pack([self])
 
     def constant_intervals(self, t_end: float = math.inf) -> list[tuple[float, float]]:
         """Maximal intervals of ``[0, t_end]`` on which ``f*`` is constant."""

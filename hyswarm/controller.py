@@ -40,6 +40,7 @@ __all__ = [
     "control_law",
     "psi",
     "psi_dot",
+    "psi_terms",
     "xi",
 ]
 
@@ -156,11 +157,13 @@ def U_function(x: ArrayLike, f: ArrayLike) -> Array:
     return _u(x, f, _NO_WEIGHT)
 
 
-def estimator_term(x: ArrayLike, f: ArrayLike, nu: float, P: ArrayLike | None = None) -> Array:
+def estimator_term(x: ArrayLike, f: ArrayLike, nu: float, P: ArrayLike | None = None,
+                   *, U: ArrayLike | None = None) -> Array:  # fmt: skip
     r"""The estimator-error part of Ψ: :math:`(1+\nu)U` (18) when ``P`` is ``None`` (bit for bit
-    the paper's), else :math:`U_P = \sum_i e_i^TPe_i` (``gains.P``, :attr:`Gains.psi_weight`)."""
+    the paper's; ``U`` if already evaluated), else :math:`U_P = \sum_i e_i^TPe_i` (``gains.P``,
+    :attr:`Gains.psi_weight`)."""
     if P is None:
-        return np.asarray((1.0 + nu) * U_function(x, f))
+        return np.asarray((1.0 + nu) * (U_function(x, f) if U is None else np.asarray(U)))
     return _u(x, f, _gain(P, "P"))
 
 
@@ -182,6 +185,15 @@ def psi(
 ) -> Array:
     r"""(18) :math:`\Psi = V + (1 + \nu) U`, or :math:`\Psi_P = V + \sum_i e_i^TPe_i` with ``P``."""
     return np.asarray(V_function(v, f, f_star, Gamma) + estimator_term(x, f, nu, P))
+
+
+def psi_terms(v: ArrayLike, x: ArrayLike, f: ArrayLike, f_star: ArrayLike, Gamma: ArrayLike,
+              nu: float, P: ArrayLike | None = None) -> tuple[Array, Array, Array, Array]:  # fmt: skip
+    r"""``(Xi, V, U, Psi)`` of (15), (18): :func:`psi` with its parts (the same numbers, bit for
+    bit; ``U`` evaluated once), for the traces."""
+    V = V_function(v, f, f_star, Gamma)
+    U = U_function(x, f)
+    return xi(f, f_star, Gamma), V, U, np.asarray(V + estimator_term(x, f, nu, P, U=U))
 
 
 def bound19_rhs(

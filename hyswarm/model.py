@@ -283,11 +283,6 @@ class ClosedLoop:
             _same_reference=same,
         )  # fmt: skip
 
-    @functools.cached_property
-    def _constant(self) -> tuple[tuple[tuple[float, float], Array], ...]:
-        ref = self.references[0]
-        return tuple(((a, b), np.asarray(ref.f_star(a))) for a, b in ref.constant_intervals())
-
     @property
     def N(self) -> int:
         return self.n * self.K
@@ -371,16 +366,9 @@ class ClosedLoop:
         return np.broadcast_to(np.asarray(t, dtype=float), (self.K,)).tobytes()
 
     def _f_star_times(self, tt: Array) -> Array:
-        """f* at times ``tt`` (m, K) of every run, (m, K, 5).
-
-        Inside one constant-f* interval the value is the interval's (the reference's linear
-        interpolation between equal waypoints returns them exactly).
-        """
+        """f* at times ``tt`` (m, K) of every run, (m, K, 5) (:meth:`Reference.f_star`; inside a
+        constant-f* interval that is the interval's value)."""
         if self._same_reference:
-            lo, hi = float(np.min(tt)), float(np.max(tt))
-            for (a, b), val in self._constant:
-                if a <= lo and hi <= b:
-                    return np.broadcast_to(val, tt.shape + (5,))
             return np.asarray(self.references[0].f_star(tt))
         return np.stack([np.asarray(r.f_star(tt[:, k])) for k, r in enumerate(self.references)],
                         axis=1)  # fmt: skip
@@ -407,25 +395,11 @@ class ClosedLoop:
         """f* at the stage times of ``m`` steps at once, ``(m, 3, K, 5)`` (compiled loop).
 
         The values are those :meth:`prefetch` gives each step's stage times ``ts[s], th[s],
-        t1[s]`` (``(m, K)`` each): a step whose three times lie in one constant-f* interval
-        takes the interval's value, every other step the reference's (elementwise) value.
+        t1[s]`` (``(m, K)`` each): :meth:`Reference.f_star`'s.
         """
         times = np.stack([ts, th, t1], axis=1)  # (m, 3, K)
         m = times.shape[0]
-        out = np.empty((m, 3, self.K, 5))
-        if self._same_reference:
-            lo, hi = times.min(axis=(1, 2)), times.max(axis=(1, 2))
-            todo = np.ones(m, dtype=bool)
-            for (a, b), val in self._constant:
-                inside = todo & (a <= lo) & (hi <= b)
-                out[inside] = val
-                todo &= ~inside
-            if todo.any():
-                out[todo] = np.asarray(self.references[0].f_star(times[todo]))
-            return out
-        for k, r in enumerate(self.references):
-            out[:, :, k] = np.asarray(r.f_star(times[:, :, k]))
-        return out
+        return self._f_star_times(times.reshape(3 * m, self.K)).reshape(m, 3, self.K, 5)
 
     def f_star(self, t: Any) -> Array:
         """Each agent's reference f*(t) of its run, (N, 5)."""

@@ -846,13 +846,8 @@ def _traces(model: ClosedLoop, configs: Sequence[Any], rec: _Recorder, events: l
         fs = np.asarray(cfg.reference.f_star(tk))
         G = cfg.gains.Gamma
         with np.errstate(all="ignore"):  # a run that blew up records huge (finite) values
-            xi = controller.xi(f, fs, G)
-            V = controller.V_function(v, f, fs, G)
-            U = controller.U_function(x, f)
-            Pw = controller.gains_weight(cfg.gains)
-            # controller.psi, from the same V and U (U_P when gains.P is written)
-            psi = V + ((1.0 + cfg.gains.nu) * U if Pw is None
-                       else controller.estimator_term(x, f, cfg.gains.nu, Pw))
+            xi, V, U, psi = controller.psi_terms(v, x, f, fs, G, cfg.gains.nu,
+                                                 controller.gains_weight(cfg.gains))
             flat = p.reshape(-1, 2)
             md = _kernels.min_distance_runs(flat, n, S)
             clear = (clearance(obstacles, flat).reshape(S, n).min(axis=1) if obstacles.k

@@ -46,6 +46,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "ILLINOIS_BISECT_AFTER",
+    "ILLINOIS_MAX_ITER",
     "RK4_DISK_STABILITY",
     "RK4_REAL_STABILITY",
     "hermite",
@@ -65,6 +67,12 @@ RK4_DISK_STABILITY = 2.6155876
 """Radius of the largest closed left half-disk inside RK4's stability region
 ``|1 + z + z²/2 + z³/6 + z⁴/24| <= 1``: the boundary's nearest point in ``Re z <= 0`` is at
 ``|z| = 2.61558769`` (argument 2.1423 rad), rounded down (``tests/test_stiffness.py``)."""
+
+
+ILLINOIS_MAX_ITER = 200
+"""Iterations :func:`illinois` takes at most (the compiled locators use the same rule)."""
+ILLINOIS_BISECT_AFTER = 60
+"""Iterations after which :func:`illinois` bisects."""
 
 
 def _rows(a: Any, y: Array) -> Any:
@@ -154,8 +162,8 @@ def illinois(
     tol: float,
     payload: tuple[NDArray[Any], ...] = (),
     *,
-    max_iter: int = 200,
-    bisect_after: int = 60,
+    max_iter: int = ILLINOIS_MAX_ITER,
+    bisect_after: int = ILLINOIS_BISECT_AFTER,
 ) -> tuple[Array, Array, Array, tuple[NDArray[Any], ...]]:
     """Narrow ``k`` brackets ``[a, b]`` with ``fa > 0 >= fb`` to width ``tol`` (module docstring).
 

@@ -91,6 +91,21 @@ def test_lyapunov_functions_vectorise_over_time():
     np.testing.assert_allclose(stacked, single, rtol=1e-13)
 
 
+def test_psi_terms_are_psi_and_its_parts_bit_for_bit():
+    """The traces' (Xi, V, U, Psi) are controller.psi's numbers, with and without gains.P."""
+    rng = np.random.default_rng(6)
+    v, x = rng.normal(size=(7, 5, 2)), rng.normal(size=(7, 5, 5))
+    f, fs = rng.normal(size=(7, 5)), rng.normal(size=(7, 5))
+    G = np.diag([1.0, 2.0, 0.5, 0.3, 0.7])
+    A = rng.normal(size=(5, 5))
+    for P in (None, A @ A.T + np.eye(5)):
+        xi, V, U, psi = controller.psi_terms(v, x, f, fs, G, 0.4, P)
+        assert np.array_equal(psi, controller.psi(v, x, f, fs, G, 0.4, P))
+        assert np.array_equal(xi, controller.xi(f, fs, G))
+        assert np.array_equal(V, controller.V_function(v, f, fs, G))
+        assert np.array_equal(U, controller.U_function(x, f))
+
+
 def test_psi_dot_matches_finite_differences_of_psi():
     """Exact Psi-dot along an arbitrary smooth trajectory vs central differences of Psi."""
     rng = np.random.default_rng(5)

@@ -25,6 +25,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from hyswarm import _numba_loop as nl
+from hyswarm import _numba_reference as ns_ref
 from hyswarm import _numba_solver as ns
 from hyswarm import moments
 from hyswarm._loop import STOP_PYTHON, CompiledLoop
@@ -705,20 +706,33 @@ def test_compiled_illinois_is_solver_illinois(seed):
 
 
 def test_fstar_kernel_is_reference_f_star():
+    """One f*: the compiled loop's tables of several runs (with the constant-interval shortcut)
+    give Reference.f_star's values bit for bit, the shortcut gives what the interpolation gives,
+    the interpolation is np.interp's bit for bit, and eq. (9) is moments.moments_from_shape's
+    (numpy's cos/sin there, libm's in the kernel: equal to rounding)."""
     from hyswarm._loop import pack_references
 
     cfgs = [load_config(ROOT / "sims" / "paper_fig4_7_certified.toml"),
             config_from_dict(_raw(3, *_swarm(3, 1), t_end=4.0))]  # fmt: skip
     fsd = pack_references([c.reference for c in cfgs])
+    no_shortcut = (*fsd[:5], np.zeros_like(fsd[5]))
+    assert fsd[5].min() >= 1  # every run has a constant interval to shortcut
     rng = np.random.default_rng(0)
     out = np.empty(5)
+    plain = np.empty(5)
     for k, c in enumerate(cfgs):
         wp = np.asarray(c.reference._t)
         ts = np.concatenate([rng.uniform(-1.0, 70.0, 3000), wp, np.nextafter(wp, -1), [0.0, 1e9]])
         ref = np.asarray(c.reference.f_star(ts))
         for t, want in zip(ts, ref, strict=True):
-            nl.fstar_at(t, k, *fsd, out)
-            assert np.array_equal(out, want), t
+            ns_ref.fstar_at(t, k, *fsd, out)
+            ns_ref.fstar_at(t, k, *no_shortcut, plain)
+            assert np.array_equal(out, want) and np.array_equal(plain, want), t
+        s = np.stack([np.interp(ts, wp, c.reference._shape[:, q]) for q in range(5)], axis=-1)
+        np.testing.assert_array_equal(c.reference.shape_at(ts), s)
+        eq9 = moments.moments_from_shape(s[:, 0:2], s[:, 4], s[:, 2], s[:, 3])  # numpy's (9)
+        scale = np.abs(eq9).max()  # the largest moment of the reference
+        np.testing.assert_allclose(ref, eq9, rtol=0, atol=8 * np.finfo(float).eps * scale)
 
 
 def _recorded_locations(cfg, **kw):

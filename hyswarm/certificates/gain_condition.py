@@ -42,6 +42,7 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..controller import psi
 from ..moments import dphi as _dphi
 from ..moments import phi as _phi
 from ..verdict import Check, Status
@@ -301,15 +302,10 @@ def minimal_delta(
 def _psi(
     p: Array, v: Array, w: Array, f_star: Array, gamma_m: Array, nu: float, P: Array | None = None
 ) -> float:
-    """Ψ (18), or Ψ_P = V + Σ e_iᵀPe_i when ``P`` is given (``None``: the paper's (1+ν)I)."""
-    n = p.shape[0]
+    """Ψ (18), or Ψ_P = V + Σ e_iᵀPe_i when ``P`` is given (``None``: the paper's (1+ν)I), of the
+    state ``(p, v, w)`` (:func:`hyswarm.controller.psi`)."""
     ph = _phi(p)
-    f = ph.mean(axis=0)
-    x = w + ph
-    xi = float((f - f_star) @ gamma_m @ (f - f_star))
-    e = x - f
-    u = (1 + nu) * np.sum(e**2) if P is None else float(np.einsum("ni,ij,nj->", e, P, e))
-    return float(np.sum(v * v) + n * xi + u)
+    return float(psi(v, w + ph, ph.mean(axis=0), f_star, gamma_m, nu, P))
 
 
 def _field(

@@ -811,12 +811,8 @@ def _trace(config: Any, r: dict[str, list[Any]], events: list[Event], wall: floa
     G = config.gains.Gamma
     with np.errstate(all="ignore"):
         f = moments.swarm_moments(p)
-        xi = controller.xi(f, fs, G)
-        V = controller.V_function(v, f, fs, G)
-        U = controller.U_function(x, f)
-        Pw = controller.gains_weight(config.gains)
-        psi = V + ((1.0 + config.gains.nu) * U if Pw is None
-                   else controller.estimator_term(x, f, config.gains.nu, Pw))
+        xi, V, U, psi = controller.psi_terms(v, x, f, fs, G, config.gains.nu,
+                                             controller.gains_weight(config.gains))
         err = np.linalg.norm(x - f[:, None, :], axis=2)
     meta["estimate_error"] = {"t": t.tolist(), "max": err.max(axis=1).tolist(),
                               "mean": err.mean(axis=1).tolist()}  # fmt: skip
