@@ -33,6 +33,20 @@ def test_hermite_coefficients_interpolate_positions_and_velocities():
     np.testing.assert_allclose(dp1 / h[:, None], v1, atol=1e-12)
 
 
+def test_hermite_coefficients_are_the_solvers_interpolant():
+    """The safety check's monomial coefficients describe the curve solver.hermite evaluates (the
+    simulator's dense output): the same interpolant in two bases, equal to rounding of |p|."""
+    from hyswarm.solver import hermite
+
+    rng = np.random.default_rng(2)
+    p0, v0, p1, v1 = rng.normal(size=(4, 7, 2))
+    h = rng.uniform(0.01, 2.0, size=7)
+    P = safety.hermite_coefficients(p0, v0, p1, v1, h)
+    for s in rng.uniform(size=5):
+        mono = P[:, 0] + s * (P[:, 1] + s * (P[:, 2] + s * P[:, 3]))
+        np.testing.assert_allclose(mono, hermite(p0, v0, p1, v1, h, s), rtol=0, atol=1e-13)
+
+
 def test_unit_minimum_matches_a_dense_search():
     rng = np.random.default_rng(1)
     P = rng.normal(size=(300, 4, 2))
