@@ -427,8 +427,11 @@ SCHEMA: tuple[Key, ...] = (
     ),
     _k(
         "deployment.sensing_period", "number > 0", 0.01,
-        "Continuous control with position_noise: the position error is redrawn this often and "
-        "held in between (independent of sim.max_step); with control_period > 0, at each sample.",
+        "Continuous control only: the sensor and radio rate. The position error is redrawn "
+        "and held, and messages are sent (received values taking effect), this often; a "
+        "comm_delay d acts as ceil(d/sensing_period) of these instants. Independent of "
+        "sim.max_step: the steps (at most max_step) end at the sensing instants. With "
+        "control_period > 0 both happen at each sample.",
         "", "s", "time",
     ),
 )

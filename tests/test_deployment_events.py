@@ -190,6 +190,38 @@ def test_position_noise_with_continuous_control_does_not_depend_on_max_step(dela
     assert _end_error(c, d) > 1e-3
 
 
+@pytest.mark.parametrize("dep", [{"comm_delay": 0.015},
+                                 {"comm_delay": [0.0, 0.03], "packet_loss": 0.2, "seed": 2}])
+def test_the_radio_with_continuous_control_does_not_depend_on_max_step(dep):
+    """Continuous control with a real radio: messages are sent (and received values take
+    effect) at the sensing instants, every deployment.sensing_period (0.01 s), and a delay d
+    acts as ceil(d / sensing_period) of them, whatever max_step; the engine's steps (at most
+    max_step) end at those instants.  So max_step 0.01 and 0.005 give the same run to
+    integration error (measured 8e-8 and 7.6e-8 m, m/s; before, messages went every max_step
+    and the same pair differed by 0.028 and 0.030), with the same message count.  Just beyond:
+    a radio at the step's rate (sensing_period = max_step, the old model) changes the run by
+    far more when max_step changes."""
+    base = _shell_entry_cfg()
+
+    def run(h, **extra):
+        return hyswarm.simulate(_deployed(base, **dep, **extra), max_step=h, check_halving=False)
+
+    a, b = run(0.01), run(0.005)
+    assert [(e.agent, e.cause, e.to_mode) for e in a.events] == [
+        (e.agent, e.cause, e.to_mode) for e in b.events] and a.events
+    assert max(abs(x.t - y.t) for x, y in zip(a.events, b.events, strict=True)) < 1e-6
+    assert a.deployment["messages_sent"] == b.deployment["messages_sent"] > 0
+    assert a.deployment["messages_lost"] == b.deployment["messages_lost"]
+    assert b.deployment["radio_period"] == 0.01 and b.run.max_step == 0.005
+    assert _end_error(a, b) < 1e-6
+    c, d = run(0.01, sensing_period=0.01), run(0.005, sensing_period=0.005)
+    assert _end_error(c, a) == 0.0  # the default is 0.01 s
+    assert _end_error(c, d) > 1e-3
+    # a max_step that does not divide the sensing period: steps of 0.01/3 s end at its instants
+    e = run(0.004)
+    assert e.run.max_step == pytest.approx(0.01 / 3) and _end_error(a, e) < 1e-6
+
+
 def test_sensing_period_is_validated():
     for bad in (0.0, -0.01, "fast", float("nan")):
         with pytest.raises(ConfigError, match="deployment.sensing_period"):
@@ -197,6 +229,13 @@ def test_sensing_period_is_validated():
     with pytest.raises(ConfigError, match="deployment.sensing_period"):
         parse_deployment({"position_noise": 0.01, "sensing_period": 1e-6}, t_end=1.0)
     assert parse_deployment({"sensing_period": 0.02}, t_end=1.0).trivial  # no noise: no effect
+    # the radio's rate too: 1e6 exchanges over 1 s are refused, naming the field; 1e5 are not
+    for radio in ({"packet_loss": 0.1}, {"comm_delay": 0.02}):
+        with pytest.raises(ConfigError, match="deployment.sensing_period"):
+            parse_deployment({**radio, "sensing_period": 1e-6}, t_end=1.0)
+        assert parse_deployment({**radio, "sensing_period": 1e-5}, t_end=1.0).sensing_period
+    assert parse_deployment({"packet_loss": 0.1, "control_period": 0.01, "sensing_period": 1e-6},
+                            t_end=1.0).control_period  # sampled: no effect
     with pytest.raises(ConfigError, match="deployment.actuation_delay"):
         parse_deployment({"actuation_delay": 1e-6}, t_end=1.0, max_step=0.01)
 

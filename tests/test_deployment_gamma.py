@@ -174,12 +174,14 @@ def test_comm_delay_margin_is_finite_with_forgetting(rows):
 @pytest.mark.parametrize("factor", [0.9, 1.1])
 def test_comm_delay_margin_agrees_with_simulation(cfg, lin, rows, factor):
     """Continuous control, every message ``factor`` times the margin late (exchanged every
-    max_step = 50 ms).  The crossing mode is slow (0.59 rad/s): 10% above the margin it grows
+    sensing_period = max_step = 50 ms: 6,000 steps).  The crossing mode is slow (0.59 rad/s): 10% above the margin it grows
     by about 0.26 %/s, so the run is 300 s and the test compares its late trend."""
     tau = factor * rows["deployment.comm_delay"].data["bound"]
     A = lin.continuous()
     mode = _least_stable(A, cfg.n, False)
-    tr, dev = _run(cfg, lin, Deployment(comm_delay=(tau, tau)), t_end=300.0, h=0.05, mode=mode)
+    dep = Deployment(comm_delay=(tau, tau), sensing_period=0.05)
+    tr, dev = _run(cfg, lin, dep, t_end=300.0, h=0.05, mode=mode)
+    assert tr.deployment["radio_period"] == 0.05
     t = tr.t
     late = dev[t >= 250].max() / dev[(t >= 100) & (t < 150)].max()
     st = {c.id: c.status for c in margin_checks(dataclasses.replace(cfg, deployment=Deployment(comm_delay=(tau, tau))))}

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_trial_config_refuses_what_config_from_dict_refuses() -> None:
     raw = tomllib.loads((ROOT / "sims" / "formation_pass.toml").read_text())
-    raw["deployment"] = {"comm_delay": 0.01}  # continuous control: a message every max_step
+    raw["deployment"] = {"comm_delay": 0.01}  # continuous control: steps of at most max_step
     base = config_from_dict(raw)
     trial = copy.deepcopy(base.raw)
     trial["sim"]["max_step"] = float(trial["sim"]["t_end"]) / SAMPLE_MAX * 0.5  # 2e5 samples

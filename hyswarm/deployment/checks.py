@@ -618,9 +618,10 @@ def sim_checks(config: Any, trace: Any) -> list[Check]:
     m = {**trace.meta, **dict(trace.deployment or {})}
     out: list[Check] = []
     done = m.get("status") == "completed"
+    radio = m.get("radio_period", m.get("period"))  # the message period (continuous: sensing)
     out.append(Check("deployment.sim.finite", "deployment simulation ran to the end, finite",
                      "pass" if done else "fail", None,
-                     (f"t = {float(trace.t[-1]):.6g} s reached, period {m.get('period'):g} s, "
+                     (f"t = {float(trace.t[-1]):.6g} s reached, period {radio:g} s, "
                       f"{m.get('messages_lost', 0)} of {m.get('messages_sent', 0)} messages lost")
                      if done else f"{m.get('status')}: {m.get('message')}", {}, "simulation"))  # fmt: skip
     err = m.get("estimate_error", {})

@@ -10,7 +10,7 @@ instantaneous lossless messages and unbounded acceleration, bit for bit::
     packet_loss = 0.1          # probability in [0, 1) that a message is lost (seeded)
     accel_max = 5.0            # m/s^2; the command is saturated in norm; inf = no limit
     position_noise = 0.01      # m; standard deviation of each position measurement (seeded)
-    sensing_period = 0.01      # s; continuous control: a new noise sample this often
+    sensing_period = 0.01      # s; continuous control only: the sensor and radio rate
     seed = 0                   # the run's seed for message delays, losses and noise
 
 Every key is validated here (:class:`~hyswarm.errors.ConfigError` naming
@@ -52,7 +52,7 @@ KEYS: tuple[str, ...] = (
 
 SENSING_PERIOD = 0.01
 """Default ``sensing_period`` (s): with continuous control (``control_period = 0``) each agent's
-position error is redrawn every 10 ms (a 100 Hz sensor) and held in between."""
+position error is redrawn, and its messages sent, every 10 ms (a 100 Hz sensor and radio)."""
 
 
 @dataclass(frozen=True)
@@ -74,11 +74,13 @@ class Deployment:
     seed: int = 0
     """Seed of the message delays, losses and measurement noise of a run."""
     sensing_period: float = SENSING_PERIOD
-    r"""With continuous control and ``position_noise > 0`` (s): the measured position is
-    :math:`p(t) + o_k`, the error :math:`o_k \sim \mathcal N(0, \sigma^2 I)` redrawn every this
-    many seconds and held in between (an error correlated over one period), so that a run's
-    noise does not depend on ``sim.max_step``.  With ``control_period > 0`` the error is
-    drawn at each sample."""
+    r"""Continuous control only: the sensor and radio rate (s).  With ``position_noise > 0`` the
+    measured position is :math:`p(t) + o_k`, the error :math:`o_k \sim \mathcal N(0, \sigma^2 I)`
+    redrawn every this many seconds and held in between (an error correlated over one period);
+    with a real radio (``comm_delay`` or ``packet_loss``) the messages are sent, and received
+    values take effect, at the same instants (a delay ``d`` acts as ``ceil(d / sensing_period)``
+    of them), so that a run does not depend on ``sim.max_step``.  With ``control_period > 0``
+    both happen at each sample."""
 
     @property
     def trivial(self) -> bool:
@@ -114,7 +116,7 @@ def check_sample_budget(dep: Deployment, t_end: float, max_step: float | None, *
     """Refuse a deployed run of more than :data:`SAMPLE_MAX` controller samples.
 
     Raises :class:`~hyswarm.errors.ConfigError` naming ``deployment.control_period`` (sampled
-    control) or ``h_field`` (continuous control: a message exchange every ``max_step``).
+    control) or ``h_field`` (continuous control: the engine's steps, at most ``max_step``).
     """
     if dep.trivial:
         return
@@ -143,8 +145,8 @@ def check_sample_budget(dep: Deployment, t_end: float, max_step: float | None, *
         )
     raise ConfigError(
         h_field,
-        f"{t_field} = {t_end:g} s with continuous control (control_period = 0: messages every "
-        f"max_step = {T:g} s) is {samples:.3g} samples, more than the deployed loop's budget "
+        f"{t_field} = {t_end:g} s with continuous control (control_period = 0: steps of at "
+        f"most max_step = {T:g} s) is {samples:.3g} samples, more than the deployed loop's budget "
         f"of {SAMPLE_MAX:.0e} (hyswarm.deployment.config.SAMPLE_MAX); lengthen {h_field} or "
         "shorten the run",
     )
@@ -237,11 +239,13 @@ def parse_deployment(
     if not sense > 0:
         raise ConfigError("deployment.sensing_period",
                           f"expected a positive period in seconds, got {sense!r}")
-    if t_end is not None and noise > 0 and period == 0 and t_end / sense > SAMPLE_MAX:
+    sensed = noise > 0 or comm[1] > 0 or loss > 0  # continuous control: a sensor or radio rate
+    if t_end is not None and sensed and period == 0 and t_end / sense > SAMPLE_MAX:
         raise ConfigError(
             "deployment.sensing_period",
             f"sim.t_end = {t_end:g} s at sensing_period = {sense:g} s is "
-            f"{t_end / sense:.3g} measurements, more than the deployed loop's budget of "
+            f"{t_end / sense:.3g} measurements and message exchanges, more than the deployed "
+            f"loop's budget of "
             f"{SAMPLE_MAX:.0e} (hyswarm.deployment.config.SAMPLE_MAX)")
     dep = Deployment(period, act, comm, loss, amax, noise, seed, sense)
     if t_end is not None:

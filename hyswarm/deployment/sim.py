@@ -19,25 +19,28 @@ Two controllers:
   :math:`\sum_i w_i` exactly, as in continuous time);
 * ``control_period = 0``, continuous control: the law (16) and the estimator run
   continuously in the engine.  The estimator's own state is current; its neighbours' values
-  are those received (exchanged every ``sim.max_step``), or the current ones with an ideal
-  radio (no delay, no loss: the engine's own consensus).  Saturation acts inside the
+  are those received (messages sent, and received values taking effect, at the sensing
+  instants, every ``deployment.sensing_period``), or the current ones with an ideal radio
+  (no delay, no loss: the engine's own consensus).  Saturation acts inside the
   right-hand side (``Hybrid.accel_max``), and shell switches are located
   (:func:`_continuous_span`: :func:`hyswarm.events.locate_exact`, Illinois on the Hermite
   dense output and re-integrations, to ``sim.event_tol``), as in the idealised engine.
   Position noise: the measured position is :math:`p(t) + o_k`, the error :math:`o_k` redrawn
   every ``deployment.sensing_period`` (default 0.01 s, a 100 Hz sensor) and held in between
-  (the engine integrates the measured state), so a run's noise does not depend on
-  ``sim.max_step`` (tested: max_step 0.01 and 0.005 give the same
-  run to integration error).  An actuation delay :math:`\tau` applies the command of
-  :math:`\tau` ago, :math:`u(t - \tau)`, read from the dense-output history of the steps
-  taken (:class:`_History`: the one interpolant, :func:`hyswarm.solver.hermite`), at every
-  RK4 stage; steps end where the delayed command jumps (a mode switch or a new measurement
+  (the engine integrates the measured state), so neither a run's noise nor its radio
+  depends on ``sim.max_step``: the engine's steps are at most ``max_step`` and end exactly
+  at the sensing instants (tested: max_step 0.01 and 0.005 give the same run to
+  integration error, with noise, with a fixed or ``[lo, hi]`` comm_delay and with loss).
+  An actuation delay :math:`\tau` applies the command of :math:`\tau` ago,
+  :math:`u(t - \tau)`, read from the dense-output history of the steps taken
+  (:class:`_History`: the one interpolant, :func:`hyswarm.solver.hermite`), at every RK4 stage; steps end where the delayed command jumps (a mode switch or a new measurement
   :math:`\tau` earlier) and are at most :math:`\tau` long; switches are located as above,
   with the re-integrations reading the history too.
 
-One period :math:`T` (``control_period``; with ``control_period = 0`` the step
-``sim.max_step``, at which rate messages are sent — with position noise the largest divisor
-of ``sensing_period`` not above it, the measurements every ``sensing_period``) of every agent:
+One period :math:`T` of every agent (``control_period``; with ``control_period = 0`` and
+position noise or a real radio, ``sensing_period``: the measurements and messages, integrated
+in equal steps of the largest divisor of ``sensing_period`` not above ``sim.max_step``; with
+neither, the step ``sim.max_step``):
 
 1. measure the position :math:`\tilde p_i = p_i + \sigma\,\mathcal N(0, I_2)` (``position_noise``);
 2. form its estimate from the measurement, (17) :math:`x_i = w_i + \phi(\tilde p_i)`,
@@ -231,7 +234,8 @@ def _group_key(c: Any) -> tuple[Any, ...]:
     return (c.n, c.estimator.kind, net.topology == "radius",
             net.radius if net.topology == "radius" else None, repr(c.avoidance),
             d.control_period, d.actuation_delay, _ideal_radio(d),
-            d.control_period == 0 and d.position_noise > 0 and d.sensing_period,
+            d.control_period == 0 and (d.position_noise > 0 or not _ideal_radio(d))
+            and d.sensing_period,
             float(c.estimator.gamma) == 0.0, c.sim.event_tol)  # fmt: skip
 
 
@@ -278,9 +282,9 @@ def simulate_deployment_batch(
     the target's estimates; the margins' tests start (14) near its equilibrium with it).
 
     Equal shape: the batch shape of :meth:`hyswarm.model.ClosedLoop.from_configs` plus the
-    same ``control_period``, ``actuation_delay``, radio kind (ideal or not), ``gamma = 0`` or
-    not and ``sim.event_tol``; loss, delays, noise, saturation, seeds, gains and starts may
-    differ.  Each run draws its losses, delays and noise from its own generator
+    same ``control_period``, ``actuation_delay``, radio kind (ideal or not), ``sensing_period``
+    (continuous control with noise or a real radio), ``gamma = 0`` or not and
+    ``sim.event_tol``; loss, delays, noise, saturation, seeds, gains and starts may differ.  Each run draws its losses, delays and noise from its own generator
     (``deployment.seed``) in its solo order, and every operation on its rows is the solo
     run's, so each trace equals :func:`simulate_deployment` of that run alone, bit for bit
     (``wall_s`` is the group's wall time shared out).
@@ -332,12 +336,14 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
     N = K * n
     T = d0.control_period if d0.control_period > 0 else h
     sampled = d0.control_period > 0  # a digital controller and estimator
-    per = 1  # loop periods per position measurement
-    if not sampled and d0.position_noise > 0:
-        # continuous control: a new noise sample every deployment.sensing_period, whatever
-        # max_step; the loop's period is the largest divisor of it not above max_step
+    per = 1  # loop periods per sensing instant (a measurement and a message exchange)
+    if not sampled and (d0.position_noise > 0 or not _ideal_radio(d0)):
+        # continuous control: a new noise sample and a message exchange every
+        # deployment.sensing_period, whatever max_step; the loop's period (the engine's step)
+        # is the largest divisor of it not above max_step, so steps end at the sensing instants
         per = max(int(math.ceil(d0.sensing_period / h - 1e-9)), 1)
         T = d0.sensing_period / per
+    T_radio = T * per  # messages are sent (and received values take effect) this often
     # the command is sampled and held (a digital controller); otherwise the law (16) runs
     # continuously in the engine, saturated inside the right-hand side (with an actuation
     # delay: the command of the dense-output history, _History), and its shell switches are
@@ -362,7 +368,7 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
     noisy = bool(np.any(sigma > 0))
     amax = np.repeat([d.accel_max for d in deps], n).astype(float)
     saturating = bool(np.any(np.isfinite(amax)))
-    slots = int(math.ceil(float(hi.max()) / T - 1e-9)) + 2
+    slots = int(math.ceil(float(hi.max()) / T_radio - 1e-9)) + 2
     # actuation delay: tau = q T + r; commands u_{k-q-1} then u_{k-q} over period k
     tau = d0.actuation_delay
     q = int(math.floor(tau / T + 1e-9))
@@ -462,27 +468,29 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
                 break
             steps_done[alive] = k + 1
             dt = min(T, te - t)
-            # messages: each run's links are contiguous in the key order (receiver first)
-            m_links = links.keys.size
-            bounds = np.searchsorted(links.keys, np.arange(K + 1) * n * N)
-            lost = np.zeros(m_links, dtype=bool)
-            lag = np.zeros(m_links, dtype=np.int64)
-            for j in range(K):
-                a, b = int(bounds[j]), int(bounds[j + 1])
-                mj = b - a
-                if loss[j] > 0:
-                    lost[a:b] = rngs[j].random(mj) < loss[j]
-                if hi[j] > 0:
-                    d = rngs[j].uniform(lo[j], hi[j], mj) if hi[j] > lo[j] else np.full(mj, lo[j])
-                    lag[a:b] = np.ceil(d / T - 1e-9).astype(np.int64)
-                if alive[j]:
-                    sent[j] += mj
-                    lost_total[j] += int(lost[a:b].sum())
-            if history:
-                links.held[:] = x[links.send]
-                links.stamp[:] = -1
-                history = False
-            links.exchange(k, x, lost, lag)
+            if redrawn:  # a sensing instant: each agent broadcasts (every T_radio)
+                # messages: each run's links are contiguous in the key order (receiver first)
+                m_links = links.keys.size
+                bounds = np.searchsorted(links.keys, np.arange(K + 1) * n * N)
+                lost = np.zeros(m_links, dtype=bool)
+                lag = np.zeros(m_links, dtype=np.int64)
+                for j in range(K):
+                    a, b = int(bounds[j]), int(bounds[j + 1])
+                    mj = b - a
+                    if loss[j] > 0:
+                        lost[a:b] = rngs[j].random(mj) < loss[j]
+                    if hi[j] > 0:
+                        d = (rngs[j].uniform(lo[j], hi[j], mj) if hi[j] > lo[j]
+                             else np.full(mj, lo[j]))  # fmt: skip
+                        lag[a:b] = np.ceil(d / T_radio - 1e-9).astype(np.int64)
+                    if alive[j]:
+                        sent[j] += mj
+                        lost_total[j] += int(lost[a:b].sum())
+                if history:
+                    links.held[:] = x[links.send]
+                    links.stamp[:] = -1
+                    history = False
+                links.exchange(k // per, x, lost, lag)
             if use_links:
                 lg = link_graph(N, links.recv, links.stamp > NONE, own_held=sampled)
                 seen: Array | None = np.concatenate(
@@ -549,7 +557,8 @@ def _run_group(cfgs: list[Any], p0s: list[Array], v0s: list[Array], te: float, h
                        requested_step=h, steps=int(steps_done[j]),
                        event_location="sampled" if held_law or shell is None else "exact")  # fmt: skip
         out.append(_trace(c, recs[j], events[j], wall, info, {
-            "section": deps[j].to_dict(), "period": T, "messages_sent": int(sent[j]),
+            "section": deps[j].to_dict(), "period": T, "radio_period": T_radio,
+            "messages_sent": int(sent[j]),
             "messages_lost": int(lost_total[j]),
             "engine": "hyswarm.model.ClosedLoop + hyswarm.solver.rk4_step",
             "batch": K}))  # fmt: skip
