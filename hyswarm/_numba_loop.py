@@ -80,7 +80,7 @@ DIVERGED = 1e100
 """As :data:`hyswarm.simulate.DIVERGED`."""
 FAR_SLACK = 1e-9
 """The guard's shortcut for an agent far from everything (no candidate within ``r_out``)
-is taken only beyond ``r_out (1 + FAR_SLACK)`` (the shortcut gives what the full test gives)."""
+is taken only beyond ``r_out + FAR_SLACK r_s`` (the shortcut gives what the full test gives)."""
 TINY = 1e-300
 """As :data:`hyswarm.events._TINY`."""
 ROUND = 8.0 * 2.220446049250313e-16

@@ -3,13 +3,13 @@
 Runs without mode switches: traces of ``loop="auto"`` and ``loop="python"`` must be the same
 run (times, states, modes, targets, λ2, events, run info).  Runs with switches: the kernel
 locates them itself (the same Illinois on the same Hermite estimate and re-integrations as
-:func:`hyswarm.events.locate_exact`, but f* and the guard's ``arctan2``/``arcsin`` from libm,
-which can differ from numpy's in the last bit), so the two paths give the same mode
-sequence, switch times within ``event_tol`` (the final bracket's width: a secant point that
-lands on the root within round-off is stepped over by ``tol/2`` on one side or the other),
-and states within :data:`STATE_RTOL` (:func:`_close`); the compiled path replays itself bit
-for bit.  The kernels are compiled twins of the numpy reference (:func:`hyswarm.solver.rk4_step`
-of :meth:`ClosedLoop.rhs`, :func:`hyswarm.events.full_selection`, :meth:`hyswarm.model.Graph.build`,
+:func:`hyswarm.events.locate_exact`; f* is one compiled function and the guard's
+``arctan2``/``arcsin`` are libm's on both paths), so the two paths give the same mode
+sequence, switch times within ``event_tol`` and states within :data:`STATE_RTOL`
+(:func:`_close`: the run information too), and on the shipped scenarios the same trace bit for
+bit (:func:`_identical`); the compiled path replays itself bit for bit.  The kernels are
+compiled twins of the numpy reference (:func:`hyswarm.solver.rk4_step` of :meth:`ClosedLoop.rhs`,
+:func:`hyswarm.events.full_selection`, :meth:`hyswarm.model.Graph.build`,
 :func:`hyswarm.solver.illinois`, :meth:`hyswarm.config.Reference.f_star`) and are compared with
 it on random states.
 """
@@ -181,6 +181,7 @@ def test_paper_scenario_same_run_switches_located_in_the_kernel():
     assert b.switches >= 10  # the scenario switches
     assert LAST["python"] == 0 and LAST["located"] == b.switches  # every one located compiled
     _close(a, b, tol=cfg.sim.event_tol)
+    _identical(a, b)  # and bit for bit: f* and the guards are libm on both paths
     _identical(a, simulate(cfg, check_halving=False, assess_safety=False))  # bit-exact replay
 
 
@@ -224,6 +225,7 @@ def test_dynamic_estimator_with_obstacles_circle_and_polygon():
     assert b.switches >= 4
     assert np.any(b.target[b.target >= 0] == 12) and np.any(b.target == 13)  # both obstacles react
     _close(a, b, tol=cfg.sim.event_tol)
+    _identical(a, b)  # and bit for bit: f* and the guards are libm on both paths
 
 
 def test_agents_as_obstacles_with_hysteresis():
@@ -234,6 +236,7 @@ def test_agents_as_obstacles_with_hysteresis():
     assert b.switches >= 10 and np.any((b.target >= 0) & (b.target < 16))
     assert LAST["located"] > 0
     _close(a, b, tol=cfg.sim.event_tol)
+    _identical(a, b)  # and bit for bit: f* and the guards are libm on both paths
 
 
 def test_batch_of_perturbed_starts_with_different_ends():
@@ -664,6 +667,7 @@ def test_zeno_dwell_holds_same_trace():
     for (_, ta), (_, tb) in zip(a.run.regularised, b.run.regularised, strict=True):
         assert abs(ta - tb) <= cfg.sim.event_tol
     _close(a, b, tol=cfg.sim.event_tol)
+    _identical(a, b)  # and bit for bit: f* and the guards are libm on both paths
 
 
 # ------------------------------------------------------------------------------ event location
