@@ -545,6 +545,17 @@ INCREMENTAL_CSR = 8
 than ``N / INCREMENTAL_CSR`` changes; above that :func:`build_csr` rebuilds the whole matrix."""
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _copy_rows(indptr, indices, data, r0, r1, shift, indptr2, indices2, data2):  # pragma: no cover
+    """Rows ``r0 .. r1-1`` of the old Laplacian, unchanged, as one block ``shift`` entries on."""
+    a0 = indptr[r0]
+    a1 = indptr[r1]
+    indices2[a0 + shift:a1 + shift] = indices[a0:a1]
+    data2[a0 + shift:a1 + shift] = data[a0:a1]
+    for r in range(r0, r1):
+        indptr2[r + 1] = indptr[r + 1] + shift
+
+
 @njit(cache=True, error_model="numpy")
 def update_csr(indptr, indices, data, N, cand, changed, newon, nch, indptr2, indices2,
                data2):  # pragma: no cover
@@ -569,13 +580,7 @@ def update_csr(indptr, indices, data, N, cand, changed, newon, nch, indptr2, ind
     indptr2[0] = 0
     while q < M:
         t = key[order[q]] // N
-        # rows prev .. t-1: unchanged, one block
-        a0 = indptr[prev]
-        a1 = indptr[t]
-        indices2[a0 + shift:a1 + shift] = indices[a0:a1]
-        data2[a0 + shift:a1 + shift] = data[a0:a1]
-        for r in range(prev, t):
-            indptr2[r + 1] = indptr[r + 1] + shift
+        _copy_rows(indptr, indices, data, prev, t, shift, indptr2, indices2, data2)  # unchanged
         # row t: its old columns merged with its changes (ascending columns)
         q1 = q
         while q1 < M and key[order[q1]] // N == t:
@@ -607,12 +612,7 @@ def update_csr(indptr, indices, data, N, cand, changed, newon, nch, indptr2, ind
         shift = w - indptr[t + 1]
         indptr2[t + 1] = w
         prev = t + 1
-    a0 = indptr[prev]
-    a1 = indptr[N]
-    indices2[a0 + shift:a1 + shift] = indices[a0:a1]
-    data2[a0 + shift:a1 + shift] = data[a0:a1]
-    for r in range(prev, N):
-        indptr2[r + 1] = indptr[r + 1] + shift
+    _copy_rows(indptr, indices, data, prev, N, shift, indptr2, indices2, data2)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
